@@ -1,0 +1,63 @@
+# ER Lab — the two commands a new user types are `make run` and `make test`.
+SHELL := /bin/bash
+.DEFAULT_GOAL := help
+
+UV_VERSION := 0.13.8
+TOOLS := .tools
+UV := $(TOOLS)/bin/uv
+VENV := .venv
+PY := $(VENV)/bin/python
+FRONTEND_SOURCES := $(shell find frontend/src frontend/public -type f 2>/dev/null) frontend/index.html frontend/package.json \
+	frontend/package-lock.json frontend/tsconfig.json frontend/vite.config.ts
+FRONTEND_DIST := frontend/dist/index.html
+PYTEST_ARGS ?=
+
+.PHONY: help install frontend browser lint typecheck test run bench clean
+
+help:
+	@echo "make run      set up and start the lab on http://127.0.0.1:8000"
+	@echo "make test     set up and run lint, type check and the whole test suite"
+	@echo "make install  the Python environment alone (.venv from uv.lock)"
+	@echo "make bench    run the benchmarks"
+
+$(UV):
+	python3 -m venv $(TOOLS)
+	$(TOOLS)/bin/pip install --quiet --disable-pip-version-check uv==$(UV_VERSION)
+
+# .venv is rebuilt whenever the lock changes; `uv sync --frozen` never re-resolves.
+$(VENV)/.synced: uv.lock pyproject.toml | $(UV)
+	$(UV) sync --frozen --python python3
+	@touch $@
+
+install: $(VENV)/.synced
+
+frontend/node_modules/.package-lock.json: frontend/package-lock.json
+	cd frontend && npm ci --no-audit --no-fund
+
+$(FRONTEND_DIST): $(FRONTEND_SOURCES) frontend/node_modules/.package-lock.json
+	cd frontend && npm run build
+
+frontend: $(FRONTEND_DIST)
+
+browser:
+	@bash scripts/ensure-chromium.sh
+
+lint: install
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check .
+
+typecheck: install frontend
+	$(VENV)/bin/mypy
+	cd frontend && npm run typecheck
+
+test: install frontend browser lint typecheck
+	$(VENV)/bin/pytest $(PYTEST_ARGS)
+
+run: install frontend
+	$(VENV)/bin/erlab serve
+
+bench: install
+	$(PY) benchmarks/run_all.py
+
+clean:
+	rm -rf $(VENV) $(TOOLS) frontend/node_modules frontend/dist

@@ -1,0 +1,1 @@
+"""HTTP API of the lab, mounted under ``/api``."""

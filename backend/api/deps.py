@@ -1,0 +1,24 @@
+"""Dependencies shared by routes, as ``Annotated`` aliases."""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+from fastapi import Depends, Request
+
+from backend.config import Settings
+from backend.state import LabState
+
+
+def get_lab_state(request: Request) -> LabState:
+    state: LabState = request.app.state.lab
+    return state
+
+
+def get_app_settings(request: Request) -> Settings:
+    settings: Settings = request.app.state.lab.settings
+    return settings
+
+
+LabDep = Annotated[LabState, Depends(get_lab_state)]
+SettingsDep = Annotated[Settings, Depends(get_app_settings)]

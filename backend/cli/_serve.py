@@ -1,0 +1,47 @@
+"""``erlab serve``: run the lab server with uvicorn."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from backend.cli._common import SubParsers, UsageError
+
+
+def register(sub: SubParsers) -> None:
+    p = sub.add_parser("serve", help="run the lab server", description="Run the lab's HTTP server.")
+    p.add_argument("--host", help="interface to bind (ERLAB_HOST, default 127.0.0.1)")
+    p.add_argument("--port", type=int, help="port to bind (ERLAB_PORT, default 8000)")
+    p.add_argument("--data-dir", type=Path, help="data directory (ERLAB_DATA_DIR, default ./var)")
+    p.add_argument("--db", type=Path, help="SQLite file (ERLAB_DB, default <data dir>/erlab.db)")
+    p.add_argument("--no-zenoh", action="store_true", help="do not open the in-process Zenoh peer")
+    p.set_defaults(handler=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    import uvicorn
+    from pydantic import ValidationError
+
+    from backend.app import create_app
+    from backend.config import Settings
+
+    overrides = {
+        key: value
+        for key, value in {
+            "host": args.host,
+            "port": args.port,
+            "data_dir": args.data_dir,
+            "db": args.db,
+        }.items()
+        if value is not None
+    }
+    if args.no_zenoh:
+        overrides["zenoh_enabled"] = False
+    try:
+        settings = Settings(**overrides)
+    except ValidationError as exc:
+        raise UsageError(str(exc).replace("\n", " ")) from None
+    app = create_app(settings)
+    print(f"ER Lab {settings.db_path} -> open http://{settings.host}:{settings.port}/", flush=True)
+    uvicorn.run(app, host=settings.host, port=settings.port, log_level="info")
+    return 0

@@ -1,0 +1,47 @@
+"""All lab settings in one place, each overridable by an ``ERLAB_*`` environment variable."""
+
+from __future__ import annotations
+
+from functools import lru_cache
+from pathlib import Path
+
+from pydantic import Field, field_validator
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+
+class Settings(BaseSettings):
+    """Settings of one lab process. Environment variables win over defaults; CLI flags win over both."""
+
+    model_config = SettingsConfigDict(env_prefix="ERLAB_", extra="ignore")
+
+    data_dir: Path = Field(default=Path("./var"), description="Directory for the database and artifacts.")
+    db: Path | None = Field(
+        default=None, description="SQLite database file; defaults to <data_dir>/erlab.db."
+    )
+    host: str = Field(default="127.0.0.1", description="Interface the HTTP server binds.")
+    port: int = Field(default=8000, ge=0, le=65535, description="HTTP port (0 picks a free one).")
+    token: str | None = Field(default=None, description="API token; generated at start when unset.")
+    zenoh_connect: list[str] = Field(default_factory=list, description="Zenoh endpoints to connect to.")
+    zenoh_listen: list[str] = Field(default_factory=list, description="Zenoh endpoints to listen on.")
+    zenoh_enabled: bool = Field(default=True, description="Open the in-process Zenoh peer at start.")
+    frontend_dist: Path = Field(
+        default=Path(__file__).resolve().parent.parent / "frontend" / "dist",
+        description="Built dashboard served at '/'.",
+    )
+
+    @field_validator("zenoh_connect", "zenoh_listen", mode="before")
+    @classmethod
+    def _split_endpoints(cls, value: object) -> object:
+        # Environment variables arrive as one string; accept "a,b" as well as a JSON list.
+        if isinstance(value, str) and not value.lstrip().startswith("["):
+            return [part.strip() for part in value.split(",") if part.strip()]
+        return value
+
+    @property
+    def db_path(self) -> Path:
+        return self.db if self.db is not None else self.data_dir / "erlab.db"
+
+
+@lru_cache(maxsize=1)
+def get_settings() -> Settings:
+    return Settings()

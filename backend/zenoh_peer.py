@@ -1,0 +1,52 @@
+"""The lab's Zenoh session: an in-process peer by default, or a client of configured endpoints."""
+
+from __future__ import annotations
+
+import json
+import logging
+from dataclasses import dataclass, field
+
+import zenoh
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class ZenohPeer:
+    """Owns one Zenoh session for the lifetime of the service."""
+
+    connect: list[str] = field(default_factory=list)
+    listen: list[str] = field(default_factory=list)
+    session: zenoh.Session | None = None
+    error: str | None = None
+
+    def open(self) -> None:
+        conf = zenoh.Config()
+        conf.insert_json5("mode", json.dumps("peer"))
+        if self.connect:
+            conf.insert_json5("connect/endpoints", json.dumps(self.connect))
+        if self.listen:
+            conf.insert_json5("listen/endpoints", json.dumps(self.listen))
+        if self.connect or self.listen:
+            # Explicit endpoints: no multicast scouting, so nothing leaves the configured links.
+            conf.insert_json5("scouting/multicast/enabled", "false")
+        try:
+            self.session = zenoh.open(conf)
+        except Exception as exc:  # zenoh raises its own ZError; the service must still start
+            self.error = f"could not open Zenoh peer: {exc}"
+            log.warning(self.error)
+
+    def close(self) -> None:
+        if self.session is not None:
+            self.session.close()
+            self.session = None
+
+    def status(self) -> dict[str, object]:
+        if self.session is None:
+            return {"state": "closed" if self.error is None else "error", "error": self.error}
+        return {
+            "state": "open",
+            "zid": str(self.session.info.zid()),
+            "connect": self.connect,
+            "listen": self.listen,
+        }

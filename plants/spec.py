@@ -1,0 +1,138 @@
+"""The description of a plant that learners and the service read instead of hard-coding anything."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True, kw_only=True)
+class PlantSpec:
+    """Everything plant-specific a learner, evaluator or UI needs.
+
+    All arrays are float64. The *observation* is what a learner sees (for the goalkeeper the reduced
+    state [θ_b, θ1]); bounds, wrapping and the approximator grid refer to the observation.
+    """
+
+    name: str
+    """Registry name, e.g. ``"pendulum"``."""
+    title: str
+    """Human-readable name."""
+    state_names: tuple[str, ...]
+    """Names of the observation dimensions."""
+    state_units: tuple[str, ...]
+    """Units of the observation dimensions."""
+    state_low: FloatArray
+    """Lower bound of each observation dimension."""
+    state_high: FloatArray
+    """Upper bound of each observation dimension."""
+    wraps: tuple[bool, ...]
+    """True where a dimension is an angle wrapped to [low, high); False where it saturates."""
+    action_names: tuple[str, ...]
+    """Names of the action dimensions."""
+    action_units: tuple[str, ...]
+    """Units of the action dimensions."""
+    action_low: FloatArray
+    """Physical lower bound of each action dimension (the plant clips to it)."""
+    action_high: FloatArray
+    """Physical upper bound of each action dimension."""
+    actions: FloatArray
+    """The paper's discrete action set, shape (M, action_dim), in the order greedy ties resolve."""
+    ts: float
+    """Sampling time in seconds."""
+    gamma: float
+    """Discount factor of the paper."""
+    trial_steps: int
+    """The paper's trial length T in samples (an upper bound for episodic plants)."""
+    reward_state_weights: FloatArray
+    """Diagonal of Q_rew in r = -xᵀ Q_rew x - uᵀ R_rew u."""
+    reward_action_weights: FloatArray
+    """Diagonal of R_rew."""
+    x0_eval: FloatArray
+    """Evaluation initial states X0 of the paper (simulation), shape (n, state_dim)."""
+    x0_eval_real: FloatArray | None = None
+    """The paper's evaluation set for the real system, where it differs."""
+    rbf_points: tuple[int, ...]
+    """The paper's RBF grid, points per observation dimension."""
+    episodic: bool = False
+    """True where a trial ends on its own (a goalkeeper shot is caught or passes)."""
+    source: str = ""
+    """Where the numbers come from."""
+    extra: dict[str, Any] = field(default_factory=dict)
+    """Plant-specific facts for display (geometry, camera), never read by learners."""
+
+    @property
+    def state_dim(self) -> int:
+        return len(self.state_names)
+
+    @property
+    def action_dim(self) -> int:
+        return len(self.action_names)
+
+    @property
+    def n_actions(self) -> int:
+        return int(self.actions.shape[0])
+
+    def validate_actions(self, actions: FloatArray) -> FloatArray:
+        """Check a discrete action set against the plant's bounds; return it as a (M, action_dim) array."""
+        arr = np.asarray(actions, dtype=np.float64)
+        if arr.ndim == 1 and self.action_dim == 1:
+            arr = arr.reshape(-1, 1)
+        if arr.ndim != 2 or arr.shape[1] != self.action_dim or arr.shape[0] < 1:
+            raise ValueError(
+                f"actions: expected shape (M, {self.action_dim}) for {self.name}, got {np.shape(actions)}"
+            )
+        if not np.all(np.isfinite(arr)):
+            raise ValueError("actions: contains NaN or infinite values")
+        if np.any(arr < self.action_low - 1e-12) or np.any(arr > self.action_high + 1e-12):
+            raise ValueError(
+                f"actions: outside the bounds of {self.name} "
+                f"[{self.action_low.tolist()}, {self.action_high.tolist()}]"
+            )
+        return arr
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-ready description (for the API and ``erlab plants``)."""
+        return {
+            "name": self.name,
+            "title": self.title,
+            "state": [
+                {"name": n, "unit": u, "low": float(lo), "high": float(hi), "wraps": w}
+                for n, u, lo, hi, w in zip(
+                    self.state_names,
+                    self.state_units,
+                    self.state_low,
+                    self.state_high,
+                    self.wraps,
+                    strict=True,
+                )
+            ],
+            "action": [
+                {"name": n, "unit": u, "low": float(lo), "high": float(hi)}
+                for n, u, lo, hi in zip(
+                    self.action_names, self.action_units, self.action_low, self.action_high, strict=True
+                )
+            ],
+            "actions": self.actions.tolist(),
+            "ts": self.ts,
+            "gamma": self.gamma,
+            "trial_steps": self.trial_steps,
+            "reward_state_weights": self.reward_state_weights.tolist(),
+            "reward_action_weights": self.reward_action_weights.tolist(),
+            "x0_eval": self.x0_eval.tolist(),
+            "x0_eval_real": None if self.x0_eval_real is None else self.x0_eval_real.tolist(),
+            "rbf_points": list(self.rbf_points),
+            "episodic": self.episodic,
+            "source": self.source,
+            "extra": self.extra,
+        }
+
+
+def arr(*values: float) -> FloatArray:
+    """A float64 vector, for compact spec literals."""
+    return np.array(values, dtype=np.float64)

@@ -1,0 +1,55 @@
+"""The ``erlab`` command line: help, version, and one error style for user mistakes."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+from backend import __version__
+
+
+def erlab(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "backend.cli", *args], capture_output=True, text=True, timeout=120
+    )
+
+
+def test_help_lists_subcommands() -> None:
+    out = erlab("--help")
+    assert out.returncode == 0
+    for command in ("serve", "plants", "version"):
+        assert command in out.stdout
+
+
+def test_each_subcommand_has_help() -> None:
+    for command in ("serve", "plants", "version"):
+        out = erlab(command, "--help")
+        assert out.returncode == 0, out.stderr
+        assert "usage: erlab" in out.stdout
+
+
+def test_version() -> None:
+    out = erlab("version")
+    assert out.returncode == 0
+    assert out.stdout.strip() == f"erlab {__version__}"
+
+
+def test_user_mistake_is_one_line_without_traceback() -> None:
+    out = erlab("plants", "nosuchplant")
+    assert out.returncode == 2
+    assert out.stderr.startswith("erlab: error: unknown plant 'nosuchplant'")
+    assert "Traceback" not in out.stderr
+    assert "pendulum" in out.stderr
+
+
+def test_bad_port_is_a_usage_error() -> None:
+    out = erlab("serve", "--port", "70000")
+    assert out.returncode == 2
+    assert "erlab: error:" in out.stderr and "Traceback" not in out.stderr
+
+
+def test_plants_lists_all_three() -> None:
+    out = erlab("plants")
+    assert out.returncode == 0
+    for name in ("pendulum", "manipulator", "goalkeeper"):
+        assert name in out.stdout
