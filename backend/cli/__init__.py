@@ -11,10 +11,10 @@ import sys
 from collections.abc import Sequence
 
 from backend import __version__
-from backend.cli import _plants, _serve
+from backend.cli import _plants, _run, _serve
 from backend.cli._common import UsageError
 
-_COMMANDS = (_serve, _plants)
+_COMMANDS = (_serve, _plants, _run)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,0 +1,95 @@
+"""Replay updates per second of each ER kernel on the pendulum with D = 60 000 stored samples (the end of a
+paper run), in random order, beside a plain numpy per-update baseline measured in the same run.
+
+    .venv/bin/python benchmarks/replay.py [--json] [--repeats 5]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import time
+
+import numpy as np
+
+import plants
+from learners import _replay, reference
+from learners.rbf import Approximator, RBFGrid
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description="ER replay kernel throughput")
+    parser.add_argument("--samples", type=int, default=60_000)
+    parser.add_argument("--updates", type=int, default=3_000_000)
+    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--json", action="store_true")
+    args = parser.parse_args()
+
+    spec = plants.spec("pendulum")
+    grid = RBFGrid.for_spec(spec)
+    approx = Approximator(grid, spec.n_actions)
+    rng = np.random.default_rng(0)
+    S = args.samples
+    x = rng.uniform(spec.state_low, spec.state_high, (S, 2))
+    xn = rng.uniform(spec.state_low, spec.state_high, (S, 2))
+    fx = np.array([approx.factors(v) for v in x])
+    fxn = np.array([approx.factors(v) for v in xn])
+    u = rng.integers(0, 3, S)
+    un = rng.integers(0, 3, S)
+    r = -rng.uniform(0, 100, S)
+    terminal = np.zeros(S, np.bool_)
+    order = rng.integers(0, S, args.updates)
+    n_traj = S // 300
+    starts = np.arange(n_traj) * 300
+    lens = np.full(n_traj, 300)
+    traj_order = rng.integers(0, n_traj, args.updates // 300)
+
+    def kernel(name: str) -> float:
+        th = _replay.to_padded(approx.zeros(), grid.points)
+        sarsa = "sarsa" in name
+        t0 = time.perf_counter()
+        if name.endswith("trajectories"):
+            _replay.replay_trajectories(
+                th, traj_order, starts, lens, fx, fxn, u, un, r, terminal, 0.1, 0.98, sarsa, approx.counts
+            )
+            n = int(lens[traj_order].sum())
+        else:
+            _replay.replay_samples(th, order, fx, fxn, u, un, r, terminal, 0.1, 0.98, sarsa, approx.counts)
+            n = order.shape[0]
+        return n / (time.perf_counter() - t0)
+
+    # baseline: numpy, one update at a time, dense features precomputed (the simple way)
+    phi = np.array([approx.features(v) for v in x[:5000]])
+    phin = np.array([approx.features(v) for v in xn[:5000]])
+    base_order = rng.integers(0, 5000, 20_000)
+
+    def baseline() -> float:
+        theta = approx.zeros()
+        t0 = time.perf_counter()
+        reference.replay_samples(theta, base_order, phi, phin, u, un, r, terminal, 0.1, 0.98, False)
+        return base_order.shape[0] / (time.perf_counter() - t0)
+
+    names = ["er-q-samples", "er-sarsa-samples", "er-q-trajectories", "er-sarsa-trajectories"]
+    for name in names:  # compile
+        small = args.updates
+        args.updates = 10
+        kernel(name)
+        args.updates = small
+    results = {name: statistics.median(kernel(name) for _ in range(args.repeats)) for name in names}
+    base = statistics.median(baseline() for _ in range(3))
+    out = {
+        "baseline_numpy_updates_per_s": base,
+        "kernels": {k: {"updates_per_s": v, "ratio": v / base} for k, v in results.items()},
+    }
+    if args.json:
+        print(json.dumps(out))
+        return
+    print(f"D = {S} pendulum samples, random order, median of {args.repeats}")
+    print(f"  numpy per-update baseline      {base / 1e6:8.3f} M updates/s")
+    for k, v in results.items():
+        print(f"  {k:30s} {v / 1e6:8.3f} M updates/s  ({v / base:6.0f}x baseline)")
+
+
+if __name__ == "__main__":
+    main()

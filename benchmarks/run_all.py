@@ -1,0 +1,10 @@
+"""Run every benchmark in this folder with its defaults (``make bench``)."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+here = Path(__file__).parent
+for script in ("replay.py", "paper_pendulum.py"):
+    print(f"== {script}", flush=True)
+    subprocess.run([sys.executable, str(here / script)], check=True)

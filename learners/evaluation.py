@@ -1,0 +1,100 @@
+"""Policy evaluation (paper IV-A1): the greedy policy's discounted return averaged over the evaluation set X0,
+with learning and exploration off. Returns are truncated at a horizon H chosen so that the neglected tail is
+below 0.1% of the largest possible return: γ^H ≤ 0.001 (so H = 342 for γ = 0.98, 31 for γ = 0.8)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+
+from learners.plant import Plant
+from learners.rbf import Approximator, expand_into, factors_into, greedy
+
+FloatArray = NDArray[np.float64]
+
+
+def horizon(gamma: float, tail: float = 1e-3) -> int:
+    """Smallest H with γ^H ≤ tail: the rewards after H weigh at most ``tail`` of a constant reward stream."""
+    return math.ceil(math.log(tail) / math.log(gamma))
+
+
+@numba.njit(cache=True)
+def greedy_batch(
+    theta: np.ndarray,
+    X: np.ndarray,
+    centers: np.ndarray,
+    widths: np.ndarray,
+    counts: np.ndarray,
+    f_width: int,
+) -> np.ndarray:
+    out = np.empty(X.shape[0], np.int64)
+    f = np.zeros((counts.shape[0], f_width))
+    phi = np.empty(theta.shape[1])
+    q = np.empty(theta.shape[0])
+    for s in range(X.shape[0]):
+        factors_into(X[s], centers, widths, counts, f)
+        expand_into(f, counts, phi)
+        for a in range(theta.shape[0]):
+            acc = 0.0
+            for i in range(phi.shape[0]):
+                acc += theta[a, i] * phi[i]
+            q[a] = acc
+        out[s] = greedy(q)
+    return out
+
+
+@dataclass
+class Evaluation:
+    mean_return: float
+    returns: FloatArray
+    horizon: int
+    outcomes: list[str | None] | None = None
+
+
+def evaluate(
+    plant: Plant,
+    approx: Approximator,
+    theta: FloatArray,
+    X0: FloatArray,
+    *,
+    rng: np.random.Generator | None = None,
+) -> Evaluation:
+    spec = plant.spec
+    H = horizon(spec.gamma)
+    actions = spec.actions
+    args = (approx.centers, approx.widths, approx.counts, approx.grid.factor_width)
+    step_batch = getattr(plant, "step_batch", None)
+    if step_batch is not None and not spec.episodic:
+        X = np.array(X0, dtype=np.float64)
+        total = np.zeros(X.shape[0])
+        discount = 1.0
+        qw, rw = spec.reward_state_weights, spec.reward_action_weights
+        for _ in range(H):
+            idx = greedy_batch(theta, X, *args)
+            U = actions[idx]
+            total += discount * -((X * X) @ qw + (U * U) @ rw)
+            X = step_batch(X, U)
+            discount *= spec.gamma
+        return Evaluation(float(total.mean()), total, H)
+    # Plants that are stepped one trial at a time (episodic, remote): run each start state in turn.
+    rng = rng if rng is not None else np.random.default_rng(0)
+    returns = np.zeros(len(X0))
+    outcomes: list[str | None] = []
+    for j, x0 in enumerate(X0):
+        x = plant.reset(rng, np.asarray(x0, dtype=np.float64))
+        discount, acc, outcome = 1.0, 0.0, None
+        for _ in range(max(H, spec.trial_steps)):
+            a = int(greedy_batch(theta, x.reshape(1, -1), *args)[0])
+            x, r, terminated, info = plant.step(actions[a])
+            acc += discount * r
+            discount *= spec.gamma
+            if terminated:
+                outcome = info.get("outcome")
+                break
+        returns[j] = acc
+        outcomes.append(outcome)
+    return Evaluation(float(returns.mean()), returns, H, outcomes)

@@ -1,0 +1,247 @@
+"""Algorithm 1 as a library: collect a trajectory, hand its samples out, learn, evaluate, snapshot.
+
+``LearningSession`` runs any algorithm of ``learners.ALGORITHMS`` against any ``Plant`` (a simulator now,
+a remote rig later). It keeps the sample database D as contiguous arrays, does no I/O, and reports what
+happens through events that the storage and service layers subscribe to. All randomness flows from one
+numpy Generator, so a session is deterministic for a seed and resumable from
+(samples, θ, Generator state, counters).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from learners.config import ALGORITHMS, Common, ERConfig, LSPIConfig, TraceConfig, resolve
+from learners.er import ERLearner
+from learners.evaluation import Evaluation, evaluate
+from learners.exploration import Explorer
+from learners.lspi import LSPILearner
+from learners.memory import SampleMemory, Trajectory
+from learners.plant import Plant
+from learners.rbf import Approximator, RBFGrid
+from learners.traces import TraceLearner
+from plants.heuristics import GoalkeeperGuide
+
+FloatArray = NDArray[np.float64]
+Learner = ERLearner | TraceLearner | LSPILearner
+
+
+@dataclass
+class Event:
+    """Something the session did: ``trajectory`` (samples collected), ``stage`` (learning done),
+    ``evaluation`` (a curve point)."""
+
+    kind: str
+    l: int
+    data: dict[str, Any] = field(default_factory=dict)
+
+
+def build_learner(algorithm: str, cfg: Common, approx: Approximator, gamma: float) -> Learner:
+    if algorithm.startswith("er-"):
+        assert isinstance(cfg, ERConfig)
+        return ERLearner(
+            cfg, approx, gamma, sarsa="sarsa" in algorithm, trajectories=algorithm.endswith("trajectories")
+        )
+    if algorithm in ("q-lambda", "sarsa-lambda"):
+        assert isinstance(cfg, TraceConfig)
+        return TraceLearner(cfg, approx, gamma, sarsa=algorithm == "sarsa-lambda")
+    if algorithm == "lspi-online":
+        assert isinstance(cfg, LSPIConfig)
+        return LSPILearner(cfg, approx, gamma)
+    raise ValueError(f"unknown algorithm {algorithm!r}; allowed: {list(ALGORITHMS)}")
+
+
+def _guide_for(name: str) -> Callable[[FloatArray], float] | None:
+    if name == "goalkeeper":
+        return GoalkeeperGuide().action
+    return None
+
+
+class LearningSession:
+    def __init__(
+        self,
+        plant: Plant,
+        algorithm: str,
+        cfg: Common | None = None,
+        *,
+        seed: int = 0,
+        eval_plant: Plant | None = None,
+        eval_states: FloatArray | None = None,
+    ) -> None:
+        self.plant = plant
+        self.spec = plant.spec
+        self.algorithm = algorithm
+        self.cfg = cfg if cfg is not None else resolve(algorithm, self.spec.name)
+        self.seed = seed
+        self.rng = np.random.default_rng(seed)
+        self.actions = self.spec.validate_actions(self.spec.actions)
+        grid = RBFGrid.for_spec(self.spec, self.cfg.rbf_points)
+        self.approx = Approximator(grid, self.actions.shape[0])
+        self.learner = build_learner(algorithm, self.cfg, self.approx, self.spec.gamma)
+        self.explorer = Explorer(self.cfg)
+        fw = grid.factor_width
+        self.memory = SampleMemory(self.spec.state_dim, self.spec.action_dim, (len(grid.points), fw))
+        self.eval_plant = eval_plant if eval_plant is not None else plant
+        self.eval_states = self.spec.x0_eval if eval_states is None else eval_states
+        self.guide = _guide_for(self.spec.name)
+        self.l = 0
+        self.k = 0
+        self.updates = 0
+        self.curve: list[dict[str, float]] = []
+        self.wall_learning = 0.0
+
+    @property
+    def theta(self) -> FloatArray:
+        return self.learner.theta
+
+    @property
+    def interaction_time(self) -> float:
+        return self.k * self.spec.ts
+
+    @property
+    def done(self) -> bool:
+        return self.l >= self.cfg.trajectories
+
+    def _nearest_action(self, u: float) -> int:
+        return int(np.argmin(np.abs(self.actions[:, 0] - u)))
+
+    def _choose(self, x: FloatArray, previous: int, guided: bool) -> tuple[int, bool]:
+        if guided and self.guide is not None:
+            return self._nearest_action(self.guide(x)), True
+        return self.explorer.choose(self.approx.q_values(self.theta, x), previous, self.rng)
+
+    def collect(self) -> Trajectory:
+        """Run one trajectory of at most T samples with the current policy plus exploration."""
+        T = self.cfg.T
+        sd, ad = self.spec.state_dim, self.spec.action_dim
+        guided_steps = max(0, self.cfg.easy_mission_steps - self.cfg.easy_mission_shrink * self.l)
+        X, Xn = np.zeros((T, sd)), np.zeros((T, sd))
+        U, R = np.zeros((T, ad)), np.zeros(T)
+        ui, uni = np.zeros(T, np.int64), np.zeros(T, np.int64)
+        terminal = np.zeros(T, np.bool_)
+        self.learner.begin_trajectory()
+        x = self.plant.reset(self.rng)
+        a, _ = self._choose(x, -1, guided_steps > 0)
+        outcome = None
+        n = 0
+        for tau in range(T):
+            x_next, r, term, info = self.plant.step(self.actions[a])
+            X[tau], U[tau], R[tau], Xn[tau], ui[tau], terminal[tau] = x, self.actions[a], r, x_next, a, term
+            # The action at x′ is drawn now: SARSA's u′, and the next sample's u.
+            a_next, explored_next = self._choose(x_next, a, tau + 1 < guided_steps)
+            uni[tau] = a_next
+            if self.learner.online:
+                self.learner.observe(x, a, r, x_next, a_next, term, explored_next)
+            n = tau + 1
+            x, a = x_next, a_next
+            if term:
+                outcome = info.get("outcome")
+                break
+        traj = Trajectory(
+            l=self.l + 1,
+            first_k=self.k,
+            x=X[:n],
+            u=U[:n],
+            u_index=ui[:n],
+            x_next=Xn[:n],
+            r=R[:n],
+            u_next_index=uni[:n],
+            terminal=terminal[:n],
+            outcome=outcome,
+            guided_steps=min(guided_steps, n),
+        )
+        return traj
+
+    def evaluate(self) -> Evaluation:
+        return evaluate(
+            self.eval_plant,
+            self.approx,
+            self.theta,
+            self.eval_states,
+            rng=np.random.default_rng(self.seed + 10**6),
+        )
+
+    def step(self) -> list[Event]:
+        """One pass of Algorithm 1's outer loop: a trajectory, its learning stage, maybe an evaluation."""
+        if self.done:
+            raise RuntimeError("session already ran all its trajectories")
+        events: list[Event] = []
+        if self.l == 0:
+            events.append(self._evaluation_event())
+        traj = self.collect()
+        self.memory.add(traj, self.approx)
+        self.l += 1
+        self.k += traj.length
+        events.append(
+            Event(
+                "trajectory",
+                self.l,
+                {
+                    "trajectory": traj,
+                    "return": float(np.sum(traj.r * self.spec.gamma ** np.arange(traj.length))),
+                    "interaction_time": self.interaction_time,
+                    "samples": self.memory.size,
+                    "exploration": self.explorer.state(),
+                },
+            )
+        )
+        t0 = time.perf_counter()
+        stats = self.learner.end_trajectory(self.memory, self.rng)
+        self.wall_learning += time.perf_counter() - t0
+        self.updates += int(stats.get("updates", 0))
+        self.explorer.end_trajectory()
+        events.append(
+            Event(
+                "stage", self.l, {**stats, "total_updates": self.updates, "seconds": time.perf_counter() - t0}
+            )
+        )
+        if self.l % self.cfg.eval_every == 0 or self.done:
+            events.append(self._evaluation_event())
+        return events
+
+    def _evaluation_event(self) -> Event:
+        ev = self.evaluate()
+        point = {"trajectory": self.l, "interaction_time": self.interaction_time, "return": ev.mean_return}
+        self.curve.append(point)
+        data: dict[str, Any] = {**point, "returns": ev.returns.tolist(), "horizon": ev.horizon}
+        if ev.outcomes is not None:
+            data["outcomes"] = ev.outcomes
+        return Event("evaluation", self.l, data)
+
+    def run(self, on_event: Callable[[Event], None] | None = None) -> list[dict[str, float]]:
+        while not self.done:
+            for event in self.step():
+                if on_event is not None:
+                    on_event(event)
+        return self.curve
+
+    # --- resume ------------------------------------------------------------------------------------
+    def snapshot(self) -> dict[str, Any]:
+        """Everything beyond the samples that a bit-exact resume needs."""
+        return {
+            "l": self.l,
+            "k": self.k,
+            "updates": self.updates,
+            "theta": self.theta.copy(),
+            "trace": getattr(self.learner, "trace", None),
+            "rng": self.rng.bit_generator.state,
+            "exploration": self.explorer.state(),
+            "curve": [dict(p) for p in self.curve],
+            "config": asdict(self.cfg),
+        }
+
+    def restore(self, snapshot: dict[str, Any], trajectories: list[Trajectory]) -> None:
+        """Load a snapshot and the trajectories collected up to it (in order)."""
+        for traj in trajectories:
+            self.memory.add(traj, self.approx)
+        self.l, self.k, self.updates = int(snapshot["l"]), int(snapshot["k"]), int(snapshot["updates"])
+        self.learner.theta = np.array(snapshot["theta"], dtype=np.float64)
+        self.rng.bit_generator.state = snapshot["rng"]
+        self.explorer.restore(snapshot["exploration"])
+        self.curve = [dict(p) for p in snapshot["curve"]]

@@ -1,0 +1,148 @@
+"""The sample database D of Algorithm 1 as contiguous, growing arrays.
+
+Each sample is (k, l, τ, x, u, x′, r) plus what replay needs: the index of u in the action set, the index
+of the action taken at x′ (for SARSA), and the per-axis RBF factors of x and x′ (see ``learners.rbf``).
+Trajectories are contiguous runs of samples; ``traj_start``/``traj_len`` index them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from learners.rbf import Approximator
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+
+def _grow(a: np.ndarray, n: int) -> np.ndarray:
+    out = np.zeros((n, *a.shape[1:]), dtype=a.dtype)
+    out[: a.shape[0]] = a
+    return out
+
+
+@dataclass
+class Trajectory:
+    """One collected trajectory, as handed to whoever stores it."""
+
+    l: int
+    first_k: int
+    x: FloatArray
+    u: FloatArray
+    u_index: IntArray
+    x_next: FloatArray
+    r: FloatArray
+    u_next_index: IntArray
+    terminal: NDArray[np.bool_] | None = None
+    outcome: str | None = None
+    guided_steps: int = 0
+
+    @property
+    def length(self) -> int:
+        return int(self.r.shape[0])
+
+
+@dataclass
+class SampleMemory:
+    state_dim: int
+    action_dim: int
+    factor_shape: tuple[int, int]
+    capacity: int = 4096
+    size: int = 0
+    n_traj: int = 0
+    k: IntArray = field(init=False)
+    l: IntArray = field(init=False)
+    tau: IntArray = field(init=False)
+    x: FloatArray = field(init=False)
+    u: FloatArray = field(init=False)
+    u_index: IntArray = field(init=False)
+    x_next: FloatArray = field(init=False)
+    r: FloatArray = field(init=False)
+    u_next_index: IntArray = field(init=False)
+    terminal: NDArray[np.bool_] = field(init=False)
+    fx: FloatArray = field(init=False)
+    fx_next: FloatArray = field(init=False)
+    traj_start: IntArray = field(init=False)
+    traj_len: IntArray = field(init=False)
+
+    def __post_init__(self) -> None:
+        c = self.capacity
+        self.k = np.zeros(c, np.int64)
+        self.l = np.zeros(c, np.int64)
+        self.tau = np.zeros(c, np.int64)
+        self.x = np.zeros((c, self.state_dim))
+        self.u = np.zeros((c, self.action_dim))
+        self.u_index = np.zeros(c, np.int64)
+        self.x_next = np.zeros((c, self.state_dim))
+        self.r = np.zeros(c)
+        self.u_next_index = np.zeros(c, np.int64)
+        self.terminal = np.zeros(c, np.bool_)
+        self.fx = np.zeros((c, *self.factor_shape))
+        self.fx_next = np.zeros((c, *self.factor_shape))
+        self.traj_start = np.zeros(64, np.int64)
+        self.traj_len = np.zeros(64, np.int64)
+
+    def _ensure(self, extra: int) -> None:
+        need = self.size + extra
+        if need > self.capacity:
+            cap = max(need, 2 * self.capacity)
+            for name in (
+                "k",
+                "l",
+                "tau",
+                "x",
+                "u",
+                "u_index",
+                "x_next",
+                "r",
+                "u_next_index",
+                "terminal",
+                "fx",
+                "fx_next",
+            ):
+                setattr(self, name, _grow(getattr(self, name), cap))
+            self.capacity = cap
+        if self.n_traj + 1 > self.traj_start.shape[0]:
+            self.traj_start = _grow(self.traj_start, 2 * self.traj_start.shape[0])
+            self.traj_len = _grow(self.traj_len, 2 * self.traj_len.shape[0])
+
+    def add(self, traj: Trajectory, approx: Approximator) -> None:
+        n = traj.length
+        self._ensure(n)
+        s = slice(self.size, self.size + n)
+        self.k[s] = traj.first_k + np.arange(n)
+        self.l[s] = traj.l
+        self.tau[s] = np.arange(n)
+        self.x[s] = traj.x
+        self.u[s] = traj.u
+        self.u_index[s] = traj.u_index
+        self.x_next[s] = traj.x_next
+        self.r[s] = traj.r
+        self.u_next_index[s] = traj.u_next_index
+        self.terminal[s] = False if traj.terminal is None else traj.terminal
+        for i in range(n):
+            self.fx[self.size + i] = approx.factors(traj.x[i])
+            self.fx_next[self.size + i] = approx.factors(traj.x_next[i])
+        self.traj_start[self.n_traj] = self.size
+        self.traj_len[self.n_traj] = n
+        self.n_traj += 1
+        self.size += n
+
+    def view(self) -> dict[str, np.ndarray]:
+        """The filled part of every array (no copies)."""
+        n = self.size
+        return {
+            "k": self.k[:n],
+            "l": self.l[:n],
+            "tau": self.tau[:n],
+            "x": self.x[:n],
+            "u": self.u[:n],
+            "u_index": self.u_index[:n],
+            "x_next": self.x_next[:n],
+            "r": self.r[:n],
+            "u_next_index": self.u_next_index[:n],
+            "terminal": self.terminal[:n],
+        }

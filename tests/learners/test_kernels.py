@@ -1,0 +1,122 @@
+"""The compiled replay kernels against the numpy reference and against eq. (9) by hand."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import plants
+from learners import _replay, reference
+from learners.rbf import Approximator, RBFGrid
+
+
+def random_samples(name: str, n: int, seed: int = 0) -> dict[str, np.ndarray]:
+    spec = plants.spec(name)
+    rng = np.random.default_rng(seed)
+    x = rng.uniform(spec.state_low, spec.state_high, (n, spec.state_dim))
+    xn = rng.uniform(spec.state_low, spec.state_high, (n, spec.state_dim))
+    return {
+        "x": x,
+        "xn": xn,
+        "u": rng.integers(0, spec.n_actions, n),
+        "un": rng.integers(0, spec.n_actions, n),
+        "r": rng.normal(-10, 5, n),
+        "terminal": rng.random(n) < 0.1,
+    }
+
+
+def test_features_match_the_definition() -> None:
+    grid = RBFGrid.for_spec(plants.spec("manipulator"))
+    approx = Approximator(grid, 9)
+    x = np.array([0.3, -1.0, 2.0, 4.0])
+    np.testing.assert_allclose(approx.features(x), reference.features(grid, x), rtol=1e-12, atol=1e-15)
+    assert approx.features(x).sum() == pytest.approx(1.0)
+
+
+@pytest.mark.parametrize("name", ["pendulum", "manipulator"])
+@pytest.mark.parametrize("sarsa", [False, True])
+def test_sample_replay_equals_reference(name: str, sarsa: bool) -> None:
+    spec = plants.spec(name)
+    grid = RBFGrid.for_spec(spec)
+    approx = Approximator(grid, spec.n_actions)
+    d = random_samples(name, 200)
+    fx = np.array([approx.factors(v) for v in d["x"]])
+    fxn = np.array([approx.factors(v) for v in d["xn"]])
+    order = np.random.default_rng(1).integers(0, 200, 3000)
+    th = _replay.to_padded(approx.zeros(), grid.points)
+    _replay.replay_samples(
+        th, order, fx, fxn, d["u"], d["un"], d["r"], d["terminal"], 0.1, 0.98, sarsa, approx.counts
+    )
+    got = _replay.from_padded(th, grid.points)
+    phi = np.array([reference.features(grid, v) for v in d["x"]])
+    phin = np.array([reference.features(grid, v) for v in d["xn"]])
+    want = approx.zeros()
+    reference.replay_samples(want, order, phi, phin, d["u"], d["un"], d["r"], d["terminal"], 0.1, 0.98, sarsa)
+    assert np.abs(want).max() > 1.0
+    np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-9 * np.abs(want).max())
+
+
+def test_trajectory_replay_is_causal_order_of_chosen_trajectories() -> None:
+    spec = plants.spec("pendulum")
+    grid = RBFGrid.for_spec(spec)
+    approx = Approximator(grid, 3)
+    d = random_samples("pendulum", 90)
+    d["terminal"][:] = False
+    fx = np.array([approx.factors(v) for v in d["x"]])
+    fxn = np.array([approx.factors(v) for v in d["xn"]])
+    starts, lens = np.array([0, 30, 60]), np.array([30, 30, 30])
+    traj_order = np.array([2, 0, 2, 1])
+    th = _replay.to_padded(approx.zeros(), grid.points)
+    _replay.replay_trajectories(
+        th,
+        traj_order,
+        starts,
+        lens,
+        fx,
+        fxn,
+        d["u"],
+        d["un"],
+        d["r"],
+        d["terminal"],
+        0.1,
+        0.98,
+        False,
+        approx.counts,
+    )
+    order = np.concatenate([np.arange(starts[t], starts[t] + lens[t]) for t in traj_order])
+    th2 = _replay.to_padded(approx.zeros(), grid.points)
+    _replay.replay_samples(
+        th2, order, fx, fxn, d["u"], d["un"], d["r"], d["terminal"], 0.1, 0.98, False, approx.counts
+    )
+    np.testing.assert_array_equal(th, th2)
+
+
+def test_one_update_equals_eq9_by_hand() -> None:
+    spec = plants.spec("pendulum")
+    grid = RBFGrid.for_spec(spec)
+    approx = Approximator(grid, 3)
+    rng = np.random.default_rng(5)
+    theta = rng.normal(size=(3, 121))
+    x, xn = np.array([0.4, -3.0]), np.array([0.5, -2.0])
+    u, r, alpha, gamma = 2, -1.7, 0.1, 0.98
+    phi, phin = reference.features(grid, x), reference.features(grid, xn)
+    # θ ← θ + α [r + γ max_u' φ(x',u')ᵀθ − φ(x,u)ᵀθ] φ(x,u)
+    delta = r + gamma * max(theta[a] @ phin for a in range(3)) - theta[u] @ phi
+    expected = theta.copy()
+    expected[u] += alpha * delta * phi
+    th = _replay.to_padded(theta, grid.points)
+    _replay.replay_samples(
+        th,
+        np.array([0]),
+        approx.factors(x)[None],
+        approx.factors(xn)[None],
+        np.array([u]),
+        np.array([0]),
+        np.array([r]),
+        np.array([False]),
+        alpha,
+        gamma,
+        False,
+        approx.counts,
+    )
+    np.testing.assert_allclose(_replay.from_padded(th, grid.points), expected, rtol=1e-12, atol=1e-14)

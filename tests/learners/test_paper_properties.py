@@ -1,0 +1,114 @@
+"""Section III-B (Fig. 1) on a tabular chain, LSPI against exact policy iteration, trace resets."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from learners import _replay
+from learners.lspi import lstdq_system
+
+
+def one_hot_factors(states: np.ndarray, n: int) -> np.ndarray:
+    """Tabular features through the same kernels: one axis whose 'factors' are one-hot."""
+    out = np.zeros((states.shape[0], 1, -(-n // 4) * 4))
+    out[np.arange(states.shape[0]), 0, states] = 1.0
+    return out
+
+
+def chain_trajectory(n: int) -> dict[str, np.ndarray]:
+    # S = 0 → 1 → … → n−1 = G; reward 1 on the step into G, which is terminal (Fig. 1a as a corridor)
+    x = np.arange(n - 1)
+    return {
+        "fx": one_hot_factors(x, n),
+        "fxn": one_hot_factors(x + 1, n),
+        "u": np.zeros(n - 1, np.int64),
+        "r": (x + 1 == n - 1).astype(float),
+        "terminal": x + 1 == n - 1,
+    }
+
+
+def test_fig1_plain_q_learning_propagates_one_step_er_the_whole_trajectory() -> None:
+    n, gamma = 8, 0.9
+    t = chain_trajectory(n)
+    counts = np.array([n])
+    plain = np.zeros((1, 1, 8))
+    # one pass in the order experienced, α = 1: only the state before G learns (Fig. 1b)
+    _replay.replay_samples(
+        plain,
+        np.arange(n - 1),
+        t["fx"],
+        t["fxn"],
+        t["u"],
+        t["u"],
+        t["r"],
+        t["terminal"],
+        1.0,
+        gamma,
+        False,
+        counts,
+    )
+    values = plain[0, 0, : n - 1]
+    assert values[-1] == 1.0 and np.all(values[:-1] == 0.0)
+    er = np.zeros((1, 1, 8))
+    order = np.random.default_rng(0).integers(0, n - 1, 10 * (n - 1) * 10)
+    _replay.replay_samples(
+        er, order, t["fx"], t["fxn"], t["u"], t["u"], t["r"], t["terminal"], 1.0, gamma, False, counts
+    )
+    # replayed samples carry the reward back along the whole trajectory, discounted (Fig. 1d)
+    np.testing.assert_allclose(er[0, 0, : n - 1], gamma ** np.arange(n - 2, -1, -1), rtol=1e-12)
+
+
+def exact_policy_iteration(P: np.ndarray, R: np.ndarray, gamma: float) -> np.ndarray:
+    n_s = R.shape[0]
+    policy = np.zeros(n_s, np.int64)
+    for _ in range(100):
+        Ppi = P[np.arange(n_s), policy]
+        Rpi = R[np.arange(n_s), policy]
+        V = np.linalg.solve(np.eye(n_s) - gamma * Ppi, Rpi)
+        Q = R + gamma * P @ V
+        new = np.argmax(Q, axis=1)
+        if np.array_equal(new, policy):
+            return Q
+        policy = new
+    raise AssertionError("policy iteration did not converge")
+
+
+def test_lspi_on_a_chain_equals_exact_policy_iteration() -> None:
+    # 5-state chain, actions left/right (deterministic), reward 1 for being in the rightmost state
+    n, gamma = 5, 0.9
+    P = np.zeros((n, 2, n))
+    R = np.zeros((n, 2))
+    for s in range(n):
+        P[s, 0, max(s - 1, 0)] = 1
+        P[s, 1, min(s + 1, n - 1)] = 1
+        R[s, :] = 1.0 if s == n - 1 else 0.0
+    Q_star = exact_policy_iteration(P, R, gamma)
+    states = np.repeat(np.arange(n), 2)
+    actions = np.tile([0, 1], n)
+    nxt = np.array([np.argmax(P[s, a]) for s, a in zip(states, actions, strict=True)])
+    fx, fxn = one_hot_factors(states, n), one_hot_factors(nxt, n)
+    theta = np.zeros((2, n))
+    for _ in range(20):
+        A, b = lstdq_system(
+            theta, fx, fxn, actions, R[states, actions], np.zeros(2 * n, np.bool_), gamma, np.array([n])
+        )
+        theta = np.linalg.solve(A, b).reshape(2, n)
+    np.testing.assert_allclose(theta.T, Q_star, rtol=1e-10)
+
+
+def test_q_lambda_resets_its_trace_after_exploration_and_sarsa_does_not() -> None:
+    import plants
+    from learners.config import resolve
+    from learners.rbf import Approximator, RBFGrid
+    from learners.traces import TraceLearner
+
+    spec = plants.spec("pendulum")
+    approx = Approximator(RBFGrid.for_spec(spec), 3)
+    x, xn = np.array([0.1, 0.0]), np.array([0.2, 0.0])
+    for sarsa in (False, True):
+        learner = TraceLearner(resolve("q-lambda", "pendulum"), approx, 0.98, sarsa=sarsa)  # type: ignore[arg-type]
+        learner.begin_trajectory()
+        learner.observe(x, 0, -1.0, xn, 1, False, False)
+        assert learner.trace.max() > 0
+        learner.observe(xn, 1, -1.0, x, 2, False, True)  # the next action is exploratory
+        assert (learner.trace.max() == 0.0) == (not sarsa)

@@ -1,0 +1,100 @@
+"""The Algorithm-1 loop: learning improves, runs are deterministic and resumable, bad settings are refused."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from learners import ALGORITHMS, LearningSession, resolve, simulated
+from learners.evaluation import horizon
+
+
+def test_horizon_leaves_a_tail_below_a_thousandth() -> None:
+    for gamma in (0.98, 0.8):
+        H = horizon(gamma)
+        assert gamma**H <= 1e-3 < gamma ** (H - 1)
+
+
+@pytest.mark.parametrize("algorithm", list(ALGORITHMS))
+def test_a_short_run_improves_over_theta_zero(algorithm: str) -> None:
+    cfg = resolve(algorithm, "pendulum", {"trajectories": 20, "eval_every": 20})
+    session = LearningSession(simulated("pendulum"), algorithm, cfg, seed=1)
+    curve = session.run()
+    assert curve[0]["trajectory"] == 0 and curve[-1]["trajectory"] == 20
+    assert curve[-1]["interaction_time"] == pytest.approx(20 * 300 * 0.005)
+    if algorithm != "q-lambda":  # the paper: Q(λ) may diverge; that is shown, not asserted away
+        assert curve[-1]["return"] > curve[0]["return"] + 300
+
+
+def test_deterministic_for_a_seed() -> None:
+    def run() -> np.ndarray:
+        s = LearningSession(
+            simulated("pendulum"),
+            "er-sarsa-samples",
+            resolve("er-sarsa-samples", "pendulum", {"trajectories": 5}),
+            seed=3,
+        )
+        s.run()
+        return s.theta.copy()
+
+    np.testing.assert_array_equal(run(), run())
+
+
+def test_resume_from_snapshot_and_samples_is_bit_exact() -> None:
+    cfg = resolve("er-q-trajectories", "pendulum", {"trajectories": 8, "eval_every": 4})
+    full = LearningSession(simulated("pendulum"), "er-q-trajectories", cfg, seed=7)
+    full.run()
+    first = LearningSession(simulated("pendulum"), "er-q-trajectories", cfg, seed=7)
+    trajectories = []
+    for _ in range(5):
+        for event in first.step():
+            if event.kind == "trajectory":
+                trajectories.append(event.data["trajectory"])
+    snap = first.snapshot()
+    resumed = LearningSession(simulated("pendulum"), "er-q-trajectories", cfg, seed=7)
+    resumed.restore(snap, trajectories)
+    resumed.run()
+    np.testing.assert_array_equal(resumed.theta, full.theta)
+    assert resumed.curve == full.curve
+
+
+def test_goalkeeper_with_easy_missions_runs_episodic_shots() -> None:
+    cfg = resolve("er-sarsa-samples", "goalkeeper", {"trajectories": 6})
+    session = LearningSession(simulated("goalkeeper"), "er-sarsa-samples", cfg, seed=0)
+    outcomes = []
+    for _ in range(6):
+        for event in session.step():
+            if event.kind == "trajectory":
+                traj = event.data["trajectory"]
+                outcomes.append(traj.outcome)
+                assert traj.length < 40  # a shot ends when caught or past the arm
+    assert all(o in ("caught", "goal", "wide") for o in outcomes)
+    assert session.memory.terminal[: session.memory.size].sum() == 6
+
+
+@pytest.mark.parametrize(
+    ("overrides", "field"),
+    [
+        ({"alpha": 0}, "alpha"),
+        ({"alpha": 5}, "alpha"),
+        ({"N": 0}, "N"),
+        ({"beta": 2}, "beta"),
+        ({"T": 0}, "T"),
+    ],
+)
+def test_bad_hyperparameters_name_the_field(overrides: dict[str, float], field: str) -> None:
+    with pytest.raises(ValueError, match=rf"^{field}"):
+        resolve("er-q-samples", "pendulum", overrides)
+
+
+def test_bad_lambda_and_unknown_names() -> None:
+    with pytest.raises(ValueError, match=r"^lam"):
+        resolve("sarsa-lambda", "pendulum", {"lam": 1.0})
+    with pytest.raises(ValueError, match="unknown algorithm 'dqn'"):
+        resolve("dqn", "pendulum")
+    with pytest.raises(ValueError, match="unknown hyperparameter 'lam'"):
+        resolve("er-q-samples", "pendulum", {"lam": 0.5})
+    with pytest.raises(ValueError, match="rbf_points"):
+        LearningSession(
+            simulated("pendulum"), "er-q-samples", resolve("er-q-samples", "pendulum", {"rbf_points": "3"})
+        )
