@@ -56,6 +56,13 @@ def test_rule_catches_a_violation(tmp_path: Path) -> None:
 
 def test_architecture_names_real_modules() -> None:
     text = (REPO / "ARCHITECTURE.md").read_text()
-    for module in ("plants/pendulum.py", "plants/spec.py", "backend/app.py", "backend/config.py"):
+    for module in (
+        "plants/pendulum.py",
+        "plants/spec.py",
+        "learners/loop.py",
+        "learners/_replay.py",
+        "backend/app.py",
+        "backend/config.py",
+    ):
         assert module in text, f"ARCHITECTURE.md does not mention {module}"
         assert (REPO / module).exists()

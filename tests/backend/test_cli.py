@@ -53,3 +53,34 @@ def test_plants_lists_all_three() -> None:
     assert out.returncode == 0
     for name in ("pendulum", "manipulator", "goalkeeper"):
         assert name in out.stdout
+
+
+def test_run_json_reports_curve_and_totals() -> None:
+    import json
+
+    out = erlab(
+        "run",
+        "--plant",
+        "pendulum",
+        "--algorithm",
+        "er-q-samples",
+        "--trajectories",
+        "4",
+        "--set",
+        "eval_every=2",
+        "--json",
+    )
+    assert out.returncode == 0, out.stderr
+    body = json.loads(out.stdout)
+    assert [p["trajectory"] for p in body["curve"]] == [0, 2, 4]
+    assert body["curve"][-1]["interaction_time"] == 6.0
+    assert body["final_return"] == body["curve"][-1]["return"]
+    assert body["updates"] == 10 * 300 * (1 + 2 + 3 + 4)  # N·l·T after each trajectory l
+    assert body["wall_seconds"] > 0
+
+
+def test_run_rejects_bad_overrides_with_the_field_name() -> None:
+    out = erlab("run", "--plant", "pendulum", "--algorithm", "er-q-samples", "--set", "N=0")
+    assert out.returncode == 2 and out.stderr.startswith("erlab: error: N = 0")
+    out = erlab("run", "--plant", "pendulum", "--algorithm", "er-q-samples", "--set", "alpha")
+    assert out.returncode == 2 and "NAME=VALUE" in out.stderr
