@@ -33,8 +33,6 @@ def main() -> None:
     S = args.samples
     x = rng.uniform(spec.state_low, spec.state_high, (S, 2))
     xn = rng.uniform(spec.state_low, spec.state_high, (S, 2))
-    fx = np.array([approx.factors(v) for v in x])
-    fxn = np.array([approx.factors(v) for v in xn])
     u = rng.integers(0, 3, S)
     un = rng.integers(0, 3, S)
     r = -rng.uniform(0, 100, S)
@@ -45,17 +43,19 @@ def main() -> None:
     lens = np.full(n_traj, 300)
     traj_order = rng.integers(0, n_traj, args.updates // 300)
 
+    grid_arrays = (approx.grid.low, approx.widths, approx.counts, approx.kappas)
+
     def kernel(name: str) -> float:
         th = _replay.to_padded(approx.zeros(), grid.points)
         sarsa = "sarsa" in name
         t0 = time.perf_counter()
         if name.endswith("trajectories"):
             _replay.replay_trajectories(
-                th, traj_order, starts, lens, fx, fxn, u, un, r, terminal, 0.1, 0.98, sarsa, approx.counts
+                th, traj_order, starts, lens, x, xn, u, un, r, terminal, 0.1, 0.98, sarsa, *grid_arrays
             )
             n = int(lens[traj_order].sum())
         else:
-            _replay.replay_samples(th, order, fx, fxn, u, un, r, terminal, 0.1, 0.98, sarsa, approx.counts)
+            _replay.replay_samples(th, order, x, xn, u, un, r, terminal, 0.1, 0.98, sarsa, *grid_arrays)
             n = order.shape[0]
         return n / (time.perf_counter() - t0)
 

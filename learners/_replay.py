@@ -3,9 +3,16 @@ and SARSA temporal differences of eq. (9). One call performs a whole update stag
 update. The sample order comes from the caller (drawn with the session's numpy Generator), so a stage is
 reproducible and resumable from the Generator's state alone.
 
-Formulation: φ̄(x) = w(x) ⊗ f_last(x), where f_last is the last axis' normalised Gaussians (zero-padded to a
-multiple of 4 so the inner loops vectorise) and w the outer product of the other axes' factors. θ_u is
-viewed as a (P_rest, P_last) matrix, so θ_uᵀ φ̄(x) = wᵀ Θ_u f_last and the update adds α δ w f_lastᵀ.
+Formulation (exact, memory-light):
+
+* Features are formed from the stored state on the fly. The Gaussians on an equidistant grid satisfy
+  g_{i+1}/g_i = exp(2(z − i) − 1) with z the state in grid steps, so one exponential per axis gives every
+  factor by a recurrence (relative error ~1e-15); normalising per axis is exact because the normaliser is
+  separable. A sample is then 2·D doubles of state instead of Π P_d features, and random replay stays in
+  cache.
+* φ̄(x) = w(x) ⊗ f_last(x): f_last are the last axis' factors (zero-padded to a multiple of 4 so the inner
+  loops vectorise), w the outer product of the other axes'. θ_u is viewed as a (P_rest, P_last) matrix,
+  θ_uᵀ φ̄(x) = wᵀ Θ_u f_last, and the update adds α δ w f_lastᵀ.
 """
 
 from __future__ import annotations
@@ -13,33 +20,38 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-
-@numba.njit(cache=True, inline="always")
-def _rest_weights(f: np.ndarray, counts: np.ndarray, w: np.ndarray) -> None:
-    """Outer product of the factors of every axis but the last into w (first axis slowest)."""
-    w[0] = 1.0
-    size = 1
-    for d in range(counts.shape[0] - 1):
-        p = counts[d]
-        for a in range(size - 1, -1, -1):
-            base = w[a]
-            for i in range(p - 1, -1, -1):
-                w[a * p + i] = base * f[d, i]
-        size *= p
+from learners.rbf import axis_factors, factors_into, rest_weights
 
 
 @numba.njit(cache=True, fastmath=True, inline="always")
-def _q(th: np.ndarray, a: int, w: np.ndarray, f_last: np.ndarray, v: np.ndarray) -> float:
+def _features(
+    x: np.ndarray,
+    low: np.ndarray,
+    spacing: np.ndarray,
+    counts: np.ndarray,
+    kappa: np.ndarray,
+    f: np.ndarray,
+    w: np.ndarray,
+) -> None:
+    if counts.shape[0] == 2:
+        # the common 2-D case (pendulum, goalkeeper): the first axis' factors are w itself
+        axis_factors(x[0], low[0], spacing[0], counts[0], kappa[0], w)
+        axis_factors(x[1], low[1], spacing[1], counts[1], kappa[1], f[1])
+        return
+    factors_into(x, low, spacing, counts, kappa, f)
+    rest_weights(f, counts, w)
+
+
+@numba.njit(cache=True, fastmath=True, inline="always")
+def _q(th: np.ndarray, a: int, w: np.ndarray, f_last: np.ndarray) -> float:
+    """wᵀ Θ_a f_last, one contiguous dot product per row of Θ_a (vectorises with fastmath)."""
     n_rest, n_last = th.shape[1], th.shape[2]
-    for k in range(n_last):
-        v[k] = 0.0
-    for i in range(n_rest):
-        c = w[i]
-        for k in range(n_last):
-            v[k] += c * th[a, i, k]
     acc = 0.0
-    for k in range(n_last):
-        acc += v[k] * f_last[k]
+    for i in range(n_rest):
+        inner = 0.0
+        for k in range(n_last):
+            inner += th[a, i, k] * f_last[k]
+        acc += w[i] * inner
     return acc
 
 
@@ -47,8 +59,8 @@ def _q(th: np.ndarray, a: int, w: np.ndarray, f_last: np.ndarray, v: np.ndarray)
 def _update(
     th: np.ndarray,
     s: int,
-    fx: np.ndarray,
-    fx_next: np.ndarray,
+    x: np.ndarray,
+    x_next: np.ndarray,
     u_index: np.ndarray,
     u_next_index: np.ndarray,
     r: np.ndarray,
@@ -56,29 +68,31 @@ def _update(
     alpha: float,
     gamma: float,
     sarsa: bool,
+    low: np.ndarray,
+    width: np.ndarray,
     counts: np.ndarray,
+    kappa: np.ndarray,
+    f: np.ndarray,
     w: np.ndarray,
-    v: np.ndarray,
 ) -> float:
     last = counts.shape[0] - 1
     n_rest, n_last = th.shape[1], th.shape[2]
     target = r[s]
     if not terminal[s]:
-        _rest_weights(fx_next[s], counts, w)
-        f_next = fx_next[s, last]
+        _features(x_next[s], low, width, counts, kappa, f, w)
         if sarsa:
-            target += gamma * _q(th, u_next_index[s], w, f_next, v)
+            target += gamma * _q(th, u_next_index[s], w, f[last])
         else:
             best = -np.inf
             for a in range(th.shape[0]):
-                q_a = _q(th, a, w, f_next, v)
+                q_a = _q(th, a, w, f[last])
                 if q_a > best:
                     best = q_a
             target += gamma * best
     u = u_index[s]
-    _rest_weights(fx[s], counts, w)
-    f_now = fx[s, last]
-    delta = target - _q(th, u, w, f_now, v)
+    _features(x[s], low, width, counts, kappa, f, w)
+    f_now = f[last]
+    delta = target - _q(th, u, w, f_now)
     step = alpha * delta
     for i in range(n_rest):
         c = step * w[i]
@@ -91,8 +105,8 @@ def _update(
 def replay_samples(
     th: np.ndarray,
     order: np.ndarray,
-    fx: np.ndarray,
-    fx_next: np.ndarray,
+    x: np.ndarray,
+    x_next: np.ndarray,
     u_index: np.ndarray,
     u_next_index: np.ndarray,
     r: np.ndarray,
@@ -100,21 +114,24 @@ def replay_samples(
     alpha: float,
     gamma: float,
     sarsa: bool,
+    low: np.ndarray,
+    width: np.ndarray,
     counts: np.ndarray,
+    kappa: np.ndarray,
 ) -> float:
     """Algorithm 2: one update per entry of ``order`` (sample indices). Returns the mean |δ|.
 
     ``th`` is the padded parameter array (M, P_rest, P_last_padded), updated in place."""
+    f = np.zeros((counts.shape[0], th.shape[2]))
     w = np.empty(th.shape[1])
-    v = np.empty(th.shape[2])
     total = 0.0
     for j in range(order.shape[0]):
         total += abs(
             _update(
                 th,
                 order[j],
-                fx,
-                fx_next,
+                x,
+                x_next,
                 u_index,
                 u_next_index,
                 r,
@@ -122,9 +139,12 @@ def replay_samples(
                 alpha,
                 gamma,
                 sarsa,
+                low,
+                width,
                 counts,
+                kappa,
+                f,
                 w,
-                v,
             )
         )
     return total / max(order.shape[0], 1)
@@ -136,8 +156,8 @@ def replay_trajectories(
     traj_order: np.ndarray,
     traj_start: np.ndarray,
     traj_len: np.ndarray,
-    fx: np.ndarray,
-    fx_next: np.ndarray,
+    x: np.ndarray,
+    x_next: np.ndarray,
     u_index: np.ndarray,
     u_next_index: np.ndarray,
     r: np.ndarray,
@@ -145,11 +165,14 @@ def replay_trajectories(
     alpha: float,
     gamma: float,
     sarsa: bool,
+    low: np.ndarray,
+    width: np.ndarray,
     counts: np.ndarray,
+    kappa: np.ndarray,
 ) -> float:
     """Algorithm 3: each trajectory of ``traj_order`` replayed in causal order. Returns the mean |δ|."""
+    f = np.zeros((counts.shape[0], th.shape[2]))
     w = np.empty(th.shape[1])
-    v = np.empty(th.shape[2])
     total = 0.0
     updates = 0
     for j in range(traj_order.shape[0]):
@@ -157,7 +180,23 @@ def replay_trajectories(
         for s in range(traj_start[t], traj_start[t] + traj_len[t]):
             total += abs(
                 _update(
-                    th, s, fx, fx_next, u_index, u_next_index, r, terminal, alpha, gamma, sarsa, counts, w, v
+                    th,
+                    s,
+                    x,
+                    x_next,
+                    u_index,
+                    u_next_index,
+                    r,
+                    terminal,
+                    alpha,
+                    gamma,
+                    sarsa,
+                    low,
+                    width,
+                    counts,
+                    kappa,
+                    f,
+                    w,
                 )
             )
             updates += 1
@@ -173,7 +212,7 @@ def to_padded(theta: np.ndarray, points: tuple[int, ...]) -> np.ndarray:
     m = theta.shape[0]
     last = points[-1]
     rest = int(np.prod(points[:-1])) if len(points) > 1 else 1
-    out = np.zeros((m, rest, pad_width(last)))
+    out = np.zeros((m, rest, max(pad_width(last), pad_width(max(points)))))
     out[:, :, :last] = theta.reshape(m, rest, last)
     return out
 

@@ -13,6 +13,7 @@ from typing import Any, Literal
 
 Exploration = Literal["epsilon", "softmax"]
 Budget = Literal["paper", "fixed"]
+Prune = Literal["none", "oldest", "prototypes"]
 
 
 @dataclass(kw_only=True)
@@ -57,6 +58,10 @@ class ERConfig(Common):
     """'paper' = N·l·T updates per stage; 'fixed' = updates_per_stage updates (real-time setting)."""
     updates_per_stage: int = 30000
     """Updates per stage when budget = 'fixed'."""
+    prune: Prune = "none"
+    """Keep the replay set bounded: 'none', drop the 'oldest' samples, or cluster them into 'prototypes'."""
+    prune_cap: int = 100_000
+    """Largest replay set (samples) before pruning applies."""
 
 
 @dataclass(kw_only=True)
@@ -115,6 +120,7 @@ RANGES: dict[str, tuple[float, float, bool, bool]] = {
     "N": (1, 10_000, True, True),
     "updates_per_stage": (1, 10**9, True, True),
     "lam": (0.0, 1.0, True, False),
+    "prune_cap": (1, 10**9, True, True),
     "ridge": (0.0, math.inf, True, False),
 }
 
@@ -137,6 +143,8 @@ def validate(cfg: Common) -> None:
         raise ValueError(f"exploration: expected 'epsilon' or 'softmax', got {cfg.exploration!r}")
     if isinstance(cfg, ERConfig) and cfg.budget not in ("paper", "fixed"):
         raise ValueError(f"budget: expected 'paper' or 'fixed', got {cfg.budget!r}")
+    if isinstance(cfg, ERConfig) and cfg.prune not in ("none", "oldest", "prototypes"):
+        raise ValueError(f"prune: expected 'none', 'oldest' or 'prototypes', got {cfg.prune!r}")
 
 
 # The paper's settings per plant (Section IV); fields not named keep the dataclass defaults.

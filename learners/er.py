@@ -65,8 +65,8 @@ class ERLearner:
                 order,
                 memory.traj_start[: memory.n_traj],
                 memory.traj_len[: memory.n_traj],
-                memory.fx[:n],
-                memory.fx_next[:n],
+                memory.x[:n],
+                memory.x_next[:n],
                 memory.u_index[:n],
                 memory.u_next_index[:n],
                 memory.r[:n],
@@ -74,7 +74,10 @@ class ERLearner:
                 self.cfg.alpha,
                 self.gamma,
                 self.sarsa,
+                self.approx.grid.low,
+                self.approx.widths,
                 self.approx.counts,
+                self.approx.kappas,
             )
             updates = int(memory.traj_len[order].sum())
         else:
@@ -82,8 +85,8 @@ class ERLearner:
             mean_td = _replay.replay_samples(
                 th,
                 order,
-                memory.fx[:n],
-                memory.fx_next[:n],
+                memory.x[:n],
+                memory.x_next[:n],
                 memory.u_index[:n],
                 memory.u_next_index[:n],
                 memory.r[:n],
@@ -91,7 +94,10 @@ class ERLearner:
                 self.cfg.alpha,
                 self.gamma,
                 self.sarsa,
+                self.approx.grid.low,
+                self.approx.widths,
                 self.approx.counts,
+                self.approx.kappas,
             )
             updates = int(order.shape[0])
         self.theta = _replay.from_padded(th, points)

@@ -26,9 +26,10 @@ def horizon(gamma: float, tail: float = 1e-3) -> int:
 def greedy_batch(
     theta: np.ndarray,
     X: np.ndarray,
-    centers: np.ndarray,
-    widths: np.ndarray,
+    low: np.ndarray,
+    spacing: np.ndarray,
     counts: np.ndarray,
+    kappa: np.ndarray,
     f_width: int,
 ) -> np.ndarray:
     out = np.empty(X.shape[0], np.int64)
@@ -36,7 +37,7 @@ def greedy_batch(
     phi = np.empty(theta.shape[1])
     q = np.empty(theta.shape[0])
     for s in range(X.shape[0]):
-        factors_into(X[s], centers, widths, counts, f)
+        factors_into(X[s], low, spacing, counts, kappa, f)
         expand_into(f, counts, phi)
         for a in range(theta.shape[0]):
             acc = 0.0
@@ -66,7 +67,7 @@ def evaluate(
     spec = plant.spec
     H = horizon(spec.gamma)
     actions = spec.actions
-    args = (approx.centers, approx.widths, approx.counts, approx.grid.factor_width)
+    args = (approx.grid.low, approx.widths, approx.counts, approx.kappas, approx.grid.factor_width)
     step_batch = getattr(plant, "step_batch", None)
     if step_batch is not None and not spec.episodic:
         X = np.array(X0, dtype=np.float64)

@@ -24,6 +24,7 @@ from learners.exploration import Explorer
 from learners.lspi import LSPILearner
 from learners.memory import SampleMemory, Trajectory
 from learners.plant import Plant
+from learners.pruning import prune
 from learners.rbf import Approximator, RBFGrid
 from learners.traces import TraceLearner
 from plants.heuristics import GoalkeeperGuide
@@ -85,8 +86,7 @@ class LearningSession:
         self.approx = Approximator(grid, self.actions.shape[0])
         self.learner = build_learner(algorithm, self.cfg, self.approx, self.spec.gamma)
         self.explorer = Explorer(self.cfg)
-        fw = grid.factor_width
-        self.memory = SampleMemory(self.spec.state_dim, self.spec.action_dim, (len(grid.points), fw))
+        self.memory = SampleMemory(self.spec.state_dim, self.spec.action_dim)
         self.eval_plant = eval_plant if eval_plant is not None else plant
         self.eval_states = self.spec.x0_eval if eval_states is None else eval_states
         self.guide = _guide_for(self.spec.name)
@@ -95,6 +95,7 @@ class LearningSession:
         self.updates = 0
         self.curve: list[dict[str, float]] = []
         self.wall_learning = 0.0
+        self.pruned = 0
 
     @property
     def theta(self) -> FloatArray:
@@ -158,6 +159,11 @@ class LearningSession:
         )
         return traj
 
+    def _remember(self, traj: Trajectory) -> None:
+        self.memory.add(traj)
+        if isinstance(self.cfg, ERConfig):
+            self.pruned += prune(self.memory, self.cfg.prune, self.cfg.prune_cap, self.spec)
+
     def evaluate(self) -> Evaluation:
         return evaluate(
             self.eval_plant,
@@ -175,7 +181,7 @@ class LearningSession:
         if self.l == 0:
             events.append(self._evaluation_event())
         traj = self.collect()
-        self.memory.add(traj, self.approx)
+        self._remember(traj)
         self.l += 1
         self.k += traj.length
         events.append(
@@ -239,7 +245,7 @@ class LearningSession:
     def restore(self, snapshot: dict[str, Any], trajectories: list[Trajectory]) -> None:
         """Load a snapshot and the trajectories collected up to it (in order)."""
         for traj in trajectories:
-            self.memory.add(traj, self.approx)
+            self._remember(traj)
         self.l, self.k, self.updates = int(snapshot["l"]), int(snapshot["k"]), int(snapshot["updates"])
         self.learner.theta = np.array(snapshot["theta"], dtype=np.float64)
         self.rng.bit_generator.state = snapshot["rng"]

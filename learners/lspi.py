@@ -13,19 +13,22 @@ import numpy as np
 
 from learners.config import LSPIConfig
 from learners.memory import SampleMemory
-from learners.rbf import Approximator, expand_into, greedy
+from learners.rbf import Approximator, expand_into, factors_into, greedy
 
 
 @numba.njit(cache=True)
 def lstdq_system(
     theta: np.ndarray,
-    fx: np.ndarray,
-    fx_next: np.ndarray,
+    x: np.ndarray,
+    x_next: np.ndarray,
     u_index: np.ndarray,
     r: np.ndarray,
     terminal: np.ndarray,
     gamma: float,
+    low: np.ndarray,
+    spacing: np.ndarray,
     counts: np.ndarray,
+    kappa: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
     m, p = theta.shape
     n = m * p
@@ -34,12 +37,15 @@ def lstdq_system(
     phi = np.empty(p)
     phi_next = np.empty(p)
     q = np.empty(m)
+    f = np.zeros((counts.shape[0], -(-counts.max() // 4) * 4))
     for s in range(r.shape[0]):
-        expand_into(fx[s], counts, phi)
+        factors_into(x[s], low, spacing, counts, kappa, f)
+        expand_into(f, counts, phi)
         u = u_index[s]
         un = -1
         if not terminal[s]:
-            expand_into(fx_next[s], counts, phi_next)
+            factors_into(x_next[s], low, spacing, counts, kappa, f)
+            expand_into(f, counts, phi_next)
             for a in range(m):
                 acc = 0.0
                 for i in range(p):
@@ -80,13 +86,16 @@ class LSPILearner:
         n = memory.size
         A, b = lstdq_system(
             self.theta,
-            memory.fx[:n],
-            memory.fx_next[:n],
+            memory.x[:n],
+            memory.x_next[:n],
             memory.u_index[:n],
             memory.r[:n],
             memory.terminal[:n],
             self.gamma,
+            self.approx.grid.low,
+            self.approx.widths,
             self.approx.counts,
+            self.approx.kappas,
         )
         A[np.diag_indices_from(A)] += self.cfg.ridge
         try:

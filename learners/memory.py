@@ -1,7 +1,8 @@
 """The sample database D of Algorithm 1 as contiguous, growing arrays.
 
 Each sample is (k, l, τ, x, u, x′, r) plus what replay needs: the index of u in the action set, the index
-of the action taken at x′ (for SARSA), and the per-axis RBF factors of x and x′ (see ``learners.rbf``).
+of the action taken at x′ (for SARSA) and whether x′ ended the trial. Features are formed from x and x′ on
+the fly by the kernels, so D stays small enough to be replayed from cache.
 Trajectories are contiguous runs of samples; ``traj_start``/``traj_len`` index them.
 """
 
@@ -11,8 +12,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
-
-from learners.rbf import Approximator
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -49,7 +48,6 @@ class Trajectory:
 class SampleMemory:
     state_dim: int
     action_dim: int
-    factor_shape: tuple[int, int]
     capacity: int = 4096
     size: int = 0
     n_traj: int = 0
@@ -63,8 +61,6 @@ class SampleMemory:
     r: FloatArray = field(init=False)
     u_next_index: IntArray = field(init=False)
     terminal: NDArray[np.bool_] = field(init=False)
-    fx: FloatArray = field(init=False)
-    fx_next: FloatArray = field(init=False)
     traj_start: IntArray = field(init=False)
     traj_len: IntArray = field(init=False)
 
@@ -80,36 +76,23 @@ class SampleMemory:
         self.r = np.zeros(c)
         self.u_next_index = np.zeros(c, np.int64)
         self.terminal = np.zeros(c, np.bool_)
-        self.fx = np.zeros((c, *self.factor_shape))
-        self.fx_next = np.zeros((c, *self.factor_shape))
         self.traj_start = np.zeros(64, np.int64)
         self.traj_len = np.zeros(64, np.int64)
+
+    FIELDS = ("k", "l", "tau", "x", "u", "u_index", "x_next", "r", "u_next_index", "terminal")
 
     def _ensure(self, extra: int) -> None:
         need = self.size + extra
         if need > self.capacity:
             cap = max(need, 2 * self.capacity)
-            for name in (
-                "k",
-                "l",
-                "tau",
-                "x",
-                "u",
-                "u_index",
-                "x_next",
-                "r",
-                "u_next_index",
-                "terminal",
-                "fx",
-                "fx_next",
-            ):
+            for name in self.FIELDS:
                 setattr(self, name, _grow(getattr(self, name), cap))
             self.capacity = cap
         if self.n_traj + 1 > self.traj_start.shape[0]:
             self.traj_start = _grow(self.traj_start, 2 * self.traj_start.shape[0])
             self.traj_len = _grow(self.traj_len, 2 * self.traj_len.shape[0])
 
-    def add(self, traj: Trajectory, approx: Approximator) -> None:
+    def add(self, traj: Trajectory) -> None:
         n = traj.length
         self._ensure(n)
         s = slice(self.size, self.size + n)
@@ -123,13 +106,43 @@ class SampleMemory:
         self.r[s] = traj.r
         self.u_next_index[s] = traj.u_next_index
         self.terminal[s] = False if traj.terminal is None else traj.terminal
-        for i in range(n):
-            self.fx[self.size + i] = approx.factors(traj.x[i])
-            self.fx_next[self.size + i] = approx.factors(traj.x_next[i])
         self.traj_start[self.n_traj] = self.size
         self.traj_len[self.n_traj] = n
         self.n_traj += 1
         self.size += n
+
+    def drop_oldest(self, n_traj: int) -> int:
+        """Remove the first n_traj trajectories, compacting the arrays. Returns the samples removed."""
+        n_traj = min(n_traj, self.n_traj)
+        if n_traj <= 0:
+            return 0
+        cut = int(self.traj_start[n_traj]) if n_traj < self.n_traj else self.size
+        keep = self.size - cut
+        for name in self.FIELDS:
+            arr = getattr(self, name)
+            arr[:keep] = arr[cut : self.size].copy()
+        self.size = keep
+        remaining = self.n_traj - n_traj
+        self.traj_start[:remaining] = self.traj_start[n_traj : self.n_traj] - cut
+        self.traj_len[:remaining] = self.traj_len[n_traj : self.n_traj]
+        self.n_traj = remaining
+        return cut
+
+    def replace_front(self, n_samples: int, block: dict[str, np.ndarray]) -> None:
+        """Replace the first n_samples (whole trajectories) by one block of samples (e.g. prototypes)."""
+        m = int(block["r"].shape[0])
+        first_traj = int(np.searchsorted(self.traj_start[: self.n_traj], n_samples))
+        self.drop_oldest(first_traj)
+        self._ensure(m)
+        for name in self.FIELDS:
+            arr = getattr(self, name)
+            arr[m : m + self.size] = arr[: self.size].copy()
+            arr[:m] = block[name]
+        self.traj_start[1 : self.n_traj + 1] = self.traj_start[: self.n_traj] + m
+        self.traj_len[1 : self.n_traj + 1] = self.traj_len[: self.n_traj].copy()
+        self.traj_start[0], self.traj_len[0] = 0, m
+        self.n_traj += 1
+        self.size += m
 
     def view(self) -> dict[str, np.ndarray]:
         """The filled part of every array (no copies)."""

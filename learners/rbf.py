@@ -5,11 +5,12 @@
 The Gaussians are separable and so is their normaliser (Σ_j Π_d g_d = Π_d Σ_j g_d), so
 φ̄(x) = ⊗_d ĝ_d(x_d) with ĝ_d the per-axis Gaussians divided by their sum. A sample is therefore stored
 as Σ_d P_d per-axis *factors* (22 numbers for the pendulum) instead of Π_d P_d features (121): the replay
-kernels rebuild φ̄ from them exactly, without an exponential.
+kernels rebuild φ̄ from the state with one exponential per axis (see ``axis_factors``).
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numba
@@ -19,6 +20,7 @@ from numpy.typing import NDArray
 from plants.spec import PlantSpec
 
 FloatArray = NDArray[np.float64]
+_E2 = math.exp(-2.0)
 
 
 @dataclass(frozen=True)
@@ -28,6 +30,8 @@ class RBFGrid:
     low: FloatArray
     high: FloatArray
     points: tuple[int, ...]
+    kappa: float = 1.0
+    """Sharpness: exp(−κ ((x − c)/step)²); 1 is the paper's radius = grid step."""
 
     @classmethod
     def for_spec(cls, spec: PlantSpec, points: tuple[int, ...] | None = None) -> RBFGrid:
@@ -57,28 +61,73 @@ class RBFGrid:
         return out
 
     def widths(self) -> FloatArray:
+        """Grid step per axis (the RBF radius b of the paper when κ = 1)."""
         return np.array([(self.high[d] - self.low[d]) / (p - 1) for d, p in enumerate(self.points)])
+
+    def kappas(self) -> FloatArray:
+        return np.full(len(self.points), float(self.kappa))
 
     def counts(self) -> NDArray[np.int64]:
         return np.array(self.points, dtype=np.int64)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, fastmath=True, inline="always")
+def axis_factors(xd: float, low: float, spacing: float, p: int, kappa: float, out: np.ndarray) -> None:
+    """Normalised Gaussians exp(−κ (z − i)²) of one axis at xd (z = (xd − low) / spacing), by the ratio
+    recurrence g_{i+1}/g_i = exp(κ (2(z − i) − 1)) from the nearest centre: one exponential per axis,
+    relative error ~1e-15. κ = 1 is the paper's radius (= grid step); a large κ makes the grid tabular."""
+    z = (xd - low) / spacing
+    i0 = min(max(math.floor(z + 0.5), 0), p - 1)
+    # exp(−2κ): a constant the compiler folds for κ = 1 when inlined; computed once per call otherwise
+    step = _E2 if kappa == 1.0 else math.exp(-2.0 * kappa)
+    ratio_up = math.exp(kappa * (2.0 * (z - i0) - 1.0))
+    out[i0] = 1.0
+    total = 1.0
+    g = 1.0
+    ratio = ratio_up
+    for i in range(i0 + 1, p):
+        g *= ratio
+        out[i] = g
+        total += g
+        ratio *= step
+    g = 1.0
+    ratio = step / ratio_up
+    for i in range(i0 - 1, -1, -1):
+        g *= ratio
+        out[i] = g
+        total += g
+        ratio *= step
+    inv = 1.0 / total
+    for i in range(p):
+        out[i] *= inv
+
+
+@numba.njit(cache=True, fastmath=True, inline="always")
 def factors_into(
-    x: np.ndarray, centers: np.ndarray, widths: np.ndarray, counts: np.ndarray, out: np.ndarray
+    x: np.ndarray,
+    low: np.ndarray,
+    spacing: np.ndarray,
+    counts: np.ndarray,
+    kappa: np.ndarray,
+    out: np.ndarray,
 ) -> None:
-    """Per-axis normalised Gaussians of x into ``out`` (D, max_points)."""
+    """Per-axis normalised Gaussians of x into ``out`` (D, factor_width); unused slots stay zero."""
     for d in range(counts.shape[0]):
-        total = 0.0
-        for i in range(counts[d]):
-            z = (x[d] - centers[d, i]) / widths[d]
-            g = np.exp(-z * z)
-            out[d, i] = g
-            total += g
-        for i in range(counts[d]):
-            out[d, i] /= total
-        for i in range(counts[d], out.shape[1]):
-            out[d, i] = 0.0
+        axis_factors(x[d], low[d], spacing[d], counts[d], kappa[d], out[d])
+
+
+@numba.njit(cache=True, fastmath=True, inline="always")
+def rest_weights(f: np.ndarray, counts: np.ndarray, w: np.ndarray) -> None:
+    """Outer product of the factors of every axis but the last into w (first axis slowest)."""
+    w[0] = 1.0
+    size = 1
+    for d in range(counts.shape[0] - 1):
+        p = counts[d]
+        for a in range(size - 1, -1, -1):
+            base = w[a]
+            for i in range(p - 1, -1, -1):
+                w[a * p + i] = base * f[d, i]
+        size *= p
 
 
 @numba.njit(cache=True)
@@ -125,6 +174,7 @@ class Approximator:
         self.centers = grid.centers()
         self.widths = grid.widths()
         self.counts = grid.counts()
+        self.kappas = grid.kappas()
         self._f = np.zeros((len(grid.points), grid.factor_width))
         self._phi = np.zeros(grid.n_state_features)
         self._q = np.zeros(n_actions)
@@ -138,7 +188,14 @@ class Approximator:
 
     def factors(self, x: FloatArray) -> FloatArray:
         out = np.zeros((len(self.grid.points), self.grid.factor_width))
-        factors_into(np.ascontiguousarray(x, dtype=np.float64), self.centers, self.widths, self.counts, out)
+        factors_into(
+            np.ascontiguousarray(x, dtype=np.float64),
+            self.grid.low,
+            self.widths,
+            self.counts,
+            self.kappas,
+            out,
+        )
         return out
 
     def features(self, x: FloatArray) -> FloatArray:
@@ -149,7 +206,12 @@ class Approximator:
 
     def q_values(self, theta: FloatArray, x: FloatArray) -> FloatArray:
         factors_into(
-            np.ascontiguousarray(x, dtype=np.float64), self.centers, self.widths, self.counts, self._f
+            np.ascontiguousarray(x, dtype=np.float64),
+            self.grid.low,
+            self.widths,
+            self.counts,
+            self.kappas,
+            self._f,
         )
         expand_into(self._f, self.counts, self._phi)
         q_values_into(theta, self._phi, self._q)

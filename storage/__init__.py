@@ -1,1 +1,40 @@
-"""Crash-safe SQLite record of sessions, samples, snapshots and evaluations (to be built: issue 5)."""
+"""Crash-safe SQLite record of every session: samples, trajectories, snapshots, evaluations, events.
+
+Public face::
+
+    from storage import Repository, SampleBlock, Snapshot
+    with Repository("var/erlab.db") as repo:
+        sid = repo.create_session(plant="pendulum", algorithm="er-q-samples", config={...}, seed=0)
+        repo.add_trajectory(sid, block)          # one transaction: the trajectory row and its samples
+        arrays = repo.load_samples(sid)          # contiguous arrays for the learner
+
+The layout of the sample blobs is documented in ``storage/schema.py``.
+"""
+
+from storage.errors import (
+    DatabaseBusyError,
+    NewerSchemaError,
+    NotADatabaseError,
+    NotFoundError,
+    ReadOnlyError,
+    StorageError,
+)
+from storage.records import SESSION_STATUSES, ExperimentRecord, SampleBlock, SessionRecord, Snapshot
+from storage.repository import Repository
+from storage.schema import SCHEMA_VERSION
+
+__all__ = [
+    "SCHEMA_VERSION",
+    "SESSION_STATUSES",
+    "DatabaseBusyError",
+    "ExperimentRecord",
+    "NewerSchemaError",
+    "NotADatabaseError",
+    "NotFoundError",
+    "ReadOnlyError",
+    "Repository",
+    "SampleBlock",
+    "SessionRecord",
+    "Snapshot",
+    "StorageError",
+]

@@ -7,14 +7,15 @@ status 2 and no traceback. Anything else is a bug and keeps its traceback.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from collections.abc import Sequence
 
 from backend import __version__
-from backend.cli import _plants, _run, _serve
+from backend.cli import _db, _plants, _run, _serve
 from backend.cli._common import UsageError
 
-_COMMANDS = (_serve, _plants, _run)
+_COMMANDS = (_serve, _plants, _run, _db)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -41,6 +42,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except UsageError as exc:
         print(f"erlab: error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:
+        # the reader went away (e.g. `erlab export 1 | head`): not an error of ours
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
     except KeyboardInterrupt:
         print("erlab: interrupted", file=sys.stderr)
         return 130

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
+from pathlib import Path
 
 from backend import __version__
 
@@ -84,3 +86,34 @@ def test_run_rejects_bad_overrides_with_the_field_name() -> None:
     assert out.returncode == 2 and out.stderr.startswith("erlab: error: N = 0")
     out = erlab("run", "--plant", "pendulum", "--algorithm", "er-q-samples", "--set", "alpha")
     assert out.returncode == 2 and "NAME=VALUE" in out.stderr
+
+
+def test_db_check_and_export(tmp_path: Path) -> None:
+    from backend.recording import new_session, run_recorded
+    from storage import Repository
+
+    db = tmp_path / "lab.db"
+    with Repository(db) as repo:
+        sid = new_session(repo, plant="pendulum", algorithm="er-q-samples", overrides={"trajectories": 2})
+        run_recorded(repo, sid)
+    out = erlab("db", "check", "--db", str(db), "--json")
+    assert out.returncode == 0, out.stderr
+    report = json.loads(out.stdout)
+    assert report["ok"] and report["samples"] == 600 and report["schema_version"] == 1
+    out = erlab("export", str(sid), "--db", str(db))
+    lines = out.stdout.strip().splitlines()
+    assert lines[0].startswith("k,l,tau,x0,x1,u0,x_next0,x_next1,r,terminal") and len(lines) == 601
+    assert lines[1].split(",")[:3] == ["0", "1", "0"]
+    npz = tmp_path / "s.npz"
+    assert erlab("export", str(sid), "--db", str(db), "--format", "npz", "-o", str(npz)).returncode == 0
+    import numpy as np
+
+    with np.load(npz) as data:
+        assert data["x"].shape == (600, 2)
+    assert erlab("db", "vacuum", "--db", str(db)).returncode == 0
+    missing = erlab("export", "42", "--db", str(db))
+    assert missing.returncode == 2 and "session 42 does not exist" in missing.stderr
+    corrupt = tmp_path / "junk.db"
+    corrupt.write_text("not sqlite")
+    bad = erlab("db", "check", "--db", str(corrupt))
+    assert bad.returncode == 2 and "is not an SQLite database" in bad.stderr and "Traceback" not in bad.stderr

@@ -10,6 +10,10 @@ from learners import _replay, reference
 from learners.rbf import Approximator, RBFGrid
 
 
+def grid_args(approx: Approximator) -> tuple[np.ndarray, ...]:
+    return approx.grid.low, approx.widths, approx.counts, approx.kappas
+
+
 def random_samples(name: str, n: int, seed: int = 0) -> dict[str, np.ndarray]:
     spec = plants.spec(name)
     rng = np.random.default_rng(seed)
@@ -40,12 +44,21 @@ def test_sample_replay_equals_reference(name: str, sarsa: bool) -> None:
     grid = RBFGrid.for_spec(spec)
     approx = Approximator(grid, spec.n_actions)
     d = random_samples(name, 200)
-    fx = np.array([approx.factors(v) for v in d["x"]])
-    fxn = np.array([approx.factors(v) for v in d["xn"]])
     order = np.random.default_rng(1).integers(0, 200, 3000)
     th = _replay.to_padded(approx.zeros(), grid.points)
     _replay.replay_samples(
-        th, order, fx, fxn, d["u"], d["un"], d["r"], d["terminal"], 0.1, 0.98, sarsa, approx.counts
+        th,
+        order,
+        d["x"],
+        d["xn"],
+        d["u"],
+        d["un"],
+        d["r"],
+        d["terminal"],
+        0.1,
+        0.98,
+        sarsa,
+        *grid_args(approx),
     )
     got = _replay.from_padded(th, grid.points)
     phi = np.array([reference.features(grid, v) for v in d["x"]])
@@ -62,8 +75,6 @@ def test_trajectory_replay_is_causal_order_of_chosen_trajectories() -> None:
     approx = Approximator(grid, 3)
     d = random_samples("pendulum", 90)
     d["terminal"][:] = False
-    fx = np.array([approx.factors(v) for v in d["x"]])
-    fxn = np.array([approx.factors(v) for v in d["xn"]])
     starts, lens = np.array([0, 30, 60]), np.array([30, 30, 30])
     traj_order = np.array([2, 0, 2, 1])
     th = _replay.to_padded(approx.zeros(), grid.points)
@@ -72,8 +83,8 @@ def test_trajectory_replay_is_causal_order_of_chosen_trajectories() -> None:
         traj_order,
         starts,
         lens,
-        fx,
-        fxn,
+        d["x"],
+        d["xn"],
         d["u"],
         d["un"],
         d["r"],
@@ -81,12 +92,23 @@ def test_trajectory_replay_is_causal_order_of_chosen_trajectories() -> None:
         0.1,
         0.98,
         False,
-        approx.counts,
+        *grid_args(approx),
     )
     order = np.concatenate([np.arange(starts[t], starts[t] + lens[t]) for t in traj_order])
     th2 = _replay.to_padded(approx.zeros(), grid.points)
     _replay.replay_samples(
-        th2, order, fx, fxn, d["u"], d["un"], d["r"], d["terminal"], 0.1, 0.98, False, approx.counts
+        th2,
+        order,
+        d["x"],
+        d["xn"],
+        d["u"],
+        d["un"],
+        d["r"],
+        d["terminal"],
+        0.1,
+        0.98,
+        False,
+        *grid_args(approx),
     )
     np.testing.assert_array_equal(th, th2)
 
@@ -108,8 +130,8 @@ def test_one_update_equals_eq9_by_hand() -> None:
     _replay.replay_samples(
         th,
         np.array([0]),
-        approx.factors(x)[None],
-        approx.factors(xn)[None],
+        x[None],
+        xn[None],
         np.array([u]),
         np.array([0]),
         np.array([r]),
@@ -117,6 +139,6 @@ def test_one_update_equals_eq9_by_hand() -> None:
         alpha,
         gamma,
         False,
-        approx.counts,
+        *grid_args(approx),
     )
     np.testing.assert_allclose(_replay.from_padded(th, grid.points), expected, rtol=1e-12, atol=1e-14)

@@ -7,53 +7,46 @@ import numpy as np
 from learners import _replay
 from learners.lspi import lstdq_system
 
+KAPPA = np.array([400.0])  # so sharp that the RBFs are one-hot: the same kernels, tabular
 
-def one_hot_factors(states: np.ndarray, n: int) -> np.ndarray:
-    """Tabular features through the same kernels: one axis whose 'factors' are one-hot."""
-    out = np.zeros((states.shape[0], 1, -(-n // 4) * 4))
-    out[np.arange(states.shape[0]), 0, states] = 1.0
-    return out
+
+def tabular(n: int) -> tuple[np.ndarray, ...]:
+    """(low, spacing, counts, kappa) of a 1-D grid with a centre at each integer state 0 … n−1."""
+    return np.array([0.0]), np.array([1.0]), np.array([n]), KAPPA
+
+
+def states_of(s: np.ndarray) -> np.ndarray:
+    return s.astype(np.float64).reshape(-1, 1)
 
 
 def chain_trajectory(n: int) -> dict[str, np.ndarray]:
     # S = 0 → 1 → … → n−1 = G; reward 1 on the step into G, which is terminal (Fig. 1a as a corridor)
     x = np.arange(n - 1)
     return {
-        "fx": one_hot_factors(x, n),
-        "fxn": one_hot_factors(x + 1, n),
+        "x": states_of(x),
+        "xn": states_of(x + 1),
         "u": np.zeros(n - 1, np.int64),
         "r": (x + 1 == n - 1).astype(float),
         "terminal": x + 1 == n - 1,
     }
 
 
+def replay(theta: np.ndarray, order: np.ndarray, t: dict[str, np.ndarray], gamma: float, n: int) -> None:
+    _replay.replay_samples(
+        theta, order, t["x"], t["xn"], t["u"], t["u"], t["r"], t["terminal"], 1.0, gamma, False, *tabular(n)
+    )
+
+
 def test_fig1_plain_q_learning_propagates_one_step_er_the_whole_trajectory() -> None:
     n, gamma = 8, 0.9
     t = chain_trajectory(n)
-    counts = np.array([n])
     plain = np.zeros((1, 1, 8))
     # one pass in the order experienced, α = 1: only the state before G learns (Fig. 1b)
-    _replay.replay_samples(
-        plain,
-        np.arange(n - 1),
-        t["fx"],
-        t["fxn"],
-        t["u"],
-        t["u"],
-        t["r"],
-        t["terminal"],
-        1.0,
-        gamma,
-        False,
-        counts,
-    )
+    replay(plain, np.arange(n - 1), t, gamma, n)
     values = plain[0, 0, : n - 1]
     assert values[-1] == 1.0 and np.all(values[:-1] == 0.0)
     er = np.zeros((1, 1, 8))
-    order = np.random.default_rng(0).integers(0, n - 1, 10 * (n - 1) * 10)
-    _replay.replay_samples(
-        er, order, t["fx"], t["fxn"], t["u"], t["u"], t["r"], t["terminal"], 1.0, gamma, False, counts
-    )
+    replay(er, np.random.default_rng(0).integers(0, n - 1, 10 * (n - 1) * 10), t, gamma, n)
     # replayed samples carry the reward back along the whole trajectory, discounted (Fig. 1d)
     np.testing.assert_allclose(er[0, 0, : n - 1], gamma ** np.arange(n - 2, -1, -1), rtol=1e-12)
 
@@ -83,14 +76,21 @@ def test_lspi_on_a_chain_equals_exact_policy_iteration() -> None:
         P[s, 1, min(s + 1, n - 1)] = 1
         R[s, :] = 1.0 if s == n - 1 else 0.0
     Q_star = exact_policy_iteration(P, R, gamma)
-    states = np.repeat(np.arange(n), 2)
+    s_all = np.repeat(np.arange(n), 2)
     actions = np.tile([0, 1], n)
-    nxt = np.array([np.argmax(P[s, a]) for s, a in zip(states, actions, strict=True)])
-    fx, fxn = one_hot_factors(states, n), one_hot_factors(nxt, n)
+    nxt = np.array([np.argmax(P[s, a]) for s, a in zip(s_all, actions, strict=True)])
     theta = np.zeros((2, n))
+    no_terminal = np.zeros(2 * n, np.bool_)
     for _ in range(20):
         A, b = lstdq_system(
-            theta, fx, fxn, actions, R[states, actions], np.zeros(2 * n, np.bool_), gamma, np.array([n])
+            theta,
+            states_of(s_all),
+            states_of(nxt),
+            actions,
+            R[s_all, actions],
+            no_terminal,
+            gamma,
+            *tabular(n),
         )
         theta = np.linalg.solve(A, b).reshape(2, n)
     np.testing.assert_allclose(theta.T, Q_star, rtol=1e-10)

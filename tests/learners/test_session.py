@@ -98,3 +98,36 @@ def test_bad_lambda_and_unknown_names() -> None:
         LearningSession(
             simulated("pendulum"), "er-q-samples", resolve("er-q-samples", "pendulum", {"rbf_points": "3"})
         )
+
+
+@pytest.mark.parametrize("policy", ["oldest", "prototypes"])
+def test_pruning_bounds_the_replay_set_and_learning_goes_on(policy: str) -> None:
+    cfg = resolve(
+        "er-q-samples", "pendulum", {"trajectories": 12, "eval_every": 12, "prune": policy, "prune_cap": 1500}
+    )
+    session = LearningSession(simulated("pendulum"), "er-q-samples", cfg, seed=0)
+    sizes = []
+    for _ in range(12):
+        session.step()
+        sizes.append(session.memory.size)
+    assert max(sizes) <= 1500 + 300
+    assert session.pruned > 0
+    assert session.curve[-1]["return"] > session.curve[0]["return"] + 300
+    if policy == "oldest":
+        assert session.memory.l[: session.memory.size].min() > 1  # the first trajectories are gone
+    else:
+        assert (session.memory.l[: session.memory.size] == 0).any()  # prototypes stand in for them
+
+
+def test_pruned_sessions_resume_bit_exactly() -> None:
+    cfg = resolve("er-q-samples", "pendulum", {"trajectories": 8, "prune": "prototypes", "prune_cap": 1000})
+    full = LearningSession(simulated("pendulum"), "er-q-samples", cfg, seed=4)
+    full.run()
+    part = LearningSession(simulated("pendulum"), "er-q-samples", cfg, seed=4)
+    trajs = []
+    for _ in range(5):
+        trajs += [e.data["trajectory"] for e in part.step() if e.kind == "trajectory"]
+    resumed = LearningSession(simulated("pendulum"), "er-q-samples", cfg, seed=4)
+    resumed.restore(part.snapshot(), trajs)
+    resumed.run()
+    np.testing.assert_array_equal(resumed.theta, full.theta)

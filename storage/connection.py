@@ -1,0 +1,103 @@
+"""Opening a lab database: checks before touching, then WAL, synchronous=NORMAL, foreign keys, busy timeout."""
+
+from __future__ import annotations
+
+import sqlite3
+from pathlib import Path
+
+from storage.errors import DatabaseBusyError, NewerSchemaError, NotADatabaseError, ReadOnlyError, StorageError
+from storage.schema import MIGRATIONS, SCHEMA_VERSION
+
+SQLITE_HEADER = b"SQLite format 3\x00"
+BUSY_TIMEOUT_MS = 5000
+
+
+def _check_header(path: Path) -> None:
+    if not path.exists() or path.stat().st_size == 0:
+        return
+    with path.open("rb") as fh:
+        header = fh.read(16)
+    if header != SQLITE_HEADER:
+        raise NotADatabaseError(
+            f"{path} is not an SQLite database (its first bytes are {header[:16]!r}); nothing was changed"
+        )
+
+
+def translate(exc: sqlite3.Error, path: Path, busy_timeout_ms: int = BUSY_TIMEOUT_MS) -> StorageError:
+    """An sqlite3 error as the storage error a caller can act on."""
+    text = str(exc)
+    if "locked" in text or "busy" in text:
+        return DatabaseBusyError(f"{path} is locked by another writer (waited {busy_timeout_ms} ms): {text}")
+    if "readonly" in text or "read-only" in text:
+        return ReadOnlyError(f"{path} cannot be written: {text}")
+    if "not a database" in text or "malformed" in text:
+        return NotADatabaseError(f"{path} is damaged or not a database: {text}")
+    return StorageError(f"{path}: {text}")
+
+
+def _configure(conn: sqlite3.Connection, busy_timeout_ms: int) -> None:
+    conn.execute(f"PRAGMA busy_timeout = {int(busy_timeout_ms)}")
+    conn.execute("PRAGMA foreign_keys = ON")
+
+
+def open_writer(path: Path, busy_timeout_ms: int = BUSY_TIMEOUT_MS) -> sqlite3.Connection:
+    """The single write connection: checks the file, migrates it forward, sets WAL."""
+    path = Path(path)
+    _check_header(path)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        conn = sqlite3.connect(path, isolation_level=None, check_same_thread=False)
+        _configure(conn, busy_timeout_ms)
+        version = int(conn.execute("PRAGMA user_version").fetchone()[0])
+    except sqlite3.Error as exc:
+        raise translate(exc, path, busy_timeout_ms) from exc
+    except OSError as exc:
+        raise ReadOnlyError(f"{path} cannot be opened: {exc}") from exc
+    if version > SCHEMA_VERSION:
+        conn.close()
+        raise NewerSchemaError(
+            f"{path} has schema version {version}, newer than this ER Lab's {SCHEMA_VERSION}; "
+            "upgrade ER Lab to open it (the file was not changed)"
+        )
+    try:
+        mode = conn.execute("PRAGMA journal_mode = WAL").fetchone()[0]
+        if mode != "wal":
+            raise StorageError(f"{path}: could not switch to WAL (journal_mode is {mode})")
+        conn.execute("PRAGMA synchronous = NORMAL")
+        for target in range(version, SCHEMA_VERSION):
+            conn.execute("BEGIN IMMEDIATE")
+            try:
+                for statement in MIGRATIONS[target].split(";"):
+                    if statement.strip():
+                        conn.execute(statement)
+                conn.execute(f"PRAGMA user_version = {target + 1}")
+                conn.execute("COMMIT")
+            except BaseException:
+                conn.execute("ROLLBACK")
+                raise
+    except sqlite3.Error as exc:
+        conn.close()
+        raise translate(exc, path, busy_timeout_ms) from exc
+    return conn
+
+
+def open_reader(path: Path, busy_timeout_ms: int = BUSY_TIMEOUT_MS) -> sqlite3.Connection:
+    """A read-only connection (any number may be open while the writer writes)."""
+    path = Path(path)
+    _check_header(path)
+    if not path.exists():
+        raise StorageError(f"{path} does not exist")
+    try:
+        conn = sqlite3.connect(
+            f"file:{path}?mode=ro", uri=True, isolation_level=None, check_same_thread=False
+        )
+        _configure(conn, busy_timeout_ms)
+        version = int(conn.execute("PRAGMA user_version").fetchone()[0])
+    except sqlite3.Error as exc:
+        raise translate(exc, path) from exc
+    if version > SCHEMA_VERSION:
+        conn.close()
+        raise NewerSchemaError(
+            f"{path} has schema version {version}, newer than this ER Lab's {SCHEMA_VERSION}"
+        )
+    return conn

@@ -1,0 +1,82 @@
+"""Plain records the repository takes and returns: arrays and JSON-ready values, no learning types."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+SESSION_STATUSES = ("created", "queued", "running", "paused", "finished", "stopped", "failed", "interrupted")
+
+
+@dataclass
+class SampleBlock:
+    """The samples of one trajectory l (τ = 0 … count−1, k = first_k + τ)."""
+
+    l: int
+    first_k: int
+    x: NDArray[np.float64]
+    u: NDArray[np.float64]
+    x_next: NDArray[np.float64]
+    r: NDArray[np.float64]
+    u_index: NDArray[np.int64]
+    u_next_index: NDArray[np.int64]
+    terminal: NDArray[np.bool_]
+
+    @property
+    def count(self) -> int:
+        return int(self.r.shape[0])
+
+    def validate(self) -> None:
+        n = self.count
+        if self.x.ndim != 2 or self.x.shape[0] != n or self.x_next.shape != self.x.shape:
+            raise ValueError(
+                f"trajectory {self.l}: x and x_next must be ({n}, state_dim), got {self.x.shape}, {self.x_next.shape}"
+            )
+        if self.u.ndim != 2 or self.u.shape[0] != n:
+            raise ValueError(f"trajectory {self.l}: u must be ({n}, action_dim), got {self.u.shape}")
+        for name in ("u_index", "u_next_index", "terminal"):
+            if getattr(self, name).shape != (n,):
+                raise ValueError(f"trajectory {self.l}: {name} must have {n} entries")
+        for name in ("x", "u", "x_next", "r"):
+            if not np.all(np.isfinite(getattr(self, name))):
+                raise ValueError(f"trajectory {self.l}: {name} contains NaN or infinite values")
+
+
+@dataclass
+class SessionRecord:
+    id: int
+    experiment_id: int | None
+    plant: str
+    source: str
+    algorithm: str
+    config: dict[str, Any]
+    seed: int
+    status: str
+    created_at: float
+    started_at: float | None
+    finished_at: float | None
+    error: str | None
+    trajectories: int = 0
+    samples: int = 0
+
+
+@dataclass
+class Snapshot:
+    l: int
+    interaction_time: float
+    theta: NDArray[np.float64]
+    state: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass
+class ExperimentRecord:
+    id: int
+    name: str
+    plant: str
+    algorithms: list[str]
+    runs: int
+    params: dict[str, Any]
+    created_at: float

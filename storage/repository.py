@@ -1,0 +1,439 @@
+"""The repository: the lab's database in the language of the domain. No SQL outside ``storage/``.
+
+Writes go through the single ``Writer`` thread, one transaction each; reads use read-only connections,
+one per calling thread, and see consistent WAL snapshots while the writer writes.
+"""
+
+from __future__ import annotations
+
+import json
+import sqlite3
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from storage.connection import BUSY_TIMEOUT_MS, open_reader, translate
+from storage.errors import NotFoundError, StorageError
+from storage.records import SESSION_STATUSES, ExperimentRecord, SampleBlock, SessionRecord, Snapshot
+from storage.writer import Writer
+
+_SESSION_COLUMNS = "id, experiment_id, plant, source, algorithm, config, seed, status, created_at, started_at, finished_at, error"
+
+
+def _blob(a: np.ndarray, dtype: str) -> bytes:
+    return np.ascontiguousarray(a, dtype=np.dtype(dtype).newbyteorder("<")).tobytes()
+
+
+def _array(b: bytes, dtype: str, shape: tuple[int, ...]) -> np.ndarray:
+    return np.frombuffer(b, dtype=np.dtype(dtype).newbyteorder("<")).reshape(shape).astype(dtype)
+
+
+class Repository:
+    def __init__(self, path: Path | str, *, busy_timeout_ms: int = BUSY_TIMEOUT_MS) -> None:
+        self.path = Path(path)
+        self.busy_timeout_ms = busy_timeout_ms
+        self._writer = Writer(self.path, busy_timeout_ms)
+        self._local = threading.local()
+
+    def close(self) -> None:
+        self._writer.close()
+
+    def __enter__(self) -> Repository:
+        return self
+
+    def __exit__(self, *_: object) -> None:
+        self.close()
+
+    # --- connections -------------------------------------------------------------------------------
+    def _reader(self) -> sqlite3.Connection:
+        conn = getattr(self._local, "conn", None)
+        if conn is None:
+            conn = open_reader(self.path, self.busy_timeout_ms)
+            self._local.conn = conn
+        return conn
+
+    def _read(self, sql: str, args: tuple[Any, ...] = ()) -> list[tuple[Any, ...]]:
+        try:
+            return self._reader().execute(sql, args).fetchall()
+        except sqlite3.Error as exc:
+            raise translate(exc, self.path, self.busy_timeout_ms) from exc
+
+    # --- experiments and sessions ------------------------------------------------------------------
+    def create_experiment(
+        self, *, name: str, plant: str, algorithms: list[str], runs: int, params: dict[str, Any]
+    ) -> int:
+        def job(c: sqlite3.Connection) -> int:
+            cur = c.execute(
+                "INSERT INTO experiments (name, plant, algorithms, runs, params, created_at) VALUES (?, ?, ?, ?, ?, ?)",
+                (name, plant, json.dumps(algorithms), runs, json.dumps(params), time.time()),
+            )
+            return int(cur.lastrowid or 0)
+
+        return self._writer.run(job)
+
+    def get_experiment(self, experiment_id: int) -> ExperimentRecord:
+        rows = self._read(
+            "SELECT id, name, plant, algorithms, runs, params, created_at FROM experiments WHERE id = ?",
+            (experiment_id,),
+        )
+        if not rows:
+            raise NotFoundError(f"experiment {experiment_id} does not exist")
+        i, name, plant, algs, runs, params, created = rows[0]
+        return ExperimentRecord(i, name, plant, json.loads(algs), runs, json.loads(params), created)
+
+    def create_session(
+        self,
+        *,
+        plant: str,
+        algorithm: str,
+        config: dict[str, Any],
+        seed: int,
+        source: str = "simulated",
+        experiment_id: int | None = None,
+    ) -> int:
+        def job(c: sqlite3.Connection) -> int:
+            cur = c.execute(
+                "INSERT INTO sessions (experiment_id, plant, source, algorithm, config, seed, status, created_at) "
+                "VALUES (?, ?, ?, ?, ?, ?, 'created', ?)",
+                (experiment_id, plant, source, algorithm, json.dumps(config), seed, time.time()),
+            )
+            sid = int(cur.lastrowid or 0)
+            c.execute(
+                "INSERT INTO events (session_id, at, level, kind, message) VALUES (?, ?, 'info', 'status', 'created')",
+                (sid, time.time()),
+            )
+            return sid
+
+        return self._writer.run(job)
+
+    def set_status(self, session_id: int, status: str, *, error: str | None = None) -> None:
+        if status not in SESSION_STATUSES:
+            raise ValueError(f"status: unknown {status!r}; allowed: {list(SESSION_STATUSES)}")
+
+        def job(c: sqlite3.Connection) -> None:
+            now = time.time()
+            cur = c.execute(
+                "UPDATE sessions SET status = ?, error = COALESCE(?, error) WHERE id = ?",
+                (status, error, session_id),
+            )
+            if cur.rowcount == 0:
+                raise NotFoundError(f"session {session_id} does not exist")
+            if status == "running":
+                c.execute(
+                    "UPDATE sessions SET started_at = COALESCE(started_at, ?) WHERE id = ?", (now, session_id)
+                )
+            if status in ("finished", "stopped", "failed"):
+                c.execute("UPDATE sessions SET finished_at = ? WHERE id = ?", (now, session_id))
+            level = "error" if status == "failed" else "info"
+            c.execute(
+                "INSERT INTO events (session_id, at, level, kind, message) VALUES (?, ?, ?, 'status', ?)",
+                (session_id, now, level, status if error is None else f"{status}: {error}"),
+            )
+
+        self._writer.run(job)
+
+    def _session(self, row: tuple[Any, ...]) -> SessionRecord:
+        rec = SessionRecord(*row[:12])
+        rec.config = json.loads(row[5])
+        rec.trajectories, rec.samples = int(row[12] or 0), int(row[13] or 0)
+        return rec
+
+    def get_session(self, session_id: int) -> SessionRecord:
+        rows = self._read(
+            f"SELECT {_SESSION_COLUMNS}, (SELECT COUNT(*) FROM trajectories t WHERE t.session_id = s.id), "
+            "(SELECT SUM(length) FROM trajectories t WHERE t.session_id = s.id) FROM sessions s WHERE id = ?",
+            (session_id,),
+        )
+        if not rows:
+            raise NotFoundError(f"session {session_id} does not exist")
+        return self._session(rows[0])
+
+    def list_sessions(
+        self,
+        *,
+        status: str | None = None,
+        plant: str | None = None,
+        algorithm: str | None = None,
+        experiment_id: int | None = None,
+        offset: int = 0,
+        limit: int = 100,
+    ) -> list[SessionRecord]:
+        if offset < 0 or limit < 0:
+            raise ValueError("offset and limit must be ≥ 0")
+        where, args = [], []
+        for column, value in (
+            ("status", status),
+            ("plant", plant),
+            ("algorithm", algorithm),
+            ("experiment_id", experiment_id),
+        ):
+            if value is not None:
+                where.append(f"{column} = ?")
+                args.append(value)
+        clause = f"WHERE {' AND '.join(where)}" if where else ""
+        rows = self._read(
+            f"SELECT {_SESSION_COLUMNS}, (SELECT COUNT(*) FROM trajectories t WHERE t.session_id = s.id), "
+            f"(SELECT SUM(length) FROM trajectories t WHERE t.session_id = s.id) FROM sessions s {clause} "
+            "ORDER BY id LIMIT ? OFFSET ?",
+            (*args, limit, offset),
+        )
+        return [self._session(r) for r in rows]
+
+    def delete_session(self, session_id: int) -> None:
+        def job(c: sqlite3.Connection) -> None:
+            if c.execute("DELETE FROM sessions WHERE id = ?", (session_id,)).rowcount == 0:
+                raise NotFoundError(f"session {session_id} does not exist")
+
+        self._writer.run(job)
+
+    # --- the learning record -----------------------------------------------------------------------
+    def add_trajectory(
+        self,
+        session_id: int,
+        block: SampleBlock,
+        *,
+        outcome: str | None = None,
+        timing: dict[str, Any] | None = None,
+    ) -> None:
+        """A trajectory and all its samples, in one transaction."""
+        block.validate()
+        row = (
+            session_id,
+            block.l,
+            block.first_k,
+            block.count,
+            block.x.shape[1],
+            block.u.shape[1],
+            _blob(block.x, "float64"),
+            _blob(block.u, "float64"),
+            _blob(block.x_next, "float64"),
+            _blob(block.r, "float64"),
+            _blob(block.u_index, "int32"),
+            _blob(block.u_next_index, "int32"),
+            _blob(block.terminal, "uint8"),
+        )
+        start = _blob(block.x[0] if block.count else np.zeros(block.x.shape[1]), "float64")
+
+        def job(c: sqlite3.Connection) -> None:
+            c.execute(
+                "INSERT INTO trajectories (session_id, l, first_k, length, start_state, outcome, timing, created_at) "
+                "VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
+                (
+                    session_id,
+                    block.l,
+                    block.first_k,
+                    block.count,
+                    start,
+                    outcome,
+                    None if timing is None else json.dumps(timing),
+                    time.time(),
+                ),
+            )
+            c.execute("INSERT INTO samples VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)", row)
+
+        self._writer.run(job)
+
+    def add_snapshot(self, session_id: int, snapshot: Snapshot) -> None:
+        theta = np.asarray(snapshot.theta, dtype=np.float64)
+
+        def job(c: sqlite3.Connection) -> None:
+            c.execute(
+                "INSERT OR REPLACE INTO snapshots VALUES (?, ?, ?, ?, ?, ?, ?)",
+                (
+                    session_id,
+                    snapshot.l,
+                    snapshot.interaction_time,
+                    _blob(theta, "float64"),
+                    json.dumps(list(theta.shape)),
+                    json.dumps(snapshot.state),
+                    time.time(),
+                ),
+            )
+
+        self._writer.run(job)
+
+    def latest_snapshot(self, session_id: int) -> Snapshot | None:
+        rows = self._read(
+            "SELECT l, interaction_time, theta, theta_shape, state FROM snapshots WHERE session_id = ? ORDER BY l DESC LIMIT 1",
+            (session_id,),
+        )
+        if not rows:
+            return None
+        l, t, theta, shape, state = rows[0]
+        return Snapshot(
+            int(l), float(t), _array(theta, "float64", tuple(json.loads(shape))), json.loads(state)
+        )
+
+    def add_evaluation(
+        self,
+        session_id: int,
+        *,
+        l: int,
+        interaction_time: float,
+        average_return: float,
+        returns: list[float],
+        extra: dict[str, Any] | None = None,
+    ) -> None:
+        if not np.isfinite(average_return):
+            raise ValueError(
+                f"evaluation of session {session_id} at l = {l}: average return is {average_return}"
+            )
+
+        def job(c: sqlite3.Connection) -> None:
+            c.execute(
+                "INSERT OR REPLACE INTO evaluations VALUES (?, ?, ?, ?, ?, ?)",
+                (
+                    session_id,
+                    l,
+                    interaction_time,
+                    average_return,
+                    json.dumps(returns),
+                    None if extra is None else json.dumps(extra),
+                ),
+            )
+
+        self._writer.run(job)
+
+    def log_event(self, session_id: int | None, level: str, kind: str, message: str) -> None:
+        self._writer.run(
+            lambda c: c.execute(
+                "INSERT INTO events (session_id, at, level, kind, message) VALUES (?, ?, ?, ?, ?)",
+                (session_id, time.time(), level, kind, message),
+            )
+        )
+
+    def events(self, session_id: int, since_id: int = 0) -> list[dict[str, Any]]:
+        rows = self._read(
+            "SELECT id, at, level, kind, message FROM events WHERE session_id = ? AND id > ? ORDER BY id",
+            (session_id, since_id),
+        )
+        return [dict(zip(("id", "at", "level", "kind", "message"), r, strict=True)) for r in rows]
+
+    def curve(self, session_id: int, since: int = -1) -> list[dict[str, Any]]:
+        """Evaluation points with trajectory index l > since, in order."""
+        rows = self._read(
+            "SELECT l, interaction_time, average_return FROM evaluations WHERE session_id = ? AND l > ? ORDER BY l",
+            (session_id, since),
+        )
+        return [{"trajectory": l, "interaction_time": t, "return": r} for l, t, r in rows]
+
+    def blocks(self, session_id: int, *, from_l: int = 0, to_l: int | None = None) -> list[SampleBlock]:
+        """The sample blocks of trajectories from_l ≤ l ≤ to_l, in order."""
+        rows = self._read(
+            "SELECT l, first_k, count, state_dim, action_dim, x, u, x_next, r, u_index, u_next_index, terminal "
+            "FROM samples WHERE session_id = ? AND l >= ? AND l <= ? ORDER BY l",
+            (session_id, from_l, to_l if to_l is not None else 2**62),
+        )
+        out = []
+        for l, k0, n, sd, ad, x, u, xn, r, ui, uni, term in rows:
+            out.append(
+                SampleBlock(
+                    l=int(l),
+                    first_k=int(k0),
+                    x=_array(x, "float64", (n, sd)),
+                    u=_array(u, "float64", (n, ad)),
+                    x_next=_array(xn, "float64", (n, sd)),
+                    r=_array(r, "float64", (n,)),
+                    u_index=_array(ui, "int32", (n,)).astype(np.int64),
+                    u_next_index=_array(uni, "int32", (n,)).astype(np.int64),
+                    terminal=_array(term, "uint8", (n,)).astype(np.bool_),
+                )
+            )
+        return out
+
+    def load_samples(self, session_id: int) -> dict[str, np.ndarray]:
+        """Every sample of a session as contiguous arrays: k, l, tau, x, u, x_next, r, u_index, u_next_index, terminal."""
+        blocks = self.blocks(session_id)
+        if not blocks:
+            return {
+                name: np.zeros(0)
+                for name in ("k", "l", "tau", "x", "u", "x_next", "r", "u_index", "u_next_index", "terminal")
+            }
+        counts = np.array([b.count for b in blocks])
+        return {
+            "k": np.concatenate([b.first_k + np.arange(b.count) for b in blocks]),
+            "l": np.repeat([b.l for b in blocks], counts),
+            "tau": np.concatenate([np.arange(b.count) for b in blocks]),
+            "x": np.concatenate([b.x for b in blocks]),
+            "u": np.concatenate([b.u for b in blocks]),
+            "x_next": np.concatenate([b.x_next for b in blocks]),
+            "r": np.concatenate([b.r for b in blocks]),
+            "u_index": np.concatenate([b.u_index for b in blocks]),
+            "u_next_index": np.concatenate([b.u_next_index for b in blocks]),
+            "terminal": np.concatenate([b.terminal for b in blocks]),
+        }
+
+    def trajectories(self, session_id: int) -> list[dict[str, Any]]:
+        rows = self._read(
+            "SELECT l, first_k, length, outcome, timing FROM trajectories WHERE session_id = ? ORDER BY l",
+            (session_id,),
+        )
+        return [
+            {"l": l, "first_k": k, "length": n, "outcome": o, "timing": None if t is None else json.loads(t)}
+            for l, k, n, o, t in rows
+        ]
+
+    def discard_after(self, session_id: int, l: int) -> int:
+        """Delete the trajectories (with samples), evaluations and snapshots after trajectory l: what a
+        resume from the snapshot at l collects again. Returns the number of trajectories removed."""
+
+        def job(c: sqlite3.Connection) -> int:
+            n = c.execute("DELETE FROM trajectories WHERE session_id = ? AND l > ?", (session_id, l)).rowcount
+            c.execute("DELETE FROM evaluations WHERE session_id = ? AND l > ?", (session_id, l))
+            c.execute("DELETE FROM snapshots WHERE session_id = ? AND l > ?", (session_id, l))
+            if n:
+                c.execute(
+                    "INSERT INTO events (session_id, at, level, kind, message) VALUES (?, ?, 'warning', 'resume', ?)",
+                    (session_id, time.time(), f"discarded {n} trajectories after l = {l} (no snapshot)"),
+                )
+            return int(n)
+
+        return self._writer.run(job)
+
+    # --- maintenance -------------------------------------------------------------------------------
+    def check(self) -> dict[str, Any]:
+        """Integrity check, schema version and row counts."""
+        rows = self._read("PRAGMA integrity_check")
+        counts = {
+            table: int(self._read(f"SELECT COUNT(*) FROM {table}")[0][0])
+            for table in (
+                "experiments",
+                "sessions",
+                "trajectories",
+                "samples",
+                "snapshots",
+                "evaluations",
+                "events",
+            )
+        }
+        samples = int(self._read("SELECT COALESCE(SUM(count), 0) FROM samples")[0][0])
+        version = int(self._read("PRAGMA user_version")[0][0])
+        return {
+            "integrity": [r[0] for r in rows],
+            "ok": rows == [("ok",)],
+            "schema_version": version,
+            "rows": counts,
+            "samples": samples,
+        }
+
+    def vacuum(self) -> None:
+        def job(c: sqlite3.Connection) -> None:
+            c.execute("COMMIT")  # VACUUM cannot run inside a transaction
+            c.execute("VACUUM")
+            c.execute("BEGIN")
+
+        self._writer.run(job)
+
+    def checkpoint(self) -> None:
+        def job(c: sqlite3.Connection) -> None:
+            c.execute("COMMIT")
+            c.execute("PRAGMA wal_checkpoint(TRUNCATE)")
+            c.execute("BEGIN")
+
+        self._writer.run(job)
+
+
+__all__ = ["Repository", "StorageError"]

@@ -1,0 +1,111 @@
+"""The database schema, versioned with ``PRAGMA user_version`` and upgraded by forward migrations.
+
+Sample layout (table ``samples``): one row per trajectory block, so a trajectory and its samples are one
+write and a session reads back as a handful of contiguous blobs. Every array column is a little-endian,
+C-order BLOB:
+
+| column        | type               | shape             | meaning                                    |
+|---------------|--------------------|-------------------|--------------------------------------------|
+| x             | float64            | (count, state_dim)| x_k                                        |
+| u             | float64            | (count, action_dim)| u_k (physical units, as applied)          |
+| x_next        | float64            | (count, state_dim)| x_{k+1}                                    |
+| r             | float64            | (count,)          | r_{k+1}                                    |
+| u_index       | int32              | (count,)          | index of u_k in the session's action set   |
+| u_next_index  | int32              | (count,)          | index of the action drawn at x_{k+1}       |
+| terminal      | uint8              | (count,)          | 1 where x_{k+1} ended the trial            |
+
+Sample τ of the block has k = first_k + τ and trajectory index l; (k, l, τ, x, u, x′, r) is the paper's
+tuple (Algorithm 1, line 8).
+"""
+
+from __future__ import annotations
+
+SCHEMA_VERSION = 1
+
+# MIGRATIONS[i] upgrades a database at user_version i to i + 1.
+MIGRATIONS: list[str] = [
+    """
+    CREATE TABLE experiments (
+        id          INTEGER PRIMARY KEY,
+        name        TEXT NOT NULL,
+        plant       TEXT NOT NULL,
+        algorithms  TEXT NOT NULL,           -- JSON list
+        runs        INTEGER NOT NULL,
+        params      TEXT NOT NULL DEFAULT '{}',  -- JSON
+        created_at  REAL NOT NULL
+    );
+    CREATE TABLE sessions (
+        id            INTEGER PRIMARY KEY,
+        experiment_id INTEGER REFERENCES experiments(id) ON DELETE CASCADE,
+        plant         TEXT NOT NULL,
+        source        TEXT NOT NULL DEFAULT 'simulated',   -- 'simulated' or a rig id
+        algorithm     TEXT NOT NULL,
+        config        TEXT NOT NULL,                       -- JSON, the full resolved configuration
+        seed          INTEGER NOT NULL,
+        status        TEXT NOT NULL DEFAULT 'created',
+        created_at    REAL NOT NULL,
+        started_at    REAL,
+        finished_at   REAL,
+        error         TEXT
+    );
+    CREATE INDEX sessions_by_experiment ON sessions(experiment_id);
+    CREATE INDEX sessions_by_status ON sessions(status);
+    CREATE TABLE trajectories (
+        session_id  INTEGER NOT NULL REFERENCES sessions(id) ON DELETE CASCADE,
+        l           INTEGER NOT NULL,
+        first_k     INTEGER NOT NULL,
+        length      INTEGER NOT NULL,
+        start_state BLOB NOT NULL,          -- float64 (state_dim,)
+        outcome     TEXT,
+        timing      TEXT,                   -- JSON timing statistics of real-time rigs
+        created_at  REAL NOT NULL,
+        PRIMARY KEY (session_id, l)
+    ) WITHOUT ROWID;
+    CREATE TABLE samples (
+        session_id   INTEGER NOT NULL,
+        l            INTEGER NOT NULL,
+        first_k      INTEGER NOT NULL,
+        count        INTEGER NOT NULL,
+        state_dim    INTEGER NOT NULL,
+        action_dim   INTEGER NOT NULL,
+        x            BLOB NOT NULL,
+        u            BLOB NOT NULL,
+        x_next       BLOB NOT NULL,
+        r            BLOB NOT NULL,
+        u_index      BLOB NOT NULL,
+        u_next_index BLOB NOT NULL,
+        terminal     BLOB NOT NULL,
+        PRIMARY KEY (session_id, l),
+        FOREIGN KEY (session_id, l) REFERENCES trajectories(session_id, l) ON DELETE CASCADE
+    ) WITHOUT ROWID;
+    CREATE TABLE snapshots (
+        session_id       INTEGER NOT NULL REFERENCES sessions(id) ON DELETE CASCADE,
+        l                INTEGER NOT NULL,
+        interaction_time REAL NOT NULL,
+        theta            BLOB NOT NULL,     -- float64 (n_actions, n_state_features)
+        theta_shape      TEXT NOT NULL,     -- JSON [rows, cols]
+        state            TEXT NOT NULL,     -- JSON: RNG state, counters, exploration
+        created_at       REAL NOT NULL,
+        PRIMARY KEY (session_id, l)
+    ) WITHOUT ROWID;
+    CREATE TABLE evaluations (
+        session_id       INTEGER NOT NULL REFERENCES sessions(id) ON DELETE CASCADE,
+        l                INTEGER NOT NULL,
+        interaction_time REAL NOT NULL,
+        average_return   REAL NOT NULL,
+        returns          TEXT NOT NULL,     -- JSON list, one per evaluation state
+        extra            TEXT,              -- JSON (outcomes, horizon)
+        PRIMARY KEY (session_id, l)
+    ) WITHOUT ROWID;
+    CREATE TABLE events (
+        id         INTEGER PRIMARY KEY,
+        session_id INTEGER REFERENCES sessions(id) ON DELETE CASCADE,
+        at         REAL NOT NULL,
+        level      TEXT NOT NULL,           -- info, warning, error
+        kind       TEXT NOT NULL,
+        message    TEXT NOT NULL
+    );
+    CREATE INDEX events_by_session ON events(session_id, id);
+    """,
+]
+assert len(MIGRATIONS) == SCHEMA_VERSION

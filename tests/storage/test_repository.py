@@ -1,0 +1,226 @@
+"""The repository on a real SQLite file: round trips, versions, bad files, locks, a full disk."""
+
+from __future__ import annotations
+
+import hashlib
+import sqlite3
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from storage import (
+    SCHEMA_VERSION,
+    DatabaseBusyError,
+    NewerSchemaError,
+    NotADatabaseError,
+    NotFoundError,
+    Repository,
+    SampleBlock,
+    Snapshot,
+    StorageError,
+)
+from tests.storage.helpers import block
+
+
+def digest(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def test_samples_round_trip_bit_exactly(tmp_path: Path) -> None:
+    with Repository(tmp_path / "lab.db") as repo:
+        sid = repo.create_session(plant="pendulum", algorithm="er-q-samples", config={"alpha": 0.1}, seed=3)
+        blocks = [block(l) for l in range(1, 6)]
+        for b in blocks:
+            repo.add_trajectory(sid, b, outcome=None)
+        arrays = repo.load_samples(sid)
+        np.testing.assert_array_equal(arrays["x"], np.concatenate([b.x for b in blocks]))
+        np.testing.assert_array_equal(arrays["r"], np.concatenate([b.r for b in blocks]))
+        np.testing.assert_array_equal(arrays["terminal"], np.concatenate([b.terminal for b in blocks]))
+        assert arrays["k"].tolist() == list(range(1500))
+        assert arrays["tau"][:3].tolist() == [0, 1, 2] and arrays["l"][-1] == 5
+        rec = repo.get_session(sid)
+        assert (rec.trajectories, rec.samples, rec.status, rec.config) == (5, 1500, "created", {"alpha": 0.1})
+
+
+def test_status_curve_snapshot_and_events(tmp_path: Path) -> None:
+    with Repository(tmp_path / "lab.db") as repo:
+        sid = repo.create_session(plant="pendulum", algorithm="er-q-samples", config={}, seed=0)
+        repo.set_status(sid, "running")
+        for l in (0, 10, 20):
+            repo.add_evaluation(
+                sid, l=l, interaction_time=1.5 * l, average_return=-100.0 + l, returns=[-1.0, -2.0]
+            )
+        assert [p["trajectory"] for p in repo.curve(sid)] == [0, 10, 20]
+        assert [p["trajectory"] for p in repo.curve(sid, since=10)] == [20]
+        theta = np.arange(12.0).reshape(3, 4)
+        repo.add_snapshot(
+            sid, Snapshot(l=20, interaction_time=30.0, theta=theta, state={"rng": {"a": 2**70}})
+        )
+        snap = repo.latest_snapshot(sid)
+        assert snap is not None and snap.l == 20 and snap.state["rng"]["a"] == 2**70
+        np.testing.assert_array_equal(snap.theta, theta)
+        repo.set_status(sid, "failed", error="worker died")
+        rec = repo.get_session(sid)
+        assert rec.status == "failed" and rec.error == "worker died" and rec.finished_at is not None
+        assert [e["message"] for e in repo.events(sid)] == ["created", "running", "failed: worker died"]
+        with pytest.raises(ValueError, match="unknown 'exploded'"):
+            repo.set_status(sid, "exploded")
+        with pytest.raises(NotFoundError, match="session 999"):
+            repo.get_session(999)
+
+
+def test_list_sessions_filters_and_pages(tmp_path: Path) -> None:
+    with Repository(tmp_path / "lab.db") as repo:
+        eid = repo.create_experiment(name="e", plant="pendulum", algorithms=["a", "b"], runs=2, params={})
+        for alg in ("a", "b"):
+            for seed in range(2):
+                repo.create_session(plant="pendulum", algorithm=alg, config={}, seed=seed, experiment_id=eid)
+        assert len(repo.list_sessions()) == 4
+        assert [s.seed for s in repo.list_sessions(algorithm="b")] == [0, 1]
+        assert len(repo.list_sessions(experiment_id=eid, offset=3)) == 1
+        with pytest.raises(ValueError, match="≥ 0"):
+            repo.list_sessions(offset=-1)
+        assert repo.get_experiment(eid).algorithms == ["a", "b"]
+
+
+def test_a_failed_write_leaves_nothing_half_written(tmp_path: Path) -> None:
+    with Repository(tmp_path / "lab.db") as repo:
+        sid = repo.create_session(plant="pendulum", algorithm="x", config={}, seed=0)
+        repo.add_trajectory(sid, block(1))
+        with pytest.raises(StorageError, match="UNIQUE"):
+            repo.add_trajectory(sid, block(1))  # same l again: the whole transaction rolls back
+        bad = block(2)
+        bad.x[5, 0] = np.nan
+        with pytest.raises(ValueError, match="NaN"):
+            repo.add_trajectory(sid, bad)
+        assert repo.get_session(sid).trajectories == 1
+        assert repo.check()["rows"]["samples"] == 1
+
+
+def test_deleting_a_session_deletes_its_records(tmp_path: Path) -> None:
+    with Repository(tmp_path / "lab.db") as repo:
+        sid = repo.create_session(plant="pendulum", algorithm="x", config={}, seed=0)
+        repo.add_trajectory(sid, block(1))
+        repo.delete_session(sid)
+        assert repo.check()["rows"]["samples"] == 0 and repo.check()["rows"]["trajectories"] == 0
+
+
+def test_a_file_that_is_not_sqlite_is_refused_and_untouched(tmp_path: Path) -> None:
+    path = tmp_path / "lab.db"
+    path.write_bytes(b"this is a CSV file, not a database\n" * 100)
+    before = digest(path)
+    with pytest.raises(NotADatabaseError, match=str(path)):
+        Repository(path)
+    assert digest(path) == before
+    assert not (tmp_path / "lab.db-wal").exists()
+
+
+def test_a_damaged_database_is_reported(tmp_path: Path) -> None:
+    path = tmp_path / "lab.db"
+    with Repository(path) as repo:
+        sid = repo.create_session(plant="pendulum", algorithm="x", config={}, seed=0)
+        for l in range(1, 30):
+            repo.add_trajectory(sid, block(l))
+        repo.checkpoint()
+    data = bytearray(path.read_bytes())
+    data[4096 * 3 : 4096 * 6] = b"\xff" * (4096 * 3)
+    path.write_bytes(bytes(data))
+    # Either opening refuses it or the integrity check reports it; never a silent "repair".
+    try:
+        repo = Repository(path)
+    except StorageError as exc:
+        assert str(path) in str(exc)
+        return
+    with repo:
+        try:
+            report = repo.check()
+        except StorageError as exc:
+            assert str(path) in str(exc)
+            return
+        assert not report["ok"]
+
+
+def test_a_newer_schema_is_refused_and_untouched(tmp_path: Path) -> None:
+    path = tmp_path / "lab.db"
+    conn = sqlite3.connect(path)
+    conn.execute(f"PRAGMA user_version = {SCHEMA_VERSION + 1}")
+    conn.execute("CREATE TABLE future (x)")
+    conn.commit()
+    conn.close()
+    before = digest(path)
+    with pytest.raises(NewerSchemaError, match="newer than this ER Lab"):
+        Repository(path)
+    assert digest(path) == before
+
+
+def test_a_locked_database_gives_a_clear_error_and_keeps_data(tmp_path: Path) -> None:
+    path = tmp_path / "lab.db"
+    with Repository(path) as repo:
+        sid = repo.create_session(plant="pendulum", algorithm="x", config={}, seed=0)
+        repo.add_trajectory(sid, block(1))
+    holder = subprocess.Popen(
+        [
+            sys.executable,
+            "-c",
+            f"import sqlite3,time; c=sqlite3.connect({str(path)!r}, isolation_level=None); "
+            "c.execute('BEGIN IMMEDIATE'); print('locked', flush=True); time.sleep(3)",
+        ],
+        stdout=subprocess.PIPE,
+    )
+    assert holder.stdout is not None and holder.stdout.readline().strip() == b"locked"
+    try:
+        with Repository(path, busy_timeout_ms=200) as repo:
+            with pytest.raises(DatabaseBusyError, match="locked by another writer"):
+                repo.add_trajectory(sid, block(2))
+            assert repo.get_session(sid).trajectories == 1
+    finally:
+        holder.wait()
+    with Repository(path) as repo:
+        repo.add_trajectory(sid, block(2))  # once the lock is gone, writing works again
+        assert repo.get_session(sid).trajectories == 2
+
+
+def test_a_full_disk_gives_a_clear_error_and_keeps_committed_data(tmp_path: Path) -> None:
+    mount = tmp_path / "small"
+    mount.mkdir()
+    if (
+        subprocess.run(
+            ["mount", "-t", "tmpfs", "-o", "size=600k", "tmpfs", str(mount)], capture_output=True
+        ).returncode
+        != 0
+    ):
+        pytest.skip("mounting a small tmpfs needs root (CI runs as root)")
+    try:
+        with Repository(mount / "lab.db") as repo:
+            sid = repo.create_session(plant="pendulum", algorithm="x", config={}, seed=0)
+            written = 0
+            with pytest.raises(StorageError, match="full"):
+                for l in range(1, 1000):
+                    repo.add_trajectory(sid, block(l))
+                    written = l
+            assert written > 0
+            assert repo.get_session(sid).trajectories == written
+            assert repo.check()["ok"]
+    finally:
+        subprocess.run(["umount", "-l", str(mount)], check=False)
+
+
+def test_blocks_validate_shapes(tmp_path: Path) -> None:
+    b = block(1)
+    wrong = SampleBlock(
+        l=1,
+        first_k=0,
+        x=b.x,
+        u=b.u,
+        x_next=b.x_next[:10],
+        r=b.r,
+        u_index=b.u_index,
+        u_next_index=b.u_next_index,
+        terminal=b.terminal,
+    )
+    with Repository(tmp_path / "lab.db") as repo, pytest.raises(ValueError, match="x_next"):
+        sid = repo.create_session(plant="pendulum", algorithm="x", config={}, seed=0)
+        repo.add_trajectory(sid, wrong)
