@@ -8,6 +8,8 @@ Both policies are deterministic, so a resumed session that re-adds its trajector
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from learners.memory import SampleMemory
@@ -47,7 +49,7 @@ def _cluster_oldest(memory: SampleMemory, cap: int, spec: PlantSpec) -> int:
     points = np.concatenate([v["x"][:old_end], v["x_next"][:old_end]], axis=1) / scale
     budget = max(1, cap - (memory.size - old_end))
     actions = v["u_index"][:old_end]
-    out: dict[str, list[np.ndarray]] = {name: [] for name in SampleMemory.FIELDS}
+    out: dict[str, list[Any]] = {name: [] for name in SampleMemory.FIELDS}
     for a in np.unique(actions):
         idx = np.flatnonzero(actions == a)
         k = max(1, min(len(idx), round(budget * len(idx) / old_end)))

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import csv
 import io
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from typing import IO
 
 import numpy as np
@@ -14,7 +14,7 @@ from storage.repository import Repository
 WHAT = ("samples", "curve", "trajectories")
 
 
-def csv_rows(repo: Repository, session_id: int, what: str) -> Iterator[list[object]]:
+def csv_rows(repo: Repository, session_id: int, what: str) -> Iterator[Sequence[object]]:
     """Header then rows; samples are streamed one trajectory block at a time."""
     if what == "curve":
         yield ["trajectory", "interaction_time", "return"]
@@ -94,4 +94,4 @@ def write_npz(repo: Repository, session_id: int, what: str, out: IO[bytes]) -> N
         }
     else:
         raise ValueError(f"what: unknown {what!r}; allowed: {list(WHAT)}")
-    np.savez(out, **arrays)
+    np.savez(out, **arrays)  # type: ignore[arg-type]  # numpy stubs type **kwds as allow_pickle
