@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import asyncio
+import logging
+import secrets
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 
@@ -11,9 +14,15 @@ from fastapi.staticfiles import StaticFiles
 
 from backend import __version__
 from backend.api.main import api_router
+from backend.api.security import TokenMiddleware
 from backend.config import Settings, get_settings
+from backend.services.hub import EventHub
+from backend.services.workers import WorkerPool
 from backend.state import LabState
 from backend.zenoh_peer import ZenohPeer
+from storage import Repository
+
+log = logging.getLogger("erlab")
 
 _PLACEHOLDER = """<!doctype html><html><head><meta charset="utf-8"><title>ER Lab</title></head>
 <body><h1>ER Lab</h1><p>The dashboard has not been built: run <code>make run</code>.</p></body></html>"""
@@ -21,20 +30,36 @@ _PLACEHOLDER = """<!doctype html><html><head><meta charset="utf-8"><title>ER Lab
 
 def create_app(settings: Settings | None = None) -> FastAPI:
     settings = settings or get_settings()
+    token = settings.token or secrets.token_urlsafe(24)
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         settings.data_dir.mkdir(parents=True, exist_ok=True)
-        peer = ZenohPeer(connect=settings.zenoh_connect, listen=settings.zenoh_listen)
+        repo = Repository(settings.db_path)  # a bad file stops the start here, with its name
+        interrupted = repo.interrupt_running()
+        if interrupted:
+            log.warning(
+                "sessions %s were left running by a server that stopped: now interrupted", interrupted
+            )
+        hub = EventHub()
+        hub.bind(asyncio.get_running_loop())
+        pool = WorkerPool(settings.db_path, repo, hub, size=settings.workers)
+        peer = ZenohPeer(
+            connect=settings.zenoh_connect, listen=settings.zenoh_listen, multicast=settings.zenoh_multicast
+        )
         if settings.zenoh_enabled:
             peer.open()
-        app.state.lab = LabState(settings=settings, zenoh=peer)
+        app.state.lab = LabState(settings=settings, zenoh=peer, repo=repo, hub=hub, pool=pool, token=token)
         try:
             yield
         finally:
+            await asyncio.to_thread(pool.shutdown)
             peer.close()
+            repo.close()
 
     app = FastAPI(title="ER Lab", version=__version__, lifespan=lifespan)
+    app.state.token = token
+    app.add_middleware(TokenMiddleware, token=token)
     app.include_router(api_router)
 
     dist = settings.frontend_dist

@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import json
 from functools import lru_cache
 from pathlib import Path
+from typing import Annotated
 
 from pydantic import Field, field_validator
-from pydantic_settings import BaseSettings, SettingsConfigDict
+from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
 
 
 class Settings(BaseSettings):
@@ -21,9 +23,20 @@ class Settings(BaseSettings):
     host: str = Field(default="127.0.0.1", description="Interface the HTTP server binds.")
     port: int = Field(default=8000, ge=0, le=65535, description="HTTP port (0 picks a free one).")
     token: str | None = Field(default=None, description="API token; generated at start when unset.")
-    zenoh_connect: list[str] = Field(default_factory=list, description="Zenoh endpoints to connect to.")
-    zenoh_listen: list[str] = Field(default_factory=list, description="Zenoh endpoints to listen on.")
+    zenoh_connect: Annotated[list[str], NoDecode] = Field(
+        default_factory=list, description="Zenoh endpoints to connect to."
+    )
+    zenoh_listen: Annotated[list[str], NoDecode] = Field(
+        default_factory=lambda: ["tcp/127.0.0.1:7447"],
+        description="Zenoh endpoints to listen on (loopback by default).",
+    )
+    zenoh_multicast: bool = Field(
+        default=False, description="Zenoh multicast scouting (off: only configured links)."
+    )
     zenoh_enabled: bool = Field(default=True, description="Open the in-process Zenoh peer at start.")
+    workers: int | None = Field(
+        default=None, ge=1, le=256, description="Learner worker processes (default: CPU count)."
+    )
     frontend_dist: Path = Field(
         default=Path(__file__).resolve().parent.parent / "frontend" / "dist",
         description="Built dashboard served at '/'.",
@@ -33,8 +46,11 @@ class Settings(BaseSettings):
     @classmethod
     def _split_endpoints(cls, value: object) -> object:
         # Environment variables arrive as one string; accept "a,b" as well as a JSON list.
-        if isinstance(value, str) and not value.lstrip().startswith("["):
-            return [part.strip() for part in value.split(",") if part.strip()]
+        if isinstance(value, str):
+            text = value.strip()
+            if text.startswith("["):
+                return json.loads(text)
+            return [part.strip() for part in text.split(",") if part.strip()]
         return value
 
     @property

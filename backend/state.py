@@ -1,14 +1,21 @@
-"""What one running service holds: settings, the Zenoh peer and, later, the database and worker pool."""
+"""What one running service holds: settings, the Zenoh peer, the database, the worker pool and the hub."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
 from backend.config import Settings
+from backend.services.hub import EventHub
+from backend.services.workers import WorkerPool
 from backend.zenoh_peer import ZenohPeer
+from storage import Repository
 
 
 @dataclass
 class LabState:
     settings: Settings
     zenoh: ZenohPeer
+    repo: Repository
+    hub: EventHub
+    pool: WorkerPool
+    token: str

@@ -17,6 +17,7 @@ class ZenohPeer:
 
     connect: list[str] = field(default_factory=list)
     listen: list[str] = field(default_factory=list)
+    multicast: bool = False
     session: zenoh.Session | None = None
     error: str | None = None
 
@@ -27,8 +28,8 @@ class ZenohPeer:
             conf.insert_json5("connect/endpoints", json.dumps(self.connect))
         if self.listen:
             conf.insert_json5("listen/endpoints", json.dumps(self.listen))
-        if self.connect or self.listen:
-            # Explicit endpoints: no multicast scouting, so nothing leaves the configured links.
+        if not self.multicast:
+            # Only the configured links: nothing is sent to multicast groups.
             conf.insert_json5("scouting/multicast/enabled", "false")
         try:
             self.session = zenoh.open(conf)

@@ -116,8 +116,9 @@ class Repository:
         def job(c: sqlite3.Connection) -> None:
             now = time.time()
             cur = c.execute(
-                "UPDATE sessions SET status = ?, error = COALESCE(?, error) WHERE id = ?",
-                (status, error, session_id),
+                "UPDATE sessions SET status = ?, error = CASE WHEN ? = 'running' THEN NULL ELSE COALESCE(?, error) END "
+                "WHERE id = ?",
+                (status, status, error, session_id),
             )
             if cur.rowcount == 0:
                 raise NotFoundError(f"session {session_id} does not exist")
@@ -267,6 +268,19 @@ class Repository:
             int(l), float(t), _array(theta, "float64", tuple(json.loads(shape))), json.loads(state)
         )
 
+    def snapshot_at(self, session_id: int, l: int) -> Snapshot | None:
+        """The snapshot taken after trajectory l, or None."""
+        rows = self._read(
+            "SELECT l, interaction_time, theta, theta_shape, state FROM snapshots WHERE session_id = ? AND l = ?",
+            (session_id, l),
+        )
+        if not rows:
+            return None
+        l_, t, theta, shape, state = rows[0]
+        return Snapshot(
+            int(l_), float(t), _array(theta, "float64", tuple(json.loads(shape))), json.loads(state)
+        )
+
     def add_evaluation(
         self,
         session_id: int,
@@ -392,6 +406,14 @@ class Repository:
             return int(n)
 
         return self._writer.run(job)
+
+    def interrupt_running(self) -> list[int]:
+        """Sessions left running or queued by a server that died: mark them interrupted (resumable)."""
+        rows = self._read("SELECT id FROM sessions WHERE status IN ('running', 'queued')")
+        ids = [int(r[0]) for r in rows]
+        for sid in ids:
+            self.set_status(sid, "interrupted", error="the server stopped while this session ran")
+        return ids
 
     # --- maintenance -------------------------------------------------------------------------------
     def check(self) -> dict[str, Any]:

@@ -23,23 +23,46 @@ def free_port() -> int:
         return int(sock.getsockname()[1])
 
 
+TOKEN = "test-token-not-secret"
+
+
 @dataclass
 class LabServer:
     url: str
     data_dir: Path
     process: subprocess.Popen[bytes]
     log: Path
+    token: str = TOKEN
+
+    def client(self, **kwargs: object) -> httpx.Client:
+        """An HTTP client that presents the token."""
+        return httpx.Client(
+            base_url=self.url, headers={"Authorization": f"Bearer {self.token}"}, timeout=30, **kwargs
+        )  # type: ignore[arg-type]
+
+    @property
+    def ws_url(self) -> str:
+        return self.url.replace("http://", "ws://")
 
 
-def start_server(data_dir: Path, *, extra_env: dict[str, str] | None = None) -> LabServer:
-    port = free_port()
+def start_server(
+    data_dir: Path, *, extra_env: dict[str, str] | None = None, port: int | None = None
+) -> LabServer:
+    port = port or free_port()
+    data_dir.mkdir(parents=True, exist_ok=True)
     log = data_dir / "server.log"
-    env = {**os.environ, "ERLAB_DATA_DIR": str(data_dir), **(extra_env or {})}
+    env = {
+        **os.environ,
+        "ERLAB_DATA_DIR": str(data_dir),
+        "ERLAB_TOKEN": TOKEN,
+        "ERLAB_ZENOH_LISTEN": f"tcp/127.0.0.1:{free_port()}",
+        **(extra_env or {}),
+    }
     process = subprocess.Popen(
         [sys.executable, "-m", "backend.cli", "serve", "--port", str(port)],
         cwd=REPO,
         env=env,
-        stdout=log.open("wb"),
+        stdout=log.open("ab"),
         stderr=subprocess.STDOUT,
     )
     url = f"http://127.0.0.1:{port}"

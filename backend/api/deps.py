@@ -8,6 +8,7 @@ from fastapi import Depends, Request
 
 from backend.config import Settings
 from backend.state import LabState
+from storage import Repository
 
 
 def get_lab_state(request: Request) -> LabState:
@@ -20,5 +21,11 @@ def get_app_settings(request: Request) -> Settings:
     return settings
 
 
+def get_repo(request: Request) -> Repository:
+    repo: Repository = request.app.state.lab.repo
+    return repo
+
+
 LabDep = Annotated[LabState, Depends(get_lab_state)]
+RepoDep = Annotated[Repository, Depends(get_repo)]
 SettingsDep = Annotated[Settings, Depends(get_app_settings)]

@@ -42,6 +42,8 @@ def run(args: argparse.Namespace) -> int:
     except ValidationError as exc:
         raise UsageError(str(exc).replace("\n", " ")) from None
     app = create_app(settings)
-    print(f"ER Lab (database {settings.db_path}): open http://{settings.host}:{settings.port}/", flush=True)
+    token = app.state.token
+    print(f"ER Lab (database {settings.db_path})", flush=True)
+    print(f"open http://{settings.host}:{settings.port}/?token={token}", flush=True)
     uvicorn.run(app, host=settings.host, port=settings.port, log_level="info")
     return 0

@@ -8,23 +8,28 @@ from backend import __version__
 from tests.conftest import LabServer
 
 
-def test_health_reports_version_and_database(lab_server: LabServer) -> None:
+def test_health_reports_version_and_database_without_a_token(lab_server: LabServer) -> None:
     body = httpx.get(f"{lab_server.url}/api/health").json()
     assert body["status"] == "ok"
     assert body["version"] == __version__
     assert body["database"].endswith("erlab.db")
     assert str(lab_server.data_dir) in body["database"]
-    assert body["zenoh"]["state"] == "open"
+    assert body["workers"]["size"] >= 1
+    assert body["zenoh"]["state"] == "open" and body["zenoh"]["listen"][0].startswith("tcp/127.0.0.1:")
 
 
-def test_root_serves_the_dashboard(lab_server: LabServer) -> None:
-    response = httpx.get(f"{lab_server.url}/")
-    assert response.status_code == 200
-    assert "<title>ER Lab</title>" in response.text
+def test_root_serves_the_dashboard_after_login(lab_server: LabServer) -> None:
+    assert httpx.get(f"{lab_server.url}/").status_code == 401
+    with httpx.Client(follow_redirects=True) as client:
+        response = client.get(f"{lab_server.url}/?token={lab_server.token}")
+        assert response.status_code == 200
+        assert "<title>ER Lab</title>" in response.text
+        assert client.get(f"{lab_server.url}/api/plants").status_code == 200  # the cookie now opens the API
+    assert httpx.get(f"{lab_server.url}/?token=wrong").status_code == 401
 
 
 def test_plants_route_lists_specs(lab_server: LabServer) -> None:
-    body = httpx.get(f"{lab_server.url}/api/plants").json()
+    body = lab_server.client().get("/api/plants").json()
     assert [p["name"] for p in body] == ["pendulum", "manipulator", "goalkeeper"]
     pendulum = body[0]
     assert pendulum["ts"] == 0.005 and pendulum["trial_steps"] == 300
@@ -32,11 +37,11 @@ def test_plants_route_lists_specs(lab_server: LabServer) -> None:
 
 
 def test_unknown_plant_is_404(lab_server: LabServer) -> None:
-    response = httpx.get(f"{lab_server.url}/api/plants/nosuch")
+    response = lab_server.client().get("/api/plants/nosuch")
     assert response.status_code == 404
     assert "allowed" in response.json()["detail"]
 
 
 def test_openapi_is_served(lab_server: LabServer) -> None:
-    schema = httpx.get(f"{lab_server.url}/openapi.json").json()
+    schema = lab_server.client().get("/openapi.json").json()
     assert "/api/health" in schema["paths"]

@@ -39,7 +39,7 @@ def test_home_page_shows_service_and_plants(browser: Browser, lab_server: LabSer
     errors: list[str] = []
     page.on("console", lambda msg: errors.append(msg.text) if msg.type == "error" else None)
     page.on("pageerror", lambda exc: errors.append(str(exc)))
-    page.goto(lab_server.url + "/")
+    page.goto(f"{lab_server.url}/?token={lab_server.token}")
     page.wait_for_selector("#status[data-state='ok']", timeout=15_000)
     assert "service ok" in page.inner_text("#status")
     rows = page.locator("#plants tr[data-plant]")

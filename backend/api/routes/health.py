@@ -16,6 +16,7 @@ class Health(BaseModel):
     version: str
     database: str
     zenoh: dict[str, object]
+    workers: dict[str, object]
 
 
 @router.get("/health", response_model=Health)
@@ -25,4 +26,5 @@ def health(lab: LabDep) -> Health:
         version=__version__,
         database=str(lab.settings.db_path.resolve()),
         zenoh=lab.zenoh.status(),
+        workers=lab.pool.state(),
     )

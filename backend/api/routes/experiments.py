@@ -1,0 +1,86 @@
+"""Experiments: many seeds × algorithms on one plant, and their aggregated curves (the paper's Fig. 4 form)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from fastapi import APIRouter
+
+from backend.api.deps import LabDep, RepoDep
+from backend.api.errors import invalid, not_found
+from backend.api.routes.sessions import resolve_config, session_out
+from backend.api.schemas import ExperimentCreate, ExperimentOut
+from backend.services.aggregate import aggregate
+from storage import NotFoundError
+
+router = APIRouter(prefix="/experiments", tags=["experiments"])
+
+
+def _out(lab_repo: Any, experiment_id: int) -> ExperimentOut:
+    try:
+        exp = lab_repo.get_experiment(experiment_id)
+    except NotFoundError as exc:
+        not_found(str(exc))
+    sessions = lab_repo.list_sessions(experiment_id=experiment_id, limit=10_000)
+    return ExperimentOut(
+        id=exp.id,
+        name=exp.name,
+        plant=exp.plant,
+        algorithms=exp.algorithms,
+        runs=exp.runs,
+        params=exp.params,
+        created_at=exp.created_at,
+        sessions=[session_out(lab_repo, s) for s in sessions],
+    )
+
+
+@router.post("", status_code=201, response_model=ExperimentOut)
+def create_experiment(body: ExperimentCreate, lab: LabDep) -> ExperimentOut:
+    if len(set(body.algorithms)) != len(body.algorithms):
+        invalid(("algorithms",), "each algorithm once")
+    configs = {
+        alg: resolve_config(body.plant, alg, body.params, body.trajectories) for alg in body.algorithms
+    }
+    repo = lab.repo
+    eid = repo.create_experiment(
+        name=body.name,
+        plant=body.plant,
+        algorithms=body.algorithms,
+        runs=body.runs,
+        params={**body.params, "trajectories": body.trajectories, "seed": body.seed},
+    )
+    ids = [
+        repo.create_session(
+            plant=body.plant, algorithm=alg, config=configs[alg], seed=body.seed + run, experiment_id=eid
+        )
+        for alg in body.algorithms
+        for run in range(body.runs)
+    ]
+    if body.start:
+        for sid in ids:
+            lab.pool.submit(sid)
+    return _out(repo, eid)
+
+
+@router.get("/{experiment_id}", response_model=ExperimentOut)
+def get_experiment(experiment_id: int, repo: RepoDep) -> ExperimentOut:
+    return _out(repo, experiment_id)
+
+
+@router.get("/{experiment_id}/curves")
+def experiment_curves(
+    experiment_id: int, repo: RepoDep, per_run: bool = False, points: int = 0
+) -> dict[str, Any]:
+    try:
+        exp = repo.get_experiment(experiment_id)
+    except NotFoundError as exc:
+        not_found(str(exc))
+    sessions = repo.list_sessions(experiment_id=experiment_id, limit=10_000)
+    out: dict[str, Any] = {"experiment": experiment_id, "algorithms": {}}
+    for alg in exp.algorithms:
+        runs = [(s.id, s.seed, repo.curve(s.id)) for s in sessions if s.algorithm == alg]
+        entry = aggregate([c for _, _, c in runs], points=points)
+        if per_run:
+            entry["per_run"] = [{"session": sid, "seed": seed, "curve": c} for sid, seed, c in runs]
+        out["algorithms"][alg] = entry
+    return out

@@ -1,0 +1,265 @@
+"""Sessions: create, list, inspect, control, and read their data (curve, policy map, trajectories, samples)."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Annotated, Any
+
+from fastapi import APIRouter, Query
+from fastapi.responses import StreamingResponse
+
+import plants
+from backend.api.deps import LabDep, RepoDep
+from backend.api.errors import conflict, invalid, not_found
+from backend.api.schemas import Progress, SessionCreate, SessionOut, SessionPage
+from backend.services.policy_map import policy_map
+from learners import resolve
+from storage import NotFoundError, Repository, SessionRecord
+from storage.export import csv_chunks
+
+router = APIRouter(prefix="/sessions", tags=["sessions"])
+
+FINAL = ("finished", "stopped", "failed")
+
+
+def session_out(repo: Repository, rec: SessionRecord) -> SessionOut:
+    curve = repo.curve(rec.id, since=-1) if rec.status != "created" else []
+    total = int(rec.config.get("trajectories", 0))
+    ts = plants.spec(rec.plant).ts
+    return SessionOut(
+        id=rec.id,
+        experiment_id=rec.experiment_id,
+        plant=rec.plant,
+        source=rec.source,
+        algorithm=rec.algorithm,
+        seed=rec.seed,
+        status=rec.status,
+        config=rec.config,
+        created_at=rec.created_at,
+        started_at=rec.started_at,
+        finished_at=rec.finished_at,
+        error=rec.error,
+        progress=Progress(
+            trajectories=rec.trajectories,
+            total_trajectories=total,
+            samples=rec.samples,
+            interaction_seconds=rec.samples * ts,
+            latest_return=curve[-1]["return"] if curve else None,
+        ),
+    )
+
+
+def load(repo: Repository, session_id: int) -> SessionRecord:
+    try:
+        return repo.get_session(session_id)
+    except NotFoundError as exc:
+        not_found(str(exc))
+
+
+def resolve_config(
+    plant: str, algorithm: str, params: dict[str, Any], trajectories: int | None
+) -> dict[str, Any]:
+    """The full configuration, or 422 naming the field that is wrong."""
+    if plant not in plants.names():
+        invalid(("plant",), f"unknown plant {plant!r}; allowed: {list(plants.names())}")
+    overrides = dict(params)
+    if trajectories is not None:
+        overrides["trajectories"] = trajectories
+    try:
+        cfg = resolve(algorithm, plant, overrides)
+    except ValueError as exc:
+        message = str(exc)
+        if message.startswith("unknown algorithm"):
+            invalid(("algorithm",), message)
+        field = message.split(" ", 1)[0].rstrip(":")
+        if message.startswith("unknown hyperparameter"):
+            field = message.split("'")[1]
+        invalid(("params", field), message)
+    if cfg.rbf_points is not None and len(cfg.rbf_points) != plants.spec(plant).state_dim:
+        invalid(("params", "rbf_points"), f"rbf_points: need {plants.spec(plant).state_dim} values")
+    return dataclasses.asdict(cfg)
+
+
+def source_of(source: str | dict[str, str] | None) -> str:
+    if source is None or source == "simulated":
+        return "simulated"
+    if isinstance(source, dict) and set(source) == {"rig"}:
+        invalid(("source",), f"rig {source['rig']!r} is not online (remote rigs arrive with the Zenoh work)")
+    invalid(("source",), "source: 'simulated' or {'rig': '<id>'}")
+
+
+@router.post("", status_code=201, response_model=SessionOut)
+def create_session(body: SessionCreate, repo: RepoDep) -> SessionOut:
+    config = resolve_config(body.plant, body.algorithm, body.params, body.trajectories)
+    source = source_of(body.source)
+    sid = repo.create_session(
+        plant=body.plant, algorithm=body.algorithm, config=config, seed=body.seed, source=source
+    )
+    return session_out(repo, repo.get_session(sid))
+
+
+@router.get("", response_model=SessionPage)
+def list_sessions(
+    repo: RepoDep,
+    status: str | None = None,
+    plant: str | None = None,
+    algorithm: str | None = None,
+    experiment: int | None = None,
+    offset: Annotated[int, Query(ge=0)] = 0,
+    limit: Annotated[int, Query(ge=1, le=1000)] = 100,
+) -> SessionPage:
+    items = repo.list_sessions(
+        status=status, plant=plant, algorithm=algorithm, experiment_id=experiment, offset=offset, limit=limit
+    )
+    return SessionPage(items=[session_out(repo, r) for r in items], offset=offset, limit=limit)
+
+
+@router.get("/{session_id}", response_model=SessionOut)
+def get_session(session_id: int, repo: RepoDep) -> SessionOut:
+    return session_out(repo, load(repo, session_id))
+
+
+@router.post("/{session_id}/start", response_model=SessionOut)
+def start_session(session_id: int, lab: LabDep) -> SessionOut:
+    rec = load(lab.repo, session_id)
+    if rec.status not in ("created",):
+        conflict(f"session {session_id} is {rec.status}; only a created session can be started (use resume)")
+    lab.pool.submit(session_id)
+    return session_out(lab.repo, lab.repo.get_session(session_id))
+
+
+@router.post("/{session_id}/resume", response_model=SessionOut)
+def resume_session(session_id: int, lab: LabDep) -> SessionOut:
+    rec = load(lab.repo, session_id)
+    if rec.status not in ("paused", "interrupted"):
+        conflict(f"session {session_id} is {rec.status}; only a paused or interrupted session can be resumed")
+    lab.pool.submit(session_id)
+    return session_out(lab.repo, lab.repo.get_session(session_id))
+
+
+@router.post("/{session_id}/pause", response_model=SessionOut)
+def pause_session(session_id: int, lab: LabDep) -> SessionOut:
+    rec = load(lab.repo, session_id)
+    if rec.status not in ("queued", "running") or not lab.pool.pause(session_id):
+        conflict(f"session {session_id} is {rec.status}; only a queued or running session can be paused")
+    return session_out(lab.repo, lab.repo.get_session(session_id))
+
+
+@router.post("/{session_id}/stop", response_model=SessionOut)
+def stop_session(session_id: int, lab: LabDep) -> SessionOut:
+    rec = load(lab.repo, session_id)
+    if rec.status in FINAL:
+        conflict(f"session {session_id} is already {rec.status}")
+    if not lab.pool.stop(session_id):
+        lab.repo.set_status(session_id, "stopped")
+    return session_out(lab.repo, lab.repo.get_session(session_id))
+
+
+@router.delete("/{session_id}", status_code=204)
+def delete_session(session_id: int, lab: LabDep) -> None:
+    rec = load(lab.repo, session_id)
+    if rec.status in ("queued", "running") or lab.pool.is_active(session_id):
+        conflict(f"session {session_id} is {rec.status}; stop it before deleting")
+    lab.repo.delete_session(session_id)
+
+
+@router.get("/{session_id}/curve")
+def get_curve(session_id: int, repo: RepoDep, since: int = -1) -> list[dict[str, Any]]:
+    load(repo, session_id)
+    return repo.curve(session_id, since=since)
+
+
+@router.get("/{session_id}/policy")
+def get_policy(
+    session_id: int,
+    repo: RepoDep,
+    l: int | None = None,
+    resolution: Annotated[int, Query(ge=2, le=400)] = 50,
+    dims: str = "0,1",
+    fixed: str | None = None,
+) -> dict[str, Any]:
+    rec = load(repo, session_id)
+    snap = repo.latest_snapshot(session_id) if l is None else repo.snapshot_at(session_id, l)
+    if snap is None:
+        not_found(f"session {session_id} has no policy snapshot" + ("" if l is None else f" at l = {l}"))
+    try:
+        parts = [int(d) for d in dims.split(",")]
+        if len(parts) != 2:
+            raise ValueError(f"dims: two comma-separated state dimensions, got {dims!r}")
+        dim_pair = (parts[0], parts[1])
+        fixed_values = None if fixed is None else [float(v) for v in fixed.split(",")]
+        points = rec.config.get("rbf_points")
+        out = policy_map(
+            rec.plant,
+            snap.theta,
+            rbf_points=None if points is None else tuple(points),
+            dims=dim_pair,
+            resolution=resolution,
+            fixed=fixed_values,
+        )
+    except ValueError as exc:
+        raise_query(str(exc))
+    return {"l": snap.l, "interaction_time": snap.interaction_time, **out}
+
+
+def raise_query(message: str) -> None:
+    from fastapi import HTTPException
+
+    raise HTTPException(status_code=422, detail=[{"loc": ["query"], "msg": message, "type": "value_error"}])
+
+
+@router.get("/{session_id}/trajectories/{l}")
+def get_trajectory(session_id: int, l: int, repo: RepoDep) -> dict[str, Any]:
+    rec = load(repo, session_id)
+    blocks = repo.blocks(session_id, from_l=l, to_l=l)
+    if not blocks:
+        not_found(f"session {session_id} has no trajectory {l}")
+    b = blocks[0]
+    meta = next((t for t in repo.trajectories(session_id) if t["l"] == l), {})
+    ts = plants.spec(rec.plant).ts
+    return {
+        "l": l,
+        "first_k": b.first_k,
+        "t": [i * ts for i in range(b.count + 1)],
+        "states": [*b.x.tolist(), b.x_next[-1].tolist()],
+        "actions": b.u.tolist(),
+        "rewards": b.r.tolist(),
+        "outcome": meta.get("outcome"),
+        "timing": meta.get("timing"),
+    }
+
+
+@router.get("/{session_id}/samples")
+def get_samples(
+    session_id: int,
+    repo: RepoDep,
+    offset: Annotated[int, Query(ge=0)] = 0,
+    limit: Annotated[int, Query(ge=1, le=100_000)] = 1000,
+) -> dict[str, Any]:
+    load(repo, session_id)
+    arrays = repo.load_samples(session_id)
+    total = int(arrays["r"].shape[0])
+    sl = slice(offset, min(offset + limit, total))
+    cols = ("k", "l", "tau", "x", "u", "x_next", "r")
+    return {"total": total, "offset": offset, "samples": {c: arrays[c][sl].tolist() for c in cols}}
+
+
+@router.get("/{session_id}/export")
+def export(session_id: int, repo: RepoDep, format: str = "csv", what: str = "samples") -> StreamingResponse:
+    load(repo, session_id)
+    if format != "csv":
+        raise_query(
+            f"format: only 'csv' over HTTP (npz: `erlab export {session_id} --format npz`), got {format!r}"
+        )
+    if what not in ("samples", "curve", "trajectories"):
+        raise_query(f"what: 'samples', 'curve' or 'trajectories', got {what!r}")
+    return StreamingResponse(
+        csv_chunks(repo, session_id, what),
+        media_type="text/csv",
+        headers={"Content-Disposition": f'attachment; filename="session-{session_id}-{what}.csv"'},
+    )
+
+
+def finite_or_none(value: float | None) -> float | None:
+    return None if value is None or not math.isfinite(value) else value

@@ -1,0 +1,52 @@
+"""The greedy policy and max-Q over a grid of two state dimensions, the others held fixed (paper Fig. 13)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+import plants
+from learners.evaluation import q_batch
+from learners.rbf import Approximator, RBFGrid
+
+
+def policy_map(
+    plant: str,
+    theta: np.ndarray,
+    *,
+    rbf_points: tuple[int, ...] | None,
+    dims: tuple[int, int],
+    resolution: int,
+    fixed: list[float] | None,
+) -> dict[str, Any]:
+    spec = plants.spec(plant)
+    if len(set(dims)) != 2 or not all(0 <= d < spec.state_dim for d in dims):
+        raise ValueError(
+            f"dims: two different state dimensions in 0 … {spec.state_dim - 1}, got {list(dims)}"
+        )
+    if not 2 <= resolution <= 400:
+        raise ValueError(f"resolution: between 2 and 400, got {resolution}")
+    base = np.zeros(spec.state_dim) if fixed is None else np.asarray(fixed, dtype=np.float64)
+    if base.shape != (spec.state_dim,) or not np.all(np.isfinite(base)):
+        raise ValueError(f"fixed: {spec.state_dim} finite values, got {fixed}")
+    grid = RBFGrid.for_spec(spec, rbf_points)
+    approx = Approximator(grid, spec.n_actions)
+    axes = [np.linspace(spec.state_low[d], spec.state_high[d], resolution) for d in dims]
+    X = np.repeat(base[None], resolution * resolution, axis=0)
+    a0, a1 = np.meshgrid(axes[0], axes[1], indexing="ij")
+    X[:, dims[0]] = a0.ravel()
+    X[:, dims[1]] = a1.ravel()
+    q = q_batch(theta, X, grid.low, approx.widths, approx.counts, approx.kappas, grid.factor_width)
+    idx = np.argmax(q, axis=1)  # first maximum, the greedy tie rule
+    q_max = q.max(axis=1)
+    actions = spec.actions[idx]
+    return {
+        "dims": list(dims),
+        "names": [spec.state_names[d] for d in dims],
+        "x": axes[0].tolist(),
+        "y": axes[1].tolist(),
+        "action": actions[:, 0].reshape(resolution, resolution).tolist(),
+        "action_index": idx.reshape(resolution, resolution).tolist(),
+        "q_max": q_max.reshape(resolution, resolution).tolist(),
+    }

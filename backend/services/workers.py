@@ -1,0 +1,260 @@
+"""Learner workers: one spawned process per running session, a pool sized to the CPU count, a queue for
+the rest. Workers write their own records (one writer per process, WAL lets them share the file) and send
+event summaries back over a multiprocessing queue; a monitor thread fans them out to the hub and notices
+workers that die."""
+
+from __future__ import annotations
+
+import logging
+import multiprocessing as mp
+import os
+import queue as queue_mod
+import threading
+import time
+from collections import deque
+from dataclasses import dataclass
+from multiprocessing.synchronize import Event as MpEvent
+from pathlib import Path
+from typing import Any
+
+from backend.services.hub import EventHub
+from storage import NotFoundError, Repository
+
+Message = tuple[str, int, dict[str, Any]]
+log = logging.getLogger(__name__)
+
+
+def summarize(kind: str, data: dict[str, Any]) -> dict[str, Any]:
+    """What goes over the wire for an event (no sample arrays)."""
+    if kind == "trajectory":
+        traj = data["trajectory"]
+        return {
+            "l": traj.l,
+            "length": traj.length,
+            "outcome": traj.outcome,
+            "return": data["return"],
+            "interaction_time": data["interaction_time"],
+            "samples": data["samples"],
+        }
+    if kind == "evaluation":
+        return {k: data[k] for k in ("trajectory", "interaction_time", "return") if k in data}
+    if kind == "stage":
+        return {k: v for k, v in data.items() if isinstance(v, int | float | str)}
+    return data
+
+
+def worker_main(db_path: str, session_id: int, pause: MpEvent, stop: MpEvent, events: Any) -> None:
+    """Run or resume one session until it finishes, or pause/stop is asked (checked between steps)."""
+    from backend.recording import Recorder, load_session
+
+    repo = Repository(db_path)
+    try:
+        session = load_session(repo, session_id)
+        repo.discard_after(session_id, session.l)
+        repo.set_status(session_id, "running")
+        events.put(("status", session_id, {"status": "running", "trajectories": session.l}))
+        recorder = Recorder(repo, session_id, session)
+        final = "finished"
+        while not session.done:
+            if stop.is_set():
+                final = "stopped"
+                break
+            if pause.is_set():
+                final = "paused"
+                break
+            for event in session.step():
+                recorder(event)
+                events.put((event.kind, session_id, summarize(event.kind, event.data)))
+            recorder.snapshot()
+        repo.set_status(session_id, final)
+        events.put(("status", session_id, {"status": final, "trajectories": session.l}))
+    except Exception as exc:  # a failing session must say why, not take the pool down
+        reason = f"{type(exc).__name__}: {exc}"
+        try:
+            repo.set_status(session_id, "failed", error=reason)
+        finally:
+            events.put(("status", session_id, {"status": "failed", "error": reason}))
+    finally:
+        repo.close()
+
+
+@dataclass
+class _Running:
+    process: mp.process.BaseProcess
+    pause: MpEvent
+    stop: MpEvent
+    experiment_id: int | None
+
+
+class WorkerPool:
+    def __init__(self, db_path: Path, repo: Repository, hub: EventHub, size: int | None = None) -> None:
+        self.db_path = db_path
+        self.repo = repo
+        self.hub = hub
+        self.size = size or os.cpu_count() or 1
+        self._ctx = mp.get_context("spawn")
+        self._events: Any = self._ctx.Queue()
+        self._running: dict[int, _Running] = {}
+        self._waiting: deque[int] = deque()
+        self._lock = threading.Lock()
+        self._closing = False
+        self._monitor = threading.Thread(target=self._monitor_loop, name="erlab-worker-monitor", daemon=True)
+        self._monitor.start()
+
+    # --- commands ----------------------------------------------------------------------------------
+    def submit(self, session_id: int) -> str:
+        """Queue a session to run; it starts when a worker slot is free. Returns 'queued'."""
+        with self._lock:
+            if session_id in self._running or session_id in self._waiting:
+                return "queued"
+            self._waiting.append(session_id)
+        self.repo.set_status(session_id, "queued")
+        self._publish("status", session_id, {"status": "queued"})
+        self._start_waiting()
+        return "queued"
+
+    def pause(self, session_id: int) -> bool:
+        return self._signal(session_id, "pause")
+
+    def stop(self, session_id: int) -> bool:
+        return self._signal(session_id, "stop")
+
+    def _signal(self, session_id: int, which: str) -> bool:
+        with self._lock:
+            if session_id in self._waiting:
+                self._waiting.remove(session_id)
+                dequeued = True
+            else:
+                dequeued = False
+            running = self._running.get(session_id)
+        if dequeued:
+            status = "paused" if which == "pause" else "stopped"
+            self.repo.set_status(session_id, status)
+            self._publish("status", session_id, {"status": status})
+            return True
+        if running is None:
+            return False
+        getattr(running, which).set()
+        return True
+
+    def is_active(self, session_id: int) -> bool:
+        with self._lock:
+            return session_id in self._running or session_id in self._waiting
+
+    def state(self) -> dict[str, Any]:
+        with self._lock:
+            return {
+                "size": self.size,
+                "running": sorted(self._running),
+                "queued": list(self._waiting),
+                "pids": {str(sid): r.process.pid for sid, r in self._running.items()},
+            }
+
+    # --- machinery ---------------------------------------------------------------------------------
+    def _start_waiting(self) -> None:
+        while True:
+            with self._lock:
+                if self._closing or len(self._running) >= self.size or not self._waiting:
+                    return
+                session_id = self._waiting.popleft()
+                try:
+                    experiment_id = self.repo.get_session(session_id).experiment_id
+                except NotFoundError:
+                    continue
+                pause, stop = self._ctx.Event(), self._ctx.Event()
+                process = self._ctx.Process(
+                    target=worker_main,
+                    args=(str(self.db_path), session_id, pause, stop, self._events),
+                    name=f"erlab-session-{session_id}",
+                    daemon=True,
+                )
+                # started under the lock, so the monitor never sees an entry whose process has not started
+                process.start()
+                self._running[session_id] = _Running(process, pause, stop, experiment_id)
+
+    def _publish(self, kind: str, session_id: int, data: dict[str, Any]) -> None:
+        message = {"type": kind, "session": session_id, **data}
+        self.hub.publish(f"session:{session_id}", message)
+        with self._lock:
+            running = self._running.get(session_id)
+        experiment_id = running.experiment_id if running else None
+        if experiment_id is None and kind == "status":
+            try:
+                experiment_id = self.repo.get_session(session_id).experiment_id
+            except NotFoundError:
+                experiment_id = None
+        if experiment_id is not None:
+            self.hub.publish(f"experiment:{experiment_id}", message)
+
+    def _monitor_loop(self) -> None:
+        while True:
+            try:
+                if not self._monitor_once():
+                    return
+            except Exception:  # the monitor must outlive any one bad event or worker
+                log.exception("worker monitor")
+
+    def _monitor_once(self) -> bool:
+        """One round: forward an event or reap ended workers. False when the pool is closed and idle."""
+        try:
+            kind, session_id, data = self._events.get(timeout=0.05)
+            self._publish(kind, session_id, data)
+            return True
+        except queue_mod.Empty:
+            pass
+        except (EOFError, OSError):
+            return False
+        self._reap()
+        return not (self._closing and not self._running)
+
+    def _reap(self) -> None:
+        with self._lock:
+            done = [(sid, r) for sid, r in self._running.items() if not r.process.is_alive()]
+        for session_id, running in done:
+            running.process.join()
+            # drain what the worker sent before it ended, so the final status is published in order
+            while True:
+                try:
+                    kind, sid, data = self._events.get_nowait()
+                except queue_mod.Empty:
+                    break
+                self._publish(kind, sid, data)
+            code = running.process.exitcode
+            with self._lock:
+                self._running.pop(session_id, None)
+            if code != 0:
+                try:
+                    status = self.repo.get_session(session_id).status
+                except NotFoundError:
+                    status = None
+                if status in ("running", "queued"):
+                    reason = f"worker process ended with {'signal ' + str(-code) if code and code < 0 else 'exit code ' + str(code)}"
+                    self.repo.set_status(session_id, "failed", error=reason)
+                    self._publish("status", session_id, {"status": "failed", "error": reason})
+        if done:
+            self._start_waiting()
+
+    def shutdown(self, timeout: float = 30.0) -> None:
+        """Ask every worker to stop after its current step, wait, then end the stragglers."""
+        with self._lock:
+            self._closing = True
+            waiting = list(self._waiting)
+            self._waiting.clear()
+            running = list(self._running.items())
+        for session_id in waiting:
+            self.repo.set_status(session_id, "interrupted")
+        for _, r in running:
+            r.pause.set()
+        deadline = time.monotonic() + timeout
+        for _, r in running:
+            r.process.join(max(0.0, deadline - time.monotonic()))
+            if r.process.is_alive():
+                r.process.terminate()
+                r.process.join(5)
+        self._monitor.join(5)
+        for session_id, _ in running:
+            try:
+                if self.repo.get_session(session_id).status in ("running", "paused"):
+                    self.repo.set_status(session_id, "interrupted")
+            except NotFoundError:
+                pass

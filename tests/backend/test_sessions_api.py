@@ -1,0 +1,345 @@
+"""Sessions and experiments over the real API: uvicorn on a loopback port, workers in spawned processes."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import httpx
+import numpy as np
+import pytest
+from websockets.exceptions import ConnectionClosed
+from websockets.sync.client import connect
+
+from storage import Repository
+from tests.conftest import LabServer, start_server, stop_server
+
+SHORT = {"trajectories": 6, "params": {"eval_every": 2}}
+
+
+@pytest.fixture(scope="module")
+def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LabServer]:
+    srv = start_server(tmp_path_factory.mktemp("api"))
+    yield srv
+    stop_server(srv)
+
+
+def wait_status(
+    client: httpx.Client, sid: int, statuses: tuple[str, ...], timeout: float = 120
+) -> dict[str, Any]:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        body: dict[str, Any] = client.get(f"/api/sessions/{sid}").json()
+        if body["status"] in statuses:
+            return body
+        time.sleep(0.1)
+    raise AssertionError(f"session {sid} did not reach {statuses}: {body}")
+
+
+def create(client: httpx.Client, **kwargs: Any) -> dict[str, Any]:
+    payload = {"plant": "pendulum", "algorithm": "er-q-samples", **SHORT, **kwargs}
+    response = client.post("/api/sessions", json=payload)
+    assert response.status_code == 201, response.text
+    body: dict[str, Any] = response.json()
+    return body
+
+
+def test_a_session_runs_to_completion_with_curve_policy_and_trajectories(server: LabServer) -> None:
+    with server.client() as client:
+        created = create(client, seed=3)
+        assert (
+            created["status"] == "created"
+            and created["config"]["alpha"] == 0.1
+            and created["config"]["T"] == 300
+        )
+        sid = created["id"]
+        assert client.post(f"/api/sessions/{sid}/start").status_code == 200
+        done = wait_status(client, sid, ("finished", "failed"))
+        assert done["status"] == "finished", done
+        assert done["progress"]["trajectories"] == 6 and done["progress"]["samples"] == 1800
+        assert done["progress"]["interaction_seconds"] == pytest.approx(9.0)
+        curve = client.get(f"/api/sessions/{sid}/curve").json()
+        assert [p["trajectory"] for p in curve] == [0, 2, 4, 6]
+        assert client.get(f"/api/sessions/{sid}/curve", params={"since": 2}).json() == curve[2:]
+        policy = client.get(f"/api/sessions/{sid}/policy", params={"resolution": 20}).json()
+        assert policy["l"] == 6 and len(policy["action"]) == 20 and len(policy["action"][0]) == 20
+        assert {a for row in policy["action"] for a in row} <= {-3.0, 0.0, 3.0}
+        assert len({a for row in policy["action"] for a in row}) > 1
+        traj = client.get(f"/api/sessions/{sid}/trajectories/3").json()
+        assert len(traj["states"]) == 301 and len(traj["actions"]) == 300 and len(traj["rewards"]) == 300
+        samples = client.get(f"/api/sessions/{sid}/samples", params={"offset": 10, "limit": 5}).json()
+        assert samples["total"] == 1800 and samples["samples"]["k"] == [10, 11, 12, 13, 14]
+        csv = client.get(f"/api/sessions/{sid}/export", params={"format": "csv"}).text.splitlines()
+        assert csv[0].startswith("k,l,tau,x0,x1") and len(csv) == 1801
+        conflict = client.post(f"/api/sessions/{sid}/start")
+        assert conflict.status_code == 409 and "finished" in conflict.json()["detail"]
+
+
+def test_pause_and_resume(server: LabServer) -> None:
+    with server.client() as client:
+        sid = create(client, trajectories=60, params={"eval_every": 5})["id"]
+        client.post(f"/api/sessions/{sid}/start")
+        deadline = time.monotonic() + 120
+        while client.get(f"/api/sessions/{sid}").json()["progress"]["trajectories"] < 3:
+            assert time.monotonic() < deadline
+            time.sleep(0.05)
+        assert client.post(f"/api/sessions/{sid}/pause").status_code == 200
+        paused = wait_status(client, sid, ("paused",))
+        n = paused["progress"]["trajectories"]
+        assert 3 <= n < 60
+        time.sleep(0.5)
+        assert (
+            client.get(f"/api/sessions/{sid}").json()["progress"]["trajectories"] == n
+        )  # nothing runs while paused
+        assert client.post(f"/api/sessions/{sid}/resume").status_code == 200
+        assert wait_status(client, sid, ("finished",))["progress"]["trajectories"] == 60
+        curve = client.get(f"/api/sessions/{sid}/curve").json()
+        assert [p["trajectory"] for p in curve] == list(range(0, 61, 5))
+
+
+def test_an_experiment_aggregates_runs(server: LabServer) -> None:
+    with server.client() as client:
+        response = client.post(
+            "/api/experiments",
+            json={
+                "name": "two by three",
+                "plant": "pendulum",
+                "algorithms": ["er-q-samples", "er-sarsa-samples"],
+                "runs": 3,
+                "trajectories": 4,
+                "params": {"eval_every": 2},
+                "seed": 10,
+            },
+        )
+        assert response.status_code == 201, response.text
+        exp = response.json()
+        assert len(exp["sessions"]) == 6
+        assert sorted(s["seed"] for s in exp["sessions"] if s["algorithm"] == "er-q-samples") == [10, 11, 12]
+        for s in exp["sessions"]:
+            wait_status(client, s["id"], ("finished",), timeout=240)
+        curves = client.get(f"/api/experiments/{exp['id']}/curves", params={"per_run": True}).json()
+        for alg in ("er-q-samples", "er-sarsa-samples"):
+            entry = curves["algorithms"][alg]
+            runs = np.array([[p["return"] for p in r["curve"]] for r in entry["per_run"]])
+            assert runs.shape == (3, 3) and entry["time"] == [0.0, 3.0, 6.0]
+            np.testing.assert_allclose(entry["mean"], runs.mean(axis=0))
+            np.testing.assert_allclose(entry["min"], runs.min(axis=0))
+            np.testing.assert_allclose(entry["max"], runs.max(axis=0))
+            half = 4.303 * runs.std(axis=0, ddof=1) / math.sqrt(3)  # t(0.975, 2 dof)
+            np.testing.assert_allclose(entry["ci_high"], runs.mean(axis=0) + half)
+            np.testing.assert_allclose(entry["ci_low"], runs.mean(axis=0) - half)
+
+
+def test_four_sessions_on_a_smaller_pool_queue_visibly(server: LabServer) -> None:
+    with server.client() as client:
+        size = client.get("/api/health").json()["workers"]["size"]
+        ids = [create(client, seed=s, trajectories=8)["id"] for s in range(size + 2)]
+        statuses = [client.post(f"/api/sessions/{i}/start").json()["status"] for i in ids]
+        assert set(statuses) == {"queued"}
+        seen_queued_while_others_run = False
+        deadline = time.monotonic() + 240
+        while True:
+            states = [client.get(f"/api/sessions/{i}").json()["status"] for i in ids]
+            if "running" in states and "queued" in states:
+                seen_queued_while_others_run = True
+            assert states.count("running") <= size
+            if all(s == "finished" for s in states):
+                break
+            assert time.monotonic() < deadline, states
+            time.sleep(0.05)
+        assert seen_queued_while_others_run
+
+
+def test_the_stream_delivers_every_evaluation_once_and_in_order(server: LabServer) -> None:
+    with server.client() as client:
+        sid = create(client, trajectories=12, params={"eval_every": 1})["id"]
+        url = f"{server.ws_url}/api/sessions/{sid}/stream"
+        with connect(url, additional_headers={"Authorization": f"Bearer {server.token}"}) as ws:
+            hello = json.loads(ws.recv(timeout=10))
+            assert hello["type"] == "hello" and hello["status"] == "created"
+            client.post(f"/api/sessions/{sid}/start")
+            points, statuses, trajectories = [], [], []
+            while True:
+                msg = json.loads(ws.recv(timeout=120))
+                if msg["type"] == "evaluation":
+                    points.append(msg["trajectory"])
+                elif msg["type"] == "trajectory":
+                    trajectories.append(msg["l"])
+                elif msg["type"] == "status":
+                    statuses.append(msg["status"])
+                    if msg["status"] in ("finished", "failed"):
+                        break
+        assert points == list(range(0, 13))
+        assert trajectories == list(range(1, 13))
+        assert statuses[-1] == "finished" and "running" in statuses
+        # a client that reconnects with what it has gets only the rest
+        with connect(f"{url}?since=9&token={server.token}") as ws:
+            assert json.loads(ws.recv(timeout=10))["type"] == "hello"
+            assert [json.loads(ws.recv(timeout=10))["trajectory"] for _ in range(3)] == [10, 11, 12]
+
+
+def test_a_killed_worker_marks_the_session_failed_and_keeps_its_data(server: LabServer) -> None:
+    with server.client() as client:
+        sid = create(client, trajectories=400, params={"eval_every": 50})["id"]
+        client.post(f"/api/sessions/{sid}/start")
+        deadline = time.monotonic() + 120
+        while client.get(f"/api/sessions/{sid}").json()["progress"]["trajectories"] < 5:
+            assert time.monotonic() < deadline
+            time.sleep(0.05)
+        pid = worker_pid(client, sid)
+        os.kill(pid, signal.SIGKILL)
+        failed = wait_status(client, sid, ("failed",), timeout=30)
+        assert "signal 9" in failed["error"]
+        assert failed["progress"]["trajectories"] >= 5
+        assert (
+            client.get(f"/api/sessions/{sid}/samples", params={"limit": 1}).json()["total"]
+            == 300 * failed["progress"]["trajectories"]
+        )
+
+
+def worker_pid(client: httpx.Client, session_id: int) -> int:
+    """The worker's process id, as the health route reports it."""
+    pids = client.get("/api/health").json()["workers"]["pids"]
+    return int(pids[str(session_id)])
+
+
+@pytest.mark.parametrize(
+    ("payload", "status", "where", "text"),
+    [
+        (
+            {"plant": "cartpole", "algorithm": "er-q-samples"},
+            422,
+            ["body", "plant"],
+            "unknown plant 'cartpole'",
+        ),
+        ({"plant": "pendulum", "algorithm": "dqn"}, 422, ["body", "algorithm"], "unknown algorithm 'dqn'"),
+        (
+            {"plant": "pendulum", "algorithm": "er-q-samples", "params": {"alpha": 5}},
+            422,
+            ["body", "params", "alpha"],
+            "alpha = 5",
+        ),
+        (
+            {"plant": "pendulum", "algorithm": "er-q-samples", "params": {"N": 0}},
+            422,
+            ["body", "params", "N"],
+            "N = 0",
+        ),
+        (
+            {"plant": "pendulum", "algorithm": "sarsa-lambda", "params": {"lam": 1}},
+            422,
+            ["body", "params", "lam"],
+            "lam = 1",
+        ),
+        (
+            {"plant": "pendulum", "algorithm": "er-q-samples", "seed": "zero"},
+            422,
+            ["body", "seed"],
+            "integer",
+        ),
+        (
+            {"plant": "pendulum", "algorithm": "er-q-samples", "trajectories": 0},
+            422,
+            ["body", "trajectories"],
+            "greater than or equal to 1",
+        ),
+        ({"plant": "pendulum"}, 422, ["body", "algorithm"], "required"),
+    ],
+)
+def test_bad_session_requests(
+    server: LabServer, payload: dict[str, Any], status: int, where: list[str], text: str
+) -> None:
+    with server.client() as client:
+        response = client.post("/api/sessions", json=payload)
+    assert response.status_code == status, response.text
+    detail = response.json()["detail"]
+    assert any(d["loc"] == where and text in d["msg"] for d in detail), detail
+
+
+def test_bad_requests_of_other_kinds(server: LabServer) -> None:
+    with server.client() as client:
+        assert client.get("/api/sessions", params={"offset": -1}).status_code == 422
+        assert client.get("/api/sessions", params={"limit": 0}).status_code == 422
+        assert client.get("/api/sessions/999999").status_code == 404
+        assert client.post("/api/sessions/999999/start").status_code == 404
+        assert client.get("/api/experiments/999999").status_code == 404
+        huge = client.post(
+            "/api/sessions",
+            content=b"{" + b" " * 2_000_000 + b"}",
+            headers={"Content-Type": "application/json"},
+        )
+        assert huge.status_code == 413
+        assert (
+            client.post(
+                "/api/sessions", content=b"{not json", headers={"Content-Type": "application/json"}
+            ).status_code
+            == 422
+        )
+    assert httpx.get(f"{server.url}/api/sessions").status_code == 401
+    assert (
+        httpx.get(f"{server.url}/api/sessions", headers={"Authorization": "Bearer wrong"}).status_code == 401
+    )
+    with connect(f"{server.ws_url}/api/sessions/1/stream") as ws, pytest.raises(ConnectionClosed) as closed:
+        ws.recv(timeout=5)
+    assert closed.value.rcvd is not None and closed.value.rcvd.code == 4401
+    with (
+        connect(f"{server.ws_url}/api/sessions/999999/stream?token={server.token}") as ws,
+        pytest.raises(ConnectionClosed) as closed,
+    ):
+        ws.recv(timeout=5)
+    assert closed.value.rcvd is not None and closed.value.rcvd.code == 4404
+
+
+def test_algorithms_describe_their_hyperparameters(server: LabServer) -> None:
+    with server.client() as client:
+        algorithms = client.get("/api/algorithms").json()
+    names = [a["name"] for a in algorithms]
+    assert names[:2] == ["er-q-samples", "er-q-trajectories"] and "lspi-online" in names
+    er = algorithms[0]["hyperparameters"]
+    alpha = {h["name"]: h for h in er["manipulator"]}["alpha"]
+    assert alpha["default"] == 0.3 and alpha["range"] == [0.0, 1.0] and "Learning rate" in alpha["doc"]
+
+
+def test_server_killed_and_restarted_resumes_interrupted_sessions_to_the_same_theta(tmp_path: Path) -> None:
+    srv = start_server(tmp_path / "a")
+    try:
+        with srv.client() as client:
+            sid = create(client, seed=8, trajectories=30, params={"eval_every": 5})["id"]
+            reference = create(client, seed=8, trajectories=30, params={"eval_every": 5})["id"]
+            client.post(f"/api/sessions/{sid}/start")
+            deadline = time.monotonic() + 120
+            while client.get(f"/api/sessions/{sid}").json()["progress"]["trajectories"] < 4:
+                assert time.monotonic() < deadline
+                time.sleep(0.05)
+            pid = worker_pid(client, sid)
+        # a machine crash: the server and its worker die at once, nothing is shut down cleanly
+        srv.process.kill()
+        os.kill(pid, signal.SIGKILL)
+        srv.process.wait()
+    finally:
+        if srv.process.poll() is None:
+            stop_server(srv)
+    srv2 = start_server(tmp_path / "a")
+    try:
+        with srv2.client() as client:
+            assert client.get(f"/api/sessions/{sid}").json()["status"] == "interrupted"
+            assert client.post(f"/api/sessions/{sid}/resume").status_code == 200
+            client.post(f"/api/sessions/{reference}/start")
+            wait_status(client, sid, ("finished",), timeout=240)
+            wait_status(client, reference, ("finished",), timeout=240)
+            assert (
+                client.get(f"/api/sessions/{sid}/curve").json()
+                == client.get(f"/api/sessions/{reference}/curve").json()
+            )
+    finally:
+        stop_server(srv2)
+    with Repository(tmp_path / "a" / "erlab.db") as repo:
+        a, b = repo.latest_snapshot(sid), repo.latest_snapshot(reference)
+        assert a is not None and b is not None and a.l == b.l == 30
+        np.testing.assert_array_equal(a.theta, b.theta)
