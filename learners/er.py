@@ -13,6 +13,7 @@ The updates themselves run in one compiled kernel per stage (``learners._replay`
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -21,6 +22,9 @@ from learners import _replay
 from learners.config import ERConfig
 from learners.memory import SampleMemory
 from learners.rbf import Approximator
+
+PROGRESS_CHUNK = 1 << 20
+"""Updates per kernel call in a stage; progress is reported between calls."""
 
 
 class ERLearner:
@@ -35,6 +39,8 @@ class ERLearner:
         self.sarsa = sarsa
         self.replay_trajectories = trajectories
         self.theta = approx.zeros()
+        self.progress: Callable[[float], None] | None = None
+        """Called with the fraction done between chunks of a long update stage."""
 
     def begin_trajectory(self) -> None:
         pass
@@ -52,6 +58,19 @@ class ERLearner:
         points = self.approx.grid.points
         th = _replay.to_padded(self.theta, points)
         n = memory.size
+        grid = (self.approx.grid.low, self.approx.widths, self.approx.counts, self.approx.kappas)
+        data = (
+            memory.x[:n],
+            memory.x_next[:n],
+            memory.u_index[:n],
+            memory.u_next_index[:n],
+            memory.r[:n],
+            memory.terminal[:n],
+            self.cfg.alpha,
+            self.gamma,
+            self.sarsa,
+            *grid,
+        )
         if self.replay_trajectories:
             # N·l trajectories (paper); with the fixed budget, as many as give about updates_per_stage
             count = (
@@ -60,45 +79,28 @@ class ERLearner:
                 else max(1, round(self.cfg.updates_per_stage / max(1.0, n / memory.n_traj)))
             )
             order = rng.integers(0, memory.n_traj, count)
-            mean_td = _replay.replay_trajectories(
-                th,
-                order,
-                memory.traj_start[: memory.n_traj],
-                memory.traj_len[: memory.n_traj],
-                memory.x[:n],
-                memory.x_next[:n],
-                memory.u_index[:n],
-                memory.u_next_index[:n],
-                memory.r[:n],
-                memory.terminal[:n],
-                self.cfg.alpha,
-                self.gamma,
-                self.sarsa,
-                self.approx.grid.low,
-                self.approx.widths,
-                self.approx.counts,
-                self.approx.kappas,
-            )
-            updates = int(memory.traj_len[order].sum())
+            starts, lens = memory.traj_start[: memory.n_traj], memory.traj_len[: memory.n_traj]
+            per_item = lens[order]
+            chunk = max(1, PROGRESS_CHUNK // max(1, int(per_item.mean())))
+
+            def run(part: np.ndarray) -> float:
+                return float(_replay.replay_trajectories(th, part, starts, lens, *data))
         else:
             order = rng.integers(0, n, self.stage_size(memory))
-            mean_td = _replay.replay_samples(
-                th,
-                order,
-                memory.x[:n],
-                memory.x_next[:n],
-                memory.u_index[:n],
-                memory.u_next_index[:n],
-                memory.r[:n],
-                memory.terminal[:n],
-                self.cfg.alpha,
-                self.gamma,
-                self.sarsa,
-                self.approx.grid.low,
-                self.approx.widths,
-                self.approx.counts,
-                self.approx.kappas,
-            )
-            updates = int(order.shape[0])
+            per_item = np.ones(order.shape[0], np.int64)
+            chunk = PROGRESS_CHUNK
+
+            def run(part: np.ndarray) -> float:
+                return float(_replay.replay_samples(th, part, *data))
+
+        # One kernel call per chunk: the same updates in the same order, with progress between chunks.
+        total_td, updates = 0.0, 0
+        for begin in range(0, order.shape[0], chunk):
+            part = order[begin : begin + chunk]
+            done = int(per_item[begin : begin + chunk].sum())
+            total_td += run(part) * done
+            updates += done
+            if self.progress is not None and order.shape[0] > chunk:
+                self.progress(min(1.0, (begin + chunk) / order.shape[0]))
         self.theta = _replay.from_padded(th, points)
-        return {"updates": updates, "mean_abs_td": float(mean_td)}
+        return {"updates": updates, "mean_abs_td": total_td / max(updates, 1)}

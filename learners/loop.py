@@ -96,6 +96,8 @@ class LearningSession:
         self.curve: list[dict[str, float]] = []
         self.wall_learning = 0.0
         self.pruned = 0
+        self.observer: Callable[[int, FloatArray, FloatArray, float, dict[str, Any]], None] | None = None
+        """Called after every plant step with (τ, x_{k+1}, u_k, r_{k+1}, info): for live views."""
 
     @property
     def theta(self) -> FloatArray:
@@ -133,6 +135,8 @@ class LearningSession:
         n = 0
         for tau in range(T):
             x_next, r, term, info = self.plant.step(self.actions[a])
+            if self.observer is not None:
+                self.observer(tau, x_next, self.actions[a], r, info)
             X[tau], U[tau], R[tau], Xn[tau], ui[tau], terminal[tau] = x, self.actions[a], r, x_next, a, term
             # The action at x′ is drawn now: SARSA's u′, and the next sample's u.
             a_next, explored_next = self._choose(x_next, a, tau + 1 < guided_steps)

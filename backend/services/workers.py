@@ -54,6 +54,11 @@ def worker_main(db_path: str, session_id: int, pause: MpEvent, stop: MpEvent, ev
         repo.set_status(session_id, "running")
         events.put(("status", session_id, {"status": "running", "trajectories": session.l}))
         recorder = Recorder(repo, session_id, session)
+        session.observer = _StateFeed(session_id, session, events)
+        if hasattr(session.learner, "progress"):
+            session.learner.progress = lambda fraction: events.put(
+                ("stage_progress", session_id, {"l": session.l, "fraction": fraction})
+            )
         final = "finished"
         while not session.done:
             if stop.is_set():
@@ -76,6 +81,48 @@ def worker_main(db_path: str, session_id: int, pause: MpEvent, stop: MpEvent, ev
             events.put(("status", session_id, {"status": "failed", "error": reason}))
     finally:
         repo.close()
+
+
+class _StateFeed:
+    """The live plant state (and camera frame) of the running trial, at most FEED_HZ messages a second."""
+
+    FEED_HZ = 30.0
+
+    def __init__(self, session_id: int, session: Any, events: Any) -> None:
+        self.session_id = session_id
+        self.session = session
+        self.events = events
+        self.last = 0.0
+
+    def __call__(self, tau: int, x: Any, u: Any, r: float, info: dict[str, Any]) -> None:
+        now = time.monotonic()
+        if now - self.last < 1.0 / self.FEED_HZ:
+            return
+        self.last = now
+        message: dict[str, Any] = {
+            "l": self.session.l + 1,
+            "tau": tau,
+            "x": x.tolist(),
+            "u": u.tolist(),
+            "r": r,
+            "t": time.time(),
+        }
+        frame = info.get("frame")
+        if frame is not None:
+            message["frame_jpeg"] = jpeg_base64(frame)
+            message["ball_visible"] = bool(info.get("ball_visible", False))
+        self.events.put(("state", self.session_id, message))
+
+
+def jpeg_base64(frame: Any) -> str:
+    import base64
+    import io
+
+    from PIL import Image
+
+    buf = io.BytesIO()
+    Image.fromarray(frame).save(buf, format="JPEG", quality=80)
+    return base64.b64encode(buf.getvalue()).decode("ascii")
 
 
 @dataclass

@@ -343,3 +343,33 @@ def test_server_killed_and_restarted_resumes_interrupted_sessions_to_the_same_th
         a, b = repo.latest_snapshot(sid), repo.latest_snapshot(reference)
         assert a is not None and b is not None and a.l == b.l == 30
         np.testing.assert_array_equal(a.theta, b.theta)
+
+
+def test_the_stream_carries_a_throttled_state_feed_and_goalkeeper_camera(server: LabServer) -> None:
+    import base64
+
+    with server.client() as client:
+        sid = create(
+            client,
+            plant="goalkeeper",
+            algorithm="er-sarsa-samples",
+            trajectories=30,
+            params={"eval_every": 10},
+        )["id"]
+        with connect(f"{server.ws_url}/api/sessions/{sid}/stream?token={server.token}") as ws:
+            json.loads(ws.recv(timeout=10))
+            client.post(f"/api/sessions/{sid}/start")
+            states = []
+            while True:
+                msg = json.loads(ws.recv(timeout=120))
+                if msg["type"] == "state":
+                    states.append(msg)
+                if msg["type"] == "status" and msg["status"] in ("finished", "failed"):
+                    assert msg["status"] == "finished"
+                    break
+    assert len(states) >= 2
+    gaps = np.diff([s["t"] for s in states])
+    assert gaps.min() >= 1 / 30 - 0.005  # ≤ 30 Hz
+    jpeg = base64.b64decode(states[-1]["frame_jpeg"])
+    assert jpeg[:2] == b"\xff\xd8"  # a JPEG frame from the goalkeeper's camera
+    assert len(states[-1]["x"]) == 2

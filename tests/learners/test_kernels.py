@@ -142,3 +142,26 @@ def test_one_update_equals_eq9_by_hand() -> None:
         *grid_args(approx),
     )
     np.testing.assert_allclose(_replay.from_padded(th, grid.points), expected, rtol=1e-12, atol=1e-14)
+
+
+def test_a_stage_in_chunks_equals_one_call(monkeypatch: pytest.MonkeyPatch) -> None:
+    from learners import LearningSession, resolve, simulated
+    from learners import er as er_module
+
+    def run(chunk: int) -> tuple[np.ndarray, list[float]]:
+        monkeypatch.setattr(er_module, "PROGRESS_CHUNK", chunk)
+        s = LearningSession(
+            simulated("pendulum"),
+            "er-q-trajectories",
+            resolve("er-q-trajectories", "pendulum", {"trajectories": 4}),
+            seed=2,
+        )
+        seen: list[float] = []
+        s.learner.progress = seen.append  # type: ignore[union-attr]
+        s.run()
+        return s.theta.copy(), seen
+
+    whole, none_seen = run(1 << 30)
+    chunked, seen = run(1000)
+    np.testing.assert_array_equal(whole, chunked)
+    assert none_seen == [] and seen[-1] == 1.0 and len(seen) > 10
