@@ -134,10 +134,13 @@ def run_recorded(
     repo.discard_after(session_id, session.l)
     repo.set_status(session_id, "running")
     while not session.done and (stop_after is None or session.l < stop_after):
-        for event in session.step():
+
+        def forward(event: Event) -> None:
             recorder(event)
             if on_event is not None:
                 on_event(event)
+
+        session.step(forward)
         recorder.snapshot()
     repo.set_status(session_id, "finished" if session.done else "paused")
     return session

@@ -1,6 +1,7 @@
 """Compiled replay kernels: Algorithm 2 (separate samples) and Algorithm 3 (trajectories), for the Q-learning
 and SARSA temporal differences of eq. (9). One call performs a whole update stage; no Python runs per
-update. The sample order comes from the caller (drawn with the session's numpy Generator), so a stage is
+update, and the GIL is released while they run (``nogil``) so the worker's other threads — its event
+feed above all — keep going during a long stage. The sample order comes from the caller (drawn with the session's numpy Generator), so a stage is
 reproducible and resumable from the Generator's state alone.
 
 Formulation (exact, memory-light):
@@ -101,7 +102,7 @@ def _update(
     return delta
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def replay_samples(
     th: np.ndarray,
     order: np.ndarray,
@@ -150,7 +151,7 @@ def replay_samples(
     return total / max(order.shape[0], 1)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def replay_trajectories(
     th: np.ndarray,
     traj_order: np.ndarray,

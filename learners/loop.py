@@ -64,6 +64,19 @@ def _guide_for(name: str) -> Callable[[FloatArray], float] | None:
     return None
 
 
+class _Emitter(list[Event]):
+    """A list of events that tells a subscriber about each one as it is appended."""
+
+    def __init__(self, on_event: Callable[[Event], None] | None) -> None:
+        super().__init__()
+        self._on_event = on_event
+
+    def append(self, event: Event) -> None:
+        super().append(event)
+        if self._on_event is not None:
+            self._on_event(event)
+
+
 class LearningSession:
     def __init__(
         self,
@@ -177,11 +190,14 @@ class LearningSession:
             rng=np.random.default_rng(self.seed + 10**6),
         )
 
-    def step(self) -> list[Event]:
-        """One pass of Algorithm 1's outer loop: a trajectory, its learning stage, maybe an evaluation."""
+    def step(self, on_event: Callable[[Event], None] | None = None) -> list[Event]:
+        """One pass of Algorithm 1's outer loop: a trajectory, its learning stage, maybe an evaluation.
+
+        ``on_event`` sees each event the moment it happens (the trajectory before its learning stage);
+        the list returned holds them all."""
         if self.done:
             raise RuntimeError("session already ran all its trajectories")
-        events: list[Event] = []
+        events = _Emitter(on_event)
         if self.l == 0:
             events.append(self._evaluation_event())
         traj = self.collect()
@@ -198,6 +214,7 @@ class LearningSession:
                     "interaction_time": self.interaction_time,
                     "samples": self.memory.size,
                     "exploration": self.explorer.state(),
+                    "ended_at": time.time(),
                 },
             )
         )
@@ -213,7 +230,7 @@ class LearningSession:
         )
         if self.l % self.cfg.eval_every == 0 or self.done:
             events.append(self._evaluation_event())
-        return events
+        return list(events)
 
     def _evaluation_event(self) -> Event:
         ev = self.evaluate()
@@ -226,9 +243,7 @@ class LearningSession:
 
     def run(self, on_event: Callable[[Event], None] | None = None) -> list[dict[str, float]]:
         while not self.done:
-            for event in self.step():
-                if on_event is not None:
-                    on_event(event)
+            self.step(on_event)
         return self.curve
 
     # --- resume ------------------------------------------------------------------------------------

@@ -16,7 +16,7 @@ from learners.memory import SampleMemory
 from learners.rbf import Approximator, expand_into, factors_into, greedy
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def lstdq_system(
     theta: np.ndarray,
     x: np.ndarray,

@@ -152,6 +152,9 @@ class Repository:
             raise NotFoundError(f"session {session_id} does not exist")
         return self._session(rows[0])
 
+    def session_exists(self, session_id: int) -> bool:
+        return bool(self._read("SELECT 1 FROM sessions WHERE id = ?", (session_id,)))
+
     def list_sessions(
         self,
         *,

@@ -1,14 +1,17 @@
 """The token that guards every route but ``/api/health``, as Jupyter does it: ``Authorization: Bearer``,
-or a cookie set by opening ``/?token=<token>``; plus a request-body size limit."""
+or a cookie set by opening ``/?token=<token>``; plus a request-body size limit. Plain ASGI middleware, so
+it costs microseconds and leaves WebSockets to check the token themselves (``presented_token``)."""
 
 from __future__ import annotations
 
 import hmac
+import json
+from collections.abc import Mapping
+from http.cookies import SimpleCookie
+from typing import Any
+from urllib.parse import parse_qs
 
-from starlette.middleware.base import BaseHTTPMiddleware, RequestResponseEndpoint
-from starlette.requests import Request
-from starlette.responses import JSONResponse, RedirectResponse, Response
-from starlette.types import ASGIApp
+from starlette.types import ASGIApp, Receive, Scope, Send
 
 COOKIE = "erlab_token"
 OPEN_PATHS = ("/api/health",)
@@ -20,39 +23,88 @@ def token_ok(presented: str | None, token: str) -> bool:
 
 
 def presented_token(
-    request_headers: dict[str, str] | object, cookies: dict[str, str], query: dict[str, str]
+    headers: Mapping[str, str], cookies: Mapping[str, str], query: Mapping[str, str]
 ) -> str | None:
-    auth = getattr(request_headers, "get", lambda _k, _d=None: None)("authorization")
+    auth = headers.get("authorization")
     if auth and auth.lower().startswith("bearer "):
-        return str(auth[7:].strip())
+        return auth[7:].strip()
     return cookies.get(COOKIE) or query.get("token")
 
 
-class TokenMiddleware(BaseHTTPMiddleware):
+def _headers(scope: Scope) -> dict[str, str]:
+    return {k.decode("latin-1").lower(): v.decode("latin-1") for k, v in scope.get("headers", [])}
+
+
+def _cookies(headers: Mapping[str, str]) -> dict[str, str]:
+    jar: SimpleCookie = SimpleCookie()
+    try:
+        jar.load(headers.get("cookie", ""))
+    except Exception:  # a malformed cookie header is the same as none
+        return {}
+    return {k: m.value for k, m in jar.items()}
+
+
+async def _reply(
+    send: Send, status: int, body: dict[str, Any], headers: list[tuple[bytes, bytes]] | None = None
+) -> None:
+    payload = json.dumps(body).encode()
+    await send(
+        {
+            "type": "http.response.start",
+            "status": status,
+            "headers": [
+                (b"content-type", b"application/json"),
+                (b"content-length", str(len(payload)).encode()),
+                *(headers or []),
+            ],
+        }
+    )
+    await send({"type": "http.response.body", "body": payload})
+
+
+class TokenMiddleware:
     def __init__(self, app: ASGIApp, token: str) -> None:
-        super().__init__(app)
+        self.app = app
         self.token = token
 
-    async def dispatch(self, request: Request, call_next: RequestResponseEndpoint) -> Response:
-        length = request.headers.get("content-length")
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        headers = _headers(scope)
+        length = headers.get("content-length")
         if length is not None and length.isdigit() and int(length) > MAX_BODY:
-            return JSONResponse({"detail": f"request body over {MAX_BODY} bytes"}, status_code=413)
-        path = request.url.path
+            await _reply(send, 413, {"detail": f"request body over {MAX_BODY} bytes"})
+            return
+        path: str = scope["path"]
         if path in OPEN_PATHS:
-            return await call_next(request)
-        query_token = request.query_params.get("token")
-        if not path.startswith("/api") and query_token is not None:
-            if not token_ok(query_token, self.token):
-                return JSONResponse({"detail": "wrong token"}, status_code=401)
-            response = RedirectResponse(url=path, status_code=303)
-            response.set_cookie(COOKIE, self.token, httponly=True, samesite="strict")
-            return response
-        if not token_ok(presented_token(request.headers, dict(request.cookies), {}), self.token):
-            if not path.startswith("/api"):
-                return JSONResponse(
-                    {"detail": "open the login URL printed at start (/?token=…)"}, status_code=401
-                )
-            return JSONResponse(
-                {"detail": "missing or wrong token"}, status_code=401, headers={"WWW-Authenticate": "Bearer"}
+            await self.app(scope, receive, send)
+            return
+        query = {k: v[0] for k, v in parse_qs(scope.get("query_string", b"").decode("latin-1")).items()}
+        if not path.startswith("/api") and "token" in query:
+            if not token_ok(query["token"], self.token):
+                await _reply(send, 401, {"detail": "wrong token"})
+                return
+            cookie = f"{COOKIE}={self.token}; HttpOnly; SameSite=Strict; Path=/"
+            await send(
+                {
+                    "type": "http.response.start",
+                    "status": 303,
+                    "headers": [
+                        (b"location", path.encode()),
+                        (b"set-cookie", cookie.encode()),
+                        (b"content-length", b"0"),
+                    ],
+                }
             )
-        return await call_next(request)
+            await send({"type": "http.response.body", "body": b""})
+            return
+        if not token_ok(presented_token(headers, _cookies(headers), {}), self.token):
+            if not path.startswith("/api"):
+                await _reply(send, 401, {"detail": "open the login URL printed at start (/?token=…)"})
+            else:
+                await _reply(
+                    send, 401, {"detail": "missing or wrong token"}, [(b"www-authenticate", b"Bearer")]
+                )
+            return
+        await self.app(scope, receive, send)

@@ -5,6 +5,7 @@ workers that die."""
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import multiprocessing as mp
 import os
@@ -35,6 +36,7 @@ def summarize(kind: str, data: dict[str, Any]) -> dict[str, Any]:
             "return": data["return"],
             "interaction_time": data["interaction_time"],
             "samples": data["samples"],
+            "ended_at": data["ended_at"],
         }
     if kind == "evaluation":
         return {k: data[k] for k in ("trajectory", "interaction_time", "return") if k in data}
@@ -47,6 +49,9 @@ def worker_main(db_path: str, session_id: int, pause: MpEvent, stop: MpEvent, ev
     """Run or resume one session until it finishes, or pause/stop is asked (checked between steps)."""
     from backend.recording import Recorder, load_session
 
+    # Learning is batch work: let the server, its streams and real-time rig loops go first.
+    with contextlib.suppress(OSError):
+        os.nice(5)
     repo = Repository(db_path)
     try:
         session = load_session(repo, session_id)
@@ -67,9 +72,12 @@ def worker_main(db_path: str, session_id: int, pause: MpEvent, stop: MpEvent, ev
             if pause.is_set():
                 final = "paused"
                 break
-            for event in session.step():
+
+            def forward(event: Any) -> None:
                 recorder(event)
                 events.put((event.kind, session_id, summarize(event.kind, event.data)))
+
+            session.step(forward)
             recorder.snapshot()
         repo.set_status(session_id, final)
         events.put(("status", session_id, {"status": final, "trajectories": session.l}))

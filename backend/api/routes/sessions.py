@@ -165,9 +165,13 @@ def delete_session(session_id: int, lab: LabDep) -> None:
 
 
 @router.get("/{session_id}/curve")
-def get_curve(session_id: int, repo: RepoDep, since: int = -1) -> list[dict[str, Any]]:
-    load(repo, session_id)
-    return repo.curve(session_id, since=since)
+async def get_curve(session_id: int, repo: RepoDep, since: int = -1) -> list[dict[str, Any]]:
+    # the hottest route (every open page polls or resyncs it): two indexed reads, done on the event loop
+    # instead of a thread hop
+    points = repo.curve(session_id, since=since)
+    if not points and not repo.session_exists(session_id):
+        not_found(f"session {session_id} does not exist")
+    return points
 
 
 @router.get("/{session_id}/policy")

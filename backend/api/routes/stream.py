@@ -18,7 +18,7 @@ router = APIRouter(tags=["stream"])
 
 async def _authorized(ws: WebSocket) -> LabState | None:
     lab: LabState = ws.app.state.lab
-    if not token_ok(presented_token(ws.headers, dict(ws.cookies), dict(ws.query_params)), lab.token):
+    if not token_ok(presented_token(ws.headers, ws.cookies, ws.query_params), lab.token):
         # accept, then close with a code a browser can read (a refused handshake is an anonymous 403)
         await ws.accept()
         await ws.close(code=4401, reason="missing or wrong token")
