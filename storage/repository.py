@@ -259,6 +259,14 @@ class Repository:
 
         self._writer.run(job)
 
+    def latest_counters(self, session_id: int) -> dict[str, Any]:
+        """The counters stored with the latest snapshot (no θ): l, k, updates, exploration, ..."""
+        rows = self._read("SELECT state FROM snapshots WHERE session_id = ? ORDER BY l DESC LIMIT 1", (session_id,))
+        if not rows:
+            return {}
+        state = json.loads(rows[0][0])
+        return {k: v for k, v in state.items() if k in ("l", "k", "updates", "exploration")}
+
     def latest_snapshot(self, session_id: int) -> Snapshot | None:
         rows = self._read(
             "SELECT l, interaction_time, theta, theta_shape, state FROM snapshots WHERE session_id = ? ORDER BY l DESC LIMIT 1",

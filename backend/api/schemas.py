@@ -38,6 +38,8 @@ class Progress(BaseModel):
     total_trajectories: int
     samples: int
     interaction_seconds: float
+    updates: int
+    exploration: dict[str, float]
     latest_return: float | None
 
 

@@ -64,6 +64,8 @@ def test_a_session_runs_to_completion_with_curve_policy_and_trajectories(server:
         assert done["status"] == "finished", done
         assert done["progress"]["trajectories"] == 6 and done["progress"]["samples"] == 1800
         assert done["progress"]["interaction_seconds"] == pytest.approx(9.0)
+        assert done["progress"]["updates"] == 10 * 300 * (1 + 2 + 3 + 4 + 5 + 6)  # N·l·T after each l
+        assert done["progress"]["exploration"]["epsilon"] == pytest.approx(0.9886**6)
         curve = client.get(f"/api/sessions/{sid}/curve").json()
         assert [p["trajectory"] for p in curve] == [0, 2, 4, 6]
         assert client.get(f"/api/sessions/{sid}/curve", params={"since": 2}).json() == curve[2:]

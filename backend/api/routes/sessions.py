@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-import math
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Query
@@ -27,6 +26,7 @@ def session_out(repo: Repository, rec: SessionRecord) -> SessionOut:
     curve = repo.curve(rec.id, since=-1) if rec.status != "created" else []
     total = int(rec.config.get("trajectories", 0))
     ts = plants.spec(rec.plant).ts
+    counters = repo.latest_counters(rec.id) if rec.trajectories else {}
     return SessionOut(
         id=rec.id,
         experiment_id=rec.experiment_id,
@@ -45,6 +45,8 @@ def session_out(repo: Repository, rec: SessionRecord) -> SessionOut:
             total_trajectories=total,
             samples=rec.samples,
             interaction_seconds=rec.samples * ts,
+            updates=int(counters.get("updates", 0)),
+            exploration=counters.get("exploration", {}),
             latest_return=curve[-1]["return"] if curve else None,
         ),
     )
@@ -222,6 +224,7 @@ def get_trajectory(session_id: int, l: int, repo: RepoDep) -> dict[str, Any]:
     b = blocks[0]
     meta = next((t for t in repo.trajectories(session_id) if t["l"] == l), {})
     ts = plants.spec(rec.plant).ts
+    counters = repo.latest_counters(rec.id) if rec.trajectories else {}
     return {
         "l": l,
         "first_k": b.first_k,
@@ -263,7 +266,3 @@ def export(session_id: int, repo: RepoDep, format: str = "csv", what: str = "sam
         media_type="text/csv",
         headers={"Content-Disposition": f'attachment; filename="session-{session_id}-{what}.csv"'},
     )
-
-
-def finite_or_none(value: float | None) -> float | None:
-    return None if value is None or not math.isfinite(value) else value
