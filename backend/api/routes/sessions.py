@@ -224,7 +224,6 @@ def get_trajectory(session_id: int, l: int, repo: RepoDep) -> dict[str, Any]:
     b = blocks[0]
     meta = next((t for t in repo.trajectories(session_id) if t["l"] == l), {})
     ts = plants.spec(rec.plant).ts
-    counters = repo.latest_counters(rec.id) if rec.trajectories else {}
     return {
         "l": l,
         "first_k": b.first_k,
