@@ -261,7 +261,9 @@ class Repository:
 
     def latest_counters(self, session_id: int) -> dict[str, Any]:
         """The counters stored with the latest snapshot (no θ): l, k, updates, exploration, ..."""
-        rows = self._read("SELECT state FROM snapshots WHERE session_id = ? ORDER BY l DESC LIMIT 1", (session_id,))
+        rows = self._read(
+            "SELECT state FROM snapshots WHERE session_id = ? ORDER BY l DESC LIMIT 1", (session_id,)
+        )
         if not rows:
             return {}
         state = json.loads(rows[0][0])

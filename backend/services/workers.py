@@ -151,6 +151,7 @@ class WorkerPool:
         self._events: Any = self._ctx.Queue()
         self._running: dict[int, _Running] = {}
         self._waiting: deque[int] = deque()
+        self._resubmit: set[int] = set()
         self._lock = threading.Lock()
         self._closing = False
         self._monitor = threading.Thread(target=self._monitor_loop, name="erlab-worker-monitor", daemon=True)
@@ -160,9 +161,16 @@ class WorkerPool:
     def submit(self, session_id: int) -> str:
         """Queue a session to run; it starts when a worker slot is free. Returns 'queued'."""
         with self._lock:
-            if session_id in self._running or session_id in self._waiting:
+            if session_id in self._waiting:
                 return "queued"
-            self._waiting.append(session_id)
+            running = self._running.get(session_id)
+            if running is not None:
+                if not (running.pause.is_set() or running.stop.is_set()):
+                    return "running"
+                # resumed while its last worker is still winding down: run again once that one has ended
+                self._resubmit.add(session_id)
+            else:
+                self._waiting.append(session_id)
         self.repo.set_status(session_id, "queued")
         self._publish("status", session_id, {"status": "queued"})
         self._start_waiting()
@@ -277,6 +285,15 @@ class WorkerPool:
             code = running.process.exitcode
             with self._lock:
                 self._running.pop(session_id, None)
+                if session_id in self._resubmit:
+                    self._resubmit.discard(session_id)
+                    self._waiting.append(session_id)
+                    resubmitted = True
+                else:
+                    resubmitted = False
+            if resubmitted:
+                self.repo.set_status(session_id, "queued")
+                self._publish("status", session_id, {"status": "queued"})
             if code != 0:
                 try:
                     status = self.repo.get_session(session_id).status

@@ -1,40 +1,141 @@
-// Typed client for the lab's HTTP API. Types mirror the service's OpenAPI schema.
+// Typed client for the lab's HTTP API. The types mirror the service's OpenAPI schema
+// (tests/frontend/test_api_types.py checks the field names against /openapi.json).
 
 export interface Health {
   status: string;
   version: string;
   database: string;
   zenoh: Record<string, unknown>;
+  workers: { size: number; running: number[]; queued: number[] };
 }
 
+export interface StateDim { name: string; unit: string; low: number; high: number; wraps: boolean }
 export interface PlantSummary {
   name: string;
   title: string;
   ts: number;
   gamma: number;
   trial_steps: number;
-  state: { name: string; unit: string; low: number; high: number; wraps: boolean }[];
+  state: StateDim[];
   action: { name: string; unit: string; low: number; high: number }[];
+  actions: number[][];
+  episodic: boolean;
 }
+
+export interface Hyperparameter { name: string; type: string; default: unknown; range: [number, number] | null; doc: string }
+export interface AlgorithmInfo { name: string; summary: string; hyperparameters: Record<string, Hyperparameter[]> }
+
+export interface Progress {
+  trajectories: number;
+  total_trajectories: number;
+  samples: number;
+  interaction_seconds: number;
+  updates: number;
+  exploration: Record<string, number>;
+  latest_return: number | null;
+}
+
+export interface Session {
+  id: number;
+  experiment_id: number | null;
+  plant: string;
+  source: string;
+  algorithm: string;
+  seed: number;
+  status: string;
+  config: Record<string, unknown>;
+  created_at: number;
+  started_at: number | null;
+  finished_at: number | null;
+  error: string | null;
+  progress: Progress;
+}
+
+export interface SessionPage { items: Session[]; offset: number; limit: number }
+export interface CurvePoint { trajectory: number; interaction_time: number; return: number }
+export interface PolicyMap {
+  l: number;
+  dims: number[];
+  names: string[];
+  x: number[];
+  y: number[];
+  action: number[][];
+  action_index: number[][];
+  q_max: number[][];
+}
+export interface TrajectoryData { l: number; t: number[]; states: number[][]; actions: number[][]; rewards: number[]; outcome: string | null }
+export interface Experiment {
+  id: number;
+  name: string;
+  plant: string;
+  algorithms: string[];
+  runs: number;
+  params: Record<string, unknown>;
+  created_at: number;
+  sessions: Session[];
+}
+export interface Band { time: number[]; mean: number[]; min: number[]; max: number[]; ci_low: number[]; ci_high: number[]; runs: number }
+export interface ExperimentCurves { experiment: number; algorithms: Record<string, Band> }
+export interface Reference { plant: string; mean_return: number | null; grid: number | null; note: string }
+
+export interface FieldError { loc: (string | number)[]; msg: string; type: string }
 
 export class ApiError extends Error {
   constructor(
     readonly status: number,
     readonly detail: unknown,
   ) {
-    super(`HTTP ${status}`);
+    super(typeof detail === "string" ? detail : `HTTP ${status}`);
+  }
+
+  fieldErrors(): FieldError[] {
+    return Array.isArray(this.detail) ? (this.detail as FieldError[]) : [];
   }
 }
 
-async function getJson<T>(path: string): Promise<T> {
-  const response = await fetch(path, { headers: { Accept: "application/json" } });
+async function request<T>(method: string, path: string, body?: unknown): Promise<T> {
+  const response = await fetch(path, {
+    method,
+    headers: body === undefined ? { Accept: "application/json" } : { Accept: "application/json", "Content-Type": "application/json" },
+    body: body === undefined ? undefined : JSON.stringify(body),
+  });
+  if (response.status === 204) return undefined as T;
+  const payload: unknown = await response.json().catch(() => null);
   if (!response.ok) {
-    throw new ApiError(response.status, await response.json().catch(() => null));
+    const detail = payload && typeof payload === "object" && "detail" in payload ? (payload as { detail: unknown }).detail : payload;
+    throw new ApiError(response.status, detail);
   }
-  return (await response.json()) as T;
+  return payload as T;
 }
 
 export const api = {
-  health: () => getJson<Health>("/api/health"),
-  plants: () => getJson<PlantSummary[]>("/api/plants"),
+  health: () => request<Health>("GET", "/api/health"),
+  plants: () => request<PlantSummary[]>("GET", "/api/plants"),
+  reference: (plant: string) => request<Reference>("GET", `/api/plants/${plant}/reference`),
+  algorithms: () => request<AlgorithmInfo[]>("GET", "/api/algorithms"),
+  sessions: (query: Record<string, string> = {}) =>
+    request<SessionPage>("GET", `/api/sessions?${new URLSearchParams({ limit: "500", ...query })}`),
+  session: (id: number) => request<Session>("GET", `/api/sessions/${id}`),
+  createSession: (body: { plant: string; algorithm: string; params: Record<string, unknown>; seed: number; trajectories?: number }) =>
+    request<Session>("POST", "/api/sessions", body),
+  control: (id: number, action: "start" | "pause" | "resume" | "stop") => request<Session>("POST", `/api/sessions/${id}/${action}`),
+  deleteSession: (id: number) => request<void>("DELETE", `/api/sessions/${id}`),
+  curve: (id: number, since = -1) => request<CurvePoint[]>("GET", `/api/sessions/${id}/curve?since=${since}`),
+  policy: (id: number, resolution = 60) => request<PolicyMap>("GET", `/api/sessions/${id}/policy?resolution=${resolution}`),
+  trajectory: (id: number, l: number) => request<TrajectoryData>("GET", `/api/sessions/${id}/trajectories/${l}`),
+  samples: (id: number, offset: number, limit: number) =>
+    request<{ total: number; samples: { x: number[][] } }>("GET", `/api/sessions/${id}/samples?offset=${offset}&limit=${limit}`),
+  createExperiment: (body: { name: string; plant: string; algorithms: string[]; runs: number; trajectories?: number; params: Record<string, unknown> }) =>
+    request<Experiment>("POST", "/api/experiments", body),
+  experiment: (id: number) => request<Experiment>("GET", `/api/experiments/${id}`),
+  experimentCurves: (id: number) => request<ExperimentCurves>("GET", `/api/experiments/${id}/curves`),
 };
+
+export type StreamMessage =
+  | { type: "hello"; status?: string }
+  | { type: "evaluation"; session: number; trajectory: number; interaction_time: number; return: number }
+  | { type: "trajectory"; session: number; l: number; length: number; return: number; outcome: string | null; samples: number }
+  | { type: "status"; session: number; status: string; error?: string }
+  | { type: "stage"; session: number; updates: number; total_updates: number; seconds: number }
+  | { type: "stage_progress"; session: number; l: number; fraction: number }
+  | { type: "state"; session: number; l: number; tau: number; x: number[]; u: number[]; frame_jpeg?: string };

@@ -1,48 +1,50 @@
-import { api, type PlantSummary } from "./api";
+import { api } from "./api";
+import { el } from "./components/dom";
+import { experimentPage, newExperimentPage } from "./pages/experiment";
+import { newSessionPage } from "./pages/newSession";
+import { sessionPage } from "./pages/session";
+import { sessionsPage } from "./pages/sessions";
 import "./style.css";
 
-function el<K extends keyof HTMLElementTagNameMap>(tag: K, text?: string): HTMLElementTagNameMap[K] {
-  const node = document.createElement(tag);
-  if (text !== undefined) node.textContent = text;
-  return node;
-}
+let cleanup: () => void = () => undefined;
 
-function plantRow(plant: PlantSummary): HTMLTableRowElement {
-  const row = el("tr");
-  const dims = plant.state.map((s) => `${s.name} [${s.unit}]`).join(", ");
-  for (const cell of [plant.title, dims, `${plant.ts * 1000} ms`, String(plant.gamma), String(plant.trial_steps)]) {
-    row.append(el("td", cell));
+async function route(): Promise<void> {
+  cleanup();
+  cleanup = () => undefined;
+  const main = document.querySelector<HTMLElement>("main");
+  if (!main) return;
+  main.replaceChildren();
+  const hash = location.hash || "#/sessions";
+  const [, page, arg] = hash.split("/");
+  try {
+    if (page === "session" && arg) cleanup = await sessionPage(main, Number(arg));
+    else if (page === "experiment" && arg) cleanup = await experimentPage(main, Number(arg));
+    else if (page === "new") cleanup = await newSessionPage(main);
+    else if (page === "new-experiment") cleanup = await newExperimentPage(main);
+    else cleanup = await sessionsPage(main);
+  } catch (error) {
+    main.append(el("p", { class: "error" }, `could not load this page: ${String(error)}`));
   }
-  row.dataset.plant = plant.name;
-  return row;
 }
 
-async function main(): Promise<void> {
+async function start(): Promise<void> {
   const app = document.querySelector<HTMLDivElement>("#app");
   if (!app) return;
-  const header = el("header");
-  header.append(el("h1", "ER Lab"));
-  const status = el("p", "connecting…");
-  status.id = "status";
-  header.append(status);
-  app.append(header);
-
-  const table = el("table");
-  table.id = "plants";
-  const head = el("tr");
-  for (const title of ["Plant", "State", "Ts", "γ", "T"]) head.append(el("th", title));
-  table.append(head);
-  app.append(el("h2", "Plants"), table);
-
+  const status = el("span", { id: "status" }, "connecting…");
+  app.append(
+    el("header", {}, el("a", { href: "#/sessions", class: "brand" }, "ER Lab"), el("nav", {}, el("a", { href: "#/sessions" }, "Sessions"), el("a", { href: "#/new" }, "New session"), el("a", { href: "#/new-experiment" }, "New experiment")), status),
+    el("main"),
+  );
   try {
     const health = await api.health();
-    status.textContent = `service ${health.status} · version ${health.version} · zenoh ${String(health.zenoh.state)}`;
+    status.textContent = `service ${health.status} · v${health.version} · workers ${health.workers.size}`;
     status.dataset.state = health.status;
-    for (const plant of await api.plants()) table.append(plantRow(plant));
   } catch (error) {
     status.textContent = `service unreachable: ${String(error)}`;
     status.dataset.state = "error";
   }
+  window.addEventListener("hashchange", () => void route());
+  await route();
 }
 
-void main();
+void start();

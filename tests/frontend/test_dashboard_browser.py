@@ -1,4 +1,4 @@
-"""The dashboard in Debian's headless Chromium, driven by Playwright."""
+"""The dashboard in Debian's headless Chromium, driven by Playwright, against a real lab server."""
 
 from __future__ import annotations
 
@@ -6,9 +6,9 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-from playwright.sync_api import Browser, sync_playwright
+from playwright.sync_api import Browser, Page, expect, sync_playwright
 
-from tests.conftest import REPO, LabServer
+from tests.conftest import REPO, LabServer, start_server, stop_server
 
 CHROMIUM = "/usr/bin/chromium"
 FLAGS = [
@@ -22,6 +22,14 @@ FLAGS = [
     "--no-first-run",
 ]
 ARTIFACTS = REPO / "test-artifacts"
+pytestmark = pytest.mark.browser
+
+
+@pytest.fixture(scope="module")
+def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LabServer]:
+    srv = start_server(tmp_path_factory.mktemp("ui"))
+    yield srv
+    stop_server(srv)
 
 
 @pytest.fixture(scope="module")
@@ -33,18 +41,127 @@ def browser() -> Iterator[Browser]:
         b.close()
 
 
-@pytest.mark.browser
-def test_home_page_shows_service_and_plants(browser: Browser, lab_server: LabServer) -> None:
-    page = browser.new_page()
+@pytest.fixture
+def page(browser: Browser, server: LabServer) -> Iterator[Page]:
+    context = browser.new_context(viewport={"width": 1280, "height": 1000})
+    pg = context.new_page()
     errors: list[str] = []
-    page.on("console", lambda msg: errors.append(msg.text) if msg.type == "error" else None)
-    page.on("pageerror", lambda exc: errors.append(str(exc)))
-    page.goto(f"{lab_server.url}/?token={lab_server.token}")
-    page.wait_for_selector("#status[data-state='ok']", timeout=15_000)
-    assert "service ok" in page.inner_text("#status")
-    rows = page.locator("#plants tr[data-plant]")
-    assert rows.count() == 3
+    pg.on("console", lambda msg: errors.append(msg.text) if msg.type == "error" else None)
+    pg.on("pageerror", lambda exc: errors.append(str(exc)))
+    pg.goto(f"{server.url}/?token={server.token}")  # the login URL sets the cookie
+    expect(pg.locator("#status[data-state='ok']")).to_be_visible(timeout=15_000)
+    yield pg
+    # a test that provokes an error answer on purpose lists its status in ALLOWED_STATUS
+    allowed = getattr(pg, "allowed_status", set())
+    unexpected = [e for e in errors if not any(f"status of {code}" in e for code in allowed)]
+    assert unexpected == [], unexpected
+    context.close()
+
+
+def shot(page: Page, name: str) -> None:
     ARTIFACTS.mkdir(exist_ok=True)
-    page.screenshot(path=str(ARTIFACTS / "home.png"), full_page=True)
-    assert errors == []
-    page.close()
+    page.screenshot(path=str(ARTIFACTS / f"{name}.png"), full_page=True)
+
+
+def test_create_a_session_from_the_form_and_watch_it_learn(page: Page, server: LabServer) -> None:
+    page.goto(f"{server.url}/#/new")
+    page.select_option("select[name=plant]", "pendulum")
+    page.select_option("select[name=algorithm]", "er-q-samples")
+    expect(page.locator("input[name=alpha]")).to_have_value("0.1")  # the paper's default, pre-filled
+    expect(page.locator("#params")).to_contain_text("Learning rate")
+    page.fill("input[name=trajectories]", "12")
+    page.fill("input[name=eval_every]", "2")
+    shot(page, "new-session")
+    page.click("#create")
+    expect(page.locator("#session-status")).to_have_text("finished", timeout=120_000)
+    expect(page.locator("#curve")).to_have_attribute("data-points", "7", timeout=10_000)
+    canvas = page.locator("#policy-map")
+    expect(canvas).to_have_attribute("data-l", "12", timeout=20_000)
+    assert page.locator("#trajectory canvas").count() >= 1
+    shot(page, "session")
+
+
+def test_the_policy_map_changes_as_learning_goes_on(page: Page, server: LabServer) -> None:
+    with server.client() as client:
+        sid = client.post("/api/sessions", json={"plant": "pendulum", "algorithm": "er-q-trajectories", "trajectories": 30, "params": {"eval_every": 1}}).json()["id"]
+    page.goto(f"{server.url}/#/session/{sid}")
+    page.click("button[data-action=start]")
+    canvas = page.locator("#policy-map")
+    page.wait_for_function("() => document.querySelector('#policy-map').dataset.l !== undefined", timeout=60_000)
+    early_l = int(canvas.get_attribute("data-l") or 0)
+    early = canvas.get_attribute("data-signature")
+    assert early_l < 30
+    expect(page.locator("#session-status")).to_have_text("finished", timeout=120_000)
+    expect(canvas).to_have_attribute("data-l", "30", timeout=20_000)
+    assert canvas.get_attribute("data-signature") != early
+
+
+def test_a_validation_error_shows_at_its_field(page: Page, server: LabServer) -> None:
+    page.allowed_status = {422}  # type: ignore[attr-defined]  # the browser logs the answers it is meant to get
+    page.goto(f"{server.url}/#/new")
+    page.select_option("select[name=algorithm]", "er-q-samples")
+    page.fill("input[name=alpha]", "5")
+    page.click("#create")
+    expect(page.locator(".field-error[data-for=alpha]")).to_contain_text("alpha = 5", timeout=10_000)
+    page.fill("input[name=alpha]", "0.1")
+    page.fill("input[name=N]", "0")
+    page.click("#create")
+    expect(page.locator(".field-error[data-for=N]")).to_contain_text("N = 0", timeout=10_000)
+    expect(page.locator(".field-error[data-for=alpha]")).to_have_text("")
+
+
+def test_pause_and_resume_from_the_session_page(page: Page, server: LabServer) -> None:
+    with server.client() as client:
+        sid = client.post("/api/sessions", json={"plant": "pendulum", "algorithm": "er-q-samples", "trajectories": 80, "params": {"eval_every": 5}}).json()["id"]
+    page.goto(f"{server.url}/#/session/{sid}")
+    page.click("button[data-action=start]")
+    expect(page.locator("#session-status")).to_have_text("running", timeout=60_000)
+    page.click("button[data-action=pause]")
+    expect(page.locator("#session-status")).to_have_text("paused", timeout=60_000)
+    page.click("button[data-action=resume]")
+    expect(page.locator("#session-status")).to_have_text("running", timeout=60_000)
+    page.click("button[data-action=stop]")
+    expect(page.locator("#session-status")).to_have_text("stopped", timeout=60_000)
+
+
+def test_the_sessions_table_lists_filters_and_controls(page: Page, server: LabServer) -> None:
+    with server.client() as client:
+        a = client.post("/api/sessions", json={"plant": "manipulator", "algorithm": "er-sarsa-trajectories", "trajectories": 3}).json()["id"]
+        b = client.post("/api/sessions", json={"plant": "goalkeeper", "algorithm": "er-sarsa-samples", "trajectories": 3}).json()["id"]
+        client.post(f"/api/sessions/{b}/stop")
+    page.goto(f"{server.url}/#/sessions")
+    expect(page.locator(f"#sessions tr[data-session='{a}']")).to_contain_text("manipulator", timeout=10_000)
+    expect(page.locator(f"#sessions tr[data-session='{b}']")).to_have_attribute("data-status", "stopped")
+    page.select_option("#filter-status", "stopped")
+    expect(page.locator(f"#sessions tr[data-session='{a}']")).to_have_count(0, timeout=10_000)
+    expect(page.locator(f"#sessions tr[data-session='{b}']")).to_have_count(1)
+    page.select_option("#filter-status", "")
+    page.locator(f"#sessions tr[data-session='{a}'] button[data-action=start]").click()
+    expect(page.locator(f"#sessions tr[data-session='{a}']")).to_have_attribute("data-status", "finished", timeout=120_000)
+    shot(page, "sessions")
+
+
+def test_an_experiment_page_shows_a_band_per_algorithm(page: Page, server: LabServer) -> None:
+    with server.client() as client:
+        exp = client.post(
+            "/api/experiments",
+            json={"name": "ui", "plant": "pendulum", "algorithms": ["er-q-samples", "er-sarsa-samples"], "runs": 2, "trajectories": 6, "params": {"eval_every": 2}},
+        ).json()
+    page.goto(f"{server.url}/#/experiment/{exp['id']}")
+    expect(page.locator("#experiment-status")).to_have_text("4/4 sessions done", timeout=180_000)
+    expect(page.locator("#experiment-chart")).to_have_attribute("data-bands", "2", timeout=20_000)
+    expect(page.locator("#experiment-table tr[data-algorithm]")).to_have_count(2)
+    assert page.locator("#experiment-chart canvas").count() >= 1
+    shot(page, "experiment")
+
+
+def test_the_goalkeeper_camera_updates_during_shots(page: Page, server: LabServer) -> None:
+    with server.client() as client:
+        sid = client.post("/api/sessions", json={"plant": "goalkeeper", "algorithm": "er-sarsa-samples", "trajectories": 40}).json()["id"]
+    page.goto(f"{server.url}/#/session/{sid}")
+    page.click("button[data-action=start]")
+    camera = page.locator("#camera")
+    page.wait_for_function("() => Number(document.querySelector('#camera').dataset.frames || 0) >= 3", timeout=120_000)
+    assert (camera.get_attribute("src") or "").startswith("data:image/jpeg;base64,")
+    shot(page, "goalkeeper")
+    expect(page.locator("#session-status")).to_have_text("finished", timeout=120_000)

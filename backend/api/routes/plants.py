@@ -7,6 +7,8 @@ from typing import Any
 from fastapi import APIRouter, HTTPException
 
 import plants
+from backend.api.deps import SettingsDep
+from backend.services.reference import reference
 
 router = APIRouter(tags=["plants"])
 
@@ -23,3 +25,13 @@ def get_plant(name: str) -> dict[str, Any]:
     except ValueError as exc:
         raise HTTPException(status_code=404, detail=str(exc)) from None
     return {**spec.to_dict(), "kind": "simulated"}
+
+
+@router.get("/plants/{name}/reference")
+def get_reference(name: str, settings: SettingsDep) -> dict[str, Any]:
+    """The near-optimal average return over the plant's X0, where tractable (computed once, cached)."""
+    if name not in plants.names():
+        raise HTTPException(
+            status_code=404, detail=f"unknown plant {name!r}; allowed: {list(plants.names())}"
+        )
+    return reference(name, settings.data_dir)

@@ -1,0 +1,110 @@
+import { api, type Experiment, type ExperimentCurves } from "../api";
+import { bandChart } from "../components/charts";
+import { el, fmt } from "../components/dom";
+import { LiveStream } from "../components/stream";
+import { showErrors } from "./newSession";
+
+function timeToThreshold(time: number[], mean: number[], threshold: number): number | null {
+  for (let i = 0; i < mean.length; i++) if (mean[i] >= threshold) return time[i];
+  return null;
+}
+
+export async function experimentPage(root: HTMLElement, id: number): Promise<() => void> {
+  const exp: Experiment = await api.experiment(id);
+  const chartBox = el("div", { id: "experiment-chart" });
+  const table = el("tbody");
+  const statusLine = el("p", { id: "experiment-status" });
+  const reference = await api.reference(exp.plant).catch(() => null);
+  root.append(
+    el("h2", {}, `Experiment #${id}: ${exp.name}`),
+    el("p", {}, `${exp.plant} · ${exp.algorithms.join(", ")} · ${exp.runs} runs each`),
+    statusLine,
+    chartBox,
+    el(
+      "table",
+      { id: "experiment-table" },
+      el("thead", {}, el("tr", {}, ...["algorithm", "runs", "final mean return", "final min", "final max", "time to within 5% of near-optimal [s]", "CSV"].map((h) => el("th", {}, h)))),
+      table,
+    ),
+  );
+  let pending = false;
+  const redraw = async () => {
+    if (pending) return;
+    pending = true;
+    try {
+      const curves: ExperimentCurves = await api.experimentCurves(id);
+      const ref = reference?.mean_return ?? null;
+      const bands = Object.entries(curves.algorithms).filter(([, b]) => b.time.length > 0).map(([label, b]) => ({
+        label, time: b.time, mean: b.mean, min: b.min, max: b.max, ciLow: b.ci_low, ciHigh: b.ci_high,
+      }));
+      if (bands.length > 0) bandChart(chartBox, bands, ref);
+      chartBox.dataset.bands = String(bands.length);
+      const sessions = (await api.experiment(id)).sessions;
+      table.replaceChildren(
+        ...Object.entries(curves.algorithms).map(([alg, b]) => {
+          const last = b.mean.length - 1;
+          const threshold = ref === null ? null : ref - 0.05 * Math.abs(ref);
+          const ttt = threshold === null ? null : timeToThreshold(b.time, b.mean, threshold);
+          const first = sessions.find((s) => s.algorithm === alg);
+          return el(
+            "tr",
+            { "data-algorithm": alg },
+            el("td", {}, alg),
+            el("td", {}, String(b.runs)),
+            el("td", {}, fmt(b.mean[last], 1)),
+            el("td", {}, fmt(b.min[last], 1)),
+            el("td", {}, fmt(b.max[last], 1)),
+            el("td", {}, ttt === null ? "not reached" : fmt(ttt, 1)),
+            el("td", {}, first ? el("a", { href: `/api/sessions/${first.id}/export?format=csv&what=curve` }, "first run") : ""),
+          );
+        }),
+      );
+      const done = sessions.filter((s) => ["finished", "stopped", "failed"].includes(s.status)).length;
+      statusLine.textContent = `${done}/${sessions.length} sessions done`;
+    } finally {
+      pending = false;
+    }
+  };
+  await redraw();
+  const stream = new LiveStream(`/api/experiments/${id}/stream`, (msg) => {
+    if (msg.type === "evaluation" || msg.type === "status") void redraw();
+  });
+  return () => stream.close();
+}
+
+export async function newExperimentPage(root: HTMLElement): Promise<() => void> {
+  const [plants, algorithms] = await Promise.all([api.plants(), api.algorithms()]);
+  const name = el("input", { name: "name", value: "comparison" });
+  const plant = el("select", { name: "plant" });
+  for (const p of plants) plant.append(el("option", { value: p.name }, p.title));
+  const boxes = algorithms.map((a) => el("label", { class: "check" }, el("input", { type: "checkbox", name: "algorithms", value: a.name }), a.name));
+  const runs = el("input", { name: "runs", value: "3", size: "4" });
+  const trajectories = el("input", { name: "trajectories", value: "", size: "6", placeholder: "paper's" });
+  const form = el(
+    "form",
+    { id: "new-experiment" },
+    el("h2", {}, "New experiment"),
+    el("label", {}, "Name ", name, el("span", { class: "field-error", "data-for": "name" })),
+    el("label", {}, "Plant ", plant, el("span", { class: "field-error", "data-for": "plant" })),
+    el("fieldset", {}, el("legend", {}, "Algorithms"), ...boxes, el("span", { class: "field-error", "data-for": "algorithms" })),
+    el("label", {}, "Runs per algorithm ", runs, el("span", { class: "field-error", "data-for": "runs" })),
+    el("label", {}, "Trajectories ", trajectories, el("span", { class: "field-error", "data-for": "trajectories" })),
+    el("p", { class: "form-error" }),
+    el("button", { type: "submit", id: "create-experiment" }, "Create and run"),
+  );
+  form.onsubmit = async (event) => {
+    event.preventDefault();
+    try {
+      const chosen = boxes.map((b) => b.querySelector("input") as HTMLInputElement).filter((i) => i.checked).map((i) => i.value);
+      const exp = await api.createExperiment({
+        name: name.value, plant: plant.value, algorithms: chosen, runs: Number(runs.value),
+        trajectories: trajectories.value ? Number(trajectories.value) : undefined, params: {},
+      });
+      location.hash = `#/experiment/${exp.id}`;
+    } catch (error) {
+      showErrors(form, error);
+    }
+  };
+  root.append(form);
+  return () => undefined;
+}

@@ -1,0 +1,133 @@
+import { api, type Session, type StreamMessage } from "../api";
+import { CurveChart, lineChart } from "../components/charts";
+import { el, fmt } from "../components/dom";
+import { drawPolicy } from "../components/heatmap";
+import { LiveStream } from "../components/stream";
+
+export async function sessionPage(root: HTMLElement, id: number): Promise<() => void> {
+  let session: Session = await api.session(id);
+  const title = el("h2", {}, `Session #${id}: ${session.algorithm} on ${session.plant}`);
+  const status = el("span", { id: "session-status", class: `status ${session.status}` }, session.status);
+  const link = el("span", { id: "link-state" }, "");
+  const stats = el("div", { id: "stats", class: "stats" });
+  const controls = el("div", { class: "controls" });
+  const stage = el("progress", { id: "stage-progress", max: "1", value: "0" });
+  const curveBox = el("div", { id: "curve" });
+  const actionCanvas = el("canvas", { id: "policy-map", width: "300", height: "300" });
+  const qCanvas = el("canvas", { id: "q-map", width: "300", height: "300" });
+  const mapLabel = el("p", { class: "caption" }, "");
+  const trajBox = el("div", { id: "trajectory" });
+  const camera = el("img", { id: "camera", alt: "goalkeeper camera", width: "320", height: "240" });
+  const cameraBox = el("div", { class: "camera" }, el("h3", {}, "Camera"), camera);
+
+  root.append(
+    el("div", { class: "session-head" }, title, status, link),
+    controls,
+    stats,
+    el("div", {}, el("span", {}, "update stage "), stage),
+    curveBox,
+    el("div", { class: "maps" }, el("div", {}, el("h3", {}, "Greedy policy"), actionCanvas), el("div", {}, el("h3", {}, "max Q"), qCanvas)),
+    mapLabel,
+    el("h3", {}, "Latest trajectory"),
+    trajBox,
+  );
+  if (session.plant === "goalkeeper") root.append(cameraBox);
+
+  const chart = new CurveChart(curveBox, "average return over X0");
+  api.reference(session.plant).then((ref) => chart.setReference(ref.mean_return)).catch(() => undefined);
+  // the curve so far arrives as the stream's first messages, then live points: nothing is fetched twice
+
+  const renderStats = () => {
+    const p = session.progress;
+    status.textContent = session.status;
+    status.className = `status ${session.status}`;
+    stats.replaceChildren(
+      el("span", {}, `trajectories ${p.trajectories}/${p.total_trajectories}`),
+      el("span", {}, `samples ${p.samples}`),
+      el("span", {}, `interaction ${fmt(p.interaction_seconds)} s`),
+      el("span", {}, `updates ${p.updates.toLocaleString()}`),
+      el("span", {}, `ε ${fmt(p.exploration.epsilon, 3)}`),
+      el("span", { id: "latest-return" }, `latest return ${fmt(p.latest_return, 2)}`),
+      ...(session.error ? [el("span", { class: "error" }, session.error)] : []),
+    );
+    const actions: Record<string, string[]> = {
+      created: ["start"], queued: ["pause", "stop"], running: ["pause", "stop"], paused: ["resume", "stop"], interrupted: ["resume", "stop"],
+    };
+    controls.replaceChildren(
+      ...(actions[session.status] ?? []).map((a) => {
+        const b = el("button", { "data-action": a, class: a === "stop" ? "danger" : "" }, a === "stop" ? "stop (emergency)" : a);
+        b.onclick = async () => {
+          session = await api.control(id, a as "start" | "pause" | "resume" | "stop");
+          renderStats();
+        };
+        return b;
+      }),
+    );
+  };
+  renderStats();
+
+  let visited: number[][] = [];
+  const refreshMaps = async () => {
+    try {
+      const [map, samples] = await Promise.all([api.policy(id, 60), api.samples(id, 0, 100_000)]);
+      // the paper shows 10% of the samples
+      visited = samples.samples.x.filter((_, i) => i % 10 === 0);
+      drawPolicy(actionCanvas, map, "action", visited);
+      drawPolicy(qCanvas, map, "q");
+      mapLabel.textContent = `after trajectory ${map.l}: ${map.names[0]} → , ${map.names[1]} ↑; black = most negative action, white = most positive`;
+    } catch {
+      mapLabel.textContent = "no policy yet";
+    }
+  };
+  let shownTrajectory = 0;
+  const refreshTrajectory = async (l: number) => {
+    if (l < shownTrajectory) return;
+    shownTrajectory = l;
+    const t = await api.trajectory(id, l);
+    if (l < shownTrajectory) return; // a newer one was asked for while this one loaded
+    const names = (await api.plants()).find((p) => p.name === session.plant)?.state.map((s) => s.name) ?? [];
+    lineChart(
+      trajBox,
+      `trajectory ${l}${t.outcome ? ` (${t.outcome})` : ""}`,
+      t.t.slice(0, -1),
+      [...names.map((n, d) => ({ label: n, values: t.states.slice(0, -1).map((s) => s[d]) })), { label: "u", values: t.actions.map((a) => a[0]) }, { label: "r", values: t.rewards }],
+    );
+  };
+  if (session.progress.trajectories > 0) {
+    void refreshMaps();
+    void refreshTrajectory(session.progress.trajectories);
+  }
+
+  const stream = new LiveStream(
+    `/api/sessions/${id}/stream`,
+    (msg: StreamMessage) => {
+      if (msg.type === "evaluation") {
+        chart.add([msg]);
+        curveBox.dataset.points = String(chart.length);
+        session.progress.latest_return = msg.return;
+        renderStats();
+        if (msg.trajectory > 0) void refreshMaps(); // the first point is θ = 0, before any snapshot
+      } else if (msg.type === "trajectory") {
+        session.progress.trajectories = msg.l;
+        session.progress.samples = msg.samples;
+        void refreshTrajectory(msg.l);
+        renderStats();
+      } else if (msg.type === "stage_progress") {
+        stage.value = msg.fraction;
+      } else if (msg.type === "stage") {
+        stage.value = 1;
+        session.progress.updates = msg.total_updates;
+      } else if (msg.type === "status") {
+        void api.session(id).then((s) => {
+          session = s;
+          renderStats();
+        });
+      } else if (msg.type === "state" && msg.frame_jpeg) {
+        camera.src = `data:image/jpeg;base64,${msg.frame_jpeg}`;
+        camera.dataset.frames = String(Number(camera.dataset.frames ?? "0") + 1);
+      }
+    },
+    (state) => (link.textContent = state === "open" ? "live" : "reconnecting…"),
+  );
+  return () => stream.close();
+}
