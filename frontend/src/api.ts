@@ -134,8 +134,9 @@ export const api = {
 export type StreamMessage =
   | { type: "hello"; status?: string }
   | { type: "evaluation"; session: number; trajectory: number; interaction_time: number; return: number }
-  | { type: "trajectory"; session: number; l: number; length: number; return: number; outcome: string | null; samples: number }
+  | { type: "trajectory"; session: number; l: number; length: number; return: number; outcome: string | null; samples: number; interaction_time: number }
+  | { type: "snapshot"; session: number; l: number; interaction_time: number }
   | { type: "status"; session: number; status: string; error?: string }
   | { type: "stage"; session: number; updates: number; total_updates: number; seconds: number }
   | { type: "stage_progress"; session: number; l: number; fraction: number }
-  | { type: "state"; session: number; l: number; tau: number; x: number[]; u: number[]; frame_jpeg?: string };
+  | { type: "state"; session: number; l: number; tau: number; x: number[]; u: number[]; frame_jpeg?: string; ball_visible?: boolean };

@@ -4,6 +4,30 @@ import { el, fmt } from "../components/dom";
 import { drawPolicy } from "../components/heatmap";
 import { LiveStream } from "../components/stream";
 
+/** The detected ball's bearing on the frame: the column the detector found, and θ_b in degrees. The camera
+ * is the simulator's (plants/_camera.py): 90° horizontal field of view. */
+function drawBallMarker(canvas: HTMLCanvasElement, thetaB: number, visible: boolean): void {
+  const ctx = canvas.getContext("2d");
+  if (!ctx) return;
+  const w = canvas.width;
+  const h = canvas.height;
+  ctx.clearRect(0, 0, w, h);
+  const focal = w / 2 / Math.tan(Math.PI / 4);
+  const u = w / 2 + focal * Math.tan(thetaB);
+  ctx.strokeStyle = visible ? "#ffd400" : "#ff4040";
+  ctx.lineWidth = 2;
+  ctx.beginPath();
+  ctx.moveTo(u, 0);
+  ctx.lineTo(u, h);
+  ctx.stroke();
+  ctx.beginPath();
+  ctx.arc(u, h / 2 + 4, 9, 0, 2 * Math.PI);
+  ctx.stroke();
+  ctx.fillStyle = "#ffffff";
+  ctx.font = "14px system-ui";
+  ctx.fillText(`θ_b = ${((thetaB * 180) / Math.PI).toFixed(1)}°${visible ? "" : " (not seen)"}`, 8, 18);
+}
+
 export async function sessionPage(root: HTMLElement, id: number): Promise<() => void> {
   let session: Session = await api.session(id);
   const title = el("h2", {}, `Session #${id}: ${session.algorithm} on ${session.plant}`);
@@ -18,7 +42,8 @@ export async function sessionPage(root: HTMLElement, id: number): Promise<() => 
   const mapLabel = el("p", { class: "caption" }, "");
   const trajBox = el("div", { id: "trajectory" });
   const camera = el("img", { id: "camera", alt: "goalkeeper camera", width: "320", height: "240" });
-  const cameraBox = el("div", { class: "camera" }, el("h3", {}, "Camera"), camera);
+  const overlay = el("canvas", { id: "camera-overlay", width: "320", height: "240" });
+  const cameraBox = el("div", { class: "camera" }, el("h3", {}, "Camera (detected ball and θ_b)"), el("div", { class: "camera-stack" }, camera, overlay));
 
   root.append(
     el("div", { class: "session-head" }, title, status, link),
@@ -93,6 +118,19 @@ export async function sessionPage(root: HTMLElement, id: number): Promise<() => 
       [...names.map((n, d) => ({ label: n, values: t.states.slice(0, -1).map((s) => s[d]) })), { label: "u", values: t.actions.map((a) => a[0]) }, { label: "r", values: t.rewards }],
     );
   };
+  // maps follow every stored snapshot, at most twice a second
+  let mapsTimer: number | undefined;
+  let mapsDirty = false;
+  const scheduleMaps = () => {
+    mapsDirty = true;
+    if (mapsTimer !== undefined) return;
+    mapsTimer = window.setTimeout(async () => {
+      mapsTimer = undefined;
+      if (!mapsDirty) return;
+      mapsDirty = false;
+      await refreshMaps();
+    }, 500);
+  };
   if (session.progress.trajectories > 0) {
     void refreshMaps();
     void refreshTrajectory(session.progress.trajectories);
@@ -106,12 +144,14 @@ export async function sessionPage(root: HTMLElement, id: number): Promise<() => 
         curveBox.dataset.points = String(chart.length);
         session.progress.latest_return = msg.return;
         renderStats();
-        if (msg.trajectory > 0) void refreshMaps(); // the first point is θ = 0, before any snapshot
       } else if (msg.type === "trajectory") {
         session.progress.trajectories = msg.l;
         session.progress.samples = msg.samples;
+        session.progress.interaction_seconds = msg.interaction_time;
         void refreshTrajectory(msg.l);
         renderStats();
+      } else if (msg.type === "snapshot") {
+        scheduleMaps();
       } else if (msg.type === "stage_progress") {
         stage.value = msg.fraction;
       } else if (msg.type === "stage") {
@@ -125,6 +165,7 @@ export async function sessionPage(root: HTMLElement, id: number): Promise<() => 
       } else if (msg.type === "state" && msg.frame_jpeg) {
         camera.src = `data:image/jpeg;base64,${msg.frame_jpeg}`;
         camera.dataset.frames = String(Number(camera.dataset.frames ?? "0") + 1);
+        drawBallMarker(overlay, msg.x[0], msg.ball_visible ?? true);
       }
     },
     (state) => (link.textContent = state === "open" ? "live" : "reconnecting…"),
