@@ -17,6 +17,7 @@ from backend.api.main import api_router
 from backend.api.security import TokenMiddleware
 from backend.config import Settings, get_settings
 from backend.services.hub import EventHub
+from backend.services.viewer import PlantViewer
 from backend.services.workers import WorkerPool
 from backend.state import LabState
 from backend.zenoh_peer import ZenohPeer
@@ -49,11 +50,15 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         )
         if settings.zenoh_enabled:
             peer.open()
-        app.state.lab = LabState(settings=settings, zenoh=peer, repo=repo, hub=hub, pool=pool, token=token)
+        viewer = PlantViewer(host=settings.host, port=settings.viewer_port)
+        app.state.lab = LabState(
+            settings=settings, zenoh=peer, repo=repo, hub=hub, pool=pool, token=token, viewer=viewer
+        )
         try:
             yield
         finally:
             await asyncio.to_thread(pool.shutdown)
+            viewer.close()
             peer.close()
             repo.close()
 

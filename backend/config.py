@@ -34,6 +34,9 @@ class Settings(BaseSettings):
         default=False, description="Zenoh multicast scouting (off: only configured links)."
     )
     zenoh_enabled: bool = Field(default=True, description="Open the in-process Zenoh peer at start.")
+    viewer_port: int = Field(
+        default=8081, ge=0, le=65535, description="Port of the viser 3D view (the next free one if taken)."
+    )
     workers: int | None = Field(
         default=None, ge=1, le=256, description="Learner worker processes (default: CPU count)."
     )

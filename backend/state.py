@@ -6,6 +6,7 @@ from dataclasses import dataclass
 
 from backend.config import Settings
 from backend.services.hub import EventHub
+from backend.services.viewer import PlantViewer
 from backend.services.workers import WorkerPool
 from backend.zenoh_peer import ZenohPeer
 from storage import Repository
@@ -19,3 +20,4 @@ class LabState:
     hub: EventHub
     pool: WorkerPool
     token: str
+    viewer: PlantViewer

@@ -2,7 +2,7 @@
 
 from fastapi import APIRouter
 
-from backend.api.routes import algorithms, experiments, health, plants, sessions, stream
+from backend.api.routes import algorithms, experiments, health, plants, sessions, stream, viewer
 
 api_router = APIRouter(prefix="/api")
 api_router.include_router(health.router)
@@ -11,3 +11,4 @@ api_router.include_router(algorithms.router)
 api_router.include_router(sessions.router)
 api_router.include_router(experiments.router)
 api_router.include_router(stream.router)
+api_router.include_router(viewer.router)

@@ -79,7 +79,9 @@ def worker_main(db_path: str, session_id: int, pause: MpEvent, stop: MpEvent, ev
 
             session.step(forward)
             recorder.snapshot()
-            events.put(("snapshot", session_id, {"l": session.l, "interaction_time": session.interaction_time}))
+            events.put(
+                ("snapshot", session_id, {"l": session.l, "interaction_time": session.interaction_time})
+            )
         repo.set_status(session_id, final)
         events.put(("status", session_id, {"status": final, "trajectories": session.l}))
     except Exception as exc:  # a failing session must say why, not take the pool down

@@ -78,6 +78,8 @@ export interface Band { time: number[]; mean: number[]; min: number[]; max: numb
 export interface ExperimentCurves { experiment: number; algorithms: Record<string, Band> }
 export interface Reference { plant: string; mean_return: number | null; grid: number | null; note: string }
 
+export interface ViewerInfo { url: string; port: number; clients: number; plant: string | null; playing: Record<string, unknown> }
+
 export interface FieldError { loc: (string | number)[]; msg: string; type: string }
 
 export class ApiError extends Error {
@@ -128,6 +130,9 @@ export const api = {
   createExperiment: (body: { name: string; plant: string; algorithms: string[]; runs: number; trajectories?: number; params: Record<string, unknown> }) =>
     request<Experiment>("POST", "/api/experiments", body),
   experiment: (id: number) => request<Experiment>("GET", `/api/experiments/${id}`),
+  viewer: () => request<ViewerInfo>("GET", "/api/viewer"),
+  view: (id: number, body: { what: "trajectory" | "rollout"; l?: number; state?: number[]; seconds?: number }) =>
+    request<Record<string, unknown>>("POST", `/api/sessions/${id}/view`, body),
   experimentCurves: (id: number) => request<ExperimentCurves>("GET", `/api/experiments/${id}/curves`),
 };
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import time
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -165,3 +166,26 @@ def test_the_goalkeeper_camera_updates_during_shots(page: Page, server: LabServe
     assert (camera.get_attribute("src") or "").startswith("data:image/jpeg;base64,")
     shot(page, "goalkeeper")
     expect(page.locator("#session-status")).to_have_text("finished", timeout=120_000)
+
+
+def test_the_3d_view_connects_and_replays(page: Page, server: LabServer) -> None:
+    with server.client() as client:
+        sid = client.post("/api/sessions", json={"plant": "pendulum", "algorithm": "er-q-samples", "trajectories": 4}).json()["id"]
+        client.post(f"/api/sessions/{sid}/start")
+    page.goto(f"{server.url}/#/session/{sid}")
+    expect(page.locator("#session-status")).to_have_text("finished", timeout=120_000)
+    page.locator("#viewer").scroll_into_view_if_needed()  # Chromium loads an iframe once it is in view
+    with server.client() as client:
+        deadline = time.monotonic() + 60
+        while client.get("/api/viewer").json()["clients"] < 1:  # the embedded viser page connected
+            assert time.monotonic() < deadline, "the 3D view did not connect"
+            time.sleep(0.25)
+    page.click("#view-trajectory")
+    expect(page.locator("#viewer-note")).to_have_attribute("data-playing", "trajectory", timeout=10_000)
+    page.click("#view-rollout")
+    expect(page.locator("#viewer-note")).to_have_attribute("data-playing", "rollout", timeout=10_000)
+    with server.client() as client:
+        info = client.get("/api/viewer").json()
+    assert info["plant"] == "pendulum" and info["playing"]["what"] == "rollout" and info["playing"]["frames"] > 10
+    page.wait_for_timeout(1500)
+    shot(page, "viewer")

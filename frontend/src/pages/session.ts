@@ -43,6 +43,11 @@ export async function sessionPage(root: HTMLElement, id: number): Promise<() => 
   const trajBox = el("div", { id: "trajectory" });
   const camera = el("img", { id: "camera", alt: "goalkeeper camera", width: "320", height: "240" });
   const overlay = el("canvas", { id: "camera-overlay", width: "320", height: "240" });
+  const viewerFrame = el("iframe", { id: "viewer", width: "900", height: "460", title: "3D view" });
+  const replay = el("button", { id: "view-trajectory" }, "replay latest trajectory");
+  const rollout = el("button", { id: "view-rollout" }, "greedy rollout from the first X0 state");
+  const viewerNote = el("span", { id: "viewer-note", class: "caption" });
+  const viewerBox = el("div", { class: "viewer" }, el("h3", {}, "3D view"), el("div", { class: "controls" }, replay, rollout, viewerNote), viewerFrame);
   const cameraBox = el("div", { class: "camera" }, el("h3", {}, "Camera (detected ball and θ_b)"), el("div", { class: "camera-stack" }, camera, overlay));
 
   root.append(
@@ -55,6 +60,7 @@ export async function sessionPage(root: HTMLElement, id: number): Promise<() => 
     mapLabel,
     el("h3", {}, "Latest trajectory"),
     trajBox,
+    viewerBox,
   );
   if (session.plant === "goalkeeper") root.append(cameraBox);
 
@@ -135,6 +141,23 @@ export async function sessionPage(root: HTMLElement, id: number): Promise<() => 
     void refreshMaps();
     void refreshTrajectory(session.progress.trajectories);
   }
+
+  api.viewer()
+    .then((info) => {
+      viewerFrame.src = info.url;
+    })
+    .catch(() => (viewerNote.textContent = "3D view unavailable"));
+  const play = async (what: "trajectory" | "rollout") => {
+    try {
+      const out = await api.view(id, { what, seconds: 4 });
+      viewerNote.textContent = `playing ${what} (${String(out.frames)} frames, ${Number(out.seconds).toFixed(1)} s)`;
+      viewerNote.dataset.playing = what;
+    } catch (error) {
+      viewerNote.textContent = String(error);
+    }
+  };
+  replay.onclick = () => void play("trajectory");
+  rollout.onclick = () => void play("rollout");
 
   const stream = new LiveStream(
     `/api/sessions/${id}/stream`,

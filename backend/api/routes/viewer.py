@@ -1,0 +1,65 @@
+"""The viser 3D view: where it is, and what it plays (a stored trajectory or a greedy rollout)."""
+
+from __future__ import annotations
+
+from typing import Any, Literal
+
+import numpy as np
+from fastapi import APIRouter, Request
+from pydantic import BaseModel, ConfigDict, Field
+from starlette.concurrency import run_in_threadpool
+
+import plants
+from backend.api.deps import LabDep
+from backend.api.errors import invalid, not_found
+from backend.api.routes.sessions import load
+from backend.services.rollout import greedy_rollout
+
+router = APIRouter(tags=["viewer"])
+
+
+class ViewRequest(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    what: Literal["trajectory", "rollout"] = "trajectory"
+    l: int | None = Field(default=None, ge=1, description="trajectory to replay (default: the latest)")
+    state: list[float] | None = Field(
+        default=None, description="rollout start state (default: the plant's first X0 state)"
+    )
+    seconds: float = Field(default=3.0, gt=0, le=30)
+
+
+@router.get("/viewer")
+async def viewer_info(lab: LabDep, request: Request) -> dict[str, Any]:
+    info = await run_in_threadpool(lab.viewer.info)
+    return {**info, "url": f"http://{request.url.hostname}:{info['port']}/"}
+
+
+@router.post("/sessions/{session_id}/view")
+def view_session(session_id: int, body: ViewRequest, lab: LabDep) -> dict[str, Any]:
+    rec = load(lab.repo, session_id)
+    if body.what == "trajectory":
+        l = body.l if body.l is not None else rec.trajectories
+        blocks = lab.repo.blocks(session_id, from_l=l, to_l=l)
+        if not blocks:
+            not_found(f"session {session_id} has no trajectory {l}")
+        b = blocks[0]
+        replay = np.vstack([b.x, b.x_next[-1:]])
+        return lab.viewer.show(rec.plant, replay, {"session": session_id, "what": "trajectory", "l": l})
+    snap = lab.repo.latest_snapshot(session_id)
+    if snap is None:
+        not_found(f"session {session_id} has no policy snapshot yet")
+    spec = plants.spec(rec.plant)
+    start = body.state if body.state is not None else spec.x0_eval[0].tolist()
+    if len(start) != spec.state_dim:
+        invalid(("state",), f"state: {spec.state_dim} values for {rec.plant}, got {len(start)}")
+    points = rec.config.get("rbf_points")
+    try:
+        rollout = greedy_rollout(
+            rec.plant, snap.theta, start, body.seconds, None if points is None else tuple(points)
+        )
+    except ValueError as exc:
+        invalid(("state",), str(exc))
+    return lab.viewer.show(
+        rec.plant, rollout, {"session": session_id, "what": "rollout", "l": snap.l, "start": start}
+    )

@@ -1,0 +1,81 @@
+"""The 3D view of a plant (viser), embedded in the session page.
+
+Public face: ``PlantViewer`` — started on first use, one scene at a time, shared by every browser that
+connects; ``show(plant, states)`` replays a trajectory or a rollout at real speed."""
+
+from __future__ import annotations
+
+import threading
+from typing import Any
+
+import numpy as np
+
+import plants
+from backend.services.viewer._player import Player
+from backend.services.viewer._scenes import CAMERAS, SCENES, Pose
+
+__all__ = ["PlantViewer"]
+
+
+class PlantViewer:
+    def __init__(self, *, host: str, port: int) -> None:
+        self._host = host
+        self._port = port
+        self._server: Any = None
+        self._plant: str | None = None
+        self._pose: Pose | None = None
+        self._player = Player()
+        self._lock = threading.Lock()
+
+    def _ensure(self) -> Any:
+        if self._server is None:
+            import viser  # heavy: only when someone asks for the 3D view
+
+            self._server = viser.ViserServer(host=self._host, port=self._port, label="ER Lab")
+        return self._server
+
+    def info(self) -> dict[str, Any]:
+        with self._lock:
+            server = self._ensure()
+            return {
+                "port": server.get_port(),
+                "clients": len(server.get_clients()),
+                "plant": self._plant,
+                "playing": self._player.now_playing,
+            }
+
+    def _scene_for(self, plant: str) -> Pose:
+        server = self._ensure()
+        if self._plant != plant or self._pose is None:
+            server.scene.reset()
+            server.scene.add_grid("/grid", width=2.0, height=2.0, cell_size=0.1, section_size=0.5)
+            self._pose = SCENES[plant](server.scene)
+            position, look_at = CAMERAS[plant]
+            server.initial_camera.position = position
+            server.initial_camera.look_at = look_at
+            for client in server.get_clients().values():
+                client.camera.position = position
+                client.camera.look_at = look_at
+            self._plant = plant
+        return self._pose
+
+    def show(self, plant: str, states: np.ndarray, label: dict[str, Any]) -> dict[str, Any]:
+        """Set up the plant's scene and play ``states`` at the plant's real speed."""
+        spec = plants.spec(plant)
+        with self._lock:
+            pose = self._scene_for(plant)
+            pose(states[0])
+            self._player.play(
+                np.asarray(states, dtype=np.float64),
+                spec.ts,
+                pose,
+                self._server.atomic,
+                {"plant": plant, **label},
+            )
+            return dict(self._player.now_playing)
+
+    def close(self) -> None:
+        self._player.stop()
+        if self._server is not None:
+            self._server.stop()
+            self._server = None
