@@ -189,3 +189,49 @@ def test_the_3d_view_connects_and_replays(page: Page, server: LabServer) -> None
     assert info["plant"] == "pendulum" and info["playing"]["what"] == "rollout" and info["playing"]["frames"] > 10
     page.wait_for_timeout(1500)
     shot(page, "viewer")
+
+
+def test_a_curve_of_ten_thousand_points_loads_quickly(page: Page, server: LabServer) -> None:
+    from storage import Repository
+
+    with server.client() as client:
+        sid = client.post("/api/sessions", json={"plant": "pendulum", "algorithm": "er-q-samples", "trajectories": 10_000}).json()["id"]
+    with Repository(server.data_dir / "erlab.db") as repo:  # a second writer, as a worker would be
+        for l in range(0, 10_000):
+            repo.add_evaluation(sid, l=l, interaction_time=1.5 * l, average_return=-3000 + 0.15 * l, returns=[0.0])
+        repo.set_status(sid, "paused")
+    started = time.monotonic()
+    page.goto(f"{server.url}/#/session/{sid}")
+    expect(page.locator("#curve")).to_have_attribute("data-points", "10000", timeout=30_000)
+    loaded = time.monotonic() - started
+    # still responsive: a click on the page is handled at once
+    t0 = time.monotonic()
+    page.click("header a.brand")
+    expect(page.locator("#sessions")).to_be_visible(timeout=10_000)
+    assert loaded < 15 and time.monotonic() - t0 < 5, (loaded, time.monotonic() - t0)
+
+
+def test_the_page_reconnects_after_a_server_restart(browser: Browser, tmp_path: Path) -> None:
+    from tests.conftest import free_port
+
+    port = free_port()
+    srv = start_server(tmp_path, port=port)
+    context = browser.new_context()
+    pg = context.new_page()
+    try:
+        with srv.client() as client:
+            sid = client.post("/api/sessions", json={"plant": "pendulum", "algorithm": "er-q-samples", "trajectories": 40, "params": {"eval_every": 2}}).json()["id"]
+        pg.goto(f"{srv.url}/?token={srv.token}")
+        pg.goto(f"{srv.url}/#/session/{sid}")
+        expect(pg.locator("#link-state")).to_have_text("live", timeout=15_000)
+        stop_server(srv)
+        expect(pg.locator("#link-state")).to_have_text("reconnecting…", timeout=15_000)
+        srv = start_server(tmp_path, port=port)
+        expect(pg.locator("#link-state")).to_have_text("live", timeout=30_000)
+        with srv.client() as client:
+            client.post(f"/api/sessions/{sid}/start")
+        expect(pg.locator("#session-status")).to_have_text("finished", timeout=120_000)
+        expect(pg.locator("#curve")).to_have_attribute("data-points", "21", timeout=20_000)  # no reload, no duplicates
+    finally:
+        context.close()
+        stop_server(srv)

@@ -4,13 +4,13 @@ import type { StreamMessage } from "../api";
 export class LiveStream {
   private socket: WebSocket | null = null;
   private closed = false;
-  private since = -1;
   private retry = 500;
 
   constructor(
     private readonly path: string,
     private readonly onMessage: (msg: StreamMessage) => void,
     private readonly onState: (state: "open" | "reconnecting") => void = () => undefined,
+    private since = -1,
   ) {
     this.connect();
   }

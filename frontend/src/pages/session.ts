@@ -66,7 +66,11 @@ export async function sessionPage(root: HTMLElement, id: number): Promise<() => 
 
   const chart = new CurveChart(curveBox, "average return over X0");
   api.reference(session.plant).then((ref) => chart.setReference(ref.mean_return)).catch(() => undefined);
-  // the curve so far arrives as the stream's first messages, then live points: nothing is fetched twice
+  // the curve so far in one request; the stream then sends only what comes after it
+  const history = await api.curve(id);
+  chart.add(history);
+  curveBox.dataset.points = String(chart.length);
+  const lastSeen = history.length > 0 ? history[history.length - 1].trajectory : -1;
 
   const renderStats = () => {
     const p = session.progress;
@@ -192,6 +196,7 @@ export async function sessionPage(root: HTMLElement, id: number): Promise<() => 
       }
     },
     (state) => (link.textContent = state === "open" ? "live" : "reconnecting…"),
+    lastSeen,
   );
   return () => stream.close();
 }
