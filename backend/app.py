@@ -16,9 +16,10 @@ from backend import __version__
 from backend.api.main import api_router
 from backend.api.security import TokenMiddleware
 from backend.config import Settings, get_settings
+from backend.rigs.directory import RigDirectory
 from backend.services.hub import EventHub
 from backend.services.viewer import PlantViewer
-from backend.services.workers import WorkerPool
+from backend.services.workers import RigLink, WorkerPool
 from backend.state import LabState
 from backend.zenoh_peer import ZenohPeer
 from storage import Repository
@@ -44,15 +45,30 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             )
         hub = EventHub()
         hub.bind(asyncio.get_running_loop())
-        pool = WorkerPool(settings.db_path, repo, hub, size=settings.workers)
+        # workers reach rigs through the lab's own peer: they connect to the endpoints it listens on
+        link = RigLink(
+            connect=tuple(settings.zenoh_listen), prefix=settings.rig_prefix, timeout=settings.rig_timeout
+        )
+        pool = WorkerPool(settings.db_path, repo, hub, size=settings.workers, link=link)
         peer = ZenohPeer(
-            connect=settings.zenoh_connect, listen=settings.zenoh_listen, multicast=settings.zenoh_multicast
+            connect=settings.zenoh_connect,
+            listen=settings.zenoh_listen,
+            multicast=settings.zenoh_multicast,
+            mode=settings.zenoh_mode,
         )
         if settings.zenoh_enabled:
             peer.open()
         viewer = PlantViewer(host=settings.host, port=settings.viewer_port)
+        rigs = RigDirectory(peer.session, settings.rig_prefix) if peer.session is not None else None
         app.state.lab = LabState(
-            settings=settings, zenoh=peer, repo=repo, hub=hub, pool=pool, token=token, viewer=viewer
+            settings=settings,
+            zenoh=peer,
+            repo=repo,
+            hub=hub,
+            pool=pool,
+            token=token,
+            viewer=viewer,
+            rigs=rigs,
         )
         try:
             yield

@@ -30,12 +30,21 @@ class Settings(BaseSettings):
         default_factory=lambda: ["tcp/127.0.0.1:7447"],
         description="Zenoh endpoints to listen on (loopback by default).",
     )
+    zenoh_mode: str = Field(
+        default="router",
+        pattern="^(router|peer|client)$",
+        description="Mode of the lab's Zenoh session: a router by default, so rigs and workers that connect to it reach each other.",
+    )
     zenoh_multicast: bool = Field(
         default=False, description="Zenoh multicast scouting (off: only configured links)."
     )
     zenoh_enabled: bool = Field(default=True, description="Open the in-process Zenoh peer at start.")
     viewer_port: int = Field(
         default=8081, ge=0, le=65535, description="Port of the viser 3D view (the next free one if taken)."
+    )
+    rig_prefix: str = Field(default="erlab/rigs", description="Key-expression prefix of the rigs.")
+    rig_timeout: float = Field(
+        default=1.0, gt=0, le=60, description="Seconds without a rig state before the rig counts as offline."
     )
     workers: int | None = Field(
         default=None, ge=1, le=256, description="Learner worker processes (default: CPU count)."

@@ -61,7 +61,9 @@ class Recorder:
     def __call__(self, event: Event) -> None:
         if event.kind == "trajectory":
             traj: Trajectory = event.data["trajectory"]
-            self.repo.add_trajectory(self.session_id, to_block(traj), outcome=traj.outcome)
+            self.repo.add_trajectory(
+                self.session_id, to_block(traj), outcome=traj.outcome, timing=traj.timing
+            )
         elif event.kind == "evaluation":
             extra: dict[str, Any] = {k: event.data[k] for k in ("horizon", "outcomes") if k in event.data}
             self.repo.add_evaluation(
@@ -105,7 +107,7 @@ def load_session(repo: Repository, session_id: int, plant: Plant | None = None) 
     """The learning session as stored: fresh if nothing ran yet, otherwise resumed from its last snapshot
     with the samples of the trajectories up to it (later, unsnapshotted trajectories are collected again)."""
     rec = repo.get_session(session_id)
-    cfg = resolve(rec.algorithm, rec.plant, {k: v for k, v in rec.config.items()})
+    cfg = resolve(rec.algorithm, rec.plant, {k: v for k, v in rec.config.items() if k != "rig"})
     session = LearningSession(
         plant if plant is not None else simulated(rec.plant), rec.algorithm, cfg, seed=rec.seed
     )

@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from backend.config import Settings
+from backend.rigs.directory import RigDirectory
 from backend.services.hub import EventHub
 from backend.services.viewer import PlantViewer
 from backend.services.workers import WorkerPool
@@ -21,3 +22,4 @@ class LabState:
     pool: WorkerPool
     token: str
     viewer: PlantViewer
+    rigs: RigDirectory | None

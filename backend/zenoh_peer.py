@@ -18,12 +18,13 @@ class ZenohPeer:
     connect: list[str] = field(default_factory=list)
     listen: list[str] = field(default_factory=list)
     multicast: bool = False
+    mode: str = "peer"
     session: zenoh.Session | None = None
     error: str | None = None
 
     def open(self) -> None:
         conf = zenoh.Config()
-        conf.insert_json5("mode", json.dumps("peer"))
+        conf.insert_json5("mode", json.dumps(self.mode))
         if self.connect:
             conf.insert_json5("connect/endpoints", json.dumps(self.connect))
         if self.listen:

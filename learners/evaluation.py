@@ -96,6 +96,9 @@ def evaluate(
             if terminated:
                 outcome = info.get("outcome")
                 break
+        finish = getattr(plant, "finish_trial", None)
+        if finish is not None:
+            finish()
         returns[j] = acc
         outcomes.append(outcome)
     return Evaluation(float(returns.mean()), returns, H, outcomes)

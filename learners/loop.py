@@ -161,6 +161,8 @@ class LearningSession:
             if term:
                 outcome = info.get("outcome")
                 break
+        finish = getattr(self.plant, "finish_trial", None)
+        timing = finish() if finish is not None else None  # a rig goes safe while we learn
         traj = Trajectory(
             l=self.l + 1,
             first_k=self.k,
@@ -173,6 +175,7 @@ class LearningSession:
             terminal=terminal[:n],
             outcome=outcome,
             guided_steps=min(guided_steps, n),
+            timing=timing,
         )
         return traj
 

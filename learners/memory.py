@@ -9,6 +9,7 @@ Trajectories are contiguous runs of samples; ``traj_start``/``traj_len`` index t
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -38,6 +39,8 @@ class Trajectory:
     terminal: NDArray[np.bool_] | None = None
     outcome: str | None = None
     guided_steps: int = 0
+    timing: dict[str, Any] | None = None
+    """Timing statistics of a real-time rig trial (latency, jitter, missed deadlines)."""
 
     @property
     def length(self) -> int:

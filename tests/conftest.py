@@ -33,6 +33,7 @@ class LabServer:
     process: subprocess.Popen[bytes]
     log: Path
     token: str = TOKEN
+    zenoh_port: int = 0
 
     def client(self, **kwargs: object) -> httpx.Client:
         """An HTTP client that presents the token."""
@@ -51,11 +52,13 @@ def start_server(
     port = port or free_port()
     data_dir.mkdir(parents=True, exist_ok=True)
     log = data_dir / "server.log"
+    zenoh_port = free_port()
     env = {
         **os.environ,
         "ERLAB_DATA_DIR": str(data_dir),
         "ERLAB_TOKEN": TOKEN,
-        "ERLAB_ZENOH_LISTEN": f"tcp/127.0.0.1:{free_port()}",
+        "ERLAB_ZENOH_LISTEN": f"tcp/127.0.0.1:{zenoh_port}",
+        "ERLAB_VIEWER_PORT": str(free_port()),
         **(extra_env or {}),
     }
     process = subprocess.Popen(
@@ -72,7 +75,7 @@ def start_server(
             raise RuntimeError(f"server exited with {process.returncode}:\n{log.read_text()}")
         try:
             if httpx.get(f"{url}/api/health", timeout=1).status_code == 200:
-                return LabServer(url=url, data_dir=data_dir, process=process, log=log)
+                return LabServer(url=url, data_dir=data_dir, process=process, log=log, zenoh_port=zenoh_port)
         except httpx.TransportError:
             pass
         time.sleep(0.1)

@@ -15,7 +15,7 @@ class SessionCreate(BaseModel):
     params: dict[str, Any] = Field(default_factory=dict, description="hyperparameter overrides")
     seed: int = Field(default=0, ge=0, le=2**31 - 1)
     trajectories: int | None = Field(default=None, ge=1, le=100_000)
-    source: str | dict[str, str] | None = Field(
+    source: str | dict[str, Any] | None = Field(
         default=None, description="'simulated' (default) or {'rig': id}"
     )
 

@@ -18,6 +18,8 @@ from multiprocessing.synchronize import Event as MpEvent
 from pathlib import Path
 from typing import Any
 
+from backend.frames import jpeg_base64
+from backend.rigs.remote import RigError, RigOffline
 from backend.services.hub import EventHub
 from storage import NotFoundError, Repository
 
@@ -45,7 +47,18 @@ def summarize(kind: str, data: dict[str, Any]) -> dict[str, Any]:
     return data
 
 
-def worker_main(db_path: str, session_id: int, pause: MpEvent, stop: MpEvent, events: Any) -> None:
+@dataclass(frozen=True)
+class RigLink:
+    """How a worker reaches rigs: the lab peer's endpoints, the key prefix, the offline timeout."""
+
+    connect: tuple[str, ...] = ()
+    prefix: str = "erlab/rigs"
+    timeout: float = 1.0
+
+
+def worker_main(
+    db_path: str, session_id: int, pause: MpEvent, stop: MpEvent, events: Any, link: RigLink | None = None
+) -> None:
     """Run or resume one session until it finishes, or pause/stop is asked (checked between steps)."""
     from backend.recording import Recorder, load_session
 
@@ -53,8 +66,19 @@ def worker_main(db_path: str, session_id: int, pause: MpEvent, stop: MpEvent, ev
     with contextlib.suppress(OSError):
         os.nice(5)
     repo = Repository(db_path)
+    remote = None
     try:
-        session = load_session(repo, session_id)
+        rec = repo.get_session(session_id)
+        plant = None
+        eval_states = None
+        if rec.source.startswith("rig:"):
+            remote = _open_rig(rec.source[4:], rec.config.get("rig", {}), link or RigLink())
+            plant = remote
+            if remote.spec.x0_eval_real is not None:
+                eval_states = remote.spec.x0_eval_real  # the paper's real-system evaluation set
+        session = load_session(repo, session_id, plant)
+        if eval_states is not None:
+            session.eval_states = eval_states
         repo.discard_after(session_id, session.l)
         repo.set_status(session_id, "running")
         events.put(("status", session_id, {"status": "running", "trajectories": session.l}))
@@ -84,6 +108,10 @@ def worker_main(db_path: str, session_id: int, pause: MpEvent, stop: MpEvent, ev
             )
         repo.set_status(session_id, final)
         events.put(("status", session_id, {"status": final, "trajectories": session.l}))
+    except RigOffline as exc:
+        # committed trajectories stay; the trial that was running is not stored (it had no learning stage)
+        repo.set_status(session_id, "paused", error=str(exc))
+        events.put(("status", session_id, {"status": "paused", "error": str(exc)}))
     except Exception as exc:  # a failing session must say why, not take the pool down
         reason = f"{type(exc).__name__}: {exc}"
         try:
@@ -91,7 +119,34 @@ def worker_main(db_path: str, session_id: int, pause: MpEvent, stop: MpEvent, ev
         finally:
             events.put(("status", session_id, {"status": "failed", "error": reason}))
     finally:
+        if remote is not None:
+            remote.go_safe_quietly()
+            with contextlib.suppress(Exception):
+                remote.close()
+                remote.session.close()  # an open Zenoh session would keep the process from exiting
         repo.close()
+
+
+def _open_rig(rig_id: str, options: dict[str, Any], link: RigLink) -> Any:
+    from backend.rigs.remote import RemotePlant
+    from backend.zenoh_peer import ZenohPeer
+
+    peer = ZenohPeer(connect=list(link.connect))
+    peer.open()
+    if peer.session is None:
+        raise RigOffline(f"rig {rig_id} offline: {peer.error}")
+    try:
+        return RemotePlant(
+            peer.session,
+            rig_id,
+            prefix=link.prefix,
+            timeout=link.timeout,
+            teleport=bool(options.get("teleport", False)),
+        )
+    except RigOffline:
+        raise
+    except Exception as exc:
+        raise RigError(f"rig {rig_id}: {exc}") from exc
 
 
 class _StateFeed:
@@ -125,17 +180,6 @@ class _StateFeed:
         self.events.put(("state", self.session_id, message))
 
 
-def jpeg_base64(frame: Any) -> str:
-    import base64
-    import io
-
-    from PIL import Image
-
-    buf = io.BytesIO()
-    Image.fromarray(frame).save(buf, format="JPEG", quality=80)
-    return base64.b64encode(buf.getvalue()).decode("ascii")
-
-
 @dataclass
 class _Running:
     process: mp.process.BaseProcess
@@ -145,8 +189,16 @@ class _Running:
 
 
 class WorkerPool:
-    def __init__(self, db_path: Path, repo: Repository, hub: EventHub, size: int | None = None) -> None:
+    def __init__(
+        self,
+        db_path: Path,
+        repo: Repository,
+        hub: EventHub,
+        size: int | None = None,
+        link: RigLink | None = None,
+    ) -> None:
         self.db_path = db_path
+        self.link = link or RigLink()
         self.repo = repo
         self.hub = hub
         self.size = size or os.cpu_count() or 1
@@ -168,7 +220,13 @@ class WorkerPool:
                 return "queued"
             running = self._running.get(session_id)
             if running is not None:
-                if not (running.pause.is_set() or running.stop.is_set()):
+                winding_down = running.pause.is_set() or running.stop.is_set()
+                if not winding_down:
+                    try:
+                        winding_down = self.repo.get_session(session_id).status not in ("running", "queued")
+                    except NotFoundError:
+                        return "running"
+                if not winding_down:
                     return "running"
                 # resumed while its last worker is still winding down: run again once that one has ended
                 self._resubmit.add(session_id)
@@ -230,7 +288,7 @@ class WorkerPool:
                 pause, stop = self._ctx.Event(), self._ctx.Event()
                 process = self._ctx.Process(
                     target=worker_main,
-                    args=(str(self.db_path), session_id, pause, stop, self._events),
+                    args=(str(self.db_path), session_id, pause, stop, self._events, self.link),
                     name=f"erlab-session-{session_id}",
                     daemon=True,
                 )

@@ -7,15 +7,22 @@ from typing import Any
 from fastapi import APIRouter, HTTPException
 
 import plants
-from backend.api.deps import SettingsDep
+from backend.api.deps import LabDep, SettingsDep
 from backend.services.reference import reference
 
 router = APIRouter(tags=["plants"])
 
 
 @router.get("/plants")
-def list_plants() -> list[dict[str, Any]]:
-    return [{**plants.spec(name).to_dict(), "kind": "simulated"} for name in plants.names()]
+def list_plants(lab: LabDep) -> list[dict[str, Any]]:
+    """The simulated plants, then every rig online (from its liveliness token and its info reply)."""
+    out = [{**plants.spec(name).to_dict(), "kind": "simulated"} for name in plants.names()]
+    if lab.rigs is not None:
+        for rig_id in lab.rigs.online():
+            info = lab.rigs.info(rig_id, timeout=0.5)
+            if info is not None and isinstance(info.get("spec"), dict):
+                out.append({**info["spec"], "kind": "rig", "rig": rig_id, "protocol": info.get("protocol")})
+    return out
 
 
 @router.get("/plants/{name}")

@@ -13,6 +13,7 @@ from backend.api.deps import LabDep, RepoDep
 from backend.api.errors import conflict, invalid, not_found
 from backend.api.schemas import Progress, SessionCreate, SessionOut, SessionPage
 from backend.services.policy_map import policy_map
+from backend.state import LabState
 from learners import resolve
 from storage import NotFoundError, Repository, SessionRecord
 from storage.export import csv_chunks
@@ -83,18 +84,31 @@ def resolve_config(
     return dataclasses.asdict(cfg)
 
 
-def source_of(source: str | dict[str, str] | None) -> str:
+def source_of(lab: LabState, plant: str, source: str | dict[str, Any] | None) -> tuple[str, dict[str, Any]]:
+    """('simulated' or 'rig:<id>', rig options), or 422 naming what is wrong."""
     if source is None or source == "simulated":
-        return "simulated"
-    if isinstance(source, dict) and set(source) == {"rig"}:
-        invalid(("source",), f"rig {source['rig']!r} is not online (remote rigs arrive with the Zenoh work)")
-    invalid(("source",), "source: 'simulated' or {'rig': '<id>'}")
+        return "simulated", {}
+    if not isinstance(source, dict) or "rig" not in source or set(source) - {"rig", "teleport"}:
+        invalid(("source",), "source: 'simulated' or {'rig': '<id>', 'teleport': false}")
+    rig_id = str(source["rig"])
+    if lab.rigs is None or not lab.rigs.is_online(rig_id):
+        online = [] if lab.rigs is None else lab.rigs.online()
+        invalid(("source", "rig"), f"rig {rig_id!r} is not online; online rigs: {online}")
+    info = lab.rigs.info(rig_id)
+    if info is None:
+        invalid(("source", "rig"), f"rig {rig_id!r} does not answer its info query")
+    if info.get("plant") != plant:
+        invalid(("plant",), f"rig {rig_id!r} is a {info.get('plant')}, not a {plant}")
+    return f"rig:{rig_id}", {"teleport": bool(source.get("teleport", False))}
 
 
 @router.post("", status_code=201, response_model=SessionOut)
-def create_session(body: SessionCreate, repo: RepoDep) -> SessionOut:
+def create_session(body: SessionCreate, lab: LabDep) -> SessionOut:
     config = resolve_config(body.plant, body.algorithm, body.params, body.trajectories)
-    source = source_of(body.source)
+    source, rig_options = source_of(lab, body.plant, body.source)
+    if rig_options:
+        config["rig"] = rig_options
+    repo = lab.repo
     sid = repo.create_session(
         plant=body.plant, algorithm=body.algorithm, config=config, seed=body.seed, source=source
     )
@@ -151,6 +165,9 @@ def pause_session(session_id: int, lab: LabDep) -> SessionOut:
 @router.post("/{session_id}/stop", response_model=SessionOut)
 def stop_session(session_id: int, lab: LabDep) -> SessionOut:
     rec = load(lab.repo, session_id)
+    if rec.source.startswith("rig:") and lab.rigs is not None:
+        # the emergency stop: the rig goes safe now, whatever the learner is doing
+        lab.rigs.command(rec.source[4:], "safe")
     if rec.status in FINAL:
         conflict(f"session {session_id} is already {rec.status}")
     if not lab.pool.stop(session_id):

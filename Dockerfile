@@ -1,0 +1,9 @@
+# The lab image for docker-compose.yml: the same locked environment as `make install`.
+FROM python:3.11-slim
+RUN apt-get update && apt-get install -y --no-install-recommends make nodejs npm && rm -rf /var/lib/apt/lists/*
+WORKDIR /app
+COPY . .
+RUN make install frontend
+ENV PATH="/app/.venv/bin:${PATH}"
+EXPOSE 8000 8081
+CMD ["erlab", "serve", "--host", "0.0.0.0"]

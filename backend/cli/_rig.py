@@ -1,0 +1,86 @@
+"""``erlab rig serve``: an emulated rig — a simulator run as if it were hardware, reached over Zenoh."""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+
+from backend.cli._common import SubParsers, UsageError
+
+
+def register(sub: SubParsers) -> None:
+    rig = sub.add_parser("rig", help="run an emulated rig over Zenoh", description=__doc__)
+    rsub = rig.add_subparsers(dest="rig_command", metavar="COMMAND", required=True)
+    serve = rsub.add_parser(
+        "serve",
+        help="serve an emulated rig",
+        description="Run a simulated plant as a real-time rig over Zenoh.",
+    )
+    serve.add_argument("--plant", required=True, choices=["pendulum", "manipulator", "goalkeeper"])
+    serve.add_argument("--id", required=True, help="rig id (letters, digits, '-', '_')")
+    serve.add_argument("--noise", type=float, default=0.0, help="sensor noise std (observation units)")
+    serve.add_argument("--friction", type=float, default=0.0, help="Coulomb friction torque, Nm")
+    serve.add_argument("--stiction", type=float, default=0.0, help="static friction torque, Nm")
+    serve.add_argument("--delay", type=int, default=0, help="actuation delay, whole samples")
+    serve.add_argument(
+        "--watchdog", type=int, default=10, help="samples without an action before the rig goes safe"
+    )
+    serve.add_argument(
+        "--connect", action="append", default=[], help="Zenoh endpoint to connect to (repeatable)"
+    )
+    serve.add_argument(
+        "--listen", action="append", default=[], help="Zenoh endpoint to listen on (repeatable)"
+    )
+    serve.add_argument("--prefix", default="erlab/rigs", help="key-expression prefix")
+    serve.add_argument("--seed", type=int, default=0)
+    serve.set_defaults(handler=run_serve)
+
+
+def run_serve(args: argparse.Namespace) -> int:
+    import plants
+    from backend.rigs.emulated import EmulatedRig
+    from backend.zenoh_peer import ZenohPeer
+
+    try:
+        realism = plants.Realism(
+            sensor_noise=args.noise, coulomb_friction=args.friction, stiction=args.stiction, delay=args.delay
+        )
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    if args.watchdog < 1:
+        raise UsageError("--watchdog must be ≥ 1 sample")
+    peer = ZenohPeer(connect=args.connect, listen=args.listen)
+    peer.open()
+    if peer.session is None:
+        raise UsageError(peer.error or "could not open a Zenoh session")
+    try:
+        rig = EmulatedRig(
+            peer.session,
+            plant=args.plant,
+            rig_id=args.id,
+            realism=realism,
+            watchdog=args.watchdog,
+            prefix=args.prefix,
+            seed=args.seed,
+        )
+    except ValueError as exc:
+        peer.close()
+        raise UsageError(str(exc)) from None
+    signal.signal(signal.SIGTERM, lambda *_: rig.stop())
+    print(
+        f"rig {args.id}: {args.plant} at {1 / rig.spec.ts:g} Hz under {rig.keys['state'].rsplit('/', 1)[0]}",
+        flush=True,
+    )
+    try:
+        rig.run()
+    except KeyboardInterrupt:
+        pass
+    finally:
+        rig.close()
+        peer.close()
+    print(
+        f"rig {args.id}: stopped (missed deadlines {rig.missed}, malformed messages {rig.malformed})",
+        file=sys.stderr,
+    )
+    return 0

@@ -1,0 +1,192 @@
+"""A rig process that runs a simulator as if it were hardware: paced by a monotonic clock at the plant's Ts,
+the latest action held (zero-order hold), every action clipped to the plant's limits here on the rig
+side, and a watchdog that applies the safe action (zero) when no action comes for a number of samples."""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from typing import Any
+
+import numpy as np
+import zenoh
+
+import plants
+from backend.frames import jpeg_bytes
+from backend.rigs import protocol as p
+
+log = logging.getLogger(__name__)
+
+
+class EmulatedRig:
+    def __init__(
+        self,
+        session: zenoh.Session,
+        *,
+        plant: str,
+        rig_id: str,
+        realism: plants.Realism | None = None,
+        watchdog: int = 10,
+        prefix: str = p.DEFAULT_PREFIX,
+        seed: int = 0,
+    ) -> None:
+        self.env = plants.make(plant, realism=realism)
+        self.spec = self.env.spec_
+        self.plant = plant
+        self.rig_id = rig_id
+        self.keys = p.keys(rig_id, prefix)
+        self.watchdog = watchdog
+        self.rng = np.random.default_rng(seed)
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self.k = 0
+        self.mode = "safe"
+        self.obs, _ = self.env.reset(seed=seed)
+        self._u = np.zeros(self.spec.action_dim)
+        self._u_tick = -(10**9)
+        self._trial_ended = False
+        self._outcome: str | None = None
+        self.malformed = 0
+        self.missed = 0
+        self._session = session
+        self._state_pub = session.declare_publisher(self.keys["state"])
+        self._camera_pub = (
+            session.declare_publisher(self.keys["camera"]) if self.spec.name == "goalkeeper" else None
+        )
+        self._subs = [
+            session.declare_subscriber(self.keys["action"], self._on_action),
+            session.declare_queryable(self.keys["info"], self._on_info),
+            session.declare_queryable(self.keys["control"], self._on_control),
+        ]
+        self._token = session.liveliness().declare_token(self.keys["alive"])
+
+    # --- callbacks (Zenoh threads) -----------------------------------------------------------------
+    def _on_action(self, sample: zenoh.Sample) -> None:
+        try:
+            k, u = p.decode_action(sample.payload.to_bytes(), self.spec.action_dim)
+        except p.ProtocolError as exc:
+            self.malformed += 1
+            log.warning("rig %s: ignored a malformed action: %s", self.rig_id, exc)
+            return
+        if not np.all(np.isfinite(u)):
+            self.malformed += 1
+            return
+        with self._lock:
+            self._u = np.clip(u, self.spec.action_low, self.spec.action_high)  # the rig's own limits, always
+            self._u_tick = self.k
+            if k < self.k:
+                self.missed += 1
+
+    def _on_info(self, query: zenoh.Query) -> None:
+        query.reply(
+            self.keys["info"],
+            p.encode_json(
+                {
+                    "protocol": p.PROTOCOL_VERSION,
+                    "rig": self.rig_id,
+                    "plant": self.plant,
+                    "state_dim": self.spec.state_dim,
+                    "action_dim": self.spec.action_dim,
+                    "ts": self.spec.ts,
+                    "watchdog": self.watchdog,
+                    "can_teleport": True,
+                    "spec": self.spec.to_dict(),
+                }
+            ),
+        )
+
+    def _on_control(self, query: zenoh.Query) -> None:
+        try:
+            cmd = p.decode_json(query.payload.to_bytes() if query.payload is not None else b"{}")
+            reply = self._control(cmd)
+        except (p.ProtocolError, ValueError, KeyError) as exc:
+            query.reply_err(p.encode_json({"error": str(exc)}))
+            return
+        query.reply(self.keys["control"], p.encode_json(reply))
+
+    def _control(self, cmd: dict[str, Any]) -> dict[str, Any]:
+        name = cmd.get("cmd")
+        with self._lock:
+            if name == "prepare":
+                # The emulator can place its plant exactly ("teleport"); a physical rig would refuse and the
+                # lab would drive it there with its heuristic controller.
+                state = cmd.get("state")
+                options = {"state": state} if state is not None else None
+                self.obs, _ = self.env.reset(seed=int(self.rng.integers(2**31)), options=options)
+                self._trial_ended, self._outcome = False, None
+                self.mode = "safe"
+            elif name == "start":
+                self.mode = "running"
+                self._u = np.zeros(self.spec.action_dim)
+                self._u_tick = self.k
+            elif name in ("stop", "safe"):
+                self.mode = "safe"
+                self._u = np.zeros(self.spec.action_dim)
+            elif name == "status":
+                pass
+            else:
+                raise ValueError(f"unknown command {name!r}; allowed: prepare, start, stop, safe, status")
+            return {
+                "ok": True,
+                "k": self.k,
+                "mode": self.mode,
+                "state": self.obs.tolist(),
+                "missed": self.missed,
+                "malformed": self.malformed,
+            }
+
+    # --- the real-time loop --------------------------------------------------------------------------
+    def run(self, duration: float | None = None) -> None:
+        ts = self.spec.ts
+        start = time.monotonic()
+        next_tick = start
+        while not self._stop.is_set():
+            next_tick += ts
+            self._tick()
+            if duration is not None and time.monotonic() - start > duration:
+                break
+            # Event.wait, not a spin: Zenoh's callbacks need the GIL between ticks
+            self._stop.wait(max(0.0, next_tick - time.monotonic()))
+
+    def _tick(self) -> None:
+        flags = 0
+        frame = None
+        with self._lock:
+            if self.mode == "running" and not self._trial_ended:
+                if self.k - self._u_tick > self.watchdog:
+                    u = np.zeros(self.spec.action_dim)  # the lab went quiet: safe action
+                    flags |= p.FLAG_WATCHDOG | p.FLAG_SAFE
+                    self.mode = "safe"
+                else:
+                    u = self._u
+                    flags |= p.FLAG_TRIAL_RUNNING
+            else:
+                u = np.zeros(self.spec.action_dim)
+                flags |= p.FLAG_SAFE
+            if not self._trial_ended:
+                self.obs, _, terminated, _, info = self.env.step(u)
+                if info.get("action_clipped"):
+                    flags |= p.FLAG_ACTION_CLIPPED
+                if info.get("velocity_limit"):
+                    flags |= p.FLAG_VELOCITY_LIMIT
+                if info.get("ball_visible"):
+                    flags |= p.FLAG_BALL_VISIBLE
+                if terminated:
+                    self._trial_ended, self._outcome = True, info.get("outcome")
+                frame = info.get("frame")
+            if self._trial_ended:
+                flags |= p.FLAG_TRIAL_ENDED
+            self.k += 1
+            message = p.encode_state(self.k, time.monotonic(), self.obs, flags, self._outcome)
+            k = self.k
+        self._state_pub.put(message)
+        if self._camera_pub is not None and frame is not None:
+            self._camera_pub.put(p.encode_camera(k, time.monotonic(), jpeg_bytes(frame)))
+
+    def stop(self) -> None:
+        self._stop.set()
+
+    def close(self) -> None:
+        self.stop()
+        self._token.undeclare()

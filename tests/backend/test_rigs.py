@@ -1,0 +1,395 @@
+"""Real plants over Zenoh: rig processes and the lab in separate processes, on loopback only."""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import httpx
+import numpy as np
+import pytest
+
+from backend.rigs import protocol as p
+from tests.conftest import REPO, LabServer, start_server, stop_server
+
+
+@pytest.fixture(scope="module")
+def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LabServer]:
+    srv = start_server(tmp_path_factory.mktemp("rigs"), extra_env={"ERLAB_RIG_TIMEOUT": "1.0"})
+    yield srv
+    stop_server(srv)
+
+
+def start_rig(server: LabServer, plant: str, rig_id: str, *extra: str) -> subprocess.Popen[bytes]:
+    return subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "backend.cli",
+            "rig",
+            "serve",
+            "--plant",
+            plant,
+            "--id",
+            rig_id,
+            "--connect",
+            f"tcp/127.0.0.1:{server.zenoh_port}",
+            *extra,
+        ],
+        cwd=REPO,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+
+
+def wait_online(
+    client: httpx.Client, rig_id: str, online: bool = True, timeout: float = 30
+) -> dict[str, Any] | None:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        rigs = {r["rig"]: r for r in client.get("/api/plants").json() if r["kind"] == "rig"}
+        if (rig_id in rigs) == online:
+            return rigs.get(rig_id)
+        time.sleep(0.2)
+    raise AssertionError(f"rig {rig_id} did not go {'online' if online else 'offline'}")
+
+
+def wait_status(
+    client: httpx.Client, sid: int, statuses: tuple[str, ...], timeout: float = 120
+) -> dict[str, Any]:
+    deadline = time.monotonic() + timeout
+    body: dict[str, Any] = {}
+    while time.monotonic() < deadline:
+        body = client.get(f"/api/sessions/{sid}").json()
+        if body["status"] in statuses:
+            return body
+        time.sleep(0.1)
+    raise AssertionError(f"session {sid} did not reach {statuses}: {body}")
+
+
+def test_protocol_round_trips_and_refuses_malformed_messages() -> None:
+    data = p.encode_state(7, 1.5, np.array([0.1, -2.0]), p.FLAG_TRIAL_ENDED, "caught")
+    msg = p.decode_state(data, 2)
+    assert (msg.k, msg.rig_time, msg.state.tolist(), msg.outcome) == (7, 1.5, [0.1, -2.0], "caught")
+    assert len(data) == p.STATE_HEADER.size + 16 == 39
+    with pytest.raises(p.ProtocolError, match="version 9"):
+        p.decode_state(data[:0] + (9).to_bytes(2, "little") + data[2:], 2)
+    with pytest.raises(p.ProtocolError, match="expected 4"):
+        p.decode_state(data, 4)
+    with pytest.raises(p.ProtocolError, match="shorter"):
+        p.decode_state(data[:10])
+    with pytest.raises(p.ProtocolError, match="NaN"):
+        p.decode_state(p.encode_state(1, 0.0, np.array([np.nan, 0.0])), 2)
+    k, u = p.decode_action(p.encode_action(5, np.array([3.0])), 1)
+    assert (k, u.tolist()) == (5, [3.0])
+    with pytest.raises(ValueError, match="rig id"):
+        p.keys("a/b")
+
+
+def test_a_realtime_pendulum_session_runs_with_timing_statistics(server: LabServer) -> None:
+    rig = start_rig(server, "pendulum", "pend1", "--friction", "0.0005", "--noise", "0.001")
+    try:
+        with server.client() as client:
+            listed = wait_online(client, "pend1")
+            assert listed is not None and listed["name"] == "pendulum" and listed["protocol"] == 1
+            body = {
+                "plant": "pendulum",
+                "algorithm": "er-q-samples",
+                "trajectories": 3,
+                "params": {"T": 100, "eval_every": 3},
+                "source": {"rig": "pend1", "teleport": True},
+            }
+            created = client.post("/api/sessions", json=body)
+            assert created.status_code == 201, created.text
+            sid = created.json()["id"]
+            assert created.json()["source"] == "rig:pend1"
+            client.post(f"/api/sessions/{sid}/start")
+            done = wait_status(client, sid, ("finished", "failed", "paused"), timeout=180)
+            assert done["status"] == "finished", done
+            traj = client.get(f"/api/sessions/{sid}/trajectories/2").json()
+            timing = traj["timing"]
+            assert timing["samples"] == 100
+            assert timing["latency_ms_p50"] < 5.0 and timing["period_ms_mean"] == pytest.approx(5.0, rel=0.3)
+            assert "missed_deadlines" in timing and "jitter_ms_max" in timing
+            curve = client.get(f"/api/sessions/{sid}/curve").json()
+            assert [c["trajectory"] for c in curve] == [0, 3]
+    finally:
+        rig.terminate()
+        rig.wait(10)
+
+
+def test_an_offline_or_mismatched_rig_is_refused(server: LabServer) -> None:
+    with server.client() as client:
+        r = client.post(
+            "/api/sessions",
+            json={"plant": "pendulum", "algorithm": "er-q-samples", "source": {"rig": "nosuch"}},
+        )
+        assert r.status_code == 422 and "not online" in r.json()["detail"][0]["msg"]
+        rig = start_rig(server, "manipulator", "arm1")
+        try:
+            wait_online(client, "arm1")
+            r = client.post(
+                "/api/sessions",
+                json={"plant": "pendulum", "algorithm": "er-q-samples", "source": {"rig": "arm1"}},
+            )
+            assert r.status_code == 422 and "is a manipulator" in r.json()["detail"][0]["msg"]
+        finally:
+            rig.terminate()
+            rig.wait(10)
+        wait_online(client, "arm1", online=False)  # a clean exit removes the token at once
+
+
+def test_the_rig_killed_mid_trial_pauses_the_session_and_it_resumes(server: LabServer) -> None:
+    rig = start_rig(server, "pendulum", "pend2")
+    with server.client() as client:
+        wait_online(client, "pend2")
+        body = {
+            "plant": "pendulum",
+            "algorithm": "er-q-samples",
+            "trajectories": 8,
+            "params": {"T": 200, "eval_every": 100},
+            "source": {"rig": "pend2", "teleport": True},
+        }
+        sid = client.post("/api/sessions", json=body).json()["id"]
+        client.post(f"/api/sessions/{sid}/start")
+        deadline = time.monotonic() + 120
+        while client.get(f"/api/sessions/{sid}").json()["progress"]["trajectories"] < 2:
+            assert time.monotonic() < deadline
+            time.sleep(0.05)
+        time.sleep(0.3)  # into the next trial
+        rig.send_signal(signal.SIGKILL)
+        killed_at = time.monotonic()
+        rig.wait()
+        paused = wait_status(client, sid, ("paused", "failed"), timeout=10)
+        assert paused["status"] == "paused" and "rig pend2 offline" in paused["error"]
+        assert time.monotonic() - killed_at < 2.5
+        kept = paused["progress"]["trajectories"]
+        assert (
+            kept >= 2 and paused["progress"]["samples"] == 200 * kept
+        )  # committed trials intact, the cut one not stored
+        rig = start_rig(server, "pendulum", "pend2")
+        try:
+            time.sleep(1.0)
+            assert client.post(f"/api/sessions/{sid}/resume").status_code == 200
+            done = wait_status(client, sid, ("finished", "failed", "paused"), timeout=180)
+            assert done["status"] == "finished", done
+            assert done["progress"]["trajectories"] == 8
+        finally:
+            rig.terminate()
+            rig.wait(10)
+
+
+FAKE_RIG = """
+import json, sys, time, zenoh
+conf = zenoh.Config()
+conf.insert_json5("mode", '"peer"')
+conf.insert_json5("connect/endpoints", json.dumps([sys.argv[1]]))
+conf.insert_json5("scouting/multicast/enabled", "false")
+s = zenoh.open(conf)
+base = "erlab/rigs/fake1"
+s.declare_queryable(base + "/info", lambda q: q.reply(base + "/info", json.dumps({"protocol": 99, "plant": "pendulum", "state_dim": 2, "action_dim": 1, "spec": {}}).encode()))
+token = s.liveliness().declare_token(base + "/alive")
+print("ready", flush=True)
+time.sleep(60)
+"""
+
+
+def test_a_rig_speaking_another_protocol_version_is_refused_clearly(server: LabServer) -> None:
+    fake = subprocess.Popen(
+        [sys.executable, "-c", FAKE_RIG, f"tcp/127.0.0.1:{server.zenoh_port}"], stdout=subprocess.PIPE
+    )
+    try:
+        assert fake.stdout is not None and fake.stdout.readline().strip() == b"ready"
+        with server.client() as client:
+            deadline = time.monotonic() + 20
+            while True:
+                r = client.post(
+                    "/api/sessions",
+                    json={"plant": "pendulum", "algorithm": "er-q-samples", "source": {"rig": "fake1"}},
+                )
+                if r.status_code == 201 or time.monotonic() > deadline:
+                    break
+                time.sleep(0.2)
+            assert r.status_code == 201, r.text
+            sid = r.json()["id"]
+            client.post(f"/api/sessions/{sid}/start")
+            failed = wait_status(client, sid, ("failed",), timeout=30)
+            assert "protocol version 99" in failed["error"]
+            assert client.get("/api/health").json()["status"] == "ok"  # nothing crashed
+    finally:
+        fake.kill()
+        fake.wait()
+
+
+WATCHDOG_PROBE = """
+import json, sys, time, zenoh
+sys.path.insert(0, sys.argv[2])
+from backend.rigs import protocol as p
+conf = zenoh.Config()
+conf.insert_json5("mode", '"peer"')
+conf.insert_json5("connect/endpoints", json.dumps([sys.argv[1]]))
+conf.insert_json5("scouting/multicast/enabled", "false")
+s = zenoh.open(conf)
+keys = p.keys("wd1")
+flags = []
+sub = s.declare_subscriber(keys["state"], lambda smp: flags.append(p.decode_state(smp.payload.to_bytes(), 2).flags))
+time.sleep(1.0)
+list(s.get(keys["control"], payload=p.encode_json({"cmd": "prepare", "state": [0.0, 0.0]})))
+list(s.get(keys["control"], payload=p.encode_json({"cmd": "start"})))
+for k in range(5):  # answer a few states, then go quiet
+    s.put(keys["action"], p.encode_action(k, __import__("numpy").array([3.0])))
+    time.sleep(0.005)
+time.sleep(0.5)
+print(json.dumps(flags), flush=True)
+s.close()  # an open session keeps the process alive
+"""
+
+
+def test_the_watchdog_drives_the_rig_safe_when_the_lab_stops_answering(server: LabServer) -> None:
+    rig = start_rig(server, "pendulum", "wd1", "--watchdog", "10")
+    try:
+        with server.client() as client:
+            wait_online(client, "wd1")
+        out = subprocess.run(
+            [sys.executable, "-c", WATCHDOG_PROBE, f"tcp/127.0.0.1:{server.zenoh_port}", str(REPO)],
+            capture_output=True,
+            timeout=60,
+            text=True,
+        )
+        flags = json.loads(out.stdout.strip().splitlines()[-1])
+        running = [f for f in flags if f & p.FLAG_TRIAL_RUNNING]
+        safe_after = [f for f in flags if f & p.FLAG_WATCHDOG]
+        assert running, "the rig never ran the trial"
+        assert safe_after, "the watchdog never fired"
+        # after the watchdog, the rig stays safe
+        last_running = max(i for i, f in enumerate(flags) if f & p.FLAG_TRIAL_RUNNING)
+        assert all(f & p.FLAG_SAFE for f in flags[last_running + 1 :])
+    finally:
+        rig.terminate()
+        rig.wait(10)
+
+
+def test_goalkeeper_rig_streams_camera_frames_and_runs_a_session(server: LabServer, tmp_path: Path) -> None:
+    probe = """
+import json, sys, time, zenoh
+sys.path.insert(0, sys.argv[2])
+from backend.rigs import protocol as p
+conf = zenoh.Config()
+conf.insert_json5("mode", '"peer"')
+conf.insert_json5("connect/endpoints", json.dumps([sys.argv[1]]))
+conf.insert_json5("scouting/multicast/enabled", "false")
+s = zenoh.open(conf)
+frames = []
+sub = s.declare_subscriber(p.keys("keeper1")["camera"], lambda smp: frames.append(p.decode_camera(smp.payload.to_bytes())[2]))
+time.sleep(2.0)
+print(json.dumps([len(frames), frames[-1][:2].hex() if frames else ""]), flush=True)
+s.close()
+"""
+    rig = start_rig(server, "goalkeeper", "keeper1")
+    try:
+        with server.client() as client:
+            wait_online(client, "keeper1")
+            out = subprocess.run(
+                [sys.executable, "-c", probe, f"tcp/127.0.0.1:{server.zenoh_port}", str(REPO)],
+                capture_output=True,
+                timeout=60,
+                text=True,
+            )
+            count, magic = json.loads(out.stdout.strip().splitlines()[-1])
+            assert (
+                count >= 10 and magic == "ffd8"
+            )  # JPEG frames at up to 25 frames/s (routing takes a moment to set up)
+            body = {
+                "plant": "goalkeeper",
+                "algorithm": "er-sarsa-samples",
+                "trajectories": 3,
+                "params": {"eval_every": 3},
+                "source": {"rig": "keeper1"},
+            }
+            sid = client.post("/api/sessions", json=body).json()["id"]
+            client.post(f"/api/sessions/{sid}/start")
+            done = wait_status(client, sid, ("finished", "failed", "paused"), timeout=180)
+            assert done["status"] == "finished", done
+            outcomes = [
+                client.get(f"/api/sessions/{sid}/trajectories/{l}").json()["outcome"] for l in (1, 2, 3)
+            ]
+            assert all(o in ("caught", "goal", "wide") for o in outcomes), outcomes
+    finally:
+        rig.terminate()
+        rig.wait(10)
+
+
+def test_stop_puts_the_rig_in_safe_mode_at_once(server: LabServer) -> None:
+    rig = start_rig(server, "pendulum", "pend3")
+    try:
+        with server.client() as client:
+            wait_online(client, "pend3")
+            body = {
+                "plant": "pendulum",
+                "algorithm": "er-q-samples",
+                "trajectories": 50,
+                "params": {"eval_every": 100},
+                "source": {"rig": "pend3", "teleport": True},
+            }
+            sid = client.post("/api/sessions", json=body).json()["id"]
+            client.post(f"/api/sessions/{sid}/start")
+            deadline = time.monotonic() + 60
+            while client.get(f"/api/sessions/{sid}").json()["progress"]["trajectories"] < 1:
+                assert time.monotonic() < deadline
+                time.sleep(0.05)
+            assert client.post(f"/api/sessions/{sid}/stop").status_code == 200
+            assert wait_status(client, sid, ("stopped",), timeout=30)["status"] == "stopped"
+        status_probe = f"""
+import json, sys, zenoh
+sys.path.insert(0, {str(REPO)!r})
+from backend.rigs import protocol as p
+conf = zenoh.Config()
+conf.insert_json5("mode", '"peer"')
+conf.insert_json5("connect/endpoints", json.dumps(["tcp/127.0.0.1:{server.zenoh_port}"]))
+conf.insert_json5("scouting/multicast/enabled", "false")
+s = zenoh.open(conf)
+import time; time.sleep(0.5)
+for r in s.get(p.keys("pend3")["control"], payload=p.encode_json({{"cmd": "status"}}), timeout=3):
+    print(r.ok.payload.to_bytes().decode())
+s.close()
+"""
+        out = subprocess.run([sys.executable, "-c", status_probe], capture_output=True, timeout=60, text=True)
+        assert json.loads(out.stdout.strip().splitlines()[-1])["mode"] == "safe"
+    finally:
+        rig.terminate()
+        rig.wait(10)
+
+
+def test_the_compose_file_is_consistent() -> None:
+    import re
+
+    text = (REPO / "docker-compose.yml").read_text()
+    services = set(re.findall(r"^  ([a-z][a-z0-9-]*):\s*$", text, re.M))
+    assert {"zenoh", "lab", "rig-pendulum", "rig-goalkeeper"} <= services
+    images = re.findall(r"image:\s*(\S+)", text)
+    assert images and all(":" in i and not i.endswith(":latest") for i in images)  # pinned
+    zenoh_image = next(i for i in images if i.startswith("eclipse/zenoh"))
+    from importlib.metadata import version
+
+    import zenoh as zenoh_module  # noqa: F401
+
+    assert zenoh_image.split(":")[1] == version("eclipse-zenoh")  # the router matches the Python wheel
+    for command in re.findall(r"command:\s*\[(.*?)\]", text):
+        words = [w.strip().strip('"') for w in command.split(",")]
+        if words[0] == "erlab":
+            # the subcommand path (the words before the first option) must exist in the CLI
+            path = [w for w in words[1:] if not w.startswith("-")][: 2 if words[1] == "rig" else 1]
+            out = subprocess.run(
+                [sys.executable, "-m", "backend.cli", *path, "--help"],
+                capture_output=True,
+                text=True,
+                cwd=REPO,
+            )
+            assert out.returncode == 0, f"{path}: {out.stderr}"
+    assert (REPO / "deploy" / "zenoh-router.json5").is_file()
