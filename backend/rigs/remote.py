@@ -8,6 +8,7 @@ a state of X0 reached with a heuristic controller (``PendulumReacher``)."""
 
 from __future__ import annotations
 
+import contextlib
 import threading
 import time
 from typing import Any
@@ -132,10 +133,8 @@ class RemotePlant:
 
     def go_safe_quietly(self) -> None:
         """Best effort, for when the rig may already be gone."""
-        try:
+        with contextlib.suppress(Exception):  # nothing more can be done for a rig that is gone
             self._session.get(self.keys["control"], payload=p.encode_json({"cmd": "safe"}), timeout=0.2)
-        except Exception:
-            pass
 
     # --- Plant ---------------------------------------------------------------------------------------
     def reset(self, rng: np.random.Generator, state: np.ndarray | None = None) -> np.ndarray:
