@@ -28,8 +28,12 @@ export async function experimentPage(root: HTMLElement, id: number): Promise<() 
     ),
   );
   let pending = false;
-  const redraw = async () => {
-    if (pending) return;
+  let again = false;
+  const redraw = async (): Promise<void> => {
+    if (pending) {
+      again = true; // an event came in while drawing: draw once more after this one
+      return;
+    }
     pending = true;
     try {
       const curves: ExperimentCurves = await api.experimentCurves(id);
@@ -63,6 +67,10 @@ export async function experimentPage(root: HTMLElement, id: number): Promise<() 
       statusLine.textContent = `${done}/${sessions.length} sessions done`;
     } finally {
       pending = false;
+      if (again) {
+        again = false;
+        void redraw();
+      }
     }
   };
   await redraw();
