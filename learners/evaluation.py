@@ -23,6 +23,31 @@ def horizon(gamma: float, tail: float = 1e-3) -> int:
 
 
 @numba.njit(cache=True)
+def q_batch(
+    theta: np.ndarray,
+    X: np.ndarray,
+    low: np.ndarray,
+    spacing: np.ndarray,
+    counts: np.ndarray,
+    kappa: np.ndarray,
+    f_width: int,
+) -> np.ndarray:
+    """Q(x, u) for every row of X and every discrete action: shape (n, M)."""
+    out = np.empty((X.shape[0], theta.shape[0]))
+    f = np.zeros((counts.shape[0], f_width))
+    phi = np.empty(theta.shape[1])
+    for s in range(X.shape[0]):
+        factors_into(X[s], low, spacing, counts, kappa, f)
+        expand_into(f, counts, phi)
+        for a in range(theta.shape[0]):
+            acc = 0.0
+            for i in range(phi.shape[0]):
+                acc += theta[a, i] * phi[i]
+            out[s, a] = acc
+    return out
+
+
+@numba.njit(cache=True)
 def greedy_batch(
     theta: np.ndarray,
     X: np.ndarray,
@@ -32,19 +57,11 @@ def greedy_batch(
     kappa: np.ndarray,
     f_width: int,
 ) -> np.ndarray:
+    """The greedy action index (first maximum) for every row of X."""
+    q = q_batch(theta, X, low, spacing, counts, kappa, f_width)
     out = np.empty(X.shape[0], np.int64)
-    f = np.zeros((counts.shape[0], f_width))
-    phi = np.empty(theta.shape[1])
-    q = np.empty(theta.shape[0])
     for s in range(X.shape[0]):
-        factors_into(X[s], low, spacing, counts, kappa, f)
-        expand_into(f, counts, phi)
-        for a in range(theta.shape[0]):
-            acc = 0.0
-            for i in range(phi.shape[0]):
-                acc += theta[a, i] * phi[i]
-            q[a] = acc
-        out[s] = greedy(q)
+        out[s] = greedy(q[s])
     return out
 
 
@@ -102,28 +119,3 @@ def evaluate(
         returns[j] = acc
         outcomes.append(outcome)
     return Evaluation(float(returns.mean()), returns, H, outcomes)
-
-
-@numba.njit(cache=True)
-def q_batch(
-    theta: np.ndarray,
-    X: np.ndarray,
-    low: np.ndarray,
-    spacing: np.ndarray,
-    counts: np.ndarray,
-    kappa: np.ndarray,
-    f_width: int,
-) -> np.ndarray:
-    """Q(x, u) for every row of X and every discrete action: shape (n, M)."""
-    out = np.empty((X.shape[0], theta.shape[0]))
-    f = np.zeros((counts.shape[0], f_width))
-    phi = np.empty(theta.shape[1])
-    for s in range(X.shape[0]):
-        factors_into(X[s], low, spacing, counts, kappa, f)
-        expand_into(f, counts, phi)
-        for a in range(theta.shape[0]):
-            acc = 0.0
-            for i in range(phi.shape[0]):
-                acc += theta[a, i] * phi[i]
-            out[s, a] = acc
-    return out

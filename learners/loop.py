@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 
 from learners.config import ALGORITHMS, Common, ERConfig, LSPIConfig, TraceConfig, resolve
 from learners.er import ERLearner
-from learners.evaluation import Evaluation, evaluate
+from learners.evaluation import Evaluation, evaluate, greedy_batch
 from learners.exploration import Explorer
 from learners.lspi import LSPILearner
 from learners.memory import SampleMemory, Trajectory
@@ -183,6 +183,15 @@ class LearningSession:
         self.memory.add(traj)
         if isinstance(self.cfg, ERConfig):
             self.pruned += prune(self.memory, self.cfg.prune, self.cfg.prune_cap, self.spec)
+
+    def warm_up(self) -> None:
+        """Compile the kernels a trial uses now, not in the middle of a real-time trial."""
+        x = (self.spec.state_low + self.spec.state_high) / 2
+        self.approx.q_values(self.theta, x)
+        a = self.approx
+        greedy_batch(
+            self.theta, x.reshape(1, -1), a.grid.low, a.widths, a.counts, a.kappas, a.grid.factor_width
+        )
 
     def evaluate(self) -> Evaluation:
         return evaluate(

@@ -79,6 +79,8 @@ def worker_main(
         session = load_session(repo, session_id, plant)
         if eval_states is not None:
             session.eval_states = eval_states
+        if remote is not None:
+            session.warm_up()
         repo.discard_after(session_id, session.l)
         repo.set_status(session_id, "running")
         events.put(("status", session_id, {"status": "running", "trajectories": session.l}))
