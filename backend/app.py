@@ -59,6 +59,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         if settings.zenoh_enabled:
             peer.open()
         viewer = PlantViewer(host=settings.host, port=settings.viewer_port)
+        pool.on_state = viewer.on_state
         rigs = RigDirectory(peer.session, settings.rig_prefix) if peer.session is not None else None
         app.state.lab = LabState(
             settings=settings,

@@ -58,6 +58,16 @@ class Repository:
     def _read(self, sql: str, args: tuple[Any, ...] = ()) -> list[tuple[Any, ...]]:
         try:
             return self._reader().execute(sql, args).fetchall()
+        except sqlite3.OperationalError as exc:
+            if "disk I/O error" not in str(exc):
+                raise translate(exc, self.path, self.busy_timeout_ms) from exc
+            # Another process's last connection checkpointed and removed the WAL index under this
+            # read-only connection (it cannot recreate it): open a fresh one and read again, once.
+            self._local.conn = None
+            try:
+                return self._reader().execute(sql, args).fetchall()
+            except sqlite3.Error as again:
+                raise translate(again, self.path, self.busy_timeout_ms) from again
         except sqlite3.Error as exc:
             raise translate(exc, self.path, self.busy_timeout_ms) from exc
 

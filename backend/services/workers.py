@@ -13,6 +13,7 @@ import queue as queue_mod
 import threading
 import time
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass
 from multiprocessing.synchronize import Event as MpEvent
 from pathlib import Path
@@ -209,6 +210,7 @@ class WorkerPool:
         self._running: dict[int, _Running] = {}
         self._waiting: deque[int] = deque()
         self._resubmit: set[int] = set()
+        self.on_state: Callable[[int, list[float]], None] | None = None
         self._lock = threading.Lock()
         self._closing = False
         self._monitor = threading.Thread(target=self._monitor_loop, name="erlab-worker-monitor", daemon=True)
@@ -299,6 +301,9 @@ class WorkerPool:
                 self._running[session_id] = _Running(process, pause, stop, experiment_id)
 
     def _publish(self, kind: str, session_id: int, data: dict[str, Any]) -> None:
+        if kind == "state" and self.on_state is not None:
+            with contextlib.suppress(Exception):  # the 3D view must never disturb the pool
+                self.on_state(session_id, data["x"])
         message = {"type": kind, "session": session_id, **data}
         self.hub.publish(f"session:{session_id}", message)
         with self._lock:

@@ -20,6 +20,8 @@ export interface PlantSummary {
   action: { name: string; unit: string; low: number; high: number }[];
   actions: number[][];
   episodic: boolean;
+  kind?: "simulated" | "rig";
+  rig?: string;
 }
 
 export interface Hyperparameter { name: string; type: string; default: unknown; range: [number, number] | null; doc: string }
@@ -63,7 +65,15 @@ export interface PolicyMap {
   action_index: number[][];
   q_max: number[][];
 }
-export interface TrajectoryData { l: number; t: number[]; states: number[][]; actions: number[][]; rewards: number[]; outcome: string | null }
+export interface TrajectoryData {
+  l: number;
+  t: number[];
+  states: number[][];
+  actions: number[][];
+  rewards: number[];
+  outcome: string | null;
+  timing: Record<string, number | null> | null;
+}
 export interface Experiment {
   id: number;
   name: string;
@@ -74,7 +84,16 @@ export interface Experiment {
   created_at: number;
   sessions: Session[];
 }
-export interface Band { time: number[]; mean: number[]; min: number[]; max: number[]; ci_low: number[]; ci_high: number[]; runs: number }
+export interface Band {
+  time: number[];
+  mean: number[];
+  min: number[];
+  max: number[];
+  ci_low: number[];
+  ci_high: number[];
+  runs: number;
+  per_run?: { session: number; seed: number; curve: CurvePoint[] }[];
+}
 export interface ExperimentCurves { experiment: number; algorithms: Record<string, Band> }
 export interface Reference { plant: string; mean_return: number | null; grid: number | null; note: string }
 
@@ -118,7 +137,7 @@ export const api = {
   sessions: (query: Record<string, string> = {}) =>
     request<SessionPage>("GET", `/api/sessions?${new URLSearchParams({ limit: "500", ...query })}`),
   session: (id: number) => request<Session>("GET", `/api/sessions/${id}`),
-  createSession: (body: { plant: string; algorithm: string; params: Record<string, unknown>; seed: number; trajectories?: number }) =>
+  createSession: (body: { plant: string; algorithm: string; params: Record<string, unknown>; seed: number; trajectories?: number; source?: { rig: string } }) =>
     request<Session>("POST", "/api/sessions", body),
   control: (id: number, action: "start" | "pause" | "resume" | "stop") => request<Session>("POST", `/api/sessions/${id}/${action}`),
   deleteSession: (id: number) => request<void>("DELETE", `/api/sessions/${id}`),
@@ -131,9 +150,9 @@ export const api = {
     request<Experiment>("POST", "/api/experiments", body),
   experiment: (id: number) => request<Experiment>("GET", `/api/experiments/${id}`),
   viewer: () => request<ViewerInfo>("GET", "/api/viewer"),
-  view: (id: number, body: { what: "trajectory" | "rollout"; l?: number; state?: number[]; seconds?: number }) =>
+  view: (id: number, body: { what: "trajectory" | "rollout" | "live"; l?: number; state?: number[]; seconds?: number }) =>
     request<Record<string, unknown>>("POST", `/api/sessions/${id}/view`, body),
-  experimentCurves: (id: number) => request<ExperimentCurves>("GET", `/api/experiments/${id}/curves`),
+  experimentCurves: (id: number, perRun = false) => request<ExperimentCurves>("GET", `/api/experiments/${id}/curves?per_run=${perRun}`),
 };
 
 export type StreamMessage =

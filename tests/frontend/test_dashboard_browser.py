@@ -191,24 +191,32 @@ def test_the_3d_view_connects_and_replays(page: Page, server: LabServer) -> None
     shot(page, "viewer")
 
 
-def test_a_curve_of_ten_thousand_points_loads_quickly(page: Page, server: LabServer) -> None:
+def test_a_curve_of_ten_thousand_points_loads_quickly(browser: Browser, tmp_path: Path) -> None:
     from storage import Repository
 
-    with server.client() as client:
-        sid = client.post("/api/sessions", json={"plant": "pendulum", "algorithm": "er-q-samples", "trajectories": 10_000}).json()["id"]
-    with Repository(server.data_dir / "erlab.db") as repo:  # a second writer, as a worker would be
+    # a stored session with 10 000 evaluation points, written before its server starts
+    with Repository(tmp_path / "erlab.db") as repo:
+        sid = repo.create_session(plant="pendulum", algorithm="er-q-samples", config={"trajectories": 10_000}, seed=0)
         for l in range(0, 10_000):
             repo.add_evaluation(sid, l=l, interaction_time=1.5 * l, average_return=-3000 + 0.15 * l, returns=[0.0])
         repo.set_status(sid, "paused")
-    started = time.monotonic()
-    page.goto(f"{server.url}/#/session/{sid}")
-    expect(page.locator("#curve")).to_have_attribute("data-points", "10000", timeout=30_000)
-    loaded = time.monotonic() - started
-    # still responsive: a click on the page is handled at once
-    t0 = time.monotonic()
-    page.click("header a.brand")
-    expect(page.locator("#sessions")).to_be_visible(timeout=10_000)
-    assert loaded < 15 and time.monotonic() - t0 < 5, (loaded, time.monotonic() - t0)
+    srv = start_server(tmp_path)
+    context = browser.new_context()
+    pg = context.new_page()
+    try:
+        pg.goto(f"{srv.url}/?token={srv.token}")
+        started = time.monotonic()
+        pg.goto(f"{srv.url}/#/session/{sid}")
+        expect(pg.locator("#curve")).to_have_attribute("data-points", "10000", timeout=30_000)
+        loaded = time.monotonic() - started
+        # still responsive: a click on the page is handled at once
+        t0 = time.monotonic()
+        pg.click("header a.brand")
+        expect(pg.locator("#sessions")).to_be_visible(timeout=10_000)
+        assert loaded < 15 and time.monotonic() - t0 < 5, (loaded, time.monotonic() - t0)
+    finally:
+        context.close()
+        stop_server(srv)
 
 
 def test_the_page_reconnects_after_a_server_restart(browser: Browser, tmp_path: Path) -> None:
@@ -235,3 +243,79 @@ def test_the_page_reconnects_after_a_server_restart(browser: Browser, tmp_path: 
     finally:
         context.close()
         stop_server(srv)
+
+
+def test_per_run_lines_and_the_experiment_csv(page: Page, server: LabServer) -> None:
+    with server.client() as client:
+        exp = client.post(
+            "/api/experiments",
+            json={"name": "runs", "plant": "pendulum", "algorithms": ["er-q-samples"], "runs": 3, "trajectories": 4, "params": {"eval_every": 2}},
+        ).json()
+    page.goto(f"{server.url}/#/experiment/{exp['id']}")
+    expect(page.locator("#experiment-status")).to_have_text("3/3 sessions done", timeout=180_000)
+    page.check("#per-run")
+    expect(page.locator("#experiment-chart")).to_have_attribute("data-runs", "3", timeout=20_000)
+    with server.client() as client:
+        lines = client.get(f"/api/experiments/{exp['id']}/export").text.strip().splitlines()
+    assert lines[0] == "algorithm,session,seed,trajectory,interaction_time,return" and len(lines) == 1 + 3 * 3
+
+
+def test_twenty_sessions_keep_the_sessions_page_responsive(page: Page, server: LabServer) -> None:
+    with server.client() as client:
+        ids = [client.post("/api/sessions", json={"plant": "pendulum", "algorithm": "er-q-samples", "trajectories": 400, "seed": s}).json()["id"] for s in range(20)]
+        for sid in ids:
+            client.post(f"/api/sessions/{sid}/start")
+    try:
+        t0 = time.monotonic()
+        page.goto(f"{server.url}/#/sessions")
+        expect(page.locator(f"#sessions tr[data-session='{ids[-1]}']")).to_be_visible(timeout=15_000)
+        page.select_option("#filter-status", "queued")
+        expect(page.locator("#sessions tbody tr[data-status=running]")).to_have_count(0, timeout=10_000)
+        assert time.monotonic() - t0 < 20
+    finally:
+        with server.client() as client:
+            for sid in ids:
+                client.post(f"/api/sessions/{sid}/stop")
+            for sid in ids:
+                deadline = time.monotonic() + 60
+                while client.get(f"/api/sessions/{sid}").json()["status"] not in ("stopped", "finished"):
+                    assert time.monotonic() < deadline
+                    time.sleep(0.1)
+
+
+def test_a_rig_in_the_form_timing_on_the_page_and_the_3d_view_following_it(page: Page, server: LabServer) -> None:
+    import subprocess
+    import sys
+
+    rig = subprocess.Popen(
+        [sys.executable, "-m", "backend.cli", "rig", "serve", "--plant", "pendulum", "--id", "uirig", "--connect", f"tcp/127.0.0.1:{server.zenoh_port}"],
+        cwd=REPO,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    try:
+        with server.client() as client:
+            deadline = time.monotonic() + 30
+            while not any(p.get("rig") == "uirig" for p in client.get("/api/plants").json()):
+                assert time.monotonic() < deadline
+                time.sleep(0.2)
+            page.goto(f"{server.url}/#/new")
+            expect(page.locator("select[name=plant] option[value='rig:uirig:pendulum']")).to_have_count(1, timeout=10_000)
+            body = {"plant": "pendulum", "algorithm": "er-q-samples", "trajectories": 6, "params": {"T": 200, "eval_every": 100}, "source": {"rig": "uirig", "teleport": True}}
+            sid = client.post("/api/sessions", json=body).json()["id"]
+            page.goto(f"{server.url}/#/session/{sid}")
+            page.locator("#viewer").scroll_into_view_if_needed()
+            client.post(f"/api/sessions/{sid}/start")
+            expect(page.locator("#session-status")).to_have_text("running", timeout=60_000)
+            page.click("#view-live")
+            expect(page.locator("#missed-deadlines")).to_be_visible(timeout=60_000)
+            deadline = time.monotonic() + 30
+            while client.get("/api/viewer").json()["playing"].get("frames", 0) < 5:  # poses from the live feed
+                assert time.monotonic() < deadline, client.get("/api/viewer").json()
+                time.sleep(0.2)
+            assert client.get("/api/viewer").json()["playing"]["what"] == "live"
+            expect(page.locator("#session-status")).to_have_text("finished", timeout=120_000)
+            shot(page, "rig-session")
+    finally:
+        rig.terminate()
+        rig.wait(10)

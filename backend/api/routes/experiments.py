@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from typing import Any
 
 from fastapi import APIRouter
+from fastapi.responses import StreamingResponse
 
 from backend.api.deps import LabDep, RepoDep
 from backend.api.errors import invalid, not_found
@@ -84,3 +86,25 @@ def experiment_curves(
             entry["per_run"] = [{"session": sid, "seed": seed, "curve": c} for sid, seed, c in runs]
         out["algorithms"][alg] = entry
     return out
+
+
+@router.get("/{experiment_id}/export")
+def export_experiment(experiment_id: int, repo: RepoDep) -> StreamingResponse:
+    """Every run's curve as CSV: algorithm, session, seed, trajectory, interaction_time, return."""
+    try:
+        repo.get_experiment(experiment_id)
+    except NotFoundError as exc:
+        not_found(str(exc))
+    sessions = repo.list_sessions(experiment_id=experiment_id, limit=10_000)
+
+    def rows() -> Iterator[str]:
+        yield "algorithm,session,seed,trajectory,interaction_time,return\n"
+        for s in sessions:
+            for point in repo.curve(s.id):
+                yield f"{s.algorithm},{s.id},{s.seed},{point['trajectory']},{point['interaction_time']!r},{point['return']!r}\n"
+
+    return StreamingResponse(
+        rows(),
+        media_type="text/csv",
+        headers={"Content-Disposition": f'attachment; filename="experiment-{experiment_id}.csv"'},
+    )

@@ -21,7 +21,7 @@ router = APIRouter(tags=["viewer"])
 class ViewRequest(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
-    what: Literal["trajectory", "rollout"] = "trajectory"
+    what: Literal["trajectory", "rollout", "live"] = "trajectory"
     l: int | None = Field(default=None, ge=1, description="trajectory to replay (default: the latest)")
     state: list[float] | None = Field(
         default=None, description="rollout start state (default: the plant's first X0 state)"
@@ -38,6 +38,8 @@ async def viewer_info(lab: LabDep, request: Request) -> dict[str, Any]:
 @router.post("/sessions/{session_id}/view")
 def view_session(session_id: int, body: ViewRequest, lab: LabDep) -> dict[str, Any]:
     rec = load(lab.repo, session_id)
+    if body.what == "live":
+        return lab.viewer.follow(rec.plant, session_id)
     if body.what == "trajectory":
         l = body.l if body.l is not None else rec.trajectories
         blocks = lab.repo.blocks(session_id, from_l=l, to_l=l)

@@ -26,6 +26,7 @@ class PlantViewer:
         self._pose: Pose | None = None
         self._player = Player()
         self._lock = threading.Lock()
+        self._following: int | None = None
 
     def _ensure(self) -> Any:
         if self._server is None:
@@ -63,6 +64,7 @@ class PlantViewer:
         """Set up the plant's scene and play ``states`` at the plant's real speed."""
         spec = plants.spec(plant)
         with self._lock:
+            self._following = None
             pose = self._scene_for(plant)
             pose(states[0])
             self._player.play(
@@ -73,6 +75,29 @@ class PlantViewer:
                 {"plant": plant, **label},
             )
             return dict(self._player.now_playing)
+
+    def follow(self, plant: str, session_id: int) -> dict[str, Any]:
+        """Pose the scene from the live state feed of a running session (the rig, or a simulation)."""
+        with self._lock:
+            self._player.stop()
+            self._scene_for(plant)
+            self._following = session_id
+            self._player.now_playing = {
+                "plant": plant,
+                "session": session_id,
+                "what": "live",
+                "frames": 0,
+                "seconds": 0.0,
+            }
+            return dict(self._player.now_playing)
+
+    def on_state(self, session_id: int, state: list[float]) -> None:
+        """One state of the live feed (≤ 30 Hz); ignored unless this session is followed."""
+        if self._following != session_id or self._pose is None or self._server is None:
+            return
+        with self._server.atomic():
+            self._pose(np.asarray(state, dtype=np.float64))
+        self._player.now_playing["frames"] = int(self._player.now_playing.get("frames", 0)) + 1  # type: ignore[call-overload]
 
     def close(self) -> None:
         self._player.stop()

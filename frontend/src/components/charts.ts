@@ -75,6 +75,7 @@ export function lineChart(target: HTMLElement, title: string, t: number[], serie
 
 export interface BandSeries {
   label: string;
+  runs?: { time: number[]; values: number[] }[];
   time: number[];
   mean: number[];
   min: number[];
@@ -104,6 +105,13 @@ export function bandChart(target: HTMLElement, bands: BandSeries[], reference: n
     series.push({ label: `${b.label} CI low`, stroke: "transparent", width: 0 });
     data.push(at(b, b.mean), at(b, b.min), at(b, b.max), at(b, b.ciHigh), at(b, b.ciLow));
     uBands.push({ series: [base + 3, base + 4], fill: `${c}33` });
+    for (const [r, run] of (b.runs ?? []).entries()) {
+      series.push({ label: `${b.label} run ${r + 1}`, stroke: `${c}88`, width: 0.6 });
+      data.push(xs.map((x) => {
+        const i = run.time.indexOf(x);
+        return i >= 0 ? run.values[i] : null;
+      }));
+    }
   });
   if (reference !== null) {
     series.push({ label: "near-optimal", stroke: "#888", dash: [6, 4], width: 1 });

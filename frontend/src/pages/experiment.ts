@@ -14,11 +14,14 @@ export async function experimentPage(root: HTMLElement, id: number): Promise<() 
   const chartBox = el("div", { id: "experiment-chart" });
   const table = el("tbody");
   const statusLine = el("p", { id: "experiment-status" });
+  const perRun = el("input", { type: "checkbox", id: "per-run" });
+  const csv = el("a", { href: `/api/experiments/${id}/export`, id: "experiment-csv" }, "all runs as CSV");
   const reference = await api.reference(exp.plant).catch(() => null);
   root.append(
     el("h2", {}, `Experiment #${id}: ${exp.name}`),
     el("p", {}, `${exp.plant} · ${exp.algorithms.join(", ")} · ${exp.runs} runs each`),
     statusLine,
+    el("div", { class: "toolbar" }, el("label", {}, perRun, " per-run lines"), csv),
     chartBox,
     el(
       "table",
@@ -36,13 +39,15 @@ export async function experimentPage(root: HTMLElement, id: number): Promise<() 
     }
     pending = true;
     try {
-      const curves: ExperimentCurves = await api.experimentCurves(id);
+      const curves: ExperimentCurves = await api.experimentCurves(id, perRun.checked);
       const ref = reference?.mean_return ?? null;
       const bands = Object.entries(curves.algorithms).filter(([, b]) => b.time.length > 0).map(([label, b]) => ({
         label, time: b.time, mean: b.mean, min: b.min, max: b.max, ciLow: b.ci_low, ciHigh: b.ci_high,
+        runs: (b.per_run ?? []).map((r) => ({ time: r.curve.map((p) => p.interaction_time), values: r.curve.map((p) => p.return) })),
       }));
       if (bands.length > 0) bandChart(chartBox, bands, ref);
       chartBox.dataset.bands = String(bands.length);
+      chartBox.dataset.runs = String(bands.reduce((n, b) => n + (b.runs?.length ?? 0), 0));
       const sessions = (await api.experiment(id)).sessions;
       table.replaceChildren(
         ...Object.entries(curves.algorithms).map(([alg, b]) => {
@@ -73,6 +78,7 @@ export async function experimentPage(root: HTMLElement, id: number): Promise<() 
       }
     }
   };
+  perRun.onchange = () => void redraw();
   await redraw();
   const stream = new LiveStream(`/api/experiments/${id}/stream`, (msg) => {
     if (msg.type === "evaluation" || msg.type === "status") void redraw();

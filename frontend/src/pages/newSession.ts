@@ -46,7 +46,11 @@ export function showErrors(form: HTMLElement, error: unknown): void {
 export async function newSessionPage(root: HTMLElement): Promise<() => void> {
   const [plants, algorithms] = await Promise.all([api.plants(), api.algorithms()]);
   const plant = el("select", { name: "plant" });
-  for (const p of plants) plant.append(el("option", { value: p.name }, p.title));
+  for (const p of plants) {
+    const value = p.kind === "rig" ? `rig:${p.rig ?? ""}:${p.name}` : p.name;
+    plant.append(el("option", { value }, p.kind === "rig" ? `rig ${p.rig ?? ""} (${p.name}, real time)` : p.title));
+  }
+  const plantName = () => (plant.value.startsWith("rig:") ? plant.value.split(":")[2] : plant.value);
   const algorithm = el("select", { name: "algorithm" });
   for (const a of algorithms) algorithm.append(el("option", { value: a.name }, `${a.name} — ${a.summary}`));
   const seed = el("input", { name: "seed", value: "0", size: "6" });
@@ -65,7 +69,7 @@ export async function newSessionPage(root: HTMLElement): Promise<() => void> {
   let current: Hyperparameter[] = [];
   const fill = () => {
     const info = algorithms.find((a: AlgorithmInfo) => a.name === algorithm.value);
-    current = info?.hyperparameters[plant.value] ?? [];
+    current = info?.hyperparameters[plantName()] ?? [];
     params.replaceChildren(
       ...current.map((h) =>
         el(
@@ -86,7 +90,11 @@ export async function newSessionPage(root: HTMLElement): Promise<() => void> {
   form.onsubmit = async (event) => {
     event.preventDefault();
     try {
-      const created = await api.createSession({ plant: plant.value, algorithm: algorithm.value, seed: Number(seed.value), params: overrides(form, current) });
+      const rig = plant.value.startsWith("rig:") ? plant.value.split(":")[1] : undefined;
+      const created = await api.createSession({
+        plant: plantName(), algorithm: algorithm.value, seed: Number(seed.value), params: overrides(form, current),
+        ...(rig ? { source: { rig } } : {}),
+      });
       await api.control(created.id, "start");
       location.hash = `#/session/${created.id}`;
     } catch (error) {

@@ -46,8 +46,10 @@ export async function sessionPage(root: HTMLElement, id: number): Promise<() => 
   const viewerFrame = el("iframe", { id: "viewer", width: "900", height: "460", title: "3D view" });
   const replay = el("button", { id: "view-trajectory" }, "replay latest trajectory");
   const rollout = el("button", { id: "view-rollout" }, "greedy rollout from the first X0 state");
+  const live = el("button", { id: "view-live" }, "follow the running trial");
+  const timingBox = el("div", { id: "rig-timing", class: "stats" });
   const viewerNote = el("span", { id: "viewer-note", class: "caption" });
-  const viewerBox = el("div", { class: "viewer" }, el("h3", {}, "3D view"), el("div", { class: "controls" }, replay, rollout, viewerNote), viewerFrame);
+  const viewerBox = el("div", { class: "viewer" }, el("h3", {}, "3D view"), el("div", { class: "controls" }, replay, rollout, live, viewerNote), viewerFrame);
   const cameraBox = el("div", { class: "camera" }, el("h3", {}, "Camera (detected ball and θ_b)"), el("div", { class: "camera-stack" }, camera, overlay));
 
   root.append(
@@ -59,6 +61,7 @@ export async function sessionPage(root: HTMLElement, id: number): Promise<() => 
     el("div", { class: "maps" }, el("div", {}, el("h3", {}, "Greedy policy"), actionCanvas), el("div", {}, el("h3", {}, "max Q"), qCanvas)),
     mapLabel,
     el("h3", {}, "Latest trajectory"),
+    timingBox,
     trajBox,
     viewerBox,
   );
@@ -120,6 +123,17 @@ export async function sessionPage(root: HTMLElement, id: number): Promise<() => 
     shownTrajectory = l;
     const t = await api.trajectory(id, l);
     if (l < shownTrajectory) return; // a newer one was asked for while this one loaded
+    if (t.timing) {
+      const ms = (v: number | null | undefined) => (v === null || v === undefined ? "–" : `${v.toFixed(2)} ms`);
+      timingBox.replaceChildren(
+        el("span", {}, `rig timing, trial ${l}:`),
+        el("span", {}, `latency p50 ${ms(t.timing.latency_ms_p50)}`),
+        el("span", {}, `p99 ${ms(t.timing.latency_ms_p99)}`),
+        el("span", {}, `max ${ms(t.timing.latency_ms_max)}`),
+        el("span", {}, `jitter max ${ms(t.timing.jitter_ms_max)}`),
+        el("span", { id: "missed-deadlines" }, `missed deadlines ${String(t.timing.missed_deadlines)}`),
+      );
+    }
     const names = (await api.plants()).find((p) => p.name === session.plant)?.state.map((s) => s.name) ?? [];
     lineChart(
       trajBox,
@@ -151,7 +165,7 @@ export async function sessionPage(root: HTMLElement, id: number): Promise<() => 
       viewerFrame.src = info.url;
     })
     .catch(() => (viewerNote.textContent = "3D view unavailable"));
-  const play = async (what: "trajectory" | "rollout") => {
+  const play = async (what: "trajectory" | "rollout" | "live") => {
     try {
       const out = await api.view(id, { what, seconds: 4 });
       viewerNote.textContent = `playing ${what} (${String(out.frames)} frames, ${Number(out.seconds).toFixed(1)} s)`;
@@ -162,6 +176,7 @@ export async function sessionPage(root: HTMLElement, id: number): Promise<() => 
   };
   replay.onclick = () => void play("trajectory");
   rollout.onclick = () => void play("rollout");
+  live.onclick = () => void play("live");
 
   const stream = new LiveStream(
     `/api/sessions/${id}/stream`,
