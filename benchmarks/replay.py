@@ -1,5 +1,7 @@
 """Replay updates per second of each ER kernel on the pendulum with D = 60 000 stored samples (the end of a
-paper run), in random order, beside a plain numpy per-update baseline measured in the same run.
+paper run), in random order, beside a plain numpy per-update baseline measured in the same run. Each
+kernel is timed twice: the C kernel compiled for the pendulum's shape (``learners.native``, what sessions
+use) and the generic numba kernel (``learners._replay``, the fallback without a C compiler).
 
     .venv/bin/python benchmarks/replay.py [--json] [--repeats 5]
 """
@@ -14,7 +16,7 @@ import time
 import numpy as np
 
 import plants
-from learners import _replay, reference
+from learners import _replay, native, reference
 from learners.rbf import Approximator, RBFGrid
 
 
@@ -45,17 +47,23 @@ def main() -> None:
 
     grid_arrays = (approx.grid.low, approx.widths, approx.counts, approx.kappas)
 
+    c_kernel = native.kernel_for(grid.points, spec.n_actions)
+    if c_kernel is None:
+        raise SystemExit("no C kernel (no compiler, or ERLAB_NATIVE=0): nothing to compare")
+
     def kernel(name: str) -> float:
-        th = _replay.to_padded(approx.zeros(), grid.points)
-        sarsa = "sarsa" in name
+        impl, _, algorithm = name.partition(" ")
+        module = c_kernel if impl == "c" else _replay
+        th = approx.zeros() if impl == "c" else _replay.to_padded(approx.zeros(), grid.points)
+        sarsa = "sarsa" in algorithm
         t0 = time.perf_counter()
-        if name.endswith("trajectories"):
-            _replay.replay_trajectories(
+        if algorithm.endswith("trajectories"):
+            module.replay_trajectories(
                 th, traj_order, starts, lens, x, xn, u, un, r, terminal, 0.1, 0.98, sarsa, *grid_arrays
             )
             n = int(lens[traj_order].sum())
         else:
-            _replay.replay_samples(th, order, x, xn, u, un, r, terminal, 0.1, 0.98, sarsa, *grid_arrays)
+            module.replay_samples(th, order, x, xn, u, un, r, terminal, 0.1, 0.98, sarsa, *grid_arrays)
             n = order.shape[0]
         return n / (time.perf_counter() - t0)
 
@@ -70,7 +78,8 @@ def main() -> None:
         reference.replay_samples(theta, base_order, phi, phin, u, un, r, terminal, 0.1, 0.98, False)
         return base_order.shape[0] / (time.perf_counter() - t0)
 
-    names = ["er-q-samples", "er-sarsa-samples", "er-q-trajectories", "er-sarsa-trajectories"]
+    algorithms = ["er-q-samples", "er-sarsa-samples", "er-q-trajectories", "er-sarsa-trajectories"]
+    names = [f"{impl} {a}" for impl in ("c", "numba") for a in algorithms]
     for name in names:  # compile
         small = args.updates
         args.updates = 10

@@ -8,7 +8,9 @@ a fixed number per stage), each on
 * the samples of uniformly drawn trajectories in causal order (Algorithm 3, ``er-*-trajectories``),
 
 with the temporal difference of Q-learning (max over the next actions) or SARSA (the next action taken).
-The updates themselves run in one compiled kernel per stage (``learners._replay``).
+The updates themselves run in one compiled kernel per stage: the C kernel built for this approximator's
+shape (``learners.native``) where a C compiler is available, else the numba kernel (``learners._replay``);
+both give the same θ to rounding.
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from learners import _replay
+from learners import _replay, native
 from learners.config import ERConfig
 from learners.memory import SampleMemory
 from learners.rbf import Approximator
@@ -56,7 +58,13 @@ class ERLearner:
 
     def end_trajectory(self, memory: SampleMemory, rng: np.random.Generator) -> dict[str, float]:
         points = self.approx.grid.points
-        th = _replay.to_padded(self.theta, points)
+        fast = native.kernel_for(points, self.theta.shape[0])
+        # the C kernel works on canonical θ; the numba one on θ padded for its inner loops
+        th = (
+            np.ascontiguousarray(self.theta).copy()
+            if fast is not None
+            else _replay.to_padded(self.theta, points)
+        )
         n = memory.size
         grid = (self.approx.grid.low, self.approx.widths, self.approx.counts, self.approx.kappas)
         data = (
@@ -84,6 +92,8 @@ class ERLearner:
             chunk = max(1, PROGRESS_CHUNK // max(1, int(per_item.mean())))
 
             def run(part: np.ndarray) -> float:
+                if fast is not None:
+                    return fast.replay_trajectories(th, part, starts, lens, *data)
                 return float(_replay.replay_trajectories(th, part, starts, lens, *data))
         else:
             order = rng.integers(0, n, self.stage_size(memory))
@@ -91,6 +101,8 @@ class ERLearner:
             chunk = PROGRESS_CHUNK
 
             def run(part: np.ndarray) -> float:
+                if fast is not None:
+                    return fast.replay_samples(th, part, *data)
                 return float(_replay.replay_samples(th, part, *data))
 
         # One kernel call per chunk: the same updates in the same order, with progress between chunks.
@@ -102,5 +114,5 @@ class ERLearner:
             updates += done
             if self.progress is not None and order.shape[0] > chunk:
                 self.progress(min(1.0, (begin + chunk) / order.shape[0]))
-        self.theta = _replay.from_padded(th, points)
+        self.theta = th if fast is not None else _replay.from_padded(th, points)
         return {"updates": updates, "mean_abs_td": total_td / max(updates, 1)}

@@ -1,0 +1,214 @@
+"""Replay kernels compiled from C for one approximator shape at a time (``replay.c``).
+
+The numba kernels in ``learners._replay`` take any shape at run time; this path bakes the shape (actions,
+grid points per axis) into the machine code, so the dot products over the features unroll and vectorise.
+A shape is compiled once with the system C compiler (``cc``, gcc on the lab's machines) and the shared
+library is cached like numba caches its kernels: in ``$ERLAB_KERNEL_CACHE`` or ``~/.cache/erlab/kernels``,
+named by a hash of the source, the flags and the shape, written atomically so concurrent workers may race.
+
+``kernel_for`` returns ``None`` when no compiler is available, the build fails, or ``ERLAB_NATIVE=0``: the
+caller then uses the numba kernels, which give the same results to rounding (tests/learners check both).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import functools
+import hashlib
+import logging
+import os
+import platform
+import shutil
+import subprocess
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+log = logging.getLogger(__name__)
+
+SOURCE = Path(__file__).with_name("replay.c")
+FLAGS = (
+    "-O3",
+    "-march=native",
+    "-fno-math-errno",
+    "-fassociative-math",
+    "-fno-signed-zeros",
+    "-fno-trapping-math",
+    "-shared",
+    "-fPIC",
+)
+MAX_FEATURES = 65_536
+"""Larger grids stay on the numba path (the kernel keeps φ on the stack)."""
+
+_F64 = ctypes.POINTER(ctypes.c_double)
+_I64 = ctypes.POINTER(ctypes.c_int64)
+
+
+class _Data(ctypes.Structure):
+    _fields_ = [
+        ("x", _F64),
+        ("x_next", _F64),
+        ("r", _F64),
+        ("u_index", _I64),
+        ("u_next_index", _I64),
+        ("terminal", ctypes.POINTER(ctypes.c_uint8)),
+        ("low", _F64),
+        ("spacing", _F64),
+        ("kappa", _F64),
+        ("alpha", ctypes.c_double),
+        ("gamma", ctypes.c_double),
+        ("sarsa", ctypes.c_int),
+    ]
+
+
+def _ptr(a: np.ndarray, kind: type) -> object:
+    return a.ctypes.data_as(kind)
+
+
+class NativeReplay:
+    """The two replay stages for one shape; θ is the canonical (n_actions, Π points) float64 array."""
+
+    def __init__(self, lib: ctypes.CDLL, points: tuple[int, ...], n_actions: int) -> None:
+        self.points = points
+        self.n_actions = n_actions
+        self.n_features = int(np.prod(points))
+        self._samples = lib.erlab_replay_samples
+        self._samples.restype = ctypes.c_double
+        self._samples.argtypes = [_F64, _I64, ctypes.c_int64, ctypes.POINTER(_Data)]
+        self._trajectories = lib.erlab_replay_trajectories
+        self._trajectories.restype = ctypes.c_double
+        self._trajectories.argtypes = [_F64, _I64, ctypes.c_int64, _I64, _I64, ctypes.POINTER(_Data)]
+
+    def _check_theta(self, theta: np.ndarray) -> None:
+        if (
+            theta.dtype != np.float64
+            or theta.shape != (self.n_actions, self.n_features)
+            or not theta.flags.c_contiguous
+        ):
+            raise ValueError(
+                f"θ must be a C-contiguous float64 array of shape {(self.n_actions, self.n_features)}"
+            )
+
+    def _data(
+        self,
+        x: np.ndarray,
+        x_next: np.ndarray,
+        u_index: np.ndarray,
+        u_next_index: np.ndarray,
+        r: np.ndarray,
+        terminal: np.ndarray,
+        alpha: float,
+        gamma: float,
+        sarsa: bool,
+        low: np.ndarray,
+        spacing: np.ndarray,
+        counts: np.ndarray,
+        kappa: np.ndarray,
+    ) -> tuple[_Data, tuple[np.ndarray, ...]]:
+        if tuple(int(c) for c in counts) != self.points:
+            raise ValueError(f"grid counts {list(counts)} do not match this kernel's {list(self.points)}")
+        keep = (
+            np.ascontiguousarray(x, np.float64),
+            np.ascontiguousarray(x_next, np.float64),
+            np.ascontiguousarray(r, np.float64),
+            np.ascontiguousarray(u_index, np.int64),
+            np.ascontiguousarray(u_next_index, np.int64),
+            np.ascontiguousarray(terminal).view(np.uint8),
+            np.ascontiguousarray(low, np.float64),
+            np.ascontiguousarray(spacing, np.float64),
+            np.ascontiguousarray(kappa, np.float64),
+        )
+        kinds = (_F64, _F64, _F64, _I64, _I64, ctypes.POINTER(ctypes.c_uint8), _F64, _F64, _F64)
+        ptrs = [_ptr(a, k) for a, k in zip(keep, kinds, strict=True)]
+        return _Data(*ptrs, float(alpha), float(gamma), int(bool(sarsa))), keep
+
+    def replay_samples(self, theta: np.ndarray, order: np.ndarray, *data: object) -> float:
+        """Same arguments and result (mean |δ|) as ``learners._replay.replay_samples``, on canonical θ."""
+        self._check_theta(theta)
+        order = np.ascontiguousarray(order, np.int64)
+        packed, _keep = self._data(*data)  # type: ignore[arg-type]
+        total = self._samples(_ptr(theta, _F64), _ptr(order, _I64), order.shape[0], ctypes.byref(packed))
+        return float(total) / max(order.shape[0], 1)
+
+    def replay_trajectories(
+        self, theta: np.ndarray, traj_order: np.ndarray, start: np.ndarray, length: np.ndarray, *data: object
+    ) -> float:
+        """Same arguments and result as ``learners._replay.replay_trajectories``, on canonical θ."""
+        self._check_theta(theta)
+        traj_order = np.ascontiguousarray(traj_order, np.int64)
+        start = np.ascontiguousarray(start, np.int64)
+        length = np.ascontiguousarray(length, np.int64)
+        packed, _keep = self._data(*data)  # type: ignore[arg-type]
+        total = self._trajectories(
+            _ptr(theta, _F64),
+            _ptr(traj_order, _I64),
+            traj_order.shape[0],
+            _ptr(start, _I64),
+            _ptr(length, _I64),
+            ctypes.byref(packed),
+        )
+        updates = int(length[traj_order].sum())
+        return float(total) / max(updates, 1)
+
+
+def cache_dir() -> Path:
+    configured = os.environ.get("ERLAB_KERNEL_CACHE")
+    if configured:
+        return Path(configured)
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base) / "erlab" / "kernels"
+
+
+def _defines(points: tuple[int, ...], n_actions: int) -> list[str]:
+    return [
+        f"-DNA={n_actions}",
+        f"-DND={len(points)}",
+        f"-DPOINTS={','.join(str(p) for p in points)}",
+        f"-DNF={int(np.prod(points))}",
+        f"-DPMAX={max(points)}",
+        f"-DPLAST={points[-1]}",
+    ]
+
+
+def _build(points: tuple[int, ...], n_actions: int) -> Path:
+    compiler = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
+    if compiler is None:
+        raise OSError("no C compiler (cc) on PATH")
+    defines = _defines(points, n_actions)
+    key = hashlib.sha256(
+        b"\0".join([SOURCE.read_bytes(), " ".join((compiler, *FLAGS, *defines, platform.machine())).encode()])
+    ).hexdigest()[:20]
+    target = cache_dir() / f"replay-{key}.so"
+    if target.is_file():
+        return target
+    target.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=target.parent, suffix=".so.tmp")
+    os.close(fd)
+    try:
+        subprocess.run(
+            [compiler, *FLAGS, *defines, "-o", tmp, str(SOURCE), "-lm"],
+            check=True,
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
+        os.replace(tmp, target)
+    except subprocess.CalledProcessError as exc:
+        raise OSError(f"{compiler} failed: {exc.stderr.strip()[:500]}") from None
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    return target
+
+
+@functools.cache
+def kernel_for(points: tuple[int, ...], n_actions: int) -> NativeReplay | None:
+    """The compiled kernels for this shape, or None (numba fallback) — see the module docstring."""
+    if os.environ.get("ERLAB_NATIVE", "1") == "0" or int(np.prod(points)) > MAX_FEATURES:
+        return None
+    try:
+        return NativeReplay(ctypes.CDLL(str(_build(points, n_actions))), points, n_actions)
+    except (OSError, subprocess.TimeoutExpired) as exc:
+        log.warning("native replay kernel unavailable, using numba: %s", exc)
+        return None

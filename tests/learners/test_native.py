@@ -1,0 +1,107 @@
+"""The C replay kernels (learners.native): equal to the numpy reference and to the numba kernels, built
+into the configured cache, and absent — with the numba fallback — when no compiler works."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import plants
+from learners import LearningSession, _replay, native, reference, resolve, simulated
+from learners.rbf import Approximator, RBFGrid
+from tests.learners.test_kernels import grid_args, random_samples
+
+
+@pytest.fixture(autouse=True)
+def fresh_kernels(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Iterator[Path]:
+    cache = tmp_path / "kernels"
+    monkeypatch.setenv("ERLAB_KERNEL_CACHE", str(cache))
+    native.kernel_for.cache_clear()
+    yield cache
+    native.kernel_for.cache_clear()
+
+
+def _data(d: dict[str, np.ndarray], sarsa: bool) -> tuple[object, ...]:
+    return (d["x"], d["xn"], d["u"], d["un"], d["r"], d["terminal"], 0.1, 0.98, sarsa)
+
+
+@pytest.mark.parametrize("name", ["pendulum", "manipulator", "goalkeeper"])
+@pytest.mark.parametrize("sarsa", [False, True])
+def test_native_sample_replay_equals_reference(name: str, sarsa: bool, fresh_kernels: Path) -> None:
+    spec = plants.spec(name)
+    grid = RBFGrid.for_spec(spec)
+    approx = Approximator(grid, spec.n_actions)
+    kernel = native.kernel_for(grid.points, spec.n_actions)
+    assert kernel is not None, "gcc is part of the lab's machine"
+    assert list(fresh_kernels.glob("replay-*.so")), "the library lands in the configured cache"
+    d = random_samples(name, 200)
+    order = np.random.default_rng(1).integers(0, 200, 3000)
+    got = approx.zeros()
+    mean_td = kernel.replay_samples(got, order, *_data(d, sarsa), *grid_args(approx))
+    phi = np.array([reference.features(grid, v) for v in d["x"]])
+    phin = np.array([reference.features(grid, v) for v in d["xn"]])
+    want = approx.zeros()
+    reference.replay_samples(want, order, phi, phin, d["u"], d["un"], d["r"], d["terminal"], 0.1, 0.98, sarsa)
+    assert np.abs(want).max() > 1.0
+    np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-9 * np.abs(want).max())
+    padded = _replay.to_padded(approx.zeros(), grid.points)
+    numba_td = _replay.replay_samples(padded, order, *_data(d, sarsa), *grid_args(approx))
+    assert mean_td == pytest.approx(numba_td, rel=1e-9)
+
+
+def test_native_trajectory_replay_equals_numba() -> None:
+    spec = plants.spec("pendulum")
+    grid = RBFGrid.for_spec(spec)
+    approx = Approximator(grid, 3)
+    kernel = native.kernel_for(grid.points, 3)
+    assert kernel is not None
+    d = random_samples("pendulum", 90)
+    starts, lens = np.array([0, 30, 60]), np.array([30, 30, 30])
+    traj_order = np.array([2, 0, 2, 1, 1])
+    got = approx.zeros()
+    kernel.replay_trajectories(got, traj_order, starts, lens, *_data(d, False), *grid_args(approx))
+    padded = _replay.to_padded(approx.zeros(), grid.points)
+    _replay.replay_trajectories(padded, traj_order, starts, lens, *_data(d, False), *grid_args(approx))
+    want = _replay.from_padded(padded, grid.points)
+    np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-12)
+
+
+def test_native_kernel_refuses_another_shape() -> None:
+    spec = plants.spec("pendulum")
+    kernel = native.kernel_for((11, 11), 3)
+    assert kernel is not None
+    approx = Approximator(RBFGrid.for_spec(spec, (5, 5)), 3)
+    d = random_samples("pendulum", 10)
+    with pytest.raises(ValueError, match="shape"):
+        kernel.replay_samples(approx.zeros(), np.array([0]), *_data(d, False), *grid_args(approx))
+    wide = Approximator(RBFGrid.for_spec(spec, (5, 5)), 3)
+    with pytest.raises(ValueError, match="grid counts"):
+        kernel.replay_samples(
+            Approximator(RBFGrid.for_spec(spec), 3).zeros(), np.array([0]), *_data(d, False), *grid_args(wide)
+        )
+
+
+def test_no_compiler_falls_back_to_numba(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("CC", "/bin/false")
+    assert native.kernel_for((7, 7), 3) is None
+    native.kernel_for.cache_clear()
+    monkeypatch.delenv("CC")
+    monkeypatch.setenv("ERLAB_NATIVE", "0")
+    assert native.kernel_for((7, 7), 3) is None
+
+
+def test_a_session_learns_the_same_with_either_kernel(monkeypatch: pytest.MonkeyPatch) -> None:
+    def theta_after(flag: str) -> np.ndarray:
+        monkeypatch.setenv("ERLAB_NATIVE", flag)
+        native.kernel_for.cache_clear()
+        cfg = resolve("er-q-samples", "pendulum", {"trajectories": 4, "T": 100})
+        session = LearningSession(simulated("pendulum"), "er-q-samples", cfg, seed=3)
+        session.run()
+        return session.theta
+
+    fast, slow = theta_after("1"), theta_after("0")
+    assert np.abs(slow).max() > 0.1
+    np.testing.assert_allclose(fast, slow, rtol=1e-9, atol=1e-9 * np.abs(slow).max())
