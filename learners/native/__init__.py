@@ -108,7 +108,7 @@ class NativeReplay:
     ) -> tuple[_Data, tuple[np.ndarray, ...]]:
         if tuple(int(c) for c in counts) != self.points:
             raise ValueError(f"grid counts {list(counts)} do not match this kernel's {list(self.points)}")
-        keep = (
+        keep: tuple[np.ndarray, ...] = (
             np.ascontiguousarray(x, np.float64),
             np.ascontiguousarray(x_next, np.float64),
             np.ascontiguousarray(r, np.float64),
