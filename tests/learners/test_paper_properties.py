@@ -112,3 +112,54 @@ def test_q_lambda_resets_its_trace_after_exploration_and_sarsa_does_not() -> Non
         assert learner.trace.max() > 0
         learner.observe(xn, 1, -1.0, x, 2, False, True)  # the next action is exploratory
         assert (learner.trace.max() == 0.0) == (not sarsa)
+
+
+def test_lspi_block_system_equals_the_per_sample_reference() -> None:
+    import plants
+    from learners.lspi import LSTDQSystem
+    from learners.memory import SampleMemory, Trajectory
+    from learners.rbf import Approximator, RBFGrid
+
+    spec = plants.spec("pendulum")
+    approx = Approximator(RBFGrid.for_spec(spec), 3)
+    rng = np.random.default_rng(2)
+    memory = SampleMemory(2, 1)
+    system = LSTDQSystem(approx, 0.98)
+    theta = rng.normal(size=(3, 121))
+    for l in range(3):  # samples arrive trajectory by trajectory
+        n = 40
+        x = rng.uniform(spec.state_low, spec.state_high, (n, 2))
+        u_index = rng.integers(0, 3, n)
+        terminal = np.zeros(n, np.bool_)
+        terminal[-1] = True
+        memory.add(
+            Trajectory(
+                l=l,
+                first_k=l * n,
+                x=x,
+                u=spec.actions[u_index],
+                x_next=rng.uniform(spec.state_low, spec.state_high, (n, 2)),
+                r=rng.normal(-5, 1, n),
+                u_index=u_index,
+                u_next_index=rng.integers(0, 3, n),
+                terminal=terminal,
+            )
+        )
+        system.add(memory)
+        got_A, got_b = system.system(theta, memory.u_index)
+        k = memory.size
+        want_A, want_b = lstdq_system(
+            theta,
+            memory.x[:k],
+            memory.x_next[:k],
+            memory.u_index[:k],
+            memory.r[:k],
+            memory.terminal[:k],
+            0.98,
+            approx.grid.low,
+            approx.widths,
+            approx.counts,
+            approx.kappas,
+        )
+        np.testing.assert_allclose(got_A, want_A, rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(got_b, want_b, rtol=1e-9, atol=1e-12)
