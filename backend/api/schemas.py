@@ -31,6 +31,11 @@ class ExperimentCreate(BaseModel):
     trajectories: int | None = Field(default=None, ge=1, le=100_000)
     seed: int = Field(default=0, ge=0, le=2**31 - 1, description="seed of the first run; run i uses seed + i")
     start: bool = Field(default=True, description="queue every session at once")
+    source: str | dict[str, Any] | None = Field(
+        default=None,
+        description="'simulated' (default), {'rig': id} or {'rig': [id, ...]}: run i on rig i mod the count; "
+        "a rig runs one session at a time, the others wait in the queue",
+    )
 
 
 class Progress(BaseModel):

@@ -1,6 +1,9 @@
-"""A greedy-policy rollout from a chosen start state, for the 3D view and the trajectory plots."""
+"""A greedy-policy rollout from a chosen start state, for the 3D view, the trajectory plots (paper Figs. 7
+and 11) and the reproduction reports."""
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -9,16 +12,32 @@ from learners.evaluation import greedy_batch
 from learners.rbf import Approximator, RBFGrid
 
 
+@dataclass(frozen=True)
+class Rollout:
+    states: np.ndarray
+    """Observed states, (steps + 1, state_dim)."""
+    actions: np.ndarray
+    """Applied actions, (steps, action_dim)."""
+    rewards: np.ndarray
+    """Rewards r_{k+1}, (steps,)."""
+    ts: float
+    gamma: float
+
+    @property
+    def discounted_return(self) -> float:
+        return float(np.sum(self.rewards * self.gamma ** np.arange(self.rewards.shape[0])))
+
+
 def greedy_rollout(
     plant: str, theta: np.ndarray, start: list[float], seconds: float, rbf_points: tuple[int, ...] | None
-) -> np.ndarray:
-    """Observed states (steps + 1, state_dim) of the greedy policy in θ from ``start``."""
+) -> Rollout:
+    """The greedy policy in θ from ``start`` on the simulated plant, for ``seconds`` or until it ends."""
     spec = plants.spec(plant)
     env = plants.make(plant)
     grid = RBFGrid.for_spec(spec, rbf_points)
     approx = Approximator(grid, spec.n_actions)
     obs, _ = env.reset(seed=0, options={"state": start})
-    states = [obs]
+    states, actions, rewards = [obs], [], []
     for _ in range(max(1, round(seconds / spec.ts))):
         a = int(
             greedy_batch(
@@ -31,8 +50,16 @@ def greedy_rollout(
                 grid.factor_width,
             )[0]
         )
-        obs, _, terminated, _, _ = env.step(spec.actions[a])
+        obs, reward, terminated, _, _ = env.step(spec.actions[a])
         states.append(obs)
+        actions.append(spec.actions[a])
+        rewards.append(float(reward))
         if terminated:
             break
-    return np.array(states)
+    return Rollout(
+        np.array(states),
+        np.array(actions).reshape(-1, spec.action_dim),
+        np.array(rewards),
+        spec.ts,
+        spec.gamma,
+    )

@@ -189,6 +189,7 @@ class _Running:
     pause: MpEvent
     stop: MpEvent
     experiment_id: int | None
+    source: str = "simulated"
 
 
 class WorkerPool:
@@ -284,11 +285,22 @@ class WorkerPool:
             with self._lock:
                 if self._closing or len(self._running) >= self.size or not self._waiting:
                     return
-                session_id = self._waiting.popleft()
-                try:
-                    experiment_id = self.repo.get_session(session_id).experiment_id
-                except NotFoundError:
-                    continue
+                busy_rigs = {r.source for r in self._running.values() if r.source.startswith("rig:")}
+                session_id, experiment_id, source = -1, None, ""
+                # first in line whose rig (if any) is free: one controller per rig, ever
+                for candidate in list(self._waiting):
+                    try:
+                        rec = self.repo.get_session(candidate)
+                    except NotFoundError:
+                        self._waiting.remove(candidate)
+                        continue
+                    if rec.source in busy_rigs:
+                        continue
+                    session_id, experiment_id, source = candidate, rec.experiment_id, rec.source
+                    self._waiting.remove(candidate)
+                    break
+                if session_id < 0:
+                    return
                 pause, stop = self._ctx.Event(), self._ctx.Event()
                 process = self._ctx.Process(
                     target=worker_main,
@@ -298,7 +310,7 @@ class WorkerPool:
                 )
                 # started under the lock, so the monitor never sees an entry whose process has not started
                 process.start()
-                self._running[session_id] = _Running(process, pause, stop, experiment_id)
+                self._running[session_id] = _Running(process, pause, stop, experiment_id, source)
 
     def _publish(self, kind: str, session_id: int, data: dict[str, Any]) -> None:
         if kind == "state" and self.on_state is not None:

@@ -10,7 +10,7 @@ from fastapi.responses import StreamingResponse
 
 from backend.api.deps import LabDep, RepoDep
 from backend.api.errors import invalid, not_found
-from backend.api.routes.sessions import resolve_config, session_out
+from backend.api.routes.sessions import resolve_config, session_out, source_of
 from backend.api.schemas import ExperimentCreate, ExperimentOut
 from backend.services.aggregate import aggregate
 from storage import NotFoundError
@@ -43,6 +43,7 @@ def create_experiment(body: ExperimentCreate, lab: LabDep) -> ExperimentOut:
     configs = {
         alg: resolve_config(body.plant, alg, body.params, body.trajectories) for alg in body.algorithms
     }
+    sources = _sources(lab, body)
     repo = lab.repo
     eid = repo.create_experiment(
         name=body.name,
@@ -51,17 +52,36 @@ def create_experiment(body: ExperimentCreate, lab: LabDep) -> ExperimentOut:
         runs=body.runs,
         params={**body.params, "trajectories": body.trajectories, "seed": body.seed},
     )
-    ids = [
-        repo.create_session(
-            plant=body.plant, algorithm=alg, config=configs[alg], seed=body.seed + run, experiment_id=eid
-        )
-        for alg in body.algorithms
-        for run in range(body.runs)
-    ]
+    ids = []
+    for alg in body.algorithms:
+        for run in range(body.runs):
+            source, rig_options = sources[run % len(sources)]
+            config = {**configs[alg], **({"rig": rig_options} if rig_options else {})}
+            ids.append(
+                repo.create_session(
+                    plant=body.plant,
+                    algorithm=alg,
+                    config=config,
+                    seed=body.seed + run,
+                    experiment_id=eid,
+                    source=source,
+                )
+            )
     if body.start:
         for sid in ids:
             lab.pool.submit(sid)
     return _out(repo, eid)
+
+
+def _sources(lab: Any, body: ExperimentCreate) -> list[tuple[str, dict[str, Any]]]:
+    """Where the runs go: [('simulated', {})] or one ('rig:<id>', options) per rig, each checked online."""
+    source = body.source
+    if isinstance(source, dict) and isinstance(source.get("rig"), list):
+        rigs = source["rig"]
+        if not rigs or len(set(map(str, rigs))) != len(rigs):
+            invalid(("source", "rig"), "a non-empty list of different rig ids")
+        return [source_of(lab, body.plant, {**source, "rig": rig}) for rig in rigs]
+    return [source_of(lab, body.plant, source)]
 
 
 @router.get("/{experiment_id}", response_model=ExperimentOut)

@@ -63,5 +63,5 @@ def view_session(session_id: int, body: ViewRequest, lab: LabDep) -> dict[str, A
     except ValueError as exc:
         invalid(("state",), str(exc))
     return lab.viewer.show(
-        rec.plant, rollout, {"session": session_id, "what": "rollout", "l": snap.l, "start": start}
+        rec.plant, rollout.states, {"session": session_id, "what": "rollout", "l": snap.l, "start": start}
     )

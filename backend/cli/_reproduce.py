@@ -1,0 +1,99 @@
+"""``erlab reproduce``: run one of the paper's experiments through the lab and write its report."""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import os
+import shlex
+import sys
+from pathlib import Path
+
+from backend.cli._common import SubParsers, UsageError
+
+
+def register(sub: SubParsers) -> None:
+    from backend.reproduction import SUITES
+
+    p = sub.add_parser(
+        "reproduce",
+        help="reproduce a result of the paper and write docs/reproduction/<name>.md",
+        description=__doc__
+        + " Without --url the lab is started in this process (visible in the dashboard at its address "
+        "while it runs); the experiments are stored in its SQLite file like any other.",
+    )
+    p.add_argument("name", choices=sorted(SUITES), help="which part of the paper's Section IV")
+    p.add_argument("--runs", type=int, help="runs per algorithm (default: the paper's 20)")
+    p.add_argument(
+        "--quick", action="store_true", help="a reduced version (few runs, short) in a few minutes"
+    )
+    p.add_argument("--out", type=Path, default=Path("docs/reproduction"), help="report folder")
+    p.add_argument("--url", help="use the lab already running at this URL instead of starting one")
+    p.add_argument("--token", default=os.environ.get("ERLAB_TOKEN"), help="its API token (ERLAB_TOKEN)")
+    p.add_argument("--port", type=int, help="port of the lab started here (ERLAB_PORT, default 8000)")
+    p.add_argument("--data-dir", type=Path, help="data directory of the lab started here (ERLAB_DATA_DIR)")
+    p.add_argument("--rigs", type=int, default=1, help="emulated rigs for realtime-pendulum (default 1)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the first run")
+    p.set_defaults(handler=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from pydantic import ValidationError
+
+    from backend.config import Settings
+    from backend.reproduction import (
+        RIG_REALISM,
+        LabClient,
+        LabError,
+        embedded_lab,
+        emulated_rigs,
+        run_suite,
+        suite,
+        write,
+    )
+
+    chosen = suite(args.name)
+    runs = args.runs if args.runs is not None else (chosen.quick_runs if args.quick else chosen.default_runs)
+    if not 1 <= runs <= 100:
+        raise UsageError(f"--runs: between 1 and 100, got {runs}")
+    if not 1 <= args.rigs <= 8:
+        raise UsageError(f"--rigs: between 1 and 8, got {args.rigs}")
+    overrides: dict[str, object] = {
+        k: v for k, v in {"port": args.port, "data_dir": args.data_dir}.items() if v is not None
+    }
+    try:
+        settings = Settings(**overrides)  # type: ignore[arg-type]
+    except ValidationError as exc:
+        raise UsageError(str(exc).replace("\n", " ")) from None
+    if chosen.realtime and args.url is not None:
+        raise UsageError("realtime-pendulum starts its own lab and rigs: leave out --url")
+    command = (
+        "erlab reproduce " + " ".join(shlex.quote(a) for a in sys.argv[2:])
+        if sys.argv[1:2] == ["reproduce"]
+        else f"erlab reproduce {args.name}"
+    )
+    with contextlib.ExitStack() as stack:
+        if args.url is not None:
+            client = stack.enter_context(contextlib.closing(LabClient(args.url.rstrip("/"), args.token)))
+        else:
+            try:
+                client = stack.enter_context(embedded_lab(settings))
+            except LabError as exc:
+                raise UsageError(f"{exc}; pass --port, or --url of a running lab") from None
+            print(f"ER Lab at {client.base_url}/?token={client.token}", file=sys.stderr, flush=True)
+        rigs = None
+        if chosen.realtime:
+            if not settings.zenoh_enabled or not settings.zenoh_listen:
+                raise UsageError(
+                    "realtime-pendulum needs the lab's Zenoh peer (ERLAB_ZENOH_ENABLED, ERLAB_ZENOH_LISTEN)"
+                )
+            rigs = stack.enter_context(
+                emulated_rigs(args.rigs, chosen.plant, settings.zenoh_listen[0], RIG_REALISM, client)
+            )
+        try:
+            results = run_suite(client, chosen, runs=runs, quick=args.quick, rigs=rigs, seed=args.seed)
+        except LabError as exc:
+            raise UsageError(str(exc)) from None
+        path = write(chosen, results, out_dir=args.out, command=command)
+    print(f"report: {path} ({results['wall_seconds'] / 60:.1f} min)")
+    return 0

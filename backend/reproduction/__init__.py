@@ -1,0 +1,23 @@
+"""Reproducing the paper's Section IV through the lab's own experiment machinery.
+
+Public face: ``SUITES`` / ``suite`` (what each reproduction runs), ``run_suite`` (run one through a lab's
+REST API), ``write`` (the report), ``embedded_lab`` / ``emulated_rigs`` / ``LabClient`` (where it runs).
+"""
+
+from backend.reproduction.lab import LabClient, LabError, embedded_lab, emulated_rigs
+from backend.reproduction.report import write
+from backend.reproduction.runner import run_suite
+from backend.reproduction.suites import RIG_REALISM, SUITES, Suite, suite
+
+__all__ = [
+    "RIG_REALISM",
+    "SUITES",
+    "LabClient",
+    "LabError",
+    "Suite",
+    "embedded_lab",
+    "emulated_rigs",
+    "run_suite",
+    "suite",
+    "write",
+]

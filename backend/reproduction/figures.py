@@ -1,0 +1,129 @@
+"""The report's figures in the paper's form (PNG, matplotlib's Agg backend: no display needed)."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+
+from backend.reproduction.claims import Curve
+
+
+def learning_curves(
+    curves: dict[str, Curve],
+    *,
+    reference: float | None,
+    title: str,
+    path: Path,
+    ylim: tuple[float, float] | None = None,
+) -> Path:
+    """One panel per algorithm, as Figs. 4-6, 8 and 10: the mean (thick), min and max over runs (thin),
+    the 95% confidence interval of the mean (shaded), and the near-optimal return (dashed) if known."""
+    names = list(curves)
+    cols = 2 if len(names) > 1 else 1
+    rows = math.ceil(len(names) / cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(6 * cols, 3.4 * rows), squeeze=False, sharey=True)
+    for ax, name in zip(axes.flat, names, strict=False):
+        c = curves[name]
+        t = np.asarray(c["time"])
+        ax.fill_between(
+            t, c["ci_low"], c["ci_high"], color="tab:blue", alpha=0.3, lw=0, label="95% CI of mean"
+        )
+        ax.plot(t, c["min"], color="tab:blue", lw=0.7, label="min / max")
+        ax.plot(t, c["max"], color="tab:blue", lw=0.7)
+        ax.plot(t, c["mean"], color="navy", lw=2.2, label=f"mean of {c['runs']} runs")
+        if reference is not None:
+            ax.axhline(reference, color="k", ls="--", lw=1, label="near-optimal")
+        ax.set_title(name)
+        ax.set_xlabel("interaction time [s]")
+        ax.set_ylabel("average return over X0")
+        ax.grid(alpha=0.3)
+        if ylim is not None:
+            ax.set_ylim(*ylim)
+    for ax in list(axes.flat)[len(names) :]:
+        ax.set_visible(False)
+    axes.flat[0].legend(loc="lower right", fontsize=8)
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def trajectory(
+    rollout: dict[str, Any], *, state_names: list[str], action_names: list[str], title: str, path: Path
+) -> Path:
+    """States and actions of a greedy rollout against time, as Figs. 7 and 11."""
+    t = np.asarray(rollout["t"])
+    states = np.asarray(rollout["states"])
+    actions = np.asarray(rollout["actions"])
+    fig, axes = plt.subplots(3, 1, figsize=(7, 7), sharex=True)
+    angle_idx = [i for i, n in enumerate(state_names) if "dot" not in n and "vel" not in n]
+    vel_idx = [i for i in range(len(state_names)) if i not in angle_idx]
+    for i in angle_idx:
+        axes[0].plot(t, states[:, i], label=state_names[i])
+    for i in vel_idx:
+        axes[1].plot(t, states[:, i], label=state_names[i])
+    for j in range(actions.shape[1]):
+        axes[2].step(t[:-1], actions[:, j], where="post", label=action_names[j], lw=0.8)
+    for ax, label in zip(axes, ("angle [rad]", "velocity [rad/s]", "action"), strict=True):
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+        ax.legend(loc="upper right", fontsize=8)
+    axes[2].set_xlabel("t [s]")
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def catch_rate(rates: np.ndarray, *, title: str, path: Path) -> Path:
+    """Fraction of runs catching each shot (shots on target only), with a 5-shot moving average."""
+    shots = np.arange(1, rates.shape[1] + 1)
+    with np.errstate(invalid="ignore"):
+        per_shot = np.nanmean(rates, axis=0)
+    fig, ax = plt.subplots(figsize=(7, 3.5))
+    ax.plot(shots, per_shot, "o", ms=3, color="tab:blue", label=f"per shot ({rates.shape[0]} runs)")
+    window = 5
+    if shots.size >= window:
+        smooth = np.convolve(np.nan_to_num(per_shot), np.ones(window) / window, mode="valid")
+        ax.plot(shots[window - 1 :], smooth, color="navy", lw=2, label=f"{window}-shot moving average")
+    ax.axvline(25.5, color="gray", ls=":", lw=1, label="easy missions end")
+    ax.set_ylim(-0.05, 1.05)
+    ax.set_xlabel("shot (learning trial)")
+    ax.set_ylabel("catch rate")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def policy_map(policy: dict[str, Any], samples: list[list[float]], *, title: str, path: Path) -> Path:
+    """The greedy action over the two state variables with the visited samples on top, as Fig. 13."""
+    x, y = np.asarray(policy["x"]), np.asarray(policy["y"])
+    action = np.asarray(policy["action"])
+    fig, ax = plt.subplots(figsize=(6, 4.6))
+    mesh = ax.pcolormesh(x, y, action.T, shading="auto", cmap="coolwarm")
+    fig.colorbar(mesh, ax=ax, label="greedy action")
+    if samples:
+        pts = np.asarray(samples)
+        dims = policy["dims"]
+        ax.plot(pts[:, dims[0]], pts[:, dims[1]], ".", color="k", ms=1.5, alpha=0.5, label="visited samples")
+        ax.legend(loc="upper right", fontsize=8)
+    ax.set_xlabel(policy["names"][0])
+    ax.set_ylabel(policy["names"][1])
+    ax.set_title(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

@@ -1,0 +1,130 @@
+"""Where a reproduction runs: an ER Lab server (started here, in this process, or one already running at a
+URL) reached over its REST API, and the emulated rigs a real-time suite needs, as separate processes."""
+
+from __future__ import annotations
+
+import contextlib
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass
+from typing import Any
+
+import httpx
+
+from backend.config import Settings
+
+
+class LabError(RuntimeError):
+    """The lab refused a request or a run went wrong; the message says which."""
+
+
+@dataclass
+class LabClient:
+    """The lab's REST API, as scripts use it (Bearer token)."""
+
+    base_url: str
+    token: str | None
+
+    def __post_init__(self) -> None:
+        headers = {"Authorization": f"Bearer {self.token}"} if self.token else {}
+        self._http = httpx.Client(base_url=self.base_url, headers=headers, timeout=60)
+
+    def get(self, path: str, **params: Any) -> Any:
+        return self._check(self._http.get(path, params=params or None))
+
+    def post(self, path: str, body: dict[str, Any] | None = None) -> Any:
+        return self._check(self._http.post(path, json=body or {}))
+
+    @staticmethod
+    def _check(response: httpx.Response) -> Any:
+        if response.status_code >= 400:
+            raise LabError(
+                f"{response.request.method} {response.request.url.path}: {response.status_code} {response.text[:500]}"
+            )
+        return response.json()
+
+    def close(self) -> None:
+        self._http.close()
+
+
+@contextlib.contextmanager
+def embedded_lab(settings: Settings) -> Iterator[LabClient]:
+    """A lab server in a thread of this process (uvicorn on settings.host:port), stopped on exit."""
+    import uvicorn
+
+    from backend.app import create_app
+
+    app = create_app(settings)
+    server = uvicorn.Server(uvicorn.Config(app, host=settings.host, port=settings.port, log_level="warning"))
+    thread = threading.Thread(target=server.run, name="erlab-reproduce-server", daemon=True)
+    thread.start()
+    deadline = time.monotonic() + 60
+    while not server.started:
+        if not thread.is_alive() or time.monotonic() > deadline:
+            raise LabError(f"the lab server did not start on {settings.host}:{settings.port} (port in use?)")
+        time.sleep(0.05)
+    port = server.servers[0].sockets[0].getsockname()[1] if settings.port == 0 else settings.port
+    client = LabClient(f"http://{settings.host}:{port}", app.state.token)
+    try:
+        yield client
+    finally:
+        client.close()
+        server.should_exit = True
+        thread.join(timeout=60)
+
+
+@contextlib.contextmanager
+def emulated_rigs(
+    count: int, plant: str, connect: str, realism: tuple[str, ...], client: LabClient, prefix: str = "repro"
+) -> Iterator[list[str]]:
+    """``count`` emulated rigs (``erlab rig serve``) connected to the lab's Zenoh endpoint; their ids once
+    the lab lists them online."""
+    ids = [f"{prefix}-{plant}-{i + 1}" for i in range(count)]
+    procs = [
+        subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "backend.cli",
+                "rig",
+                "serve",
+                "--plant",
+                plant,
+                "--id",
+                rig_id,
+                "--seed",
+                str(i),
+                "--connect",
+                connect,
+                *realism,
+            ],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+        )
+        for i, rig_id in enumerate(ids)
+    ]
+    try:
+        deadline = time.monotonic() + 60
+        while True:
+            online = {p["rig"] for p in client.get("/api/plants") if p.get("kind") == "rig"}
+            if set(ids) <= online:
+                break
+            for proc in procs:
+                if proc.poll() is not None:
+                    err = proc.stderr.read().decode(errors="replace") if proc.stderr else ""
+                    raise LabError(f"an emulated rig exited with status {proc.returncode}: {err[-500:]}")
+            if time.monotonic() > deadline:
+                raise LabError(f"rigs {ids} did not come online within 60 s (online: {sorted(online)})")
+            time.sleep(0.2)
+        yield ids
+    finally:
+        for proc in procs:
+            proc.terminate()
+        for proc in procs:
+            try:
+                proc.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                proc.kill()
