@@ -59,12 +59,8 @@ class ERLearner:
     def end_trajectory(self, memory: SampleMemory, rng: np.random.Generator) -> dict[str, float]:
         points = self.approx.grid.points
         fast = native.kernel_for(points, self.theta.shape[0])
-        # the C kernel works on canonical θ; the numba one on θ padded for its inner loops
-        th = (
-            np.ascontiguousarray(self.theta).copy()
-            if fast is not None
-            else _replay.to_padded(self.theta, points)
-        )
+        # each kernel has its own θ layout (the last axis padded for its inner loops)
+        th = fast.to_layout(self.theta) if fast is not None else _replay.to_padded(self.theta, points)
         n = memory.size
         grid = (self.approx.grid.low, self.approx.widths, self.approx.counts, self.approx.kappas)
         data = (
@@ -114,5 +110,5 @@ class ERLearner:
             updates += done
             if self.progress is not None and order.shape[0] > chunk:
                 self.progress(min(1.0, (begin + chunk) / order.shape[0]))
-        self.theta = th if fast is not None else _replay.from_padded(th, points)
+        self.theta = fast.from_layout(th) if fast is not None else _replay.from_padded(th, points)
         return {"updates": updates, "mean_abs_td": total_td / max(updates, 1)}

@@ -33,10 +33,16 @@ class LabClient:
         self._http = httpx.Client(base_url=self.base_url, headers=headers, timeout=60)
 
     def get(self, path: str, **params: Any) -> Any:
-        return self._check(self._http.get(path, params=params or None))
+        return self._send("GET", path, params=params or None)
 
     def post(self, path: str, body: dict[str, Any] | None = None) -> Any:
-        return self._check(self._http.post(path, json=body or {}))
+        return self._send("POST", path, json=body or {})
+
+    def _send(self, method: str, path: str, **kwargs: Any) -> Any:
+        try:
+            return self._check(self._http.request(method, path, **kwargs))
+        except httpx.TransportError as exc:
+            raise LabError(f"cannot reach the lab at {self.base_url}: {exc}") from None
 
     @staticmethod
     def _check(response: httpx.Response) -> Any:

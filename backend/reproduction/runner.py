@@ -105,7 +105,10 @@ def run_suite(
             "curves": curves["algorithms"],
             "failed": failed,
             "sessions": [
-                {"id": s["id"], "algorithm": s["algorithm"], "seed": s["seed"], "status": s["status"]}
+                {
+                    k: s[k]
+                    for k in ("id", "algorithm", "seed", "status", "source", "started_at", "finished_at")
+                }
                 for s in exp["sessions"]
             ],
         }

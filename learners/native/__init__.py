@@ -45,40 +45,78 @@ _F64 = ctypes.POINTER(ctypes.c_double)
 _I64 = ctypes.POINTER(ctypes.c_int64)
 
 
-class _Data(ctypes.Structure):
-    _fields_ = [
-        ("x", _F64),
-        ("x_next", _F64),
-        ("r", _F64),
-        ("u_index", _I64),
-        ("u_next_index", _I64),
-        ("terminal", ctypes.POINTER(ctypes.c_uint8)),
-        ("low", _F64),
-        ("spacing", _F64),
-        ("kappa", _F64),
-        ("alpha", ctypes.c_double),
-        ("gamma", ctypes.c_double),
-        ("sarsa", ctypes.c_int),
-    ]
+_DATA_FIELDS = [
+    ("x", _F64),
+    ("x_next", _F64),
+    ("r", _F64),
+    ("u_index", _I64),
+    ("u_next_index", _I64),
+    ("terminal", ctypes.POINTER(ctypes.c_uint8)),
+    ("low", _F64),
+    ("spacing", _F64),
+    ("kappa", _F64),
+    ("alpha", ctypes.c_double),
+    ("gamma", ctypes.c_double),
+    ("sarsa", ctypes.c_int),
+]
+
+
+def _data_struct(points: tuple[int, ...]) -> type[ctypes.Structure]:
+    """replay.c's replay_data for this shape (its table, ND × PMAX × NV·4 doubles, is filled by the kernel)."""
+    width = -(-max(points) // 4) * 4
+    return type(
+        "ReplayData",
+        (ctypes.Structure,),
+        {"_fields_": [*_DATA_FIELDS, ("table", ctypes.c_double * (len(points) * max(points) * width))]},
+    )
 
 
 def _ptr(a: np.ndarray, kind: type) -> object:
     return a.ctypes.data_as(kind)
 
 
+def stride_for(points: tuple[int, ...]) -> int:
+    """Row length of the last axis in the kernel's θ layout: padded to whole vectors of 4 doubles when that
+    costs at most 10% more work (11 → 12 for the pendulum), else unpadded (5 stays 5)."""
+    last = points[-1]
+    padded = -(-last // 4) * 4
+    return padded if padded - last <= 0.1 * last else last
+
+
 class NativeReplay:
-    """The two replay stages for one shape; θ is the canonical (n_actions, Π points) float64 array."""
+    """The two replay stages for one shape, on θ in the kernel's layout (``to_layout`` / ``from_layout``:
+    (n_actions, Π points) with the last axis padded to ``stride``)."""
 
     def __init__(self, lib: ctypes.CDLL, points: tuple[int, ...], n_actions: int) -> None:
         self.points = points
         self.n_actions = n_actions
-        self.n_features = int(np.prod(points))
+        self.stride = stride_for(points)
+        self.n_features = int(np.prod(points)) // points[-1] * self.stride
+        self._struct = _data_struct(points)
         self._samples = lib.erlab_replay_samples
         self._samples.restype = ctypes.c_double
-        self._samples.argtypes = [_F64, _I64, ctypes.c_int64, ctypes.POINTER(_Data)]
+        self._samples.argtypes = [_F64, _I64, ctypes.c_int64, ctypes.POINTER(self._struct)]
         self._trajectories = lib.erlab_replay_trajectories
         self._trajectories.restype = ctypes.c_double
-        self._trajectories.argtypes = [_F64, _I64, ctypes.c_int64, _I64, _I64, ctypes.POINTER(_Data)]
+        self._trajectories.argtypes = [
+            _F64,
+            _I64,
+            ctypes.c_int64,
+            _I64,
+            _I64,
+            ctypes.POINTER(self._struct),
+        ]
+
+    def to_layout(self, theta: np.ndarray) -> np.ndarray:
+        """Canonical θ (n_actions, Π points) → a new array in the kernel's layout."""
+        m, last = theta.shape[0], self.points[-1]
+        out = np.zeros((m, theta.shape[1] // last, self.stride))
+        out[:, :, :last] = theta.reshape(m, -1, last)
+        return out.reshape(m, -1)
+
+    def from_layout(self, th: np.ndarray) -> np.ndarray:
+        m, last = th.shape[0], self.points[-1]
+        return np.ascontiguousarray(th.reshape(m, -1, self.stride)[:, :, :last]).reshape(m, -1)
 
     def _check_theta(self, theta: np.ndarray) -> None:
         if (
@@ -105,7 +143,7 @@ class NativeReplay:
         spacing: np.ndarray,
         counts: np.ndarray,
         kappa: np.ndarray,
-    ) -> tuple[_Data, tuple[np.ndarray, ...]]:
+    ) -> tuple[ctypes.Structure, tuple[np.ndarray, ...]]:
         if tuple(int(c) for c in counts) != self.points:
             raise ValueError(f"grid counts {list(counts)} do not match this kernel's {list(self.points)}")
         keep: tuple[np.ndarray, ...] = (
@@ -121,10 +159,10 @@ class NativeReplay:
         )
         kinds = (_F64, _F64, _F64, _I64, _I64, ctypes.POINTER(ctypes.c_uint8), _F64, _F64, _F64)
         ptrs = [_ptr(a, k) for a, k in zip(keep, kinds, strict=True)]
-        return _Data(*ptrs, float(alpha), float(gamma), int(bool(sarsa))), keep
+        return self._struct(*ptrs, float(alpha), float(gamma), int(bool(sarsa))), keep
 
     def replay_samples(self, theta: np.ndarray, order: np.ndarray, *data: object) -> float:
-        """Same arguments and result (mean |δ|) as ``learners._replay.replay_samples``, on canonical θ."""
+        """Same arguments and result (mean |δ|) as ``learners._replay.replay_samples``; θ in ``to_layout``."""
         self._check_theta(theta)
         order = np.ascontiguousarray(order, np.int64)
         packed, _keep = self._data(*data)  # type: ignore[arg-type]
@@ -134,7 +172,7 @@ class NativeReplay:
     def replay_trajectories(
         self, theta: np.ndarray, traj_order: np.ndarray, start: np.ndarray, length: np.ndarray, *data: object
     ) -> float:
-        """Same arguments and result as ``learners._replay.replay_trajectories``, on canonical θ."""
+        """Same arguments and result as ``learners._replay.replay_trajectories``; θ in ``to_layout``."""
         self._check_theta(theta)
         traj_order = np.ascontiguousarray(traj_order, np.int64)
         start = np.ascontiguousarray(start, np.int64)
@@ -162,6 +200,7 @@ def cache_dir() -> Path:
 
 def _defines(points: tuple[int, ...], n_actions: int) -> list[str]:
     return [
+        f"-DSTRIDE={stride_for(points)}",
         f"-DNA={n_actions}",
         f"-DND={len(points)}",
         f"-DPOINTS={','.join(str(p) for p in points)}",

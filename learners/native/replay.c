@@ -15,6 +15,15 @@
 #error "compile with -DNA -DND -DPOINTS -DNF -DPMAX -DPLAST"
 #endif
 #define NREST (NF / PLAST)
+#ifndef STRIDE
+#define STRIDE PLAST
+#endif
+/* theta rows and phi are laid out (NREST, STRIDE): the last axis zero-padded to STRIDE >= PLAST when that
+ * gives whole vectors (11 -> 12 for the pendulum), so phi is stored and read back in the same aligned pieces */
+#define NFS (NREST * STRIDE)
+#define NV ((PMAX + 3) / 4) /* vectors of 4 doubles per axis */
+
+typedef double v4d __attribute__((vector_size(32)));
 
 static const int P[ND] = {POINTS};
 
@@ -25,66 +34,79 @@ typedef struct {
     const double *low, *spacing, *kappa;
     double alpha, gamma;
     int sarsa;
+    double table[ND][PMAX * NV * 4]; /* [a][i0][i] = exp(-kappa_a (i - i0)^2), 0 beyond P[a]: filled here */
 } replay_data;
 
-/* Unnormalised Gaussians exp(-kappa (z - i)^2 + kappa (z - i0)^2) of one axis (1 at the nearest centre
- * i0), by the ratio recurrence g_{i+1}/g_i = exp(kappa (2(z - i) - 1)): one exponential per axis. Returns
- * their sum, the axis' normaliser. */
-static inline double axis_gaussians(double xd, double low, double spacing, int p, double kappa, double *out) {
+static void fill_table(replay_data *d) {
+    for (int a = 0; a < ND; a++)
+        for (int i0 = 0; i0 < PMAX; i0++)
+            for (int i = 0; i < NV * 4; i++) {
+                double m = (double)(i - i0);
+                d->table[a][i0 * NV * 4 + i] = i < P[a] ? exp(-d->kappa[a] * m * m) : 0.0;
+            }
+}
+
+/* Unnormalised Gaussians of one axis, g_i = exp(-kappa (z - i)^2) up to a factor common to all i (which the
+ * normalisation removes). With i0 the nearest centre and d = z - i0 in [-1/2, 1/2]:
+ *     g_i  ∝  R^i · exp(-kappa (i - i0)^2),   R = exp(2 kappa d),
+ * so one exponential per axis, the powers of R as vectors (R^0..3, then times R^4), and the second factor a
+ * row of a table made once per stage. Everything stays in vector registers: no scalar stores that vector
+ * loads would then have to wait for (the store-forwarding stalls an element-wise version runs into), and no
+ * branch on the data (random replay would mispredict it). Lanes beyond the axis' points are zero. */
+static inline double axis_gaussians(double xd, double low, double spacing, int p, double kappa,
+                                    const double *restrict table, v4d *restrict out) {
     double z = (xd - low) / spacing;
     int i0 = (int)floor(z + 0.5);
-    if (i0 < 0) i0 = 0;
-    if (i0 > p - 1) i0 = p - 1;
-    double step = kappa == 1.0 ? exp(-2.0) : exp(-2.0 * kappa);
-    double ratio_up = exp(kappa * (2.0 * (z - i0) - 1.0));
-    double total = 1.0, g = 1.0, ratio = ratio_up;
-    out[i0] = 1.0;
-    for (int i = i0 + 1; i < p; i++) {
-        g *= ratio;
-        out[i] = g;
-        total += g;
-        ratio *= step;
+    i0 = i0 < 0 ? 0 : (i0 > p - 1 ? p - 1 : i0);
+    double r = exp(2.0 * kappa * (z - i0));
+    double r2 = r * r;
+    double r4 = r2 * r2;
+    v4d powers = {1.0, r, r2, r2 * r};
+    v4d total = {0.0, 0.0, 0.0, 0.0};
+    const double *row = table + i0 * NV * 4;
+    for (int v = 0; v < NV; v++) {
+        v4d t;
+        __builtin_memcpy(&t, row + 4 * v, 32);
+        out[v] = powers * t;
+        total += out[v];
+        powers *= r4;
     }
-    g = 1.0;
-    ratio = step / ratio_up;
-    for (int i = i0 - 1; i >= 0; i--) {
-        g *= ratio;
-        out[i] = g;
-        total += g;
-        ratio *= step;
-    }
-    return total;
+    return (total[0] + total[1]) + (total[2] + total[3]);
 }
 
 /* phi = f_0 (x) f_1 (x) ... (x) f_{ND-1} / (product of the axis normalisers), first axis slowest: the
  * normalisers are separable, so one scale applied to the outer product of all but the last axis is exact. */
 static inline void features(const replay_data *d, const double *x, double *restrict phi) {
-    double f[ND][PMAX];
+    v4d f[ND][NV];
     double norm = 1.0;
-    for (int a = 0; a < ND; a++) norm *= axis_gaussians(x[a], d->low[a], d->spacing[a], P[a], d->kappa[a], f[a]);
+    for (int a = 0; a < ND; a++)
+        norm *= axis_gaussians(x[a], d->low[a], d->spacing[a], P[a], d->kappa[a], d->table[a], f[a]);
     double scale = 1.0 / norm;
-    double w[NREST];
-    for (int j = 0; j < NREST; j++) {
-        double v = scale;
-        int rest = j;
-        for (int a = ND - 2; a >= 0; a--) {
-            v *= f[a][rest % P[a]];
-            rest /= P[a];
-        }
-        w[j] = v;
+    /* w: the outer product of all axes but the last, scaled; built axis by axis into a fresh buffer */
+    double w[NREST], tmp[NREST];
+    double *cur = ND % 2 ? w : tmp, *next = ND % 2 ? tmp : w;
+    cur[0] = scale;
+    int size = 1;
+    for (int a = 0; a < ND - 1; a++) {
+        const double *fa = (const double *)f[a];
+        for (int j = 0; j < size; j++)
+            for (int i = 0; i < P[a]; i++) next[j * P[a] + i] = cur[j] * fa[i];
+        size *= P[a];
+        double *swap = cur;
+        cur = next;
+        next = swap;
     }
-    const double *last = f[ND - 1];
+    const double *last = (const double *)f[ND - 1]; /* zero beyond PLAST, up to NV * 4 >= STRIDE */
     for (int j = 0; j < NREST; j++)
-        for (int k = 0; k < PLAST; k++) phi[j * PLAST + k] = w[j] * last[k];
+        for (int k = 0; k < STRIDE; k++) phi[j * STRIDE + k] = cur[j] * last[k];
 }
 
 /* Four independent vector accumulators: one would make the loop wait on the FMA latency, not throughput. */
-typedef double v4d __attribute__((vector_size(32)));
 
 static inline double dot(const double *restrict a, const double *restrict b) {
     v4d s0 = {0.0, 0.0, 0.0, 0.0}, s1 = s0, s2 = s0, s3 = s0;
     int j = 0;
-    for (; j + 16 <= NF; j += 16) {
+    for (; j + 16 <= NFS; j += 16) {
         v4d a0, a1, a2, a3, b0, b1, b2, b3;
         __builtin_memcpy(&a0, a + j, 32);
         __builtin_memcpy(&a1, a + j + 4, 32);
@@ -101,36 +123,37 @@ static inline double dot(const double *restrict a, const double *restrict b) {
     }
     v4d s = (s0 + s1) + (s2 + s3);
     double total = (s[0] + s[1]) + (s[2] + s[3]);
-    for (; j < NF; j++) total += a[j] * b[j];
+    for (; j < NFS; j++) total += a[j] * b[j];
     return total;
 }
 
 static inline double update(double *restrict theta, int64_t s, const replay_data *d) {
-    double phi[NF];
+    double phi[NFS] __attribute__((aligned(32)));
     double target = d->r[s];
     if (!d->terminal[s]) {
         features(d, d->x_next + s * ND, phi);
         if (d->sarsa) {
-            target += d->gamma * dot(theta + d->u_next_index[s] * NF, phi);
+            target += d->gamma * dot(theta + d->u_next_index[s] * NFS, phi);
         } else {
             double best = dot(theta, phi);
             for (int a = 1; a < NA; a++) {
-                double q = dot(theta + a * NF, phi);
+                double q = dot(theta + a * NFS, phi);
                 if (q > best) best = q;
             }
             target += d->gamma * best;
         }
     }
     features(d, d->x + s * ND, phi);
-    double *restrict row = theta + d->u_index[s] * NF;
+    double *restrict row = theta + d->u_index[s] * NFS;
     double delta = target - dot(row, phi);
     double step = d->alpha * delta;
-    for (int j = 0; j < NF; j++) row[j] += step * phi[j];
+    for (int j = 0; j < NFS; j++) row[j] += step * phi[j];
     return delta;
 }
 
 /* Algorithm 2: one update per entry of order. Returns the sum of |delta|. */
-double erlab_replay_samples(double *theta, const int64_t *order, int64_t n, const replay_data *d) {
+double erlab_replay_samples(double *theta, const int64_t *order, int64_t n, replay_data *d) {
+    fill_table(d);
     double total = 0.0;
     for (int64_t j = 0; j < n; j++) {
         if (j + 8 < n) {
@@ -145,7 +168,8 @@ double erlab_replay_samples(double *theta, const int64_t *order, int64_t n, cons
 
 /* Algorithm 3: each trajectory of traj_order in causal order. Returns the sum of |delta|. */
 double erlab_replay_trajectories(double *theta, const int64_t *traj_order, int64_t n, const int64_t *start,
-                                 const int64_t *length, const replay_data *d) {
+                                 const int64_t *length, replay_data *d) {
+    fill_table(d);
     double total = 0.0;
     for (int64_t j = 0; j < n; j++) {
         int64_t t = traj_order[j];

@@ -39,8 +39,9 @@ def test_native_sample_replay_equals_reference(name: str, sarsa: bool, fresh_ker
     assert list(fresh_kernels.glob("replay-*.so")), "the library lands in the configured cache"
     d = random_samples(name, 200)
     order = np.random.default_rng(1).integers(0, 200, 3000)
-    got = approx.zeros()
-    mean_td = kernel.replay_samples(got, order, *_data(d, sarsa), *grid_args(approx))
+    th = kernel.to_layout(approx.zeros())
+    mean_td = kernel.replay_samples(th, order, *_data(d, sarsa), *grid_args(approx))
+    got = kernel.from_layout(th)
     phi = np.array([reference.features(grid, v) for v in d["x"]])
     phin = np.array([reference.features(grid, v) for v in d["xn"]])
     want = approx.zeros()
@@ -61,8 +62,9 @@ def test_native_trajectory_replay_equals_numba() -> None:
     d = random_samples("pendulum", 90)
     starts, lens = np.array([0, 30, 60]), np.array([30, 30, 30])
     traj_order = np.array([2, 0, 2, 1, 1])
-    got = approx.zeros()
-    kernel.replay_trajectories(got, traj_order, starts, lens, *_data(d, False), *grid_args(approx))
+    th = kernel.to_layout(approx.zeros())
+    kernel.replay_trajectories(th, traj_order, starts, lens, *_data(d, False), *grid_args(approx))
+    got = kernel.from_layout(th)
     padded = _replay.to_padded(approx.zeros(), grid.points)
     _replay.replay_trajectories(padded, traj_order, starts, lens, *_data(d, False), *grid_args(approx))
     want = _replay.from_padded(padded, grid.points)
@@ -77,10 +79,18 @@ def test_native_kernel_refuses_another_shape() -> None:
     d = random_samples("pendulum", 10)
     with pytest.raises(ValueError, match="shape"):
         kernel.replay_samples(approx.zeros(), np.array([0]), *_data(d, False), *grid_args(approx))
+    assert kernel.to_layout(np.ones((3, 121))).shape == (3, 132)  # 11 padded to 12
+    np.testing.assert_array_equal(
+        kernel.from_layout(kernel.to_layout(np.arange(363.0).reshape(3, 121))),
+        np.arange(363.0).reshape(3, 121),
+    )
     wide = Approximator(RBFGrid.for_spec(spec, (5, 5)), 3)
     with pytest.raises(ValueError, match="grid counts"):
         kernel.replay_samples(
-            Approximator(RBFGrid.for_spec(spec), 3).zeros(), np.array([0]), *_data(d, False), *grid_args(wide)
+            kernel.to_layout(Approximator(RBFGrid.for_spec(spec), 3).zeros()),
+            np.array([0]),
+            *_data(d, False),
+            *grid_args(wide),
         )
 
 
