@@ -41,6 +41,9 @@ def main() -> None:
     terminal = np.zeros(S, np.bool_)
     order = rng.integers(0, S, args.updates)
     n_traj = S // 300
+    # stored as collected: inside a trajectory the next state of sample s is the state of sample s + 1
+    chained = np.arange(S) % 300 != 299
+    xn[chained] = x[1:][chained[:-1]]
     starts = np.arange(n_traj) * 300
     lens = np.full(n_traj, 300)
     traj_order = rng.integers(0, n_traj, args.updates // 300)
@@ -54,7 +57,11 @@ def main() -> None:
     def kernel(name: str) -> float:
         impl, _, algorithm = name.partition(" ")
         module = c_kernel if impl == "c" else _replay
-        th = approx.zeros() if impl == "c" else _replay.to_padded(approx.zeros(), grid.points)
+        th = (
+            c_kernel.to_layout(approx.zeros())
+            if impl == "c"
+            else _replay.to_padded(approx.zeros(), grid.points)
+        )
         sarsa = "sarsa" in algorithm
         t0 = time.perf_counter()
         if algorithm.endswith("trajectories"):

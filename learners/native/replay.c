@@ -74,16 +74,11 @@ static inline double axis_gaussians(double xd, double low, double spacing, int p
     return (total[0] + total[1]) + (total[2] + total[3]);
 }
 
-/* phi = f_0 (x) f_1 (x) ... (x) f_{ND-1} / (product of the axis normalisers), first axis slowest: the
- * normalisers are separable, so one scale applied to the outer product of all but the last axis is exact. */
-static inline void features(const replay_data *d, const double *x, double *restrict phi) {
-    v4d f[ND][NV];
-    double norm = 1.0;
-    for (int a = 0; a < ND; a++)
-        norm *= axis_gaussians(x[a], d->low[a], d->spacing[a], P[a], d->kappa[a], d->table[a], f[a]);
-    double scale = 1.0 / norm;
-    /* w: the outer product of all axes but the last, scaled; built axis by axis into a fresh buffer */
-    double w[NREST], tmp[NREST];
+/* The outer product of all axes but the last, scaled by 1 / (product of the axis normalisers): the
+ * normalisers are separable, so phi = w (x) last exactly, first axis slowest. Built axis by axis into a
+ * fresh buffer (in place, every store would wait on a load it may alias). */
+static inline void rest_weights(const v4d f[ND][NV], double scale, double *restrict w) {
+    double tmp[NREST];
     double *cur = ND % 2 ? w : tmp, *next = ND % 2 ? tmp : w;
     cur[0] = scale;
     int size = 1;
@@ -96,14 +91,82 @@ static inline void features(const replay_data *d, const double *x, double *restr
         cur = next;
         next = swap;
     }
-    const double *last = (const double *)f[ND - 1]; /* zero beyond PLAST, up to NV * 4 >= STRIDE */
+}
+
+#if STRIDE % 4 == 0
+/* Rows of whole vectors: phi is never formed. theta_u^T phi = sum_j w_j (theta_u[j, :] . last), computed as
+ * (sum_j w_j theta_u[j, :]) . last, and the update adds (alpha delta w_j) last to each row: the same
+ * multiply-adds as dense dot products, without writing and re-reading the 132 (or so) products. */
+#define NVS (STRIDE / 4)
+typedef struct {
+    double w[NREST];
+    v4d last[NVS];
+} fvec;
+
+static inline void features(const replay_data *d, const double *x, fvec *restrict out) {
+    v4d f[ND][NV];
+    double norm = 1.0;
+    for (int a = 0; a < ND; a++)
+        norm *= axis_gaussians(x[a], d->low[a], d->spacing[a], P[a], d->kappa[a], d->table[a], f[a]);
+    rest_weights(f, 1.0 / norm, out->w);
+    for (int v = 0; v < NVS; v++) out->last[v] = f[ND - 1][v];
+}
+
+static inline double q_value(const double *restrict th, const fvec *restrict phi) {
+    v4d even[NVS], odd[NVS];
+    for (int v = 0; v < NVS; v++) even[v] = odd[v] = (v4d){0.0, 0.0, 0.0, 0.0};
+    int j = 0;
+    for (; j + 2 <= NREST; j += 2) /* two sets of accumulators: half the FMA-latency chain */
+        for (int v = 0; v < NVS; v++) {
+            v4d a, b;
+            __builtin_memcpy(&a, th + j * STRIDE + 4 * v, 32);
+            __builtin_memcpy(&b, th + (j + 1) * STRIDE + 4 * v, 32);
+            even[v] += phi->w[j] * a;
+            odd[v] += phi->w[j + 1] * b;
+        }
+    for (; j < NREST; j++)
+        for (int v = 0; v < NVS; v++) {
+            v4d a;
+            __builtin_memcpy(&a, th + j * STRIDE + 4 * v, 32);
+            even[v] += phi->w[j] * a;
+        }
+    v4d sum = {0.0, 0.0, 0.0, 0.0};
+    for (int v = 0; v < NVS; v++) sum += (even[v] + odd[v]) * phi->last[v];
+    return (sum[0] + sum[1]) + (sum[2] + sum[3]);
+}
+
+static inline void add_scaled(double *restrict th, double step, const fvec *restrict phi) {
+    for (int j = 0; j < NREST; j++) {
+        double c = step * phi->w[j];
+        for (int v = 0; v < NVS; v++) {
+            v4d a;
+            __builtin_memcpy(&a, th + j * STRIDE + 4 * v, 32);
+            a += c * phi->last[v];
+            __builtin_memcpy(th + j * STRIDE + 4 * v, &a, 32);
+        }
+    }
+}
+#else
+/* Rows that are not whole vectors (the manipulator's 5): phi formed densely, dot products over it. */
+typedef struct {
+    double phi[NFS] __attribute__((aligned(32)));
+} fvec;
+
+static inline void features(const replay_data *d, const double *x, fvec *restrict out) {
+    v4d f[ND][NV];
+    double norm = 1.0;
+    for (int a = 0; a < ND; a++)
+        norm *= axis_gaussians(x[a], d->low[a], d->spacing[a], P[a], d->kappa[a], d->table[a], f[a]);
+    double w[NREST];
+    rest_weights(f, 1.0 / norm, w);
+    const double *last = (const double *)f[ND - 1]; /* zero beyond PLAST */
     for (int j = 0; j < NREST; j++)
-        for (int k = 0; k < STRIDE; k++) phi[j * STRIDE + k] = cur[j] * last[k];
+        for (int k = 0; k < STRIDE; k++) out->phi[j * STRIDE + k] = w[j] * last[k];
 }
 
 /* Four independent vector accumulators: one would make the loop wait on the FMA latency, not throughput. */
-
-static inline double dot(const double *restrict a, const double *restrict b) {
+static inline double q_value(const double *restrict a, const fvec *restrict phi) {
+    const double *b = phi->phi;
     v4d s0 = {0.0, 0.0, 0.0, 0.0}, s1 = s0, s2 = s0, s3 = s0;
     int j = 0;
     for (; j + 16 <= NFS; j += 16) {
@@ -127,33 +190,39 @@ static inline double dot(const double *restrict a, const double *restrict b) {
     return total;
 }
 
-static inline double update(double *restrict theta, int64_t s, const replay_data *d) {
-    double phi[NFS] __attribute__((aligned(32)));
+static inline void add_scaled(double *restrict th, double step, const fvec *restrict phi) {
+    for (int j = 0; j < NFS; j++) th[j] += step * phi->phi[j];
+}
+#endif
+
+/* One update of eq. (9) on sample s. phi_next receives phi(x'_s) (left untouched when s is terminal); phi_now
+ * must hold phi(x_s). */
+static inline double update(double *restrict theta, int64_t s, const replay_data *d, fvec *restrict phi_next,
+                            const fvec *restrict phi_now) {
     double target = d->r[s];
     if (!d->terminal[s]) {
-        features(d, d->x_next + s * ND, phi);
+        features(d, d->x_next + s * ND, phi_next);
         if (d->sarsa) {
-            target += d->gamma * dot(theta + d->u_next_index[s] * NFS, phi);
+            target += d->gamma * q_value(theta + d->u_next_index[s] * NFS, phi_next);
         } else {
-            double best = dot(theta, phi);
+            double best = q_value(theta, phi_next);
             for (int a = 1; a < NA; a++) {
-                double q = dot(theta + a * NFS, phi);
+                double q = q_value(theta + a * NFS, phi_next);
                 if (q > best) best = q;
             }
             target += d->gamma * best;
         }
     }
-    features(d, d->x + s * ND, phi);
     double *restrict row = theta + d->u_index[s] * NFS;
-    double delta = target - dot(row, phi);
-    double step = d->alpha * delta;
-    for (int j = 0; j < NFS; j++) row[j] += step * phi[j];
+    double delta = target - q_value(row, phi_now);
+    add_scaled(row, d->alpha * delta, phi_now);
     return delta;
 }
 
 /* Algorithm 2: one update per entry of order. Returns the sum of |delta|. */
 double erlab_replay_samples(double *theta, const int64_t *order, int64_t n, replay_data *d) {
     fill_table(d);
+    fvec phi_next, phi_now;
     double total = 0.0;
     for (int64_t j = 0; j < n; j++) {
         if (j + 8 < n) {
@@ -161,19 +230,37 @@ double erlab_replay_samples(double *theta, const int64_t *order, int64_t n, repl
             __builtin_prefetch(d->x + ahead * ND);
             __builtin_prefetch(d->x_next + ahead * ND);
         }
-        total += fabs(update(theta, order[j], d));
+        int64_t s = order[j];
+        features(d, d->x + s * ND, &phi_now);
+        total += fabs(update(theta, s, d, &phi_next, &phi_now));
     }
     return total;
 }
 
-/* Algorithm 3: each trajectory of traj_order in causal order. Returns the sum of |delta|. */
+/* Algorithm 3: each trajectory of traj_order in causal order. Returns the sum of |delta|. Along a trajectory
+ * x_{s+1} is x'_s (the same stored bits), so phi(x'_s), formed for the target of update s, is phi(x_{s+1})
+ * of update s + 1: one feature vector per update instead of two, with the same result. */
 double erlab_replay_trajectories(double *theta, const int64_t *traj_order, int64_t n, const int64_t *start,
                                  const int64_t *length, replay_data *d) {
     fill_table(d);
+    fvec buf_a, buf_b;
     double total = 0.0;
     for (int64_t j = 0; j < n; j++) {
-        int64_t t = traj_order[j];
-        for (int64_t s = start[t]; s < start[t] + length[t]; s++) total += fabs(update(theta, s, d));
+        int64_t t = traj_order[j], end = start[t] + length[t];
+        fvec *now = &buf_a, *next = &buf_b;
+        if (start[t] < end) features(d, d->x + start[t] * ND, now);
+        for (int64_t s = start[t]; s < end; s++) {
+            total += fabs(update(theta, s, d, next, now));
+            if (s + 1 < end) {
+                if (!d->terminal[s] && __builtin_memcmp(d->x_next + s * ND, d->x + (s + 1) * ND, ND * sizeof(double)) == 0) {
+                    fvec *swap = now;
+                    now = next;
+                    next = swap;
+                } else {
+                    features(d, d->x + (s + 1) * ND, now);
+                }
+            }
+        }
     }
     return total;
 }
