@@ -30,8 +30,8 @@ def learning_curves(
     rows = math.ceil(len(names) / cols)
     fig, axes = plt.subplots(rows, cols, figsize=(6 * cols, 3.4 * rows), squeeze=False, sharey=True)
     for ax, name in zip(axes.flat, names, strict=False):
-        c = curves[name]
-        t = np.asarray(c["time"])
+        c = {k: np.asarray(v, dtype=float) if isinstance(v, list) else v for k, v in curves[name].items()}
+        t = c["time"]  # (a CI of one run is undefined: null in JSON, NaN here, not drawn)
         ax.fill_between(
             t, c["ci_low"], c["ci_high"], color="tab:blue", alpha=0.3, lw=0, label="95% CI of mean"
         )

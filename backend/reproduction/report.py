@@ -4,6 +4,7 @@ a suite, with the command that made it and what it cost; the raw results beside 
 from __future__ import annotations
 
 import json
+import math
 import os
 import platform
 import time
@@ -32,21 +33,23 @@ NOTES = {
         "Learning trials start from states reached by ±u_max for random intervals and evaluation drives the "
         "rig to each state of the real-system X0 with a heuristic controller, as in the paper; the rig is the "
         "emulated one (`erlab rig serve`, friction, stiction and sensor noise on) over Zenoh on loopback, in "
-        "real time. Its X0 differs from the simulation's, so the returns are not comparable with Fig. 4."
+        "real time. Its X0 differs from the simulation's, so the returns are not comparable with Fig. 4; the "
+        "near-optimal line is value iteration on the model (no friction, no noise) over this X0."
     ),
 }
 
 
 def _summary_rows(curves: dict[str, Any], reference: float | None) -> list[str]:
     rows = [
-        "| algorithm | runs | mean at 60 s | mean at 300 s | final mean (95% CI) | time within 5% of near-optimal |",
+        "| algorithm | runs | mean at 60 s | mean at 300 s | final mean ± 95% CI | time within 5% of near-optimal |",
         "|---|---|---|---|---|---|",
     ]
     for name, c in curves.items():
         if not c["time"]:
             rows.append(f"| {name} | 0 | | | | |")
             continue
-        half = (c["ci_high"][-1] - c["ci_low"][-1]) / 2
+        high, low = c["ci_high"][-1], c["ci_low"][-1]
+        half = math.nan if high is None or low is None else (high - low) / 2
         within = time_within(c, reference, 0.05) if reference is not None else None
         rows.append(
             f"| {name} | {c['runs']} | {mean_at(c, 60):.1f} | {mean_at(c, 300):.1f} | "

@@ -52,6 +52,23 @@ def wait_for(
         time.sleep(poll)
 
 
+def _real_system_reference(plant: str) -> dict[str, Any]:
+    """Near-optimal on the model (no friction, no noise) over the real-system X0: the line the real-time
+    curves are drawn against; the emulated rig's friction and noise keep them somewhat below it."""
+    import plants
+    from learners.optimal import reference_return
+
+    spec = plants.spec(plant)
+    grid = 201
+    ref = reference_return(spec, grid, X0=spec.x0_eval_real)
+    return {
+        "plant": plant,
+        "mean_return": ref.mean_return,
+        "grid": grid,
+        "note": f"value iteration on the model, {grid}x{grid} grid, average over the real-system X0",
+    }
+
+
 def run_suite(
     client: LabClient,
     suite: Suite,
@@ -71,7 +88,9 @@ def run_suite(
         "runs": runs,
         "quick": quick,
         "experiments": {},
-        "reference": client.get(f"/api/plants/{suite.plant}/reference"),
+        "reference": _real_system_reference(suite.plant)
+        if suite.realtime
+        else client.get(f"/api/plants/{suite.plant}/reference"),
     }
     for plan in suite.plans:
         trajectories = plan.quick_trajectories if quick else plan.trajectories

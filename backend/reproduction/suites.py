@@ -93,8 +93,11 @@ SUITES: dict[str, Suite] = {
         plant="pendulum",
         title="Real-time pendulum swing-up on an emulated rig over Zenoh",
         section="IV-A3, Fig. 8",
-        plans=(Plan("er", ER_VARIANTS, 200, quick_trajectories=2),),
-        default_runs=20,
+        # 100 trials (150 s of interaction, past the paper's ~100 s): a run takes about 7 min of real time
+        # on one rig (trials, ±u_max starts, and every evaluation driving the rig to each X0 state), so the
+        # default is 4 runs rather than 20; more rigs (--rigs) run in parallel
+        plans=(Plan("er", ER_VARIANTS, 100, quick_trajectories=2),),
+        default_runs=4,
         quick_runs=1,
         realtime=True,
     ),

@@ -207,6 +207,10 @@ class WorkerPool:
         self.hub = hub
         self.size = size or os.cpu_count() or 1
         self._ctx = mp.get_context("spawn")
+        # One BLAS thread per worker (spawned children inherit the environment): the pool already runs a
+        # worker per core, and BLAS threads of different workers spinning for each other made LSPI ~10x slower.
+        for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+            os.environ.setdefault(var, "1")
         self._events: Any = self._ctx.Queue()
         self._running: dict[int, _Running] = {}
         self._waiting: deque[int] = deque()
