@@ -17,6 +17,7 @@ from backend.api.main import api_router
 from backend.api.security import TokenMiddleware
 from backend.config import Settings, get_settings
 from backend.rigs.directory import RigDirectory
+from backend.rigs.realtime import RealtimeScheduling
 from backend.services.hub import EventHub
 from backend.services.viewer import PlantViewer
 from backend.services.workers import RigLink, WorkerPool
@@ -47,7 +48,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         hub.bind(asyncio.get_running_loop())
         # workers reach rigs through the lab's own peer: they connect to the endpoints it listens on
         link = RigLink(
-            connect=tuple(settings.zenoh_listen), prefix=settings.rig_prefix, timeout=settings.rig_timeout
+            connect=tuple(settings.zenoh_listen),
+            prefix=settings.rig_prefix,
+            timeout=settings.rig_timeout,
+            priority=settings.rig_priority,
         )
         pool = WorkerPool(settings.db_path, repo, hub, size=settings.workers, link=link)
         peer = ZenohPeer(
@@ -58,6 +62,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         )
         if settings.zenoh_enabled:
             peer.open()
+            # the router carries every rig state and action: its threads run real-time like the loops' own
+            RealtimeScheduling(settings.rig_priority, threads=peer.threads).enter()
         viewer = PlantViewer(host=settings.host, port=settings.viewer_port)
         pool.on_state = viewer.on_state
         rigs = RigDirectory(peer.session, settings.rig_prefix) if peer.session is not None else None

@@ -46,6 +46,12 @@ class Settings(BaseSettings):
     rig_timeout: float = Field(
         default=1.0, gt=0, le=60, description="Seconds without a rig state before the rig counts as offline."
     )
+    rig_priority: int = Field(
+        default=50,
+        ge=0,
+        le=99,
+        description="SCHED_FIFO priority of a worker's control loop during a rig trial (0: normal scheduling).",
+    )
     workers: int | None = Field(
         default=None, ge=1, le=256, description="Learner worker processes (default: CPU count)."
     )

@@ -8,6 +8,8 @@ from dataclasses import dataclass, field
 
 import zenoh
 
+from backend.rigs.realtime import process_threads
+
 log = logging.getLogger(__name__)
 
 
@@ -21,6 +23,8 @@ class ZenohPeer:
     mode: str = "peer"
     session: zenoh.Session | None = None
     error: str | None = None
+    threads: list[int] = field(default_factory=list)
+    """The threads the session started (its runtime: routing and delivery), for real-time scheduling."""
 
     def open(self) -> None:
         conf = zenoh.Config()
@@ -32,8 +36,10 @@ class ZenohPeer:
         if not self.multicast:
             # Only the configured links: nothing is sent to multicast groups.
             conf.insert_json5("scouting/multicast/enabled", "false")
+        before = set(process_threads())
         try:
             self.session = zenoh.open(conf)
+            self.threads = sorted(set(process_threads()) - before)
         except Exception as exc:  # zenoh raises its own ZError; the service must still start
             self.error = f"could not open Zenoh peer: {exc}"
             log.warning(self.error)

@@ -34,6 +34,12 @@ def register(sub: SubParsers) -> None:
     )
     serve.add_argument("--prefix", default="erlab/rigs", help="key-expression prefix")
     serve.add_argument("--seed", type=int, default=0)
+    serve.add_argument(
+        "--priority",
+        type=int,
+        default=50,
+        help="SCHED_FIFO priority of the rig's threads, 1-99 (0: normal scheduling; needs root or CAP_SYS_NICE)",
+    )
     serve.set_defaults(handler=run_serve)
 
 
@@ -68,8 +74,19 @@ def run_serve(args: argparse.Namespace) -> int:
         peer.close()
         raise UsageError(str(exc)) from None
     signal.signal(signal.SIGTERM, lambda *_: rig.stop())
+    from backend.rigs.realtime import RealtimeScheduling
+
+    try:
+        realtime = RealtimeScheduling(args.priority)
+    except ValueError as exc:
+        rig.close()
+        peer.close()
+        raise UsageError(str(exc)) from None
+    # after the Zenoh session is open: its threads deliver the actions and must be real-time too
+    scheduled = realtime.enter()
     print(
-        f"rig {args.id}: {args.plant} at {1 / rig.spec.ts:g} Hz under {rig.keys['state'].rsplit('/', 1)[0]}",
+        f"rig {args.id}: {args.plant} at {1 / rig.spec.ts:g} Hz under {rig.keys['state'].rsplit('/', 1)[0]}"
+        + (f", SCHED_FIFO {args.priority}" if scheduled else ", normal scheduling"),
         flush=True,
     )
     try:

@@ -18,6 +18,7 @@ import zenoh
 
 import plants
 from backend.rigs import protocol as p
+from backend.rigs.realtime import RealtimeScheduling
 from plants.heuristics import PendulumReacher, random_excitation
 
 
@@ -38,12 +39,15 @@ class RemotePlant:
         prefix: str = p.DEFAULT_PREFIX,
         timeout: float = 1.0,
         teleport: bool = False,
+        realtime: RealtimeScheduling | None = None,
     ) -> None:
         self.rig_id = rig_id
         self.keys = p.keys(rig_id, prefix)
         self._session = session
         self.timeout = timeout
         self.teleport = teleport
+        self.realtime = realtime
+        """Real-time scheduling while a trial runs (from reset to finish_trial); batch work stays normal."""
         # A session that has just connected learns the rig's declarations a moment later: retry briefly.
         deadline = time.monotonic() + 3 * timeout
         while True:
@@ -133,11 +137,15 @@ class RemotePlant:
 
     def go_safe_quietly(self) -> None:
         """Best effort, for when the rig may already be gone."""
+        if self.realtime is not None:
+            self.realtime.leave()
         with contextlib.suppress(Exception):  # nothing more can be done for a rig that is gone
             self._session.get(self.keys["control"], payload=p.encode_json({"cmd": "safe"}), timeout=0.2)
 
     # --- Plant ---------------------------------------------------------------------------------------
     def reset(self, rng: np.random.Generator, state: np.ndarray | None = None) -> np.ndarray:
+        if self.realtime is not None:
+            self.realtime.enter()
         if state is not None and self.teleport:
             self.command("prepare", state=[float(v) for v in state])
         elif state is None and self.spec.name != "pendulum":
@@ -186,6 +194,8 @@ class RemotePlant:
     def finish_trial(self) -> dict[str, Any]:
         """Put the rig in safe mode and return the trial's timing statistics."""
         self.go_safe()
+        if self.realtime is not None:
+            self.realtime.leave()
         lat = np.array(self._latencies) * 1000
         periods = np.diff(np.array(self._arrivals)) * 1000 if len(self._arrivals) > 1 else np.zeros(0)
         ts_ms = self.spec.ts * 1000

@@ -50,11 +50,13 @@ def summarize(kind: str, data: dict[str, Any]) -> dict[str, Any]:
 
 @dataclass(frozen=True)
 class RigLink:
-    """How a worker reaches rigs: the lab peer's endpoints, the key prefix, the offline timeout."""
+    """How a worker reaches rigs: the lab peer's endpoints, the key prefix, the offline timeout, and the
+    real-time priority of its control loop during trials (backend.rigs.realtime; 0 = normal)."""
 
     connect: tuple[str, ...] = ()
     prefix: str = "erlab/rigs"
     timeout: float = 1.0
+    priority: int = 50
 
 
 def worker_main(
@@ -131,6 +133,7 @@ def worker_main(
 
 
 def _open_rig(rig_id: str, options: dict[str, Any], link: RigLink) -> Any:
+    from backend.rigs.realtime import RealtimeScheduling
     from backend.rigs.remote import RemotePlant
     from backend.zenoh_peer import ZenohPeer
 
@@ -145,6 +148,7 @@ def _open_rig(rig_id: str, options: dict[str, Any], link: RigLink) -> Any:
             prefix=link.prefix,
             timeout=link.timeout,
             teleport=bool(options.get("teleport", False)),
+            realtime=RealtimeScheduling(link.priority),
         )
     except RigOffline:
         raise

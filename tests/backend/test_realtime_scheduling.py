@@ -1,0 +1,56 @@
+"""Real-time scheduling of control loops (backend.rigs.realtime): every thread switched and restored, or
+only the given ones; a clear error for a bad priority; nothing changes without the privilege."""
+
+from __future__ import annotations
+
+import os
+import threading
+
+import pytest
+
+from backend.rigs.realtime import RealtimeScheduling, process_threads
+
+
+def policies() -> dict[int, int]:
+    return {tid: os.sched_getscheduler(tid) for tid in process_threads()}
+
+
+def test_enter_switches_every_thread_and_leave_restores() -> None:
+    stop = threading.Event()
+    helper = threading.Thread(target=stop.wait)  # a second thread, like Zenoh's delivery threads
+    helper.start()
+    try:
+        rt = RealtimeScheduling(10)
+        if os.geteuid() != 0:
+            assert rt.enter() is False and not rt.active
+            return
+        assert rt.enter() is True
+        assert set(policies().values()) == {os.SCHED_FIFO}
+        assert os.sched_getparam(0).sched_priority == 10
+        rt.leave()
+        assert set(policies().values()) == {os.SCHED_OTHER}
+    finally:
+        stop.set()
+        helper.join()
+
+
+def test_only_the_given_threads() -> None:
+    if os.geteuid() != 0:
+        pytest.skip("needs root or CAP_SYS_NICE")  # CI runs as root, so this runs there
+    me = threading.get_native_id()
+    others = [t for t in process_threads() if t != me]
+    rt = RealtimeScheduling(5, threads=[me])
+    assert rt.enter()
+    try:
+        assert os.sched_getscheduler(me) == os.SCHED_FIFO
+        assert all(os.sched_getscheduler(t) == os.SCHED_OTHER for t in others)
+    finally:
+        rt.leave()
+    assert os.sched_getscheduler(me) == os.SCHED_OTHER
+
+
+def test_priority_zero_is_off_and_out_of_range_is_refused() -> None:
+    rt = RealtimeScheduling(0)
+    assert rt.enter() is False and os.sched_getscheduler(0) == os.SCHED_OTHER
+    with pytest.raises(ValueError, match="0 \\(off\\)"):
+        RealtimeScheduling(120)
