@@ -34,6 +34,13 @@ def register(sub: SubParsers) -> None:
     p.add_argument("--data-dir", type=Path, help="data directory of the lab started here (ERLAB_DATA_DIR)")
     p.add_argument("--rigs", type=int, default=1, help="emulated rigs for realtime-pendulum (default 1)")
     p.add_argument("--seed", type=int, default=0, help="seed of the first run")
+    p.add_argument(
+        "--experiments",
+        type=int,
+        nargs="+",
+        metavar="ID",
+        help="collect these stored experiments (one per part of the suite, in order) instead of running new ones",
+    )
     p.set_defaults(handler=run)
 
 
@@ -82,7 +89,7 @@ def run(args: argparse.Namespace) -> int:
                 raise UsageError(f"{exc}; pass --port, or --url of a running lab") from None
             print(f"ER Lab at {client.base_url}/?token={client.token}", file=sys.stderr, flush=True)
         rigs = None
-        if chosen.realtime:
+        if chosen.realtime and args.experiments is None:
             if not settings.zenoh_enabled or not settings.zenoh_listen:
                 raise UsageError(
                     "realtime-pendulum needs the lab's Zenoh peer (ERLAB_ZENOH_ENABLED, ERLAB_ZENOH_LISTEN)"
@@ -91,7 +98,15 @@ def run(args: argparse.Namespace) -> int:
                 emulated_rigs(args.rigs, chosen.plant, settings.zenoh_listen[0], RIG_REALISM, client)
             )
         try:
-            results = run_suite(client, chosen, runs=runs, quick=args.quick, rigs=rigs, seed=args.seed)
+            results = run_suite(
+                client,
+                chosen,
+                runs=runs,
+                quick=args.quick,
+                rigs=rigs,
+                seed=args.seed,
+                existing=args.experiments,
+            )
         except LabError as exc:
             raise UsageError(str(exc)) from None
         path = write(chosen, results, out_dir=args.out, command=command)

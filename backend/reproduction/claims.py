@@ -124,33 +124,57 @@ def pendulum(results: dict[str, Any]) -> list[Claim]:
         )
     lspi = curves.get("lspi-online")
     if lspi is not None:
-        t5 = time_within(lspi, ref, 0.05)
+        # "near-optimal" as the ER-Q variants reach it at 300 s: within 2.5%
+        t25 = time_within(lspi, ref, 0.025)
+        er_q = [time_within(curves[n], ref, 0.025) for n in ER_VARIANTS[:2]]
+        er_first = min((t for t in er_q if t is not None), default=None)
         claims.append(
             Claim(
                 "LSPI reaches near-optimal after about 300 s, later than ER (Fig. 6)",
-                "time for the mean to get within 5% of near-optimal; the ER variants' slowest time",
-                f"LSPI {_t(t5)}; ER {_t(er_time)}; final {_pct(gap(lspi['mean'][-1], ref))} off",
-                _verdict(t5 is not None and t5 <= 360 and (er_time is None or t5 >= er_time)),
+                "time for the mean to get within 2.5% of near-optimal (150-450 s counts as about 300 s), "
+                "against the faster ER-Q variant's",
+                f"LSPI {_t(t25)} (within 5%: {_t(time_within(lspi, ref, 0.05))}); ER-Q {_t(er_first)}; "
+                f"final {_pct(gap(lspi['mean'][-1], ref))} off",
+                _verdict(t25 is not None and 150 <= t25 <= 450 and (er_first is None or t25 >= er_first)),
             )
         )
     claims.extend(_swing_up(results))
     return claims
 
 
-def _swing_up(results: dict[str, Any]) -> list[Claim]:
-    rollout = results["experiments"]["er"].get("rollout")
-    if rollout is None:
-        return []
+def settle_time(rollout: dict[str, Any], band: float = 0.2) -> float | None:
+    """First time after which the (wrapped) angle stays within ``band`` of upright to the end."""
     angles = np.array([s[0] for s in rollout["states"]])
-    up = np.abs(np.angle(np.exp(1j * angles))) < 0.2
-    settled = next((i for i in range(len(up)) if up[i:].all()), None)
-    t = None if settled is None else rollout["t"][settled]
+    up = np.abs(np.angle(np.exp(1j * angles))) < band
+    if not up[-1]:
+        return None
+    last_out = np.nonzero(~up)[0]
+    return float(rollout["t"][last_out[-1] + 1 if last_out.size else 0])
+
+
+def _swing_up(results: dict[str, Any]) -> list[Claim]:
+    rollouts = results["experiments"]["er"].get("rollouts") or []
+    if not rollouts:
+        return []
+    times = [settle_time(r) for r in rollouts]
+    done = sorted(t for t in times if t is not None)
+    median = float(np.median(done)) if len(done) == len(times) else None
+    first = times[0]
+    span = f"{done[0]:.2f}-{done[-1]:.2f} s" if done else "n/a"
+    up_returns = [r["return"] for r, t in zip(rollouts, times, strict=True) if t is not None]
+    stuck_returns = [r["return"] for r, t in zip(rollouts, times, strict=True) if t is None]
+    returns = f"mean return {np.mean(up_returns):.0f} swinging up" if up_returns else ""
+    if stuck_returns:
+        returns += f", {np.mean(stuck_returns):.0f} for the {len(stuck_returns)} that stay down"
     return [
         Claim(
             "From pointing down, the ER-Q policy swings the pendulum up and stabilises it in about 1 s (Fig. 7)",
-            "greedy rollout from [-π, 0] of the first er-q-samples run: time after which |θ| < 0.2 rad for good",
-            _t(t).replace(" s", f" s (return {rollout['return']:.1f})") if t is not None else "never",
-            _verdict(t is not None and t <= 1.5),
+            "greedy rollout from [-π, 0] of every er-q-samples run: time after which |θ| < 0.2 rad for good; "
+            "median over runs ≤ 1.5 s",
+            f"{len(done)} of {len(times)} runs swing up within {rollouts[0]['t'][-1]:.0f} s ({span}; median "
+            f"{'n/a' if median is None else f'{median:.2f} s'}; {returns}); the run drawn: "
+            f"{'never' if first is None else f'{first:.2f} s'}",
+            _verdict(median is not None and median <= 1.5),
         )
     ]
 
@@ -219,15 +243,17 @@ def manipulator(results: dict[str, Any]) -> list[Claim]:
                 _verdict(all(gap(v, best) > 0.10 for v in finals.values())),
             )
         )
-    rollout = results["experiments"]["er"].get("rollout")
-    if rollout is not None:
-        end = np.array(rollout["states"][-1])
+    rollouts = results["experiments"]["er"].get("rollouts") or []
+    if rollouts:
+        ends = np.array([r["states"][-1] for r in rollouts])
+        home = (np.abs(ends[:, 0]) < 0.2) & (np.abs(ends[:, 2]) < 0.2)
         claims.append(
             Claim(
                 "From [π, 0, π, 0] the ER-Q (trajectories) policy brings both links to the origin (Fig. 11)",
-                "greedy rollout for 5 s: final |θ₁|, |θ₂| below 0.2 rad",
-                f"final θ₁ = {end[0]:.3f}, θ₂ = {end[2]:.3f} rad (return {rollout['return']:.1f})",
-                _verdict(abs(end[0]) < 0.2 and abs(end[2]) < 0.2),
+                "greedy rollout of every er-q-trajectories run for 5 s: final |θ₁|, |θ₂| < 0.2 rad in most runs",
+                f"{int(home.sum())} of {len(rollouts)} runs; the run drawn ends at θ₁ = {ends[0, 0]:.3f}, "
+                f"θ₂ = {ends[0, 2]:.3f} rad",
+                _verdict(bool(home.mean() > 0.5)),
             )
         )
     return claims

@@ -30,7 +30,11 @@ def learning_curves(
     rows = math.ceil(len(names) / cols)
     fig, axes = plt.subplots(rows, cols, figsize=(6 * cols, 3.4 * rows), squeeze=False, sharey=True)
     for ax, name in zip(axes.flat, names, strict=False):
-        c = {k: np.asarray(v, dtype=float) if isinstance(v, list) else v for k, v in curves[name].items()}
+        c = {
+            k: np.asarray(curves[name][k], dtype=float)
+            for k in ("time", "mean", "min", "max", "ci_low", "ci_high")
+        }
+        c["runs"] = curves[name]["runs"]
         t = c["time"]  # (a CI of one run is undefined: null in JSON, NaN here, not drawn)
         ax.fill_between(
             t, c["ci_low"], c["ci_high"], color="tab:blue", alpha=0.3, lw=0, label="95% CI of mean"
@@ -67,7 +71,8 @@ def trajectory(
     angle_idx = [i for i, n in enumerate(state_names) if "dot" not in n and "vel" not in n]
     vel_idx = [i for i in range(len(state_names)) if i not in angle_idx]
     for i in angle_idx:
-        axes[0].plot(t, states[:, i], label=state_names[i])
+        # unwrapped, as the paper draws it: full rotations add multiples of 2π instead of jumping
+        axes[0].plot(t, np.unwrap(states[:, i]), label=state_names[i])
     for i in vel_idx:
         axes[1].plot(t, states[:, i], label=state_names[i])
     for j in range(actions.shape[1]):

@@ -70,6 +70,7 @@ def _claims_table(claims: list[Claim]) -> list[str]:
 
 def write(suite: Suite, results: dict[str, Any], *, out_dir: Path, command: str) -> Path:
     out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / f"{suite.name}.json").write_text(json.dumps(results))  # first: the raw results are the work
     spec = plants.spec(suite.plant)
     reference = results["reference"].get("mean_return")
     claims = CHECKS[suite.name](results)
@@ -142,7 +143,6 @@ def write(suite: Suite, results: dict[str, Any], *, out_dir: Path, command: str)
         lines += [f"Near-optimal average return over X0: {reference:.1f}.", ""]
         gaps = {n: gap(c["mean"][-1], reference) for n, c in all_curves.items() if c["mean"]}
         lines += ["Final gap to it: " + ", ".join(f"{n} {100 * g:.1f}%" for n, g in gaps.items()) + ".", ""]
-    (out_dir / f"{suite.name}.json").write_text(json.dumps(results))
     path = out_dir / f"{suite.name}.md"
     path.write_text("\n".join(lines))
     return path

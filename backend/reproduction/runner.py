@@ -78,8 +78,17 @@ def run_suite(
     rigs: list[str] | None = None,
     seed: int = 0,
     show: Callable[[str], None] | None = None,
+    existing: list[int] | None = None,
 ) -> dict[str, Any]:
-    """Every experiment of the suite, run to the end; the raw results the report is made from."""
+    """Every experiment of the suite, run to the end; the raw results the report is made from.
+
+    ``existing`` names lab experiments already run for the suite's plans, in order: they are collected
+    (waited for, if still running) instead of created — to write a report again from stored runs."""
+    if existing is not None and len(existing) != len(suite.plans):
+        raise LabError(
+            f"{suite.name} has {len(suite.plans)} experiments ({', '.join(p.label for p in suite.plans)}); "
+            f"got {len(existing)} ids"
+        )
     show = show if show is not None else (lambda text: print(text, end="", file=sys.stderr, flush=True))
     suite_started = time.monotonic()
     results: dict[str, Any] = {
@@ -92,7 +101,7 @@ def run_suite(
         if suite.realtime
         else client.get(f"/api/plants/{suite.plant}/reference"),
     }
-    for plan in suite.plans:
+    for index, plan in enumerate(suite.plans):
         trajectories = plan.quick_trajectories if quick else plan.trajectories
         body: dict[str, Any] = {
             "name": f"reproduce {suite.name}: {plan.label}" + (" (quick)" if quick else ""),
@@ -105,8 +114,18 @@ def run_suite(
         }
         if rigs:
             body["source"] = {"rig": rigs}
-        started = time.monotonic()
-        exp = client.post("/api/experiments", body)
+        if existing is None:
+            exp = client.post("/api/experiments", body)
+        else:
+            exp = client.get(f"/api/experiments/{existing[index]}")
+            if exp["plant"] != suite.plant or exp["algorithms"] != list(plan.algorithms):
+                raise LabError(
+                    f"experiment {exp['id']} is {exp['plant']} {exp['algorithms']}, not {plan.label}: "
+                    f"{suite.plant} {list(plan.algorithms)}"
+                )
+            trajectories = int(exp["params"].get("trajectories") or trajectories)
+            runs = exp["runs"]
+            results["runs"] = runs
         show(f"experiment {exp['id']} ({plan.label}): {len(exp['sessions'])} sessions on {client.base_url}\n")
         exp = wait_for(client, exp["id"], plan.label, show=show)
         curves = client.get(f"/api/experiments/{exp['id']}/curves", per_run="true")
@@ -120,7 +139,7 @@ def run_suite(
             "algorithms": list(plan.algorithms),
             "trajectories": trajectories,
             "params": plan.params,
-            "wall_seconds": time.monotonic() - started,
+            "wall_seconds": _span(exp["sessions"]),
             "curves": curves["algorithms"],
             "failed": failed,
             "sessions": [
@@ -131,30 +150,39 @@ def run_suite(
                 for s in exp["sessions"]
             ],
         }
-        if suite.plant == "goalkeeper" or rigs:
+        if suite.plant == "goalkeeper" or suite.realtime:
             entry["trials"] = {
                 str(s["id"]): client.get(f"/api/sessions/{s['id']}/trajectories") for s in exp["sessions"]
             }
-        first = next(
-            (
-                s
-                for s in exp["sessions"]
-                if s["algorithm"] == suite.rollout_algorithm and s["status"] == "finished"
-            ),
-            None,
-        )
-        if first is not None and suite.rollout_start is not None:
-            entry["rollout"] = client.get(
-                f"/api/sessions/{first['id']}/rollout",
-                start=",".join(repr(v) for v in suite.rollout_start),
-                seconds=suite.rollout_seconds,
-            )
-            entry["rollout"]["session"] = first["id"]
+        learned = [
+            s
+            for s in exp["sessions"]
+            if s["algorithm"] == suite.rollout_algorithm and s["status"] == "finished"
+        ]
+        if learned and suite.rollout_start is not None:
+            # the figure shows the first run's policy; the claim looks at every run's
+            entry["rollouts"] = []
+            for s in learned:
+                rollout = client.get(
+                    f"/api/sessions/{s['id']}/rollout",
+                    start=",".join(repr(v) for v in suite.rollout_start),
+                    seconds=suite.rollout_seconds,
+                )
+                entry["rollouts"].append({"session": s["id"], **rollout})
+            entry["rollout"] = entry["rollouts"][0]
         if suite.plant == "goalkeeper":
             sid = exp["sessions"][0]["id"]
             entry["policy"] = client.get(f"/api/sessions/{sid}/policy", resolution=80)
             entry["policy"]["session"] = sid
             entry["samples"] = client.get(f"/api/sessions/{sid}/samples", limit=100_000)["samples"]["x"]
         results["experiments"][plan.label] = entry
-    results["wall_seconds"] = time.monotonic() - suite_started
+    spans = [e["wall_seconds"] for e in results["experiments"].values()]
+    results["wall_seconds"] = time.monotonic() - suite_started if existing is None else sum(spans)
     return results
+
+
+def _span(sessions: list[dict[str, Any]]) -> float:
+    """Wall time of an experiment: first session start to last session end."""
+    starts = [s["started_at"] for s in sessions if s.get("started_at")]
+    ends = [s["finished_at"] for s in sessions if s.get("finished_at")]
+    return max(ends) - min(starts) if starts and ends else 0.0

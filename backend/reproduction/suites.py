@@ -59,7 +59,7 @@ SUITES: dict[str, Suite] = {
         ),
         rollout_start=(-PI, 0.0),
         rollout_algorithm="er-q-samples",
-        rollout_seconds=2.0,
+        rollout_seconds=4.0,
     ),
     "manipulator": Suite(
         name="manipulator",

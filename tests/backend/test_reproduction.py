@@ -121,6 +121,13 @@ def test_quick_realtime_pendulum_shares_rigs_one_session_at_a_time(tmp_path: Pat
     trials = [t for run in results["experiments"]["er"]["trials"].values() for t in run]
     assert len(trials) == 8 and all(t["timing"]["samples"] == 300 for t in trials)
     assert "missed of" in report
+    # the paper's real-system starts (±u_max for random intervals, not a teleport): all different, off rest
+    from storage import Repository
+
+    with Repository(tmp_path / "var" / "erlab.db") as repo:
+        starts = np.array([b.x[0] for s in sessions for b in repo.blocks(s["id"])])
+    assert len(starts) == 8 and len({tuple(x) for x in starts.round(6)}) == 8
+    assert np.abs(starts).max() > 0.5
 
 
 def _curve(times: list[float], mean: list[float]) -> dict[str, Any]:

@@ -169,7 +169,7 @@ def test_the_rig_killed_mid_trial_pauses_the_session_and_it_resumes(server: LabS
         rig.wait()
         paused = wait_status(client, sid, ("paused", "failed"), timeout=10)
         assert paused["status"] == "paused" and "rig pend2 offline" in paused["error"]
-        assert time.monotonic() - killed_at < 2.5
+        assert time.monotonic() - killed_at < 2.0  # the issue: paused within 2 s
         kept = paused["progress"]["trajectories"]
         assert (
             kept >= 2 and paused["progress"]["samples"] == 200 * kept
