@@ -22,6 +22,7 @@ import numpy as np
 from websockets.sync.client import connect
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+from backend.rigs.emulated import serve_command
 from tests.conftest import REPO, start_server, stop_server
 
 
@@ -58,19 +59,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         srv = start_server(Path(tmp))
         rig = subprocess.Popen(
-            [
-                sys.executable,
-                "-m",
-                "backend.cli",
-                "rig",
-                "serve",
-                "--plant",
-                "pendulum",
-                "--id",
-                "bench",
-                "--connect",
-                f"tcp/127.0.0.1:{srv.zenoh_port}",
-            ],
+            serve_command("pendulum", "bench", f"tcp/127.0.0.1:{srv.zenoh_port}"),
             cwd=REPO,
             stdout=subprocess.DEVNULL,
             stderr=subprocess.DEVNULL,

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import contextlib
 import subprocess
-import sys
 import threading
 import time
 from collections.abc import Iterator
@@ -15,6 +14,7 @@ from typing import Any
 import httpx
 
 from backend.config import Settings
+from backend.rigs.emulated import serve_command
 
 
 class LabError(RuntimeError):
@@ -91,22 +91,7 @@ def emulated_rigs(
     ids = [f"{prefix}-{plant}-{i + 1}" for i in range(count)]
     procs = [
         subprocess.Popen(
-            [
-                sys.executable,
-                "-m",
-                "backend.cli",
-                "rig",
-                "serve",
-                "--plant",
-                plant,
-                "--id",
-                rig_id,
-                "--seed",
-                str(i),
-                "--connect",
-                connect,
-                *realism,
-            ],
+            serve_command(plant, rig_id, connect, "--seed", str(i), *realism),
             stdout=subprocess.DEVNULL,
             stderr=subprocess.PIPE,
         )

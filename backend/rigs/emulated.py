@@ -5,6 +5,7 @@ side, and a watchdog that applies the safe action (zero) when no action comes fo
 from __future__ import annotations
 
 import logging
+import sys
 import threading
 import time
 from typing import Any
@@ -190,3 +191,21 @@ class EmulatedRig:
     def close(self) -> None:
         self.stop()
         self._token.undeclare()
+
+
+def serve_command(plant: str, rig_id: str, connect: str, *extra: str) -> list[str]:
+    """The command line that starts an emulated rig process (``erlab rig serve``) with this interpreter."""
+    return [
+        sys.executable,
+        "-m",
+        "backend.cli",
+        "rig",
+        "serve",
+        "--plant",
+        plant,
+        "--id",
+        rig_id,
+        "--connect",
+        connect,
+        *extra,
+    ]

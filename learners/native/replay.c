@@ -74,6 +74,14 @@ static inline double axis_gaussians(double xd, double low, double spacing, int p
     return (total[0] + total[1]) + (total[2] + total[3]);
 }
 
+/* Every axis' Gaussians of x into f; returns the product of their normalisers. */
+static inline double all_axes(const replay_data *d, const double *x, v4d f[ND][NV]) {
+    double norm = 1.0;
+    for (int a = 0; a < ND; a++)
+        norm *= axis_gaussians(x[a], d->low[a], d->spacing[a], P[a], d->kappa[a], d->table[a], f[a]);
+    return norm;
+}
+
 /* The outer product of all axes but the last, scaled by 1 / (product of the axis normalisers): the
  * normalisers are separable, so phi = w (x) last exactly, first axis slowest. Built axis by axis into a
  * fresh buffer (in place, every store would wait on a load it may alias). */
@@ -105,9 +113,7 @@ typedef struct {
 
 static inline void features(const replay_data *d, const double *x, fvec *restrict out) {
     v4d f[ND][NV];
-    double norm = 1.0;
-    for (int a = 0; a < ND; a++)
-        norm *= axis_gaussians(x[a], d->low[a], d->spacing[a], P[a], d->kappa[a], d->table[a], f[a]);
+    double norm = all_axes(d, x, f);
     rest_weights(f, 1.0 / norm, out->w);
     for (int v = 0; v < NVS; v++) out->last[v] = f[ND - 1][v];
 }
@@ -154,9 +160,7 @@ typedef struct {
 
 static inline void features(const replay_data *d, const double *x, fvec *restrict out) {
     v4d f[ND][NV];
-    double norm = 1.0;
-    for (int a = 0; a < ND; a++)
-        norm *= axis_gaussians(x[a], d->low[a], d->spacing[a], P[a], d->kappa[a], d->table[a], f[a]);
+    double norm = all_axes(d, x, f);
     double w[NREST];
     rest_weights(f, 1.0 / norm, w);
     const double *last = (const double *)f[ND - 1]; /* zero beyond PLAST */

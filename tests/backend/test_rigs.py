@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 from backend.rigs import protocol as p
+from backend.rigs.emulated import serve_command
 from tests.conftest import REPO, LabServer, start_server, stop_server
 
 
@@ -28,20 +29,7 @@ def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LabServer]:
 
 def start_rig(server: LabServer, plant: str, rig_id: str, *extra: str) -> subprocess.Popen[bytes]:
     return subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "backend.cli",
-            "rig",
-            "serve",
-            "--plant",
-            plant,
-            "--id",
-            rig_id,
-            "--connect",
-            f"tcp/127.0.0.1:{server.zenoh_port}",
-            *extra,
-        ],
+        serve_command(plant, rig_id, f"tcp/127.0.0.1:{server.zenoh_port}", *extra),
         cwd=REPO,
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
