@@ -75,6 +75,21 @@ def test_a_session_runs_to_completion_with_curve_policy_and_trajectories(server:
         assert len({a for row in policy["action"] for a in row}) > 1
         traj = client.get(f"/api/sessions/{sid}/trajectories/3").json()
         assert len(traj["states"]) == 301 and len(traj["actions"]) == 300 and len(traj["rewards"]) == 300
+        listed = client.get(f"/api/sessions/{sid}/trajectories").json()
+        assert [t["l"] for t in listed] == [1, 2, 3, 4, 5, 6] and {t["length"] for t in listed} == {300}
+        assert [t["first_k"] for t in listed] == [0, 300, 600, 900, 1200, 1500]
+        rollout = client.get(
+            f"/api/sessions/{sid}/rollout", params={"start": "-3.14159,0", "seconds": 1}
+        ).json()
+        assert rollout["l"] == 6 and len(rollout["states"]) == 201 and len(rollout["actions"]) == 200
+        assert rollout["states"][0] == pytest.approx([-3.14159, 0.0])
+        discounted = sum(r * 0.98**k for k, r in enumerate(rollout["rewards"]))
+        assert rollout["return"] == pytest.approx(discounted) and rollout["return"] < 0
+        for bad in ("1,2,3", "a,b", "nan,0"):
+            response = client.get(f"/api/sessions/{sid}/rollout", params={"start": bad})
+            assert response.status_code == 422 and "start" in response.text, bad
+        assert client.get("/api/sessions/999999/rollout", params={"start": "0,0"}).status_code == 404
+        assert client.get("/api/sessions/999999/trajectories").status_code == 404
         samples = client.get(f"/api/sessions/{sid}/samples", params={"offset": 10, "limit": 5}).json()
         assert samples["total"] == 1800 and samples["samples"]["k"] == [10, 11, 12, 13, 14]
         csv = client.get(f"/api/sessions/{sid}/export", params={"format": "csv"}).text.splitlines()
@@ -271,6 +286,17 @@ def test_bad_requests_of_other_kinds(server: LabServer) -> None:
         assert client.get("/api/sessions/999999").status_code == 404
         assert client.post("/api/sessions/999999/start").status_code == 404
         assert client.get("/api/experiments/999999").status_code == 404
+        base = {"name": "x", "plant": "pendulum", "algorithms": ["er-q-samples"], "runs": 2}
+        count = len(client.get("/api/sessions", params={"limit": 1000}).json()["items"])
+        for source, text in (
+            ({"rig": []}, "non-empty list"),
+            ({"rig": ["a", "a"]}, "different rig ids"),
+            ({"rig": ["nowhere"]}, "not online"),
+            ({"rigs": "x"}, "source"),
+        ):
+            response = client.post("/api/experiments", json={**base, "source": source})
+            assert response.status_code == 422 and text in response.text, (source, response.text)
+        assert len(client.get("/api/sessions", params={"limit": 1000}).json()["items"]) == count  # none made
         huge = client.post(
             "/api/sessions",
             content=b"{" + b" " * 2_000_000 + b"}",
