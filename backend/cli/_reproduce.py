@@ -68,6 +68,9 @@ def run(args: argparse.Namespace) -> int:
     overrides: dict[str, object] = {
         k: v for k, v in {"port": args.port, "data_dir": args.data_dir}.items() if v is not None
     }
+    if chosen.realtime:
+        # real-time sessions wait on the rig's clock, not on a core: one worker per rig
+        overrides["workers"] = max(os.cpu_count() or 1, args.rigs)
     try:
         settings = Settings(**overrides)  # type: ignore[arg-type]
     except ValidationError as exc:

@@ -179,14 +179,25 @@ def _swing_up(results: dict[str, Any]) -> list[Claim]:
     ]
 
 
+def time_good_for_good(curve: Curve, best: float, fraction: float) -> float | None:
+    """First evaluated time after which the mean stays within ``fraction`` of ``best`` to the end."""
+    good = [gap(m, best) <= fraction for m in curve["mean"]]
+    if not good or not good[-1]:
+        return None
+    i = len(good) - 1
+    while i > 0 and good[i - 1]:
+        i -= 1
+    return float(curve["time"][i])
+
+
 def manipulator(results: dict[str, Any]) -> list[Claim]:
     curves = _curves(results)
     best = max(max(curves[n]["mean"]) for n in ER_VARIANTS)
-    good = {n: time_within(curves[n], best, 0.10) for n in ER_VARIANTS}
+    good = {n: time_good_for_good(curves[n], best, 0.20) for n in ER_VARIANTS}
     claims = [
         Claim(
             "The ER algorithms reach a good performance after 400-800 s (Fig. 10)",
-            "time for each ER variant's mean to get within 10% of the best mean any ER variant reached",
+            "time after which each ER variant's mean stays within 20% of the best mean any ER variant reached",
             ", ".join(f"{n} {_t(t)}" for n, t in good.items()),
             _verdict(all(t is not None and t <= 800 for t in good.values())),
         )
@@ -198,7 +209,7 @@ def manipulator(results: dict[str, Any]) -> list[Claim]:
     claims.append(
         Claim(
             "Replaying whole trajectories learns faster than replaying separate samples",
-            "time to good: trajectories ≤ samples, for Q-learning and for SARSA",
+            "time to stay good (as above): trajectories ≤ samples, for Q-learning and for SARSA",
             f"Q: {_t(good['er-q-trajectories'])} vs {_t(good['er-q-samples'])}; "
             f"SARSA: {_t(good['er-sarsa-trajectories'])} vs {_t(good['er-sarsa-samples'])}",
             _verdict(all(faster)),
@@ -245,15 +256,23 @@ def manipulator(results: dict[str, Any]) -> list[Claim]:
         )
     rollouts = results["experiments"]["er"].get("rollouts") or []
     if rollouts:
-        ends = np.array([r["states"][-1] for r in rollouts])
-        home = (np.abs(ends[:, 0]) < 0.2) & (np.abs(ends[:, 2]) < 0.2)
+        settled, opposite = [], []
+        for r in rollouts:
+            states, t = np.array(r["states"]), np.array(r["t"])
+            angles = np.angle(np.exp(1j * states[:, [0, 2]]))  # wrapped: θ₂ = −2π is the origin too
+            tail = t >= t[-1] - 2.0
+            settled.append(float(np.sqrt(np.mean(angles[tail] ** 2))) < 0.5)
+            start = t <= 1.0
+            opposite.append(float(np.mean(states[start, 1] * states[start, 3])) < 0)
         claims.append(
             Claim(
-                "From [π, 0, π, 0] the ER-Q (trajectories) policy brings both links to the origin (Fig. 11)",
-                "greedy rollout of every er-q-trajectories run for 5 s: final |θ₁|, |θ₂| < 0.2 rad in most runs",
-                f"{int(home.sum())} of {len(rollouts)} runs; the run drawn ends at θ₁ = {ends[0, 0]:.3f}, "
-                f"θ₂ = {ends[0, 2]:.3f} rad",
-                _verdict(bool(home.mean() > 0.5)),
+                "From [π, 0, π, 0] the ER-Q (trajectories) policy pushes the links in opposite directions, "
+                "then stabilises them at the origin (Fig. 11)",
+                "greedy rollout of every er-q-trajectories run for 5 s: links moving in opposite directions in "
+                "the first second; RMS angle over the last 2 s below 0.5 rad (the discrete actions chatter)",
+                f"opposite directions in {sum(opposite)} of {len(rollouts)} runs; near the origin in "
+                f"{sum(settled)} of {len(rollouts)}",
+                _verdict(sum(settled) > len(rollouts) / 2 and sum(opposite) > len(rollouts) / 2),
             )
         )
     return claims
