@@ -22,6 +22,7 @@ robot-soccer scale; all of it is a constructor parameter:
 | shot_distance    | [1.8, 2.2]     | m      | start distance of a shot from the goal line          |
 | shot_lateral     | [−0.6, 0.6]    | m      | start position across the field                      |
 | shot_duration    | [0.9, 1.1]     | s      | time the ball needs to reach the goal line           |
+| eval_target      | 0.12           | m      | where an evaluation shot crosses the goal line       |
 | camera           | 160×120, 90°   |        | pinhole, 7 cm above the field, 10 ms exposure blur   |
 
 Ball angle θ_b is **measured from the rendered frame** (``plants._camera.detect_ball``); where the ball is
@@ -49,7 +50,9 @@ A shot ends (terminated) when the ball touches the arm (``outcome = "caught"``) 
 (``"goal"`` between the posts, ``"wide"`` outside). Learning shots: θ1 uniform in [−0.5, 0.5] rad, the ball
 from a random start to a random point of the goal mouth. ``reset(options={"shot": {...}})`` fixes a shot:
 ``start`` [x, y] m, ``target`` x on the goal line m, ``duration`` s, and optionally ``theta1``.
-``options={"state": [θ_b, θ1]}`` places the ball at 2 m range at bearing θ_b, aimed at the goal centre.
+``options={"state": [θ_b, θ1]}`` (the evaluation shots of X0) places the arm at θ1 and the ball at 2 m range
+at bearing θ_b, shot in 1 s to 0.12 m from the goal centre on its own side (+0.12 m for θ_b = 0): a shot
+at the centre would hit the arm's pivot whatever the policy.
 """
 
 from __future__ import annotations
@@ -110,6 +113,9 @@ class Geometry:
     shot_distance: tuple[float, float] = (1.8, 2.2)
     shot_lateral: tuple[float, float] = (-0.6, 0.6)
     shot_duration: tuple[float, float] = (0.9, 1.1)
+    eval_target: float = 0.12
+    """Where an evaluation shot crosses the goal line, m from the centre, on the side of the ball's start
+    (the centre itself would be the arm's pivot: caught whatever the arm does)."""
 
 
 @numba.njit(cache=True)
@@ -251,7 +257,7 @@ class GoalkeeperEnv(PlantEnv):
             self._arm = np.array([theta1, 0.0])
             cx, cy = self.camera_position()
             start = (cx + 2.0 * math.sin(theta_b), cy + 2.0 * math.cos(theta_b))
-            target, duration = 0.0, 1.0
+            target, duration = (-gm.eval_target if theta_b < 0 else gm.eval_target), 1.0
         elif shot is not None:
             if not isinstance(shot, dict):
                 raise ValueError('options["shot"]: expected a dict with start, target, duration')

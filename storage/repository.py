@@ -357,6 +357,25 @@ class Repository:
         )
         return [{"trajectory": l, "interaction_time": t, "return": r} for l, t, r in rows]
 
+    def evaluations(self, session_id: int) -> list[dict[str, Any]]:
+        """Every evaluation point in full: l, interaction time, average and per-state returns, and what else
+        the evaluation recorded (horizon; outcomes per start state for episodic plants)."""
+        rows = self._read(
+            "SELECT l, interaction_time, average_return, returns, extra FROM evaluations "
+            "WHERE session_id = ? ORDER BY l",
+            (session_id,),
+        )
+        return [
+            {
+                "trajectory": l,
+                "interaction_time": t,
+                "return": r,
+                "returns": json.loads(rs),
+                **({} if extra is None else json.loads(extra)),
+            }
+            for l, t, r, rs, extra in rows
+        ]
+
     def blocks(self, session_id: int, *, from_l: int = 0, to_l: int | None = None) -> list[SampleBlock]:
         """The sample blocks of trajectories from_l ≤ l ≤ to_l, in order."""
         rows = self._read(

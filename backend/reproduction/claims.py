@@ -300,19 +300,59 @@ def catch_rates(trials: dict[str, list[dict[str, Any]]]) -> np.ndarray:
     return np.array([r + [math.nan] * (width - len(r)) for r in rows])
 
 
+def greedy_catch_rates(evaluations: dict[str, list[dict[str, Any]]]) -> tuple[list[int], list[float]]:
+    """Shot indices l of the evaluations and the greedy policy's catch rate there, over runs."""
+    runs = list(evaluations.values())
+    if not runs:
+        return [], []
+    points = [e["trajectory"] for e in runs[0]]
+    rates = []
+    for i in range(len(points)):
+        outcomes = [o for run in runs if i < len(run) for o in run[i].get("outcomes") or [] if o != "wide"]
+        rates.append(sum(o == "caught" for o in outcomes) / max(len(outcomes), 1))
+    return points, rates
+
+
 def goalkeeper(results: dict[str, Any]) -> list[Claim]:
-    rates = catch_rates(results["experiments"]["er"]["trials"])
+    entry = results["experiments"]["er"]
+    rates = catch_rates(entry["trials"])
     last = rates[:, -10:]
     rate = float(np.nanmean(last)) if np.isfinite(last).any() else math.nan
     first = float(np.nanmean(rates[:, :10])) if np.isfinite(rates[:, :10]).any() else math.nan
+    evaluations = entry.get("evaluations", {})
+    final = catch_rates(
+        {sid: [{"outcome": o} for o in evs[-1].get("outcomes") or []] for sid, evs in evaluations.items()}
+    )
+    greedy_rate = float(np.nanmean(final)) if final.size and np.isfinite(final).any() else math.nan
+    per_run = np.nanmean(final, axis=1) if final.size else np.zeros(0)
+    points, curve = greedy_catch_rates(evaluations)
+    span = (
+        f"runs from {_pct(float(per_run.min()))} to {_pct(float(per_run.max()))}"
+        if per_run.size
+        else "no runs"
+    )
+    initial = (
+        f"; θ = 0 catches {_pct(curve[0])}, after shot {points[len(points) // 2]} {_pct(curve[len(curve) // 2])}"
+        if points
+        else ""
+    )
     return [
         Claim(
             "After 50 shots the goalkeeper reliably catches the ball (ER-SARSA, softmax + inertia, easy missions)",
-            "catch rate of the last 10 shots on target, over all runs (guidance is gone after shot 25)",
-            f"{_pct(rate)} (first 10 shots, partly guided: {_pct(first)})",
-            _verdict(math.isfinite(rate) and rate >= 0.8),
+            "the learned (greedy) policy after shot 50 against the evaluation shots (X0, shots on target), "
+            "over all runs: catch rate ≥ 80%",
+            f"{_pct(greedy_rate)} ({span}{initial})",
+            _verdict(math.isfinite(greedy_rate) and greedy_rate >= 0.8),
             "threshold 80%: the paper gives no number",
-        )
+        ),
+        Claim(
+            "(the learning trials themselves, with exploration on)",
+            "catch rate of the last 10 learning shots on target (guidance is gone after shot 25; softmax and "
+            "inertia still explore)",
+            f"{_pct(rate)} (first 10 shots, mostly guided: {_pct(first)})",
+            "not checked",
+            "the paper reports no catch rate during learning",
+        ),
     ]
 
 

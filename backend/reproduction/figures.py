@@ -89,8 +89,11 @@ def trajectory(
     return path
 
 
-def catch_rate(rates: np.ndarray, *, title: str, path: Path) -> Path:
-    """Fraction of runs catching each shot (shots on target only), with a 5-shot moving average."""
+def catch_rate(
+    rates: np.ndarray, *, title: str, path: Path, greedy: tuple[list[int], list[float]] | None = None
+) -> Path:
+    """Fraction of runs catching each learning shot (shots on target only), with a 5-shot moving average,
+    and the greedy policy's catch rate on the evaluation shots after l shots."""
     shots = np.arange(1, rates.shape[1] + 1)
     with np.errstate(invalid="ignore"):
         per_shot = np.nanmean(rates, axis=0)
@@ -100,6 +103,8 @@ def catch_rate(rates: np.ndarray, *, title: str, path: Path) -> Path:
     if shots.size >= window:
         smooth = np.convolve(np.nan_to_num(per_shot), np.ones(window) / window, mode="valid")
         ax.plot(shots[window - 1 :], smooth, color="navy", lw=2, label=f"{window}-shot moving average")
+    if greedy is not None and greedy[0]:
+        ax.plot(greedy[0], greedy[1], "s-", color="tab:orange", ms=4, label="greedy policy on X0's shots")
     ax.axvline(25.5, color="gray", ls=":", lw=1, label="easy missions end")
     ax.set_ylim(-0.05, 1.05)
     ax.set_xlabel("shot (learning trial)")

@@ -13,7 +13,15 @@ from typing import Any
 
 import plants
 from backend.reproduction import figures
-from backend.reproduction.claims import CHECKS, Claim, catch_rates, gap, mean_at, time_within
+from backend.reproduction.claims import (
+    CHECKS,
+    Claim,
+    catch_rates,
+    gap,
+    greedy_catch_rates,
+    mean_at,
+    time_within,
+)
 from backend.reproduction.suites import Suite
 
 NOTES = {
@@ -128,6 +136,7 @@ def write(suite: Suite, results: dict[str, Any], *, out_dir: Path, command: str)
                 catch_rates(entry["trials"]),
                 title="catch rate over shots",
                 path=out_dir / f"{suite.name}-catch-rate.png",
+                greedy=greedy_catch_rates(entry.get("evaluations", {})),
             )
             lines += [f"![catch rate]({fig.name})", ""]
         if "policy" in entry:

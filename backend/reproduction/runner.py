@@ -171,6 +171,9 @@ def run_suite(
                 entry["rollouts"].append({"session": s["id"], **rollout})
             entry["rollout"] = entry["rollouts"][0]
         if suite.plant == "goalkeeper":
+            entry["evaluations"] = {
+                str(s["id"]): client.get(f"/api/sessions/{s['id']}/evaluations") for s in exp["sessions"]
+            }
             sid = exp["sessions"][0]["id"]
             entry["policy"] = client.get(f"/api/sessions/{sid}/policy", resolution=80)
             entry["policy"]["session"] = sid

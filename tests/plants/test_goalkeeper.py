@@ -80,3 +80,27 @@ def test_observation_is_reduced_and_full_state_is_in_info() -> None:
     assert info["full_state"].shape == (8,)
     assert info["full_state"][0] == obs[1]
     assert info["full_state"][2] == -obs[1]  # camera arm held at θ2 = −θ1
+
+
+def test_the_evaluation_shots_tell_a_tracking_arm_from_an_idle_one() -> None:
+    # X0's shots cross the goal: an arm that does nothing (or pushes one way) lets some in; tracking saves all
+    spec = plants.spec("goalkeeper")
+    guide = GoalkeeperGuide()
+
+    def caught(policy: object) -> int:
+        env = plants.make("goalkeeper")
+        total = 0
+        for x0 in spec.x0_eval:
+            obs, _ = env.reset(seed=0, options={"state": x0.tolist()})
+            info: dict[str, object] = {}
+            for _ in range(spec.trial_steps):
+                obs, _, terminated, _, info = env.step(np.array([policy(obs)]))  # type: ignore[operator]
+                if terminated:
+                    break
+            total += info.get("outcome") == "caught"
+        return total
+
+    n = len(spec.x0_eval)
+    assert caught(guide.action) == n
+    assert caught(lambda _obs: 0.0) < n
+    assert caught(lambda _obs: -0.3) < n  # θ = 0's greedy choice: the first action, always

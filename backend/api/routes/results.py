@@ -23,6 +23,14 @@ def list_trajectories(session_id: int, repo: RepoDep) -> list[dict[str, Any]]:
     return repo.trajectories(session_id)
 
 
+@router.get("/{session_id}/evaluations")
+def list_evaluations(session_id: int, repo: RepoDep) -> list[dict[str, Any]]:
+    """Every evaluation of the greedy policy: the curve point with the return from each start state of X0,
+    the horizon, and for the goalkeeper each evaluation shot's outcome."""
+    load(repo, session_id)
+    return repo.evaluations(session_id)
+
+
 @router.get("/{session_id}/rollout")
 def rollout(
     session_id: int,
