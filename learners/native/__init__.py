@@ -40,6 +40,9 @@ FLAGS = (
 )
 MAX_FEATURES = 65_536
 """Larger grids stay on the numba path (the kernel keeps φ on the stack)."""
+CACHE_BYTES = 32 << 20
+"""A stage caches every stored state's features (erlab_build_cache) when they fit in this much memory:
+the pendulum's 60 000 samples take 11.5 MB; the manipulator's dense 625-wide vectors do not qualify."""
 
 _F64 = ctypes.POINTER(ctypes.c_double)
 _I64 = ctypes.POINTER(ctypes.c_int64)
@@ -93,9 +96,10 @@ class NativeReplay:
         self.stride = stride_for(points)
         self.n_features = int(np.prod(points)) // points[-1] * self.stride
         self._struct = _data_struct(points)
+        data = ctypes.POINTER(self._struct)
         self._samples = lib.erlab_replay_samples
         self._samples.restype = ctypes.c_double
-        self._samples.argtypes = [_F64, _I64, ctypes.c_int64, ctypes.POINTER(self._struct)]
+        self._samples.argtypes = [_F64, _I64, ctypes.c_int64, data, ctypes.c_void_p, ctypes.c_void_p]
         self._trajectories = lib.erlab_replay_trajectories
         self._trajectories.restype = ctypes.c_double
         self._trajectories.argtypes = [
@@ -104,8 +108,15 @@ class NativeReplay:
             ctypes.c_int64,
             _I64,
             _I64,
-            ctypes.POINTER(self._struct),
+            data,
+            ctypes.c_void_p,
+            ctypes.c_void_p,
         ]
+        self._build_cache = lib.erlab_build_cache
+        self._build_cache.restype = None
+        self._build_cache.argtypes = [ctypes.c_int64, data, ctypes.c_void_p, ctypes.c_void_p]
+        lib.erlab_fvec_doubles.restype = ctypes.c_int64
+        self.fvec_doubles = int(lib.erlab_fvec_doubles())
 
     def to_layout(self, theta: np.ndarray) -> np.ndarray:
         """Canonical θ (n_actions, Π points) → a new array in the kernel's layout."""
@@ -161,12 +172,27 @@ class NativeReplay:
         ptrs = [_ptr(a, k) for a, k in zip(keep, kinds, strict=True)]
         return self._struct(*ptrs, float(alpha), float(gamma), int(bool(sarsa))), keep
 
+    def _cache(self, packed: ctypes.Structure, n: int) -> tuple[object, object, tuple[np.ndarray, ...]]:
+        """Every stored state's features and successor for this stage, or (None, None) when too large."""
+        if n == 0 or n * self.fvec_doubles * 8 > CACHE_BYTES:
+            return None, None, ()
+        # the feature vectors hold 32-byte vectors: align the buffer to 64 bytes
+        raw = np.empty(n * self.fvec_doubles + 8)
+        offset = (-raw.ctypes.data % 64) // 8
+        cache = raw[offset : offset + n * self.fvec_doubles]
+        successor = np.empty(n, np.int64)
+        self._build_cache(n, ctypes.byref(packed), cache.ctypes.data, successor.ctypes.data)
+        return cache.ctypes.data, successor.ctypes.data, (raw, successor)
+
     def replay_samples(self, theta: np.ndarray, order: np.ndarray, *data: object) -> float:
         """Same arguments and result (mean |δ|) as ``learners._replay.replay_samples``; θ in ``to_layout``."""
         self._check_theta(theta)
         order = np.ascontiguousarray(order, np.int64)
         packed, _keep = self._data(*data)  # type: ignore[arg-type]
-        total = self._samples(_ptr(theta, _F64), _ptr(order, _I64), order.shape[0], ctypes.byref(packed))
+        cache, successor, _keep_cache = self._cache(packed, _keep[0].shape[0])
+        total = self._samples(
+            _ptr(theta, _F64), _ptr(order, _I64), order.shape[0], ctypes.byref(packed), cache, successor
+        )
         return float(total) / max(order.shape[0], 1)
 
     def replay_trajectories(
@@ -178,6 +204,7 @@ class NativeReplay:
         start = np.ascontiguousarray(start, np.int64)
         length = np.ascontiguousarray(length, np.int64)
         packed, _keep = self._data(*data)  # type: ignore[arg-type]
+        cache, successor, _keep_cache = self._cache(packed, _keep[0].shape[0])
         total = self._trajectories(
             _ptr(theta, _F64),
             _ptr(traj_order, _I64),
@@ -185,6 +212,8 @@ class NativeReplay:
             _ptr(start, _I64),
             _ptr(length, _I64),
             ctypes.byref(packed),
+            cache,
+            successor,
         )
         updates = int(length[traj_order].sum())
         return float(total) / max(updates, 1)

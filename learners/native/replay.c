@@ -9,6 +9,7 @@
  * one exponential per axis (the ratio recurrence of learners.rbf.axis_factors, same order of operations).
  */
 #include <math.h>
+#include <stddef.h>
 #include <stdint.h>
 
 #if !defined(NA) || !defined(ND) || !defined(POINTS) || !defined(NF) || !defined(PMAX) || !defined(PLAST)
@@ -199,13 +200,11 @@ static inline void add_scaled(double *restrict th, double step, const fvec *rest
 }
 #endif
 
-/* One update of eq. (9) on sample s. phi_next receives phi(x'_s) (left untouched when s is terminal); phi_now
- * must hold phi(x_s). */
-static inline double update(double *restrict theta, int64_t s, const replay_data *d, fvec *restrict phi_next,
+/* One update of eq. (9) on sample s, given phi(x_s) and phi(x'_s) (NULL when s is terminal). */
+static inline double update(double *restrict theta, int64_t s, const replay_data *d, const fvec *restrict phi_next,
                             const fvec *restrict phi_now) {
     double target = d->r[s];
-    if (!d->terminal[s]) {
-        features(d, d->x_next + s * ND, phi_next);
+    if (phi_next != NULL) {
         if (d->sarsa) {
             target += d->gamma * q_value(theta + d->u_next_index[s] * NFS, phi_next);
         } else {
@@ -223,43 +222,109 @@ static inline double update(double *restrict theta, int64_t s, const replay_data
     return delta;
 }
 
-/* Algorithm 2: one update per entry of order. Returns the sum of |delta|. */
-double erlab_replay_samples(double *theta, const int64_t *order, int64_t n, replay_data *d) {
+/* Along a trajectory x_{s+1} is x'_s (the same stored bits): then phi(x'_s) is phi(x_{s+1}). */
+static inline int64_t successor(const replay_data *d, int64_t s, int64_t n_samples) {
+    if (d->terminal[s] || s + 1 >= n_samples) return -1;
+    return __builtin_memcmp(d->x_next + s * ND, d->x + (s + 1) * ND, ND * sizeof(double)) == 0 ? s + 1 : -1;
+}
+
+/* How many updates ahead random replay asks for its data: enough to hide a trip to memory. */
+#define PREFETCH 16
+
+static inline void prefetch_fvec(const fvec *f) {
+    for (size_t line = 0; line < sizeof(fvec); line += 64) __builtin_prefetch((const char *)f + line);
+}
+
+/* Size of one feature vector in doubles, for callers that allocate a cache. */
+int64_t erlab_fvec_doubles(void) { return (int64_t)(sizeof(fvec) / sizeof(double)); }
+
+/* phi(x_s) of every stored state into cache[s], and next[s] = the sample whose state is x'_s (or -1):
+ * built once per stage, so random replay reads features instead of forming two per update. */
+void erlab_build_cache(int64_t n, replay_data *d, fvec *cache, int64_t *next) {
     fill_table(d);
-    fvec phi_next, phi_now;
+    for (int64_t s = 0; s < n; s++) {
+        features(d, d->x + s * ND, &cache[s]);
+        next[s] = successor(d, s, n);
+    }
+}
+
+/* Algorithm 2: one update per entry of order. Returns the sum of |delta|. With a cache (erlab_build_cache)
+ * the features are read, else formed. */
+double erlab_replay_samples(double *theta, const int64_t *order, int64_t n, replay_data *d, const fvec *cache,
+                            const int64_t *next) {
+    fill_table(d);
+    fvec own_next, own_now;
     double total = 0.0;
     for (int64_t j = 0; j < n; j++) {
-        if (j + 8 < n) {
-            int64_t ahead = order[j + 8];
-            __builtin_prefetch(d->x + ahead * ND);
-            __builtin_prefetch(d->x_next + ahead * ND);
+        if (j + PREFETCH < n) {
+            int64_t ahead = order[j + PREFETCH];
+            if (cache != NULL) {
+                prefetch_fvec(&cache[ahead]);
+                int64_t after = next[ahead];
+                if (after >= 0) prefetch_fvec(&cache[after]);
+            } else {
+                __builtin_prefetch(d->x + ahead * ND);
+                __builtin_prefetch(d->x_next + ahead * ND);
+            }
         }
         int64_t s = order[j];
-        features(d, d->x + s * ND, &phi_now);
-        total += fabs(update(theta, s, d, &phi_next, &phi_now));
+        const fvec *now = &own_now, *after = NULL;
+        if (cache != NULL) {
+            now = &cache[s];
+        } else {
+            features(d, d->x + s * ND, &own_now);
+        }
+        if (!d->terminal[s]) {
+            if (cache != NULL && next[s] >= 0) {
+                after = &cache[next[s]];
+            } else {
+                features(d, d->x_next + s * ND, &own_next);
+                after = &own_next;
+            }
+        }
+        total += fabs(update(theta, s, d, after, now));
     }
     return total;
 }
 
-/* Algorithm 3: each trajectory of traj_order in causal order. Returns the sum of |delta|. Along a trajectory
- * x_{s+1} is x'_s (the same stored bits), so phi(x'_s), formed for the target of update s, is phi(x_{s+1})
- * of update s + 1: one feature vector per update instead of two, with the same result. */
+/* Algorithm 3: each trajectory of traj_order in causal order. Returns the sum of |delta|. Without a cache,
+ * phi(x'_s), formed for the target of update s, serves as phi(x_{s+1}) of update s + 1: one feature vector
+ * per update instead of two, with the same result. */
 double erlab_replay_trajectories(double *theta, const int64_t *traj_order, int64_t n, const int64_t *start,
-                                 const int64_t *length, replay_data *d) {
+                                 const int64_t *length, replay_data *d, const fvec *cache, const int64_t *next) {
     fill_table(d);
     fvec buf_a, buf_b;
     double total = 0.0;
     for (int64_t j = 0; j < n; j++) {
         int64_t t = traj_order[j], end = start[t] + length[t];
-        fvec *now = &buf_a, *next = &buf_b;
+        if (cache != NULL) {
+            for (int64_t s = start[t]; s < end; s++) {
+                const fvec *after = NULL;
+                if (!d->terminal[s]) {
+                    if (next[s] >= 0) {
+                        after = &cache[next[s]];
+                    } else {
+                        features(d, d->x_next + s * ND, &buf_b);
+                        after = &buf_b;
+                    }
+                }
+                total += fabs(update(theta, s, d, after, &cache[s]));
+            }
+            continue;
+        }
+        fvec *now = &buf_a, *spare = &buf_b;
         if (start[t] < end) features(d, d->x + start[t] * ND, now);
         for (int64_t s = start[t]; s < end; s++) {
-            total += fabs(update(theta, s, d, next, now));
+            fvec *after = NULL;
+            if (!d->terminal[s]) {
+                features(d, d->x_next + s * ND, spare);
+                after = spare;
+            }
+            total += fabs(update(theta, s, d, after, now));
             if (s + 1 < end) {
-                if (!d->terminal[s] && __builtin_memcmp(d->x_next + s * ND, d->x + (s + 1) * ND, ND * sizeof(double)) == 0) {
-                    fvec *swap = now;
-                    now = next;
-                    next = swap;
+                if (after != NULL && successor(d, s, end) == s + 1) {
+                    spare = now;
+                    now = after;
                 } else {
                     features(d, d->x + (s + 1) * ND, now);
                 }
