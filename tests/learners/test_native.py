@@ -115,3 +115,39 @@ def test_a_session_learns_the_same_with_either_kernel(monkeypatch: pytest.Monkey
     fast, slow = theta_after("1"), theta_after("0")
     assert np.abs(slow).max() > 0.1
     np.testing.assert_allclose(fast, slow, rtol=1e-9, atol=1e-9 * np.abs(slow).max())
+
+
+@pytest.mark.parametrize("cached", [True, False])
+@pytest.mark.parametrize("sarsa", [False, True])
+def test_chained_trajectories_reuse_features_exactly(
+    cached: bool, sarsa: bool, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # stored as collected: x'_s is x_{s+1} inside a trajectory, so features are reused (or cached)
+    if not cached:
+        monkeypatch.setattr(native, "CACHE_BYTES", 0)
+    spec = plants.spec("pendulum")
+    grid = RBFGrid.for_spec(spec)
+    approx = Approximator(grid, 3)
+    kernel = native.kernel_for(grid.points, 3)
+    assert kernel is not None
+    d = random_samples("pendulum", 120, seed=4)
+    d["terminal"][:] = False
+    d["terminal"][59] = True  # one trajectory ends in a terminal sample
+    chained = np.arange(120) % 40 != 39
+    d["xn"][chained] = d["x"][1:][chained[:-1]]
+    starts, lens = np.array([0, 40, 80]), np.array([40, 40, 40])
+    traj_order = np.array([1, 0, 2, 1, 2])
+    order = np.random.default_rng(2).integers(0, 120, 2000)
+    th_t, th_s = kernel.to_layout(approx.zeros()), kernel.to_layout(approx.zeros())
+    kernel.replay_trajectories(th_t, traj_order, starts, lens, *_data(d, sarsa), *grid_args(approx))
+    kernel.replay_samples(th_s, order, *_data(d, sarsa), *grid_args(approx))
+    want_t = _replay.to_padded(approx.zeros(), grid.points)
+    want_s = _replay.to_padded(approx.zeros(), grid.points)
+    _replay.replay_trajectories(want_t, traj_order, starts, lens, *_data(d, sarsa), *grid_args(approx))
+    _replay.replay_samples(want_s, order, *_data(d, sarsa), *grid_args(approx))
+    for got, want in ((th_t, want_t), (th_s, want_s)):
+        expected = _replay.from_padded(want, grid.points)
+        assert np.abs(expected).max() > 1.0
+        np.testing.assert_allclose(
+            kernel.from_layout(got), expected, rtol=1e-9, atol=1e-9 * np.abs(expected).max()
+        )
