@@ -41,10 +41,17 @@ NOTES = {
         "Learning trials start from states reached by ±u_max for random intervals and evaluation drives the "
         "rig to each state of the real-system X0 with a heuristic controller, as in the paper; the rig is the "
         "emulated one (`erlab rig serve`, friction, stiction and sensor noise on) over Zenoh on loopback, in "
-        "real time. Its X0 differs from the simulation's, so the returns are not comparable with Fig. 4; the "
-        "near-optimal line is value iteration on the model (no friction, no noise) over this X0."
+        "real time. Its X0 differs from the simulation's, so the returns are not comparable with Fig. 4. The "
+        "dashed line is value iteration on the model (no friction, no noise) from exactly X0; the rig's "
+        "evaluation starts wherever the heuristic controller's approach ends (near each X0 state, within its "
+        "tolerance) and the rig has friction, so learned policies can end slightly above that line: it is a "
+        "scale, not a bound."
     ),
 }
+
+
+def _num(value: float) -> str:
+    return "n/a" if not math.isfinite(value) else f"{value:.1f}"
 
 
 def _summary_rows(curves: dict[str, Any], reference: float | None) -> list[str]:
@@ -60,7 +67,7 @@ def _summary_rows(curves: dict[str, Any], reference: float | None) -> list[str]:
         half = math.nan if high is None or low is None else (high - low) / 2
         within = time_within(c, reference, 0.05) if reference is not None else None
         rows.append(
-            f"| {name} | {c['runs']} | {mean_at(c, 60):.1f} | {mean_at(c, 300):.1f} | "
+            f"| {name} | {c['runs']} | {_num(mean_at(c, 60))} | {_num(mean_at(c, 300))} | "
             f"{c['mean'][-1]:.1f} ± {half:.1f} | "
             + ("n/a" if reference is None else ("never" if within is None else f"{within:.0f} s"))
             + " |"
