@@ -33,7 +33,8 @@ class ExperimentCreate(BaseModel):
     start: bool = Field(default=True, description="queue every session at once")
     source: str | dict[str, Any] | None = Field(
         default=None,
-        description="'simulated' (default), {'rig': id} or {'rig': [id, ...]}: run i on rig i mod the count; "
+        description="'simulated' (default), {'rig': id} or {'rig': [id, ...]}: the k-th session on rig k mod "
+        "the count; "
         "a rig runs one session at a time, the others wait in the queue",
     )
 

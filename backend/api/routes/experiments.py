@@ -55,7 +55,8 @@ def create_experiment(body: ExperimentCreate, lab: LabDep) -> ExperimentOut:
     ids = []
     for alg in body.algorithms:
         for run in range(body.runs):
-            source, rig_options = sources[run % len(sources)]
+            # the k-th session of the experiment on rig k mod n: the rigs share the work evenly
+            source, rig_options = sources[len(ids) % len(sources)]
             config = {**configs[alg], **({"rig": rig_options} if rig_options else {})}
             ids.append(
                 repo.create_session(
