@@ -52,7 +52,7 @@ def create_experiment(body: ExperimentCreate, lab: LabDep) -> ExperimentOut:
         runs=body.runs,
         params={**body.params, "trajectories": body.trajectories, "seed": body.seed},
     )
-    ids = []
+    ids: list[int] = []
     for alg in body.algorithms:
         for run in range(body.runs):
             # the k-th session of the experiment on rig k mod n: the rigs share the work evenly
