@@ -11,8 +11,16 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.figure import Figure
 
 from backend.reproduction.claims import Curve
+
+
+def _save(fig: Figure, path: Path) -> Path:
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
 
 
 def learning_curves(
@@ -54,10 +62,7 @@ def learning_curves(
         ax.set_visible(False)
     axes.flat[0].legend(loc="lower right", fontsize=8)
     fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def trajectory(
@@ -83,10 +88,7 @@ def trajectory(
         ax.legend(loc="upper right", fontsize=8)
     axes[2].set_xlabel("t [s]")
     fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def catch_rate(
@@ -112,10 +114,7 @@ def catch_rate(
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     ax.set_title(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def policy_map(policy: dict[str, Any], samples: list[list[float]], *, title: str, path: Path) -> Path:
@@ -133,7 +132,4 @@ def policy_map(policy: dict[str, Any], samples: list[list[float]], *, title: str
     ax.set_xlabel(policy["names"][0])
     ax.set_ylabel(policy["names"][1])
     ax.set_title(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
