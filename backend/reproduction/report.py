@@ -50,6 +50,56 @@ NOTES = {
 }
 
 
+WHY_NOT = {
+    "ER-SARSA reliably": (
+        "ER-SARSA learns the value of the ε-greedy policy it follows: its target uses the next action actually "
+        "taken (explored with ε ≥ 0.1 up to trajectory 200), and it replays old samples whose next actions were "
+        "explored even more, so its greedy policy stays a little further from near-optimal than ER-Q's; the "
+        "paper, too, finds ER-SARSA slightly worse. The issue's 9% bound at 60 s holds, its 5% at 300 s not."
+    ),
+    "Q(λ) diverges": (
+        "With the paper's eq. (10) traces (decay λ, no γ) and Watkins' reset on exploratory actions, Q(λ) "
+        "learned slowly in every run and never diverged. The paper blames the policy changing along a "
+        "trajectory, which it does here too; its exact trace variant or step size may differ."
+    ),
+    "LSPI reaches": (
+        "LSPI here solves LSTD-Q exactly over all samples after every trajectory with a ridge of 1e-6, and is "
+        "within 2.5% of near-optimal well before 300 s, earlier than ER-Q. The paper does not give its LSPI "
+        "regularisation or sample handling, so its slower LSPI is not pinned down."
+    ),
+    "From pointing down": (
+        "[−π, 0] is an equilibrium: a policy that answers it with u = 0 stays down, which costs clearly more "
+        "than swinging up (see the returns measured), yet many learned approximators prefer u = 0 at exactly "
+        "that state: it lies on the grid's edge, where the RBFs at −π and +π stand for the same angle, and "
+        "samples at rest at the bottom are rare. The policies that do swing up stabilise in about 1-1.6 s, as "
+        "the paper's single run does; X0 averages over 36 states, so this one costs the mean little."
+    ),
+    "Replaying whole trajectories": (
+        "Trajectory replay is not faster for both algorithms here; the two replay kinds' curves lie within each "
+        "other's min-max bands, so 20 runs do not resolve the difference the paper saw."
+    ),
+    "ER-Q-learning on trajectories learns slower": (
+        "On the emulated rig all four variants converge within 45-60 s. The paper suspected the real rig's "
+        "noise or its non-uniform start states; the emulation has both (sensor noise, ±u_max starts) but not "
+        "the real rig's unmodelled effects, which remain the likely cause."
+    ),
+}
+"""Why a claim did not reproduce, by the start of its text: written under the claims when it did not."""
+
+
+def _why_not(claims: list[Claim]) -> list[str]:
+    missed = [c for c in claims if c.verdict == "not reproduced"]
+    if not missed:
+        return []
+    lines = ["## Differences from the paper", ""]
+    for c in missed:
+        why = next(
+            (text for start, text in WHY_NOT.items() if c.paper.startswith(start)), "Not explained here."
+        )
+        lines += [f"- **{c.paper}** — measured {c.measured}. {why}", ""]
+    return lines
+
+
 def _num(value: float) -> str:
     return "n/a" if not math.isfinite(value) else f"{value:.1f}"
 
@@ -103,6 +153,7 @@ def write(suite: Suite, results: dict[str, Any], *, out_dir: Path, command: str)
         "",
         *_claims_table(claims),
         "",
+        *_why_not(claims),
     ]
     all_curves: dict[str, Any] = {}
     for label, entry in results["experiments"].items():

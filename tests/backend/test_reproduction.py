@@ -90,6 +90,8 @@ def test_quick_pendulum_runs_every_algorithm_through_the_lab(tmp_path: Path) -> 
     rows = claims_rows(report)
     assert len(rows) >= 8 and all(("reproduced" in r) or ("not checked" in r) for r in rows)
     assert "Fig. 7" in report and "pendulum-trajectory.png" in report
+    missed = [r for r in rows if "**not reproduced**" in r]
+    assert not missed or report.count("\n- **") == len(missed)  # each one explained under the table
     stored = stored_sessions(tmp_path)
     assert len(stored) == 7 * 2 and {s[1] for s in stored} == {"finished"}
     assert len({s[2] for s in stored}) == 4  # one lab experiment per plan
