@@ -7,23 +7,38 @@ import { sessionsPage } from "./pages/sessions";
 import "./style.css";
 
 let cleanup: () => void = () => undefined;
+let generation = 0;
+
+async function render(view: HTMLElement, page: string | undefined, arg: string | undefined): Promise<() => void> {
+  if (page === "session" && arg) return sessionPage(view, Number(arg));
+  if (page === "experiment" && arg) return experimentPage(view, Number(arg));
+  if (page === "new") return newSessionPage(view);
+  if (page === "new-experiment") return newExperimentPage(view);
+  return sessionsPage(view);
+}
 
 async function route(): Promise<void> {
+  // Pages render asynchronously; when the route changes while one is still loading, only the newest may
+  // stay on screen (two renders of one page would give two elements with the same id).
+  const mine = ++generation;
   cleanup();
   cleanup = () => undefined;
   const main = document.querySelector<HTMLElement>("main");
   if (!main) return;
-  main.replaceChildren();
+  const view = el("div", { class: "view" });
+  main.replaceChildren(view);
   const hash = location.hash || "#/sessions";
   const [, page, arg] = hash.split("/");
   try {
-    if (page === "session" && arg) cleanup = await sessionPage(main, Number(arg));
-    else if (page === "experiment" && arg) cleanup = await experimentPage(main, Number(arg));
-    else if (page === "new") cleanup = await newSessionPage(main);
-    else if (page === "new-experiment") cleanup = await newExperimentPage(main);
-    else cleanup = await sessionsPage(main);
+    const done = await render(view, page, arg);
+    if (mine !== generation) {
+      done();
+      view.remove();
+      return;
+    }
+    cleanup = done;
   } catch (error) {
-    main.append(el("p", { class: "error" }, `could not load this page: ${String(error)}`));
+    if (mine === generation) view.append(el("p", { class: "error" }, `could not load this page: ${String(error)}`));
   }
 }
 
