@@ -53,8 +53,9 @@ def wait_for(
 
 
 def _real_system_reference(plant: str) -> dict[str, Any]:
-    """Near-optimal on the model (no friction, no noise) over the real-system X0: the line the real-time
-    curves are drawn against; the emulated rig's friction and noise keep them somewhat below it."""
+    """Near-optimal on the model (no friction, no noise) from exactly the real-system X0: the line the
+    real-time curves are drawn against, as a scale — the rig's evaluation starts near X0, not at it, so a
+    learned policy can end above it (see the report's note)."""
     import plants
     from learners.optimal import reference_return
 

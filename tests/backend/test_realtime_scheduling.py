@@ -35,11 +35,12 @@ def test_enter_switches_every_thread_and_leave_restores() -> None:
 
 
 def test_only_the_given_threads() -> None:
-    if os.geteuid() != 0:
-        pytest.skip("needs root or CAP_SYS_NICE")  # CI runs as root, so this runs there
     me = threading.get_native_id()
     others = [t for t in process_threads() if t != me]
     rt = RealtimeScheduling(5, threads=[me])
+    if os.geteuid() != 0:  # without the privilege nothing changes, and enter says so
+        assert rt.enter() is False and os.sched_getscheduler(me) == os.SCHED_OTHER
+        return
     assert rt.enter()
     try:
         assert os.sched_getscheduler(me) == os.SCHED_FIFO

@@ -29,6 +29,19 @@ def random_samples(name: str, n: int, seed: int = 0) -> dict[str, np.ndarray]:
     }
 
 
+def assert_equals_reference(
+    got: np.ndarray, approx: Approximator, d: dict[str, np.ndarray], order: np.ndarray, sarsa: bool
+) -> None:
+    """θ after replaying ``order`` equals the plain numpy reference on dense features, to 1e-9."""
+    grid = approx.grid
+    phi = np.array([reference.features(grid, v) for v in d["x"]])
+    phin = np.array([reference.features(grid, v) for v in d["xn"]])
+    want = approx.zeros()
+    reference.replay_samples(want, order, phi, phin, d["u"], d["un"], d["r"], d["terminal"], 0.1, 0.98, sarsa)
+    assert np.abs(want).max() > 1.0
+    np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-9 * np.abs(want).max())
+
+
 def test_features_match_the_definition() -> None:
     grid = RBFGrid.for_spec(plants.spec("manipulator"))
     approx = Approximator(grid, 9)
@@ -61,12 +74,7 @@ def test_sample_replay_equals_reference(name: str, sarsa: bool) -> None:
         *grid_args(approx),
     )
     got = _replay.from_padded(th, grid.points)
-    phi = np.array([reference.features(grid, v) for v in d["x"]])
-    phin = np.array([reference.features(grid, v) for v in d["xn"]])
-    want = approx.zeros()
-    reference.replay_samples(want, order, phi, phin, d["u"], d["un"], d["r"], d["terminal"], 0.1, 0.98, sarsa)
-    assert np.abs(want).max() > 1.0
-    np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-9 * np.abs(want).max())
+    assert_equals_reference(got, approx, d, order, sarsa)
 
 
 def test_trajectory_replay_is_causal_order_of_chosen_trajectories() -> None:

@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 import plants
-from learners import LearningSession, _replay, native, reference, resolve, simulated
+from learners import LearningSession, _replay, native, resolve, simulated
 from learners.rbf import Approximator, RBFGrid
-from tests.learners.test_kernels import grid_args, random_samples
+from tests.learners.test_kernels import assert_equals_reference, grid_args, random_samples
 
 
 @pytest.fixture(autouse=True)
@@ -42,12 +42,7 @@ def test_native_sample_replay_equals_reference(name: str, sarsa: bool, fresh_ker
     th = kernel.to_layout(approx.zeros())
     mean_td = kernel.replay_samples(th, order, *_data(d, sarsa), *grid_args(approx))
     got = kernel.from_layout(th)
-    phi = np.array([reference.features(grid, v) for v in d["x"]])
-    phin = np.array([reference.features(grid, v) for v in d["xn"]])
-    want = approx.zeros()
-    reference.replay_samples(want, order, phi, phin, d["u"], d["un"], d["r"], d["terminal"], 0.1, 0.98, sarsa)
-    assert np.abs(want).max() > 1.0
-    np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-9 * np.abs(want).max())
+    assert_equals_reference(got, approx, d, order, sarsa)
     padded = _replay.to_padded(approx.zeros(), grid.points)
     numba_td = _replay.replay_samples(padded, order, *_data(d, sarsa), *grid_args(approx))
     assert mean_td == pytest.approx(numba_td, rel=1e-9)
