@@ -9,6 +9,7 @@ rig driven by a bare loop that answers each state with a constant action (no lea
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import platform
 import subprocess
@@ -56,6 +57,17 @@ def main() -> None:
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
     trials = max(1, round(args.seconds / 1.5))
+    probe = subprocess.Popen(
+        [
+            sys.executable,
+            str(Path(__file__).with_name("stall_probe.py")),
+            "--seconds",
+            str(args.seconds + 40),
+            "--json",
+        ],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
     with tempfile.TemporaryDirectory() as tmp:
         srv = start_server(Path(tmp))
         rig = subprocess.Popen(
@@ -103,10 +115,19 @@ def main() -> None:
             rig.terminate()
             rig.wait(10)
             stop_server(srv)
+    probe.terminate()
+    stalls = {"stalls": "probe ended early"}
+    with contextlib.suppress(Exception):
+        stalls = json.loads(probe.communicate(timeout=5)[0])
     p50 = float(np.median([t["latency_ms_p50"] for t in timings]))
     p99 = float(np.median([t["latency_ms_p99"] for t in timings]))
     worst = float(max(t["latency_ms_p99"] for t in timings))
     missed = int(sum(t["missed_deadlines"] for t in timings))
+    overruns = int(sum(t.get("rig_overruns") or 0 for t in timings))
+    missed_at = [m for t in timings for m in t.get("missed_at_rig_time") or []]
+    # a miss "during a stall" shows its state within 2 Ts of the end of a stall the probe saw
+    ends = np.array(stalls.get("stall_ended_at") or [np.inf])
+    in_stall = sum(bool(np.any(np.abs(ends - m) <= 0.010)) for m in missed_at)
     samples = int(sum(t["samples"] for t in timings))
     jitter = float(max(t["jitter_ms_max"] for t in timings))
     out = {
@@ -118,7 +139,10 @@ def main() -> None:
         "latency_ms_p99_median_trial": p99,
         "latency_ms_p99_worst_trial": worst,
         "missed_deadlines": missed,
+        "missed_during_machine_stall": f"{in_stall} of {len(missed_at)}",
+        "rig_overruns": overruns,
         "jitter_ms_max": jitter,
+        "machine_stalls": stalls,
         "stream_messages": len(seen),
         "baseline_bare_loop": base,
     }
@@ -134,6 +158,10 @@ def main() -> None:
     print(
         f"  missed deadlines {missed} of {samples} ({100 * missed / max(samples, 1):.2f}%), worst period jitter {jitter:.2f} ms"
     )
+    print(f"  rig overruns (the rig itself woke late; emulated time paused): {overruns}")
+    shown = {k: v for k, v in stalls.items() if k not in ("stall_ms", "stall_ended_at")}
+    print(f"  machine stalls seen by a real-time probe thread meanwhile: {shown}")
+    print(f"  missed deadlines within 10 ms of a machine stall: {in_stall} of {len(missed_at)}")
     print(
         f"  baseline, bare loop without learner or service: worst trial p99 {base['latency_ms_p99_worst_trial']:.3f} ms, missed {base['missed_deadlines']} of {base['samples']}"
     )

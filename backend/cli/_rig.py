@@ -97,7 +97,8 @@ def run_serve(args: argparse.Namespace) -> int:
         rig.close()
         peer.close()
     print(
-        f"rig {args.id}: stopped (missed deadlines {rig.missed}, malformed messages {rig.malformed})",
+        f"rig {args.id}: stopped (missed deadlines {rig.missed}, malformed messages {rig.malformed},"
+        f" overruns {rig.overruns} stalling {1000 * rig.stalled_seconds:.0f} ms)",
         file=sys.stderr,
     )
     return 0

@@ -29,6 +29,7 @@ class EmulatedRig:
         rig_id: str,
         realism: plants.Realism | None = None,
         watchdog: int = 10,
+        overrun_tolerance: float = 0.1,
         prefix: str = p.DEFAULT_PREFIX,
         seed: int = 0,
     ) -> None:
@@ -50,6 +51,12 @@ class EmulatedRig:
         self._outcome: str | None = None
         self.malformed = 0
         self.missed = 0
+        self.overruns = 0
+        self.stalled_seconds = 0.0
+        # a wake-up later than this fraction of Ts counts as the rig's own overrun
+        self.overrun_tolerance = overrun_tolerance
+        self._overran = False
+        self._answered = threading.Event()  # the action for the latest state has arrived
         self._session = session
         self._state_pub = session.declare_publisher(self.keys["state"])
         self._camera_pub = (
@@ -78,6 +85,8 @@ class EmulatedRig:
             self._u_tick = self.k
             if k < self.k:
                 self.missed += 1
+            elif k == self.k:
+                self._answered.set()
 
     def _on_info(self, query: zenoh.Query) -> None:
         query.reply(
@@ -135,6 +144,7 @@ class EmulatedRig:
                 "state": self.obs.tolist(),
                 "missed": self.missed,
                 "malformed": self.malformed,
+                "overruns": self.overruns,
             }
 
     # --- the real-time loop --------------------------------------------------------------------------
@@ -143,12 +153,29 @@ class EmulatedRig:
         start = time.monotonic()
         next_tick = start
         while not self._stop.is_set():
-            next_tick += ts
             self._tick()
             if duration is not None and time.monotonic() - start > duration:
                 break
+            next_tick += ts
             # Event.wait, not a spin: Zenoh's callbacks need the GIL between ticks
             self._stop.wait(max(0.0, next_tick - time.monotonic()))
+            late = time.monotonic() - next_tick
+            if late > self.overrun_tolerance * ts:
+                next_tick = self._pause_for_stall(late)
+
+    def _pause_for_stall(self, late: float) -> float:
+        """The rig woke ``late`` seconds after its tick: its own process, or the whole machine, was stalled
+        (this VM's host deschedules both vCPUs for 10–20 ms at times, benchmarks/realtime.py). A physical
+        plant would have moved on; an emulated one stands still with its clock, so emulated time pauses for
+        the stall — the lab, stalled with it, gets back the part of the period it lost (at most ``late``,
+        at most one Ts) — and the schedule restarts from now instead of catching up with a burst of
+        back-to-back samples. The next state carries FLAG_RIG_OVERRUN, so the lab counts these apart from
+        its own missed deadlines. Returns the new tick time."""
+        self.overruns += 1
+        self.stalled_seconds += late
+        self._overran = True
+        self._answered.wait(min(late, self.spec.ts))
+        return time.monotonic()
 
     def _tick(self) -> None:
         flags = 0
@@ -178,7 +205,11 @@ class EmulatedRig:
                 frame = info.get("frame")
             if self._trial_ended:
                 flags |= p.FLAG_TRIAL_ENDED
+            if self._overran:
+                flags |= p.FLAG_RIG_OVERRUN
+                self._overran = False
             self.k += 1
+            self._answered.clear()
             message = p.encode_state(self.k, time.monotonic(), self.obs, flags, self._outcome)
             k = self.k
         self._state_pub.put(message)

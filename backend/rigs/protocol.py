@@ -29,6 +29,7 @@ FLAG_TRIAL_RUNNING = 8
 FLAG_TRIAL_ENDED = 16
 FLAG_BALL_VISIBLE = 32
 FLAG_WATCHDOG = 64
+FLAG_RIG_OVERRUN = 128  # the rig itself woke late for this sample (its process or machine stalled)
 
 OUTCOMES = {0: None, 1: "caught", 2: "goal", 3: "wide"}
 OUTCOME_CODES = {v: k for k, v in OUTCOMES.items()}

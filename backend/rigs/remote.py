@@ -31,6 +31,8 @@ class RigOffline(RigError):  # noqa: N818 (it reads as the state it reports)
 
 
 class RemotePlant:
+    MISSED_TIMES_KEPT = 50  # per trial: enough to place the misses in time, bounded for the database
+
     def __init__(
         self,
         session: zenoh.Session,
@@ -84,6 +86,8 @@ class RemotePlant:
         self._latencies: list[float] = []
         self._arrivals: list[float] = []
         self._missed = 0
+        self._missed_at: list[float] = []  # rig time of the state that showed each miss
+        self._overruns = 0
 
     # --- wire ----------------------------------------------------------------------------------------
     def _query(self, what: str, payload: dict[str, Any] | None) -> dict[str, Any]:
@@ -164,7 +168,8 @@ class RemotePlant:
                     if reacher.reached(self._x):
                         break
                     self._drive(np.array([reacher.action(self._x)]))
-        self._latencies, self._arrivals, self._missed = [], [], 0
+        self._latencies, self._arrivals, self._missed, self._overruns = [], [], 0, 0
+        self._missed_at = []
         return self._x.copy()
 
     def _drive(self, u: np.ndarray) -> p.StateMessage:
@@ -181,15 +186,22 @@ class RemotePlant:
         self._latencies.append(sent - received)
         with self._cond:
             if self._latest is not None and self._latest.k > self._k:
-                self._missed += 1  # the next state came before the action went out
+                self._note_missed(1, self._latest.rig_time)  # the next state came before the action went out
         msg = self._wait_after(self._k)
         if msg.k > self._k + 1:
-            self._missed += msg.k - self._k - 1
+            self._note_missed(msg.k - self._k - 1, msg.rig_time)
         self._arrivals.append(self._received_at)
+        if msg.flags & p.FLAG_RIG_OVERRUN:
+            self._overruns += 1
         self._k, self._x = msg.k, msg.state
         reward = -float(x @ (self.spec.reward_state_weights * x) + u @ (self.spec.reward_action_weights * u))
         terminated = bool(msg.flags & p.FLAG_TRIAL_ENDED)
         return msg.state.copy(), reward, terminated, {"outcome": msg.outcome, "flags": msg.flags, "k": msg.k}
+
+    def _note_missed(self, count: int, rig_time: float) -> None:
+        self._missed += count
+        if len(self._missed_at) < self.MISSED_TIMES_KEPT:
+            self._missed_at.append(round(rig_time, 4))
 
     def finish_trial(self) -> dict[str, Any]:
         """Put the rig in safe mode and return the trial's timing statistics."""
@@ -208,6 +220,8 @@ class RemotePlant:
             "jitter_ms_std": float(periods.std()) if periods.size else None,
             "jitter_ms_max": float(np.abs(periods - ts_ms).max()) if periods.size else None,
             "missed_deadlines": int(self._missed),
+            "missed_at_rig_time": list(self._missed_at),
+            "rig_overruns": int(self._overruns),
         }
 
     @property

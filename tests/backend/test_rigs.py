@@ -105,7 +105,7 @@ def test_a_realtime_pendulum_session_runs_with_timing_statistics(server: LabServ
             assert timing["samples"] == 100
             # loose bounds: this is a shared 2-core VM; benchmarks/realtime.py measures the real figures
             assert timing["latency_ms_p50"] < 5.0 and 4.0 < timing["period_ms_mean"] < 20.0
-            assert "missed_deadlines" in timing and "jitter_ms_max" in timing
+            assert "missed_deadlines" in timing and "jitter_ms_max" in timing and "rig_overruns" in timing
             curve = client.get(f"/api/sessions/{sid}/curve").json()
             assert [c["trajectory"] for c in curve] == [0, 3]
     finally:
@@ -311,6 +311,52 @@ s.close()
                 client.get(f"/api/sessions/{sid}/trajectories/{l}").json()["outcome"] for l in (1, 2, 3)
             ]
             assert all(o in ("caught", "goal", "wide") for o in outcomes), outcomes
+    finally:
+        rig.terminate()
+        rig.wait(10)
+
+
+STATE_RECORDER = (
+    PROBE_HEADER
+    + """
+seen = []
+sub = s.declare_subscriber("erlab/rigs/stall1/state", lambda m: seen.append(
+    (p.decode_state(m.payload.to_bytes(), 2).k, time.monotonic(), p.decode_state(m.payload.to_bytes(), 2).flags)))
+print("ready", flush=True)
+time.sleep(float(sys.argv[3]))
+print(json.dumps(seen), flush=True)
+s.close()
+"""
+)
+
+
+def test_a_stalled_rig_pauses_emulated_time_instead_of_bursting(server: LabServer) -> None:
+    """SIGSTOP freezes the rig as a host descheduling its vCPU does: after it, the rig flags the stall and
+    resumes its schedule from there, with no back-to-back samples to catch up."""
+    rig = start_rig(server, "pendulum", "stall1")
+    try:
+        with server.client() as client:
+            wait_online(client, "stall1")
+        recorder = subprocess.Popen(
+            [sys.executable, "-c", STATE_RECORDER, f"tcp/127.0.0.1:{server.zenoh_port}", str(REPO), "2.0"],
+            stdout=subprocess.PIPE,
+            text=True,
+        )
+        assert recorder.stdout is not None and recorder.stdout.readline().strip() == "ready"
+        time.sleep(0.5)
+        rig.send_signal(signal.SIGSTOP)
+        time.sleep(0.1)
+        rig.send_signal(signal.SIGCONT)
+        seen = json.loads(recorder.communicate(timeout=30)[0].strip().splitlines()[-1])
+        ks = [k for k, _, _ in seen]
+        assert ks == list(range(ks[0], ks[0] + len(ks))), "a state was lost"
+        stalled = [i for i, (_, _, flags) in enumerate(seen) if flags & p.FLAG_RIG_OVERRUN]
+        assert stalled, "the stall was not flagged"
+        gap = max(range(1, len(seen)), key=lambda i: seen[i][1] - seen[i - 1][1])
+        assert seen[gap][1] - seen[gap - 1][1] > 0.08 and gap in stalled
+        after = [seen[i][1] - seen[i - 1][1] for i in range(gap + 1, min(gap + 6, len(seen)))]
+        # a burst would deliver the ~20 missed ticks at once (gaps of microseconds)
+        assert len(after) == 5 and min(after) > 0.002, after
     finally:
         rig.terminate()
         rig.wait(10)

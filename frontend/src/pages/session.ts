@@ -132,6 +132,7 @@ export async function sessionPage(root: HTMLElement, id: number): Promise<() => 
         el("span", {}, `max ${ms(t.timing.latency_ms_max)}`),
         el("span", {}, `jitter max ${ms(t.timing.jitter_ms_max)}`),
         el("span", { id: "missed-deadlines" }, `missed deadlines ${String(t.timing.missed_deadlines)}`),
+        el("span", { title: "samples for which the rig itself woke late" }, `rig overruns ${String(t.timing.rig_overruns ?? 0)}`),
       );
     }
     const names = (await api.plants()).find((p) => p.name === session.plant)?.state.map((s) => s.name) ?? [];
