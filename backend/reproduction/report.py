@@ -53,9 +53,12 @@ NOTES = {
 WHY_NOT = {
     "ER-SARSA reliably": (
         "ER-SARSA learns the value of the ε-greedy policy it follows: its target uses the next action actually "
-        "taken (explored with ε ≥ 0.1 up to trajectory 200), and it replays old samples whose next actions were "
-        "explored even more, so its greedy policy stays a little further from near-optimal than ER-Q's; the "
-        "paper, too, finds ER-SARSA slightly worse. The issue's 9% bound at 60 s holds, its 5% at 300 s not."
+        "taken, and after trajectory 200 the stored next actions were drawn at random with probability 0.39 on "
+        "average (ε = 0.9886^l over the 200 trajectories replayed), so its greedy policy stays further from "
+        "near-optimal than ER-Q's. The loss is spread over the whole evaluation set, not one failing start (8 "
+        "seeds: 112–181 below the reference on each of its 12 worst starts, where ER-Q loses 1–35 but for the "
+        "resting start [−π, 0], 436), so it is the bias of the on-policy target, not a failure to learn; the paper, "
+        "too, finds ER-SARSA slightly worse. The issue's 9% bound at 60 s holds, its 5% at 300 s not."
     ),
     "Q(λ) diverges": (
         "With the paper's eq. (10) traces (decay λ, no γ) and Watkins' reset on exploratory actions, Q(λ) "
