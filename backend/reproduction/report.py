@@ -52,13 +52,16 @@ NOTES = {
 
 WHY_NOT = {
     "ER-SARSA reliably": (
-        "ER-SARSA learns the value of the ε-greedy policy it follows: its target uses the next action actually "
-        "taken, and after trajectory 200 the stored next actions were drawn at random with probability 0.39 on "
-        "average (ε = 0.9886^l over the 200 trajectories replayed), so its greedy policy stays further from "
-        "near-optimal than ER-Q's. The loss is spread over the whole evaluation set, not one failing start (8 "
-        "seeds: 112–181 below the reference on each of its 12 worst starts, where ER-Q loses 1–35 but for the "
-        "resting start [−π, 0], 436), so it is the bias of the on-policy target, not a failure to learn; the paper, "
-        "too, finds ER-SARSA slightly worse. The issue's 9% bound at 60 s holds, its 5% at 300 s not."
+        "ER-SARSA's target uses the next action stored with each sample, so on replay it estimates the value of "
+        "the policies that collected the data — a mixture of all past ε-greedy policies, the early ones poor, and"
+        " the stored next actions random with probability 0.39 on average after trajectory 200 — rather than of "
+        "the current greedy policy, as ER-Q's max does. The loss is spread over the whole evaluation set, not one"
+        " failing start (8 seeds: 112–181 below the reference on each of its 12 worst starts, where ER-Q loses "
+        "1–35 but for the resting start [−π, 0], 436). Decaying ε twice as fast (`--set epsilon_decay=0.977`, 8 "
+        "seeds) made ER-SARSA worse (6.7% against 5.7%) while ER-Q improved (2.1% against 2.4%): with less "
+        "randomness the stored next actions come from the early greedy policies instead, so it is their "
+        "staleness, not only their randomness. The paper, too, finds ER-SARSA slightly worse. The issue's 9% "
+        "bound at 60 s holds, its 5% at 300 s not."
     ),
     "Q(λ) diverges": (
         "With the paper's eq. (10) traces (decay λ, no γ) and Watkins' reset on exploratory actions, Q(λ) "
