@@ -15,20 +15,13 @@ from typing import Any
 
 import numpy as np
 
+from storage.blobs import array, blob, block_from_row, concatenate, sample_row
 from storage.connection import BUSY_TIMEOUT_MS, open_reader, translate
 from storage.errors import NotFoundError, StorageError
 from storage.records import SESSION_STATUSES, ExperimentRecord, SampleBlock, SessionRecord, Snapshot
 from storage.writer import Writer
 
 _SESSION_COLUMNS = "id, experiment_id, plant, source, algorithm, config, seed, status, created_at, started_at, finished_at, error"
-
-
-def _blob(a: np.ndarray, dtype: str) -> bytes:
-    return np.ascontiguousarray(a, dtype=np.dtype(dtype).newbyteorder("<")).tobytes()
-
-
-def _array(b: bytes, dtype: str, shape: tuple[int, ...]) -> np.ndarray:
-    return np.frombuffer(b, dtype=np.dtype(dtype).newbyteorder("<")).reshape(shape).astype(dtype)
 
 
 class Repository:
@@ -214,22 +207,8 @@ class Repository:
     ) -> None:
         """A trajectory and all its samples, in one transaction."""
         block.validate()
-        row = (
-            session_id,
-            block.l,
-            block.first_k,
-            block.count,
-            block.x.shape[1],
-            block.u.shape[1],
-            _blob(block.x, "float64"),
-            _blob(block.u, "float64"),
-            _blob(block.x_next, "float64"),
-            _blob(block.r, "float64"),
-            _blob(block.u_index, "int32"),
-            _blob(block.u_next_index, "int32"),
-            _blob(block.terminal, "uint8"),
-        )
-        start = _blob(block.x[0] if block.count else np.zeros(block.x.shape[1]), "float64")
+        row = sample_row(session_id, block)
+        start = blob(block.x[0] if block.count else np.zeros(block.x.shape[1]), "float64")
 
         def job(c: sqlite3.Connection) -> None:
             c.execute(
@@ -260,7 +239,7 @@ class Repository:
                     session_id,
                     snapshot.l,
                     snapshot.interaction_time,
-                    _blob(theta, "float64"),
+                    blob(theta, "float64"),
                     json.dumps(list(theta.shape)),
                     json.dumps(snapshot.state),
                     time.time(),
@@ -288,7 +267,7 @@ class Repository:
             return None
         l, t, theta, shape, state = rows[0]
         return Snapshot(
-            int(l), float(t), _array(theta, "float64", tuple(json.loads(shape))), json.loads(state)
+            int(l), float(t), array(theta, "float64", tuple(json.loads(shape))), json.loads(state)
         )
 
     def snapshot_at(self, session_id: int, l: int) -> Snapshot | None:
@@ -301,7 +280,7 @@ class Repository:
             return None
         l_, t, theta, shape, state = rows[0]
         return Snapshot(
-            int(l_), float(t), _array(theta, "float64", tuple(json.loads(shape))), json.loads(state)
+            int(l_), float(t), array(theta, "float64", tuple(json.loads(shape))), json.loads(state)
         )
 
     def add_evaluation(
@@ -383,44 +362,11 @@ class Repository:
             "FROM samples WHERE session_id = ? AND l >= ? AND l <= ? ORDER BY l",
             (session_id, from_l, to_l if to_l is not None else 2**62),
         )
-        out = []
-        for l, k0, n, sd, ad, x, u, xn, r, ui, uni, term in rows:
-            out.append(
-                SampleBlock(
-                    l=int(l),
-                    first_k=int(k0),
-                    x=_array(x, "float64", (n, sd)),
-                    u=_array(u, "float64", (n, ad)),
-                    x_next=_array(xn, "float64", (n, sd)),
-                    r=_array(r, "float64", (n,)),
-                    u_index=_array(ui, "int32", (n,)).astype(np.int64),
-                    u_next_index=_array(uni, "int32", (n,)).astype(np.int64),
-                    terminal=_array(term, "uint8", (n,)).astype(np.bool_),
-                )
-            )
-        return out
+        return [block_from_row(row) for row in rows]
 
     def load_samples(self, session_id: int) -> dict[str, np.ndarray]:
         """Every sample of a session as contiguous arrays: k, l, tau, x, u, x_next, r, u_index, u_next_index, terminal."""
-        blocks = self.blocks(session_id)
-        if not blocks:
-            return {
-                name: np.zeros(0)
-                for name in ("k", "l", "tau", "x", "u", "x_next", "r", "u_index", "u_next_index", "terminal")
-            }
-        counts = np.array([b.count for b in blocks])
-        return {
-            "k": np.concatenate([b.first_k + np.arange(b.count) for b in blocks]),
-            "l": np.repeat([b.l for b in blocks], counts),
-            "tau": np.concatenate([np.arange(b.count) for b in blocks]),
-            "x": np.concatenate([b.x for b in blocks]),
-            "u": np.concatenate([b.u for b in blocks]),
-            "x_next": np.concatenate([b.x_next for b in blocks]),
-            "r": np.concatenate([b.r for b in blocks]),
-            "u_index": np.concatenate([b.u_index for b in blocks]),
-            "u_next_index": np.concatenate([b.u_next_index for b in blocks]),
-            "terminal": np.concatenate([b.terminal for b in blocks]),
-        }
+        return concatenate(self.blocks(session_id))
 
     def trajectories(self, session_id: int) -> list[dict[str, Any]]:
         rows = self._read(
