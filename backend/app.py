@@ -46,9 +46,14 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             )
         hub = EventHub()
         hub.bind(asyncio.get_running_loop())
-        # workers reach rigs through the lab's own peer: they connect to the endpoints it listens on
+        # Workers reach rigs through the lab's own router when it listens (the embedded default), else
+        # as clients of the deployment's router, with the lab's credentials (docker-compose.yml).
+        password = settings.zenoh_password.get_secret_value() if settings.zenoh_password else None
         link = RigLink(
-            connect=tuple(settings.zenoh_listen),
+            connect=tuple(settings.zenoh_listen or settings.zenoh_connect),
+            mode="peer" if settings.zenoh_listen else "client",
+            user=settings.zenoh_user,
+            password=password,
             prefix=settings.rig_prefix,
             timeout=settings.rig_timeout,
             priority=settings.rig_priority,
@@ -59,6 +64,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             listen=settings.zenoh_listen,
             multicast=settings.zenoh_multicast,
             mode=settings.zenoh_mode,
+            user=settings.zenoh_user,
+            password=password,
         )
         if settings.zenoh_enabled:
             peer.open()

@@ -7,7 +7,7 @@ from functools import lru_cache
 from pathlib import Path
 from typing import Annotated
 
-from pydantic import Field, field_validator
+from pydantic import Field, SecretStr, field_validator
 from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
 
 
@@ -38,6 +38,11 @@ class Settings(BaseSettings):
     zenoh_multicast: bool = Field(
         default=False, description="Zenoh multicast scouting (off: only configured links)."
     )
+    zenoh_user: str | None = Field(
+        default=None,
+        description="User name for a Zenoh router that authenticates (deploy/zenoh-router.json5); also the workers'.",
+    )
+    zenoh_password: SecretStr | None = Field(default=None, description="Its password.")
     zenoh_enabled: bool = Field(default=True, description="Open the in-process Zenoh peer at start.")
     viewer_port: int = Field(
         default=8081, ge=0, le=65535, description="Port of the viser 3D view (the next free one if taken)."

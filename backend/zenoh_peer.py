@@ -21,6 +21,9 @@ class ZenohPeer:
     listen: list[str] = field(default_factory=list)
     multicast: bool = False
     mode: str = "peer"
+    user: str | None = None
+    password: str | None = field(default=None, repr=False)
+    """Credentials for a router that authenticates by user name and password (deploy/zenoh-router.json5)."""
     session: zenoh.Session | None = None
     error: str | None = None
     threads: list[int] = field(default_factory=list)
@@ -33,6 +36,9 @@ class ZenohPeer:
             conf.insert_json5("connect/endpoints", json.dumps(self.connect))
         if self.listen:
             conf.insert_json5("listen/endpoints", json.dumps(self.listen))
+        if self.user:
+            conf.insert_json5("transport/auth/usrpwd/user", json.dumps(self.user))
+            conf.insert_json5("transport/auth/usrpwd/password", json.dumps(self.password or ""))
         if not self.multicast:
             # Only the configured links: nothing is sent to multicast groups.
             conf.insert_json5("scouting/multicast/enabled", "false")

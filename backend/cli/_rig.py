@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import sys
 
@@ -32,6 +33,17 @@ def register(sub: SubParsers) -> None:
     serve.add_argument(
         "--listen", action="append", default=[], help="Zenoh endpoint to listen on (repeatable)"
     )
+    serve.add_argument(
+        "--mode",
+        choices=["peer", "client"],
+        default="peer",
+        help="Zenoh mode: peer (default, the lab's embedded router) or client (of a deployment's router)",
+    )
+    serve.add_argument(
+        "--user",
+        default=os.environ.get("ERLAB_ZENOH_USER"),
+        help="user name for a router that authenticates; the password comes from ERLAB_ZENOH_PASSWORD",
+    )
     serve.add_argument("--prefix", default="erlab/rigs", help="key-expression prefix")
     serve.add_argument("--seed", type=int, default=0)
     serve.add_argument(
@@ -56,7 +68,15 @@ def run_serve(args: argparse.Namespace) -> int:
         raise UsageError(str(exc)) from None
     if args.watchdog < 1:
         raise UsageError("--watchdog must be ≥ 1 sample")
-    peer = ZenohPeer(connect=args.connect, listen=args.listen)
+    if args.user and not os.environ.get("ERLAB_ZENOH_PASSWORD"):
+        raise UsageError(f"--user {args.user}: set its password in ERLAB_ZENOH_PASSWORD")
+    peer = ZenohPeer(
+        connect=args.connect,
+        listen=args.listen,
+        mode=args.mode,
+        user=args.user,
+        password=os.environ.get("ERLAB_ZENOH_PASSWORD"),
+    )
     peer.open()
     if peer.session is None:
         raise UsageError(peer.error or "could not open a Zenoh session")

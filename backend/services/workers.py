@@ -14,7 +14,7 @@ import threading
 import time
 from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from multiprocessing.synchronize import Event as MpEvent
 from pathlib import Path
 from typing import Any
@@ -50,10 +50,14 @@ def summarize(kind: str, data: dict[str, Any]) -> dict[str, Any]:
 
 @dataclass(frozen=True)
 class RigLink:
-    """How a worker reaches rigs: the lab peer's endpoints, the key prefix, the offline timeout, and the
-    real-time priority of its control loop during trials (backend.rigs.realtime; 0 = normal)."""
+    """How a worker reaches rigs: the endpoints to connect to (the lab's own router, or the deployment's)
+    with the Zenoh mode and credentials for them, the key prefix, the offline timeout, and the real-time
+    priority of its control loop during trials (backend.rigs.realtime; 0 = normal)."""
 
     connect: tuple[str, ...] = ()
+    mode: str = "peer"
+    user: str | None = None
+    password: str | None = field(default=None, repr=False)
     prefix: str = "erlab/rigs"
     timeout: float = 1.0
     priority: int = 50
@@ -137,7 +141,7 @@ def _open_rig(rig_id: str, options: dict[str, Any], link: RigLink) -> Any:
     from backend.rigs.remote import RemotePlant
     from backend.zenoh_peer import ZenohPeer
 
-    peer = ZenohPeer(connect=list(link.connect))
+    peer = ZenohPeer(connect=list(link.connect), mode=link.mode, user=link.user, password=link.password)
     peer.open()
     if peer.session is None:
         raise RigOffline(f"rig {rig_id} offline: {peer.error}")

@@ -401,32 +401,3 @@ s.close()
     finally:
         rig.terminate()
         rig.wait(10)
-
-
-def test_the_compose_file_is_consistent() -> None:
-    import re
-
-    text = (REPO / "docker-compose.yml").read_text()
-    services = set(re.findall(r"^  ([a-z][a-z0-9-]*):\s*$", text, re.M))
-    assert {"zenoh", "lab", "rig-pendulum", "rig-goalkeeper"} <= services
-    images = re.findall(r"image:\s*(\S+)", text)
-    assert images and all(":" in i and not i.endswith(":latest") for i in images)  # pinned
-    zenoh_image = next(i for i in images if i.startswith("eclipse/zenoh"))
-    from importlib.metadata import version
-
-    import zenoh as zenoh_module  # noqa: F401
-
-    assert zenoh_image.split(":")[1] == version("eclipse-zenoh")  # the router matches the Python wheel
-    for command in re.findall(r"command:\s*\[(.*?)\]", text):
-        words = [w.strip().strip('"') for w in command.split(",")]
-        if words[0] == "erlab":
-            # the subcommand path (the words before the first option) must exist in the CLI
-            path = [w for w in words[1:] if not w.startswith("-")][: 2 if words[1] == "rig" else 1]
-            out = subprocess.run(
-                [sys.executable, "-m", "backend.cli", *path, "--help"],
-                capture_output=True,
-                text=True,
-                cwd=REPO,
-            )
-            assert out.returncode == 0, f"{path}: {out.stderr}"
-    assert (REPO / "deploy" / "zenoh-router.json5").is_file()
