@@ -18,6 +18,7 @@ from typing import Any
 import pytest
 import yaml
 
+from backend.cli import build_parser
 from tests.backend.test_rigs import wait_online, wait_status
 from tests.conftest import REPO, LabServer, free_port, start_server, stop_server
 
@@ -60,12 +61,9 @@ def test_the_compose_file_is_consistent() -> None:
         assert "zenoh" in services[name]["depends_on"]
         command = services[name]["command"]
         assert command[0] == "erlab"
-        # the subcommand path (the words before the first option) must exist in the CLI
-        path = [w for w in command[1:] if not w.startswith("-")][: 2 if command[1] == "rig" else 1]
-        out = subprocess.run(
-            [sys.executable, "-m", "backend.cli", *path, "--help"], capture_output=True, text=True, cwd=REPO
-        )
-        assert out.returncode == 0, f"{path}: {out.stderr}"
+        # the whole command line parses with the CLI's own parser (argparse exits on a bad one)
+        args = build_parser().parse_args(command[1:])
+        assert callable(args.handler), command
     for mount in services["zenoh"]["volumes"]:
         assert (REPO / mount.split(":")[0]).is_file(), mount
     # every rig logs in as a user of the credentials file, under its own id (the access-control subject)
