@@ -379,7 +379,7 @@ def realtime_pendulum(results: dict[str, Any]) -> list[Claim]:
         ),
         Claim(
             "The controller answers every sample in real time (Ts = 5 ms)",
-            "over all trials: state→action latency p99 (median over trials) and missed deadlines",
+            "over all trials: state→action latency p99 (median over trials), missed deadlines, rig overruns",
             timing,
             "not checked",
             "see benchmarks/realtime.py for the deadline figures on this machine",
@@ -388,7 +388,7 @@ def realtime_pendulum(results: dict[str, Any]) -> list[Claim]:
 
 
 def _timing(results: dict[str, Any]) -> str:
-    p99, missed, samples = [], 0, 0
+    p99, missed, overruns, samples = [], 0, 0, 0
     for entry in results["experiments"].values():
         for run in entry.get("trials", {}).values():
             for trial in run:
@@ -396,10 +396,14 @@ def _timing(results: dict[str, Any]) -> str:
                 if timing.get("latency_ms_p99") is not None:
                     p99.append(timing["latency_ms_p99"])
                 missed += int(timing.get("missed_deadlines") or 0)
+                overruns += int(timing.get("rig_overruns") or 0)
                 samples += int(timing.get("samples") or 0)
     if not p99:
         return "no timing stored"
-    return f"p99 latency median {np.median(p99):.2f} ms; {missed} missed of {samples} samples ({100 * missed / max(samples, 1):.2f}%)"
+    return (
+        f"p99 latency median {np.median(p99):.2f} ms; {missed} missed of {samples} samples"
+        f" ({100 * missed / max(samples, 1):.2f}%); the rigs overran {overruns} times"
+    )
 
 
 CHECKS = {
