@@ -358,13 +358,15 @@ def goalkeeper(results: dict[str, Any]) -> list[Claim]:
 
 def realtime_pendulum(results: dict[str, Any]) -> list[Claim]:
     curves = _curves(results)
-    converged = {n: time_within(curves[n], curves[n]["mean"][-1], 0.05) for n in ER_VARIANTS}
+    # the plateau, not the last point alone: with 4 runs one noisy final evaluation moved the target by 6%
+    converged = {n: time_within(curves[n], float(np.mean(curves[n]["mean"][-3:])), 0.05) for n in ER_VARIANTS}
     others = [converged[n] for n in ("er-q-samples", "er-sarsa-samples", "er-sarsa-trajectories")]
     timing = _timing(results)
     return [
         Claim(
             "ER learns the real-time swing-up within about 100 s of interaction (Fig. 8)",
-            "time for the mean to get within 5% of its final value: ER-Q samples and both ER-SARSA ≤ 150 s",
+            "time for the mean to get within 5% of its plateau (the mean of its last 3 evaluations): "
+            "ER-Q samples and both ER-SARSA ≤ 150 s",
             ", ".join(f"{n} {_t(t)}" for n, t in converged.items()),
             _verdict(all(t is not None and t <= 150 for t in others)),
         ),

@@ -85,7 +85,7 @@ WHY_NOT = {
         "other's min-max bands, so 20 runs do not resolve the difference the paper saw."
     ),
     "ER-Q-learning on trajectories learns slower": (
-        "On the emulated rig all four variants converge within 45-60 s. The paper suspected the real rig's "
+        "On the emulated rig ER-Q on trajectories converges no slower than the others. The paper suspected the real rig's "
         "noise or its non-uniform start states; the emulation has both (sensor noise, ±u_max starts) but not "
         "the real rig's unmodelled effects, which remain the likely cause."
     ),
