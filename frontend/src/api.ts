@@ -74,6 +74,13 @@ export interface TrajectoryData {
   outcome: string | null;
   timing: Record<string, number | null> | null;
 }
+export interface TrajectorySummary {
+  l: number;
+  first_k: number;
+  length: number;
+  outcome: string | null;
+  timing: Record<string, number | null> | null;
+}
 export interface Experiment {
   id: number;
   name: string;
@@ -144,6 +151,7 @@ export const api = {
   curve: (id: number, since = -1) => request<CurvePoint[]>("GET", `/api/sessions/${id}/curve?since=${since}`),
   policy: (id: number, resolution = 60) => request<PolicyMap>("GET", `/api/sessions/${id}/policy?resolution=${resolution}`),
   trajectory: (id: number, l: number) => request<TrajectoryData>("GET", `/api/sessions/${id}/trajectories/${l}`),
+  trajectoryList: (id: number) => request<TrajectorySummary[]>("GET", `/api/sessions/${id}/trajectories`),
   samples: (id: number, offset: number, limit: number) =>
     request<{ total: number; samples: { x: number[][] } }>("GET", `/api/sessions/${id}/samples?offset=${offset}&limit=${limit}`),
   createExperiment: (body: { name: string; plant: string; algorithms: string[]; runs: number; trajectories?: number; params: Record<string, unknown> }) =>

@@ -315,6 +315,9 @@ def test_a_rig_in_the_form_timing_on_the_page_and_the_3d_view_following_it(page:
                 time.sleep(0.2)
             assert client.get("/api/viewer").json()["playing"]["what"] == "live"
             expect(page.locator("#session-status")).to_have_text("finished", timeout=120_000)
+            # the timing of every trial, drawn: one point per trial of the six
+            expect(page.locator("#timing-history")).to_have_attribute("data-trials", "6", timeout=30_000)
+            expect(page.locator("#timing-history canvas")).to_have_count(1)
             shot(page, "rig-session")
     finally:
         rig.terminate()

@@ -57,7 +57,13 @@ export class CurveChart {
 }
 
 /** Series over time, one line each (a trajectory's states, actions, rewards). */
-export function lineChart(target: HTMLElement, title: string, t: number[], series: { label: string; values: number[] }[], width = 640): uPlot {
+export function lineChart(
+  target: HTMLElement,
+  title: string,
+  t: number[],
+  series: { label: string; values: number[] }[],
+  { width = 640, xLabel = "t [s]" }: { width?: number; xLabel?: string } = {},
+): uPlot {
   target.replaceChildren();
   return new uPlot(
     {
@@ -65,7 +71,7 @@ export function lineChart(target: HTMLElement, title: string, t: number[], serie
       width,
       height: 180,
       scales: { x: { time: false } },
-      axes: [{ label: "t [s]" }, { size: 60 }],
+      axes: [{ label: xLabel }, { size: 60 }],
       series: [{}, ...series.map((s, i) => ({ label: s.label, stroke: color(i), width: 1.5 }))],
     },
     [t, ...series.map((s) => s.values)] as uPlot.AlignedData,

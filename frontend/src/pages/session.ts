@@ -1,4 +1,4 @@
-import { api, type Session, type StreamMessage } from "../api";
+import { api, type Session, type StreamMessage, type TrajectorySummary } from "../api";
 import { CurveChart, lineChart } from "../components/charts";
 import { el, fmt } from "../components/dom";
 import { drawPolicy } from "../components/heatmap";
@@ -48,6 +48,7 @@ export async function sessionPage(root: HTMLElement, id: number): Promise<() => 
   const rollout = el("button", { id: "view-rollout" }, "greedy rollout from the first X0 state");
   const live = el("button", { id: "view-live" }, "follow the running trial");
   const timingBox = el("div", { id: "rig-timing", class: "stats" });
+  const timingHistory = el("div", { id: "timing-history" });
   const viewerNote = el("span", { id: "viewer-note", class: "caption" });
   const viewerBox = el("div", { class: "viewer" }, el("h3", {}, "3D view"), el("div", { class: "controls" }, replay, rollout, live, viewerNote), viewerFrame);
   const cameraBox = el("div", { class: "camera" }, el("h3", {}, "Camera (detected ball and θ_b)"), el("div", { class: "camera-stack" }, camera, overlay));
@@ -60,6 +61,7 @@ export async function sessionPage(root: HTMLElement, id: number): Promise<() => 
     curveBox,
     el("div", { class: "maps" }, el("div", {}, el("h3", {}, "Greedy policy"), actionCanvas), el("div", {}, el("h3", {}, "max Q"), qCanvas)),
     mapLabel,
+    timingHistory,
     el("h3", {}, "Latest trajectory"),
     timingBox,
     trajBox,
@@ -117,6 +119,24 @@ export async function sessionPage(root: HTMLElement, id: number): Promise<() => 
       mapLabel.textContent = "no policy yet";
     }
   };
+  // the rig's timing over the whole session: one point per trial
+  const refreshTimingHistory = async () => {
+    const timed = (await api.trajectoryList(id)).filter((t) => t.timing !== null);
+    if (timed.length < 2) return;
+    const value = (t: TrajectorySummary, key: string) => Number(t.timing?.[key] ?? 0);
+    lineChart(
+      timingHistory,
+      "rig timing per trial",
+      timed.map((t) => t.l),
+      [
+        { label: "latency p99 [ms]", values: timed.map((t) => value(t, "latency_ms_p99")) },
+        { label: "missed deadlines", values: timed.map((t) => value(t, "missed_deadlines")) },
+        { label: "rig overruns", values: timed.map((t) => value(t, "rig_overruns")) },
+      ],
+      { xLabel: "trial" },
+    );
+    timingHistory.dataset.trials = String(timed.length);
+  };
   let shownTrajectory = 0;
   const refreshTrajectory = async (l: number) => {
     if (l < shownTrajectory) return;
@@ -124,6 +144,7 @@ export async function sessionPage(root: HTMLElement, id: number): Promise<() => 
     const t = await api.trajectory(id, l);
     if (l < shownTrajectory) return; // a newer one was asked for while this one loaded
     if (t.timing) {
+      void refreshTimingHistory();
       const ms = (v: number | null | undefined) => (v === null || v === undefined ? "–" : `${v.toFixed(2)} ms`);
       timingBox.replaceChildren(
         el("span", {}, `rig timing, trial ${l}:`),
