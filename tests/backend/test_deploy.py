@@ -19,7 +19,7 @@ import pytest
 import yaml
 
 from backend.cli import build_parser
-from tests.backend.test_rigs import wait_online, wait_status
+from tests.backend.test_rigs import teleport_session, wait_online, wait_status
 from tests.conftest import REPO, LabServer, free_port, start_server, stop_server
 
 COMPOSE: dict[str, Any] = yaml.safe_load((REPO / "docker-compose.yml").read_text())
@@ -121,14 +121,7 @@ def test_the_compose_arrangement_runs_a_realtime_session(deployment: Deployment)
             listed = wait_online(client, "rig-pendulum")  # liveliness through the router's ACL
             assert listed is not None and listed["name"] == "pendulum"
             created = client.post(
-                "/api/sessions",
-                json={
-                    "plant": "pendulum",
-                    "algorithm": "er-q-samples",
-                    "trajectories": 2,
-                    "params": {"T": 100, "eval_every": 2},
-                    "source": {"rig": "rig-pendulum", "teleport": True},
-                },
+                "/api/sessions", json=teleport_session("rig-pendulum", 2, T=100, eval_every=2)
             )
             assert created.status_code == 201, created.text
             sid = created.json()["id"]

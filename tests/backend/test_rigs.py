@@ -61,6 +61,17 @@ def wait_status(
     raise AssertionError(f"session {sid} did not reach {statuses}: {body}")
 
 
+def teleport_session(rig_id: str, trajectories: int, **params: int) -> dict[str, Any]:
+    """The body of an ER-Q session on a pendulum rig that places each start state ("teleport")."""
+    return {
+        "plant": "pendulum",
+        "algorithm": "er-q-samples",
+        "trajectories": trajectories,
+        "params": params,
+        "source": {"rig": rig_id, "teleport": True},
+    }
+
+
 def test_protocol_round_trips_and_refuses_malformed_messages() -> None:
     data = p.encode_state(7, 1.5, np.array([0.1, -2.0]), p.FLAG_TRIAL_ENDED, "caught")
     msg = p.decode_state(data, 2)
@@ -86,13 +97,7 @@ def test_a_realtime_pendulum_session_runs_with_timing_statistics(server: LabServ
         with server.client() as client:
             listed = wait_online(client, "pend1")
             assert listed is not None and listed["name"] == "pendulum" and listed["protocol"] == 1
-            body = {
-                "plant": "pendulum",
-                "algorithm": "er-q-samples",
-                "trajectories": 3,
-                "params": {"T": 100, "eval_every": 3},
-                "source": {"rig": "pend1", "teleport": True},
-            }
+            body = teleport_session("pend1", 3, T=100, eval_every=3)
             created = client.post("/api/sessions", json=body)
             assert created.status_code == 201, created.text
             sid = created.json()["id"]
@@ -138,13 +143,7 @@ def test_the_rig_killed_mid_trial_pauses_the_session_and_it_resumes(server: LabS
     rig = start_rig(server, "pendulum", "pend2")
     with server.client() as client:
         wait_online(client, "pend2")
-        body = {
-            "plant": "pendulum",
-            "algorithm": "er-q-samples",
-            "trajectories": 8,
-            "params": {"T": 200, "eval_every": 100},
-            "source": {"rig": "pend2", "teleport": True},
-        }
+        body = teleport_session("pend2", 8, T=200, eval_every=100)
         sid = client.post("/api/sessions", json=body).json()["id"]
         client.post(f"/api/sessions/{sid}/start")
         deadline = time.monotonic() + 120
@@ -367,13 +366,7 @@ def test_stop_puts_the_rig_in_safe_mode_at_once(server: LabServer) -> None:
     try:
         with server.client() as client:
             wait_online(client, "pend3")
-            body = {
-                "plant": "pendulum",
-                "algorithm": "er-q-samples",
-                "trajectories": 50,
-                "params": {"eval_every": 100},
-                "source": {"rig": "pend3", "teleport": True},
-            }
+            body = teleport_session("pend3", 50, eval_every=100)
             sid = client.post("/api/sessions", json=body).json()["id"]
             client.post(f"/api/sessions/{sid}/start")
             deadline = time.monotonic() + 60
