@@ -20,7 +20,8 @@ from backend.rigs.directory import RigDirectory
 from backend.rigs.realtime import RealtimeScheduling
 from backend.services.hub import EventHub
 from backend.services.viewer import PlantViewer
-from backend.services.workers import RigLink, WorkerPool
+from backend.services.worker_process import RigLink
+from backend.services.workers import WorkerPool
 from backend.state import LabState
 from backend.zenoh_peer import ZenohPeer
 from storage import Repository

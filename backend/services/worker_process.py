@@ -1,0 +1,179 @@
+"""What runs inside a learner worker process: open the session (and its rig, for a real plant), run
+Algorithm 1 step by step until it finishes or is paused or stopped, record every event in storage, and
+send each event's summary (and a ≤ 30 Hz state feed) back over the pool's queue."""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import time
+from dataclasses import dataclass, field
+from multiprocessing.synchronize import Event as MpEvent
+from typing import Any
+
+from backend.frames import jpeg_base64
+from backend.rigs.remote import RigError, RigOffline
+from storage import Repository
+
+
+def summarize(kind: str, data: dict[str, Any]) -> dict[str, Any]:
+    """What goes over the wire for an event (no sample arrays)."""
+    if kind == "trajectory":
+        traj = data["trajectory"]
+        return {
+            "l": traj.l,
+            "length": traj.length,
+            "outcome": traj.outcome,
+            "return": data["return"],
+            "interaction_time": data["interaction_time"],
+            "samples": data["samples"],
+            "ended_at": data["ended_at"],
+        }
+    if kind == "evaluation":
+        return {k: data[k] for k in ("trajectory", "interaction_time", "return") if k in data}
+    if kind == "stage":
+        return {k: v for k, v in data.items() if isinstance(v, int | float | str)}
+    return data
+
+
+@dataclass(frozen=True)
+class RigLink:
+    """How a worker reaches rigs: the endpoints to connect to (the lab's own router, or the deployment's)
+    with the Zenoh mode and credentials for them, the key prefix, the offline timeout, and the real-time
+    priority of its control loop during trials (backend.rigs.realtime; 0 = normal)."""
+
+    connect: tuple[str, ...] = ()
+    mode: str = "peer"
+    user: str | None = None
+    password: str | None = field(default=None, repr=False)
+    prefix: str = "erlab/rigs"
+    timeout: float = 1.0
+    priority: int = 50
+
+
+def worker_main(
+    db_path: str, session_id: int, pause: MpEvent, stop: MpEvent, events: Any, link: RigLink | None = None
+) -> None:
+    """Run or resume one session until it finishes, or pause/stop is asked (checked between steps)."""
+    from backend.recording import Recorder, load_session
+
+    # Learning is batch work: let the server, its streams and real-time rig loops go first.
+    with contextlib.suppress(OSError):
+        os.nice(5)
+    repo = Repository(db_path)
+    remote = None
+    try:
+        rec = repo.get_session(session_id)
+        plant = None
+        eval_states = None
+        if rec.source.startswith("rig:"):
+            remote = _open_rig(rec.source[4:], rec.config.get("rig", {}), link or RigLink())
+            plant = remote
+            if remote.spec.x0_eval_real is not None:
+                eval_states = remote.spec.x0_eval_real  # the paper's real-system evaluation set
+        session = load_session(repo, session_id, plant)
+        if eval_states is not None:
+            session.eval_states = eval_states
+        if remote is not None:
+            session.warm_up()
+        repo.discard_after(session_id, session.l)
+        repo.set_status(session_id, "running")
+        events.put(("status", session_id, {"status": "running", "trajectories": session.l}))
+        recorder = Recorder(repo, session_id, session)
+        session.observer = _StateFeed(session_id, session, events)
+        if hasattr(session.learner, "progress"):
+            session.learner.progress = lambda fraction: events.put(
+                ("stage_progress", session_id, {"l": session.l, "fraction": fraction})
+            )
+        final = "finished"
+        while not session.done:
+            if stop.is_set():
+                final = "stopped"
+                break
+            if pause.is_set():
+                final = "paused"
+                break
+
+            def forward(event: Any) -> None:
+                recorder(event)
+                events.put((event.kind, session_id, summarize(event.kind, event.data)))
+
+            session.step(forward)
+            recorder.snapshot()
+            events.put(
+                ("snapshot", session_id, {"l": session.l, "interaction_time": session.interaction_time})
+            )
+        repo.set_status(session_id, final)
+        events.put(("status", session_id, {"status": final, "trajectories": session.l}))
+    except RigOffline as exc:
+        # committed trajectories stay; the trial that was running is not stored (it had no learning stage)
+        repo.set_status(session_id, "paused", error=str(exc))
+        events.put(("status", session_id, {"status": "paused", "error": str(exc)}))
+    except Exception as exc:  # a failing session must say why, not take the pool down
+        reason = f"{type(exc).__name__}: {exc}"
+        try:
+            repo.set_status(session_id, "failed", error=reason)
+        finally:
+            events.put(("status", session_id, {"status": "failed", "error": reason}))
+    finally:
+        if remote is not None:
+            remote.go_safe_quietly()
+            with contextlib.suppress(Exception):
+                remote.close()
+                remote.session.close()  # an open Zenoh session would keep the process from exiting
+        repo.close()
+
+
+def _open_rig(rig_id: str, options: dict[str, Any], link: RigLink) -> Any:
+    from backend.rigs.realtime import RealtimeScheduling
+    from backend.rigs.remote import RemotePlant
+    from backend.zenoh_peer import ZenohPeer
+
+    peer = ZenohPeer(connect=list(link.connect), mode=link.mode, user=link.user, password=link.password)
+    peer.open()
+    if peer.session is None:
+        raise RigOffline(f"rig {rig_id} offline: {peer.error}")
+    try:
+        return RemotePlant(
+            peer.session,
+            rig_id,
+            prefix=link.prefix,
+            timeout=link.timeout,
+            teleport=bool(options.get("teleport", False)),
+            realtime=RealtimeScheduling(link.priority),
+        )
+    except RigOffline:
+        raise
+    except Exception as exc:
+        raise RigError(f"rig {rig_id}: {exc}") from exc
+
+
+class _StateFeed:
+    """The live plant state (and camera frame) of the running trial, at most FEED_HZ messages a second."""
+
+    FEED_HZ = 30.0
+
+    def __init__(self, session_id: int, session: Any, events: Any) -> None:
+        self.session_id = session_id
+        self.session = session
+        self.events = events
+        self.last = 0.0
+
+    def __call__(self, tau: int, x: Any, u: Any, r: float, info: dict[str, Any]) -> None:
+        now = time.monotonic()
+        if now - self.last < 1.0 / self.FEED_HZ:
+            return
+        self.last = now
+        message: dict[str, Any] = {
+            "l": self.session.l + 1,
+            "tau": tau,
+            "x": x.tolist(),
+            "u": u.tolist(),
+            "r": r,
+            "t": time.time(),
+        }
+        frame = info.get("frame")
+        if frame is not None:
+            message["frame_jpeg"] = jpeg_base64(frame)
+            message["ball_visible"] = bool(info.get("ball_visible", False))
+        self.events.put(("state", self.session_id, message))
