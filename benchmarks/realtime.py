@@ -55,6 +55,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description="real-time control latency over Zenoh")
     parser.add_argument("--seconds", type=float, default=60)
     parser.add_argument("--json", action="store_true")
+    parser.add_argument("--stall-ms", type=float, default=2.0, help="the stall probe's threshold [ms]")
     args = parser.parse_args()
     trials = max(1, round(args.seconds / 1.5))
     probe = subprocess.Popen(
@@ -63,6 +64,8 @@ def main() -> None:
             str(Path(__file__).with_name("stall_probe.py")),
             "--seconds",
             str(args.seconds + 40),
+            "--threshold",
+            str(args.stall_ms),
             "--json",
         ],
         stdout=subprocess.PIPE,
@@ -139,7 +142,7 @@ def main() -> None:
         "latency_ms_p99_median_trial": p99,
         "latency_ms_p99_worst_trial": worst,
         "missed_deadlines": missed,
-        "missed_during_machine_stall": f"{in_stall} of {len(missed_at)}",
+        "miss_events_during_machine_stall": f"{in_stall} of {len(missed_at)}",
         "rig_overruns": overruns,
         "jitter_ms_max": jitter,
         "machine_stalls": stalls,
@@ -161,7 +164,10 @@ def main() -> None:
     print(f"  rig overruns (the rig itself woke late; emulated time paused): {overruns}")
     shown = {k: v for k, v in stalls.items() if k not in ("stall_ms", "stall_ended_at")}
     print(f"  machine stalls seen by a real-time probe thread meanwhile: {shown}")
-    print(f"  missed deadlines within 10 ms of a machine stall: {in_stall} of {len(missed_at)}")
+    print(
+        f"  miss events (a late action, or states skipped at once) within 10 ms of a machine stall:"
+        f" {in_stall} of {len(missed_at)}"
+    )
     print(
         f"  baseline, bare loop without learner or service: worst trial p99 {base['latency_ms_p99_worst_trial']:.3f} ms, missed {base['missed_deadlines']} of {base['samples']}"
     )
