@@ -65,7 +65,9 @@ class Recorder:
                 self.session_id, to_block(traj), outcome=traj.outcome, timing=traj.timing
             )
         elif event.kind == "evaluation":
-            extra: dict[str, Any] = {k: event.data[k] for k in ("horizon", "outcomes") if k in event.data}
+            extra: dict[str, Any] = {
+                k: event.data[k] for k in ("horizon", "outcomes", "timing") if k in event.data
+            }
             self.repo.add_evaluation(
                 self.session_id,
                 l=event.l,

@@ -114,6 +114,12 @@ def main() -> None:
                 client.get(f"/api/sessions/{sid}/trajectories/{l}").json()["timing"]
                 for l in range(1, status["progress"]["trajectories"] + 1)
             ]
+            # the greedy evaluation rollouts (before the first trial and after the last) ran on the rig too
+            eval_timings = [
+                t
+                for e in client.get(f"/api/sessions/{sid}/evaluations").json()
+                for t in e.get("timing") or []
+            ]
         finally:
             rig.terminate()
             rig.wait(10)
@@ -127,7 +133,9 @@ def main() -> None:
     worst = float(max(t["latency_ms_p99"] for t in timings))
     missed = int(sum(t["missed_deadlines"] for t in timings))
     overruns = int(sum(t.get("rig_overruns") or 0 for t in timings))
-    missed_at = [m for t in timings for m in t.get("missed_at_rig_time") or []]
+    eval_samples = int(sum(t["samples"] for t in eval_timings))
+    eval_missed = int(sum(t["missed_deadlines"] for t in eval_timings))
+    missed_at = [m for t in timings + eval_timings for m in t.get("missed_at_rig_time") or []]
     # a miss "during a stall" shows its state within 2 Ts of the end of a stall the probe saw
     ends = np.array(stalls.get("stall_ended_at") or [np.inf])
     in_stall = sum(bool(np.any(np.abs(ends - m) <= 0.010)) for m in missed_at)
@@ -143,6 +151,11 @@ def main() -> None:
         "latency_ms_p99_worst_trial": worst,
         "missed_deadlines": missed,
         "miss_events_during_machine_stall": f"{in_stall} of {len(missed_at)}",
+        "evaluation_rollouts": {
+            "rollouts": len(eval_timings),
+            "samples": eval_samples,
+            "missed_deadlines": eval_missed,
+        },
         "rig_overruns": overruns,
         "jitter_ms_max": jitter,
         "machine_stalls": stalls,
@@ -160,6 +173,9 @@ def main() -> None:
     )
     print(
         f"  missed deadlines {missed} of {samples} ({100 * missed / max(samples, 1):.2f}%), worst period jitter {jitter:.2f} ms"
+    )
+    print(
+        f"  evaluation rollouts on the rig: {len(eval_timings)}, missed deadlines {eval_missed} of {eval_samples}"
     )
     print(f"  rig overruns (the rig itself woke late; emulated time paused): {overruns}")
     shown = {k: v for k, v in stalls.items() if k not in ("stall_ms", "stall_ended_at")}

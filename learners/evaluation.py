@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numba
 import numpy as np
@@ -71,6 +72,8 @@ class Evaluation:
     returns: FloatArray
     horizon: int
     outcomes: list[str | None] | None = None
+    timing: list[dict[str, Any]] | None = None
+    """Per start state, what a real-time plant's ``finish_trial`` reported (rigs only)."""
 
 
 def evaluate(
@@ -102,6 +105,7 @@ def evaluate(
     rng = rng if rng is not None else np.random.default_rng(0)
     returns = np.zeros(len(X0))
     outcomes: list[str | None] = []
+    timing: list[dict[str, Any]] = []
     for j, x0 in enumerate(X0):
         x = plant.reset(rng, np.asarray(x0, dtype=np.float64))
         discount, acc, outcome = 1.0, 0.0, None
@@ -115,7 +119,9 @@ def evaluate(
                 break
         finish = getattr(plant, "finish_trial", None)
         if finish is not None:
-            finish()
+            stats = finish()
+            if stats is not None:
+                timing.append(stats)
         returns[j] = acc
         outcomes.append(outcome)
-    return Evaluation(float(returns.mean()), returns, H, outcomes)
+    return Evaluation(float(returns.mean()), returns, H, outcomes, timing or None)

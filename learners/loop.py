@@ -251,6 +251,8 @@ class LearningSession:
         data: dict[str, Any] = {**point, "returns": ev.returns.tolist(), "horizon": ev.horizon}
         if ev.outcomes is not None:
             data["outcomes"] = ev.outcomes
+        if ev.timing is not None:
+            data["timing"] = ev.timing
         return Event("evaluation", self.l, data)
 
     def run(self, on_event: Callable[[Event], None] | None = None) -> list[dict[str, float]]:

@@ -113,6 +113,10 @@ def test_a_realtime_pendulum_session_runs_with_timing_statistics(server: LabServ
             assert "missed_deadlines" in timing and "jitter_ms_max" in timing and "rig_overruns" in timing
             curve = client.get(f"/api/sessions/{sid}/curve").json()
             assert [c["trajectory"] for c in curve] == [0, 3]
+            # the evaluation rollouts ran on the rig in real time too: one timing record per start state
+            evaluations = client.get(f"/api/sessions/{sid}/evaluations").json()
+            assert [len(e["timing"]) for e in evaluations] == [4, 4]  # the real-system X0
+            assert all(t["samples"] > 0 and "missed_deadlines" in t for e in evaluations for t in e["timing"])
     finally:
         rig.terminate()
         rig.wait(10)
