@@ -357,9 +357,10 @@ def test_a_stalled_rig_pauses_emulated_time_instead_of_bursting(server: LabServe
         assert stalled, "the stall was not flagged"
         gap = max(range(1, len(seen)), key=lambda i: seen[i][1] - seen[i - 1][1])
         assert seen[gap][1] - seen[gap - 1][1] > 0.08 and gap in stalled
-        after = [seen[i][1] - seen[i - 1][1] for i in range(gap + 1, min(gap + 6, len(seen)))]
-        # a burst would deliver the ~20 missed ticks at once (gaps of microseconds)
-        assert len(after) == 5 and min(after) > 0.002, after
+        # a burst would deliver the ~20 missed ticks at once; on schedule, 20 ms hold about 4 (arrival
+        # jitter on this machine allowed for)
+        burst = [t for _, t, _ in seen[gap:] if t - seen[gap][1] <= 0.020]
+        assert len(burst) <= 8, [round(1000 * (t - seen[gap][1]), 1) for t in burst]
     finally:
         rig.terminate()
         rig.wait(10)

@@ -83,18 +83,28 @@ def test_create_a_session_from_the_form_and_watch_it_learn(page: Page, server: L
 
 
 def test_the_policy_map_changes_as_learning_goes_on(page: Page, server: LabServer) -> None:
-    with server.client() as client:
-        sid = client.post("/api/sessions", json={"plant": "pendulum", "algorithm": "er-q-trajectories", "trajectories": 30, "params": {"eval_every": 1}}).json()["id"]
+    client = server.client()
+    body = {"plant": "pendulum", "algorithm": "er-q-trajectories", "trajectories": 100, "params": {"eval_every": 10}}
+    sid = client.post("/api/sessions", json=body).json()["id"]
     page.goto(f"{server.url}/#/session/{sid}")
     page.click("button[data-action=start]")
+    # a whole run takes a few seconds now: pause it early, so an early map is surely drawn before the end
+    deadline = time.monotonic() + 60
+    while client.get(f"/api/sessions/{sid}").json()["progress"]["trajectories"] < 2:
+        assert time.monotonic() < deadline
+        time.sleep(0.02)
+    client.post(f"/api/sessions/{sid}/pause")
+    expect(page.locator("#session-status")).to_have_text("paused", timeout=60_000)
     canvas = page.locator("#policy-map")
     page.wait_for_function("() => document.querySelector('#policy-map').dataset.l !== undefined", timeout=60_000)
     early_l = int(canvas.get_attribute("data-l") or 0)
     early = canvas.get_attribute("data-signature")
-    assert early_l < 30
+    assert early_l < 100
+    client.post(f"/api/sessions/{sid}/resume")
     expect(page.locator("#session-status")).to_have_text("finished", timeout=120_000)
-    expect(canvas).to_have_attribute("data-l", "30", timeout=20_000)
+    expect(canvas).to_have_attribute("data-l", "100", timeout=20_000)
     assert canvas.get_attribute("data-signature") != early
+    client.close()
 
 
 def test_a_validation_error_shows_at_its_field(page: Page, server: LabServer) -> None:
