@@ -90,6 +90,10 @@ export async function sessionPage(root: HTMLElement, id: number): Promise<() => 
       el("span", { id: "latest-return" }, `latest return ${fmt(p.latest_return, 2)}`),
       ...(session.error ? [el("span", { class: "error" }, session.error)] : []),
     );
+    // The buttons are rebuilt only when the status changes: rebuilt on every progress message, a button
+    // (the emergency stop among them) could be replaced under the pointer between press and release.
+    if (controls.dataset.status === session.status) return;
+    controls.dataset.status = session.status;
     const actions: Record<string, string[]> = {
       created: ["start"], queued: ["pause", "stop"], running: ["pause", "stop"], paused: ["resume", "stop"], interrupted: ["resume", "stop"],
     };
