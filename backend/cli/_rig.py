@@ -68,14 +68,11 @@ def run_serve(args: argparse.Namespace) -> int:
         raise UsageError(str(exc)) from None
     if args.watchdog < 1:
         raise UsageError("--watchdog must be ≥ 1 sample")
-    if args.user and not os.environ.get("ERLAB_ZENOH_PASSWORD"):
+    password = os.environ.get("ERLAB_ZENOH_PASSWORD")  # not an option: argv is visible to every user
+    if args.user and not password:
         raise UsageError(f"--user {args.user}: set its password in ERLAB_ZENOH_PASSWORD")
     peer = ZenohPeer(
-        connect=args.connect,
-        listen=args.listen,
-        mode=args.mode,
-        user=args.user,
-        password=os.environ.get("ERLAB_ZENOH_PASSWORD"),
+        connect=args.connect, listen=args.listen, mode=args.mode, user=args.user, password=password
     )
     peer.open()
     if peer.session is None:

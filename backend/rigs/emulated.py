@@ -165,7 +165,7 @@ class EmulatedRig:
 
     def _pause_for_stall(self, late: float) -> float:
         """The rig woke ``late`` seconds after its tick: its own process, or the whole machine, was stalled
-        (this VM's host deschedules both vCPUs for 10–20 ms at times, benchmarks/realtime.py). A physical
+        (this VM's host deschedules a vCPU for 2–110 ms, benchmarks/stall_probe.py). A physical
         plant would have moved on; an emulated one stands still with its clock, so emulated time pauses for
         the stall — the lab, stalled with it, gets back the part of the period it lost (at most ``late``,
         at most one Ts) — and the schedule restarts from now instead of catching up with a burst of

@@ -83,11 +83,7 @@ class RemotePlant:
         self._pub = session.declare_publisher(self.keys["action"])
         self._k = 0
         self._x = np.zeros(self.spec.state_dim)
-        self._latencies: list[float] = []
-        self._arrivals: list[float] = []
-        self._missed = 0
-        self._missed_at: list[float] = []  # rig time of the state that showed each miss
-        self._overruns = 0
+        self._start_trial_stats()
 
     # --- wire ----------------------------------------------------------------------------------------
     def _query(self, what: str, payload: dict[str, Any] | None) -> dict[str, Any]:
@@ -168,8 +164,7 @@ class RemotePlant:
                     if reacher.reached(self._x):
                         break
                     self._drive(np.array([reacher.action(self._x)]))
-        self._latencies, self._arrivals, self._missed, self._overruns = [], [], 0, 0
-        self._missed_at = []
+        self._start_trial_stats()
         return self._x.copy()
 
     def _drive(self, u: np.ndarray) -> p.StateMessage:
@@ -197,6 +192,13 @@ class RemotePlant:
         reward = -float(x @ (self.spec.reward_state_weights * x) + u @ (self.spec.reward_action_weights * u))
         terminated = bool(msg.flags & p.FLAG_TRIAL_ENDED)
         return msg.state.copy(), reward, terminated, {"outcome": msg.outcome, "flags": msg.flags, "k": msg.k}
+
+    def _start_trial_stats(self) -> None:
+        self._latencies: list[float] = []
+        self._arrivals: list[float] = []
+        self._missed = 0
+        self._missed_at: list[float] = []  # rig time of the state that showed each miss
+        self._overruns = 0
 
     def _note_missed(self, count: int, rig_time: float) -> None:
         self._missed += count

@@ -101,16 +101,16 @@ def deployment(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Deployment]
     router.communicate("", timeout=10)
 
 
-def start_compose_rig(deployment: Deployment, name: str) -> subprocess.Popen[bytes]:
+def compose_rig(deployment: Deployment, name: str) -> tuple[list[str], dict[str, str]]:
+    """A rig service's command line (endpoint moved to loopback) and its environment."""
     service = COMPOSE["services"][name]
     command = [moved(w, deployment.endpoint) for w in service["command"]]
-    return subprocess.Popen(
-        [sys.executable, "-m", "backend.cli", *command[1:]],
-        cwd=REPO,
-        env={**os.environ, **service["environment"]},
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-    )
+    return [sys.executable, "-m", "backend.cli", *command[1:]], {**os.environ, **service["environment"]}
+
+
+def start_compose_rig(deployment: Deployment, name: str) -> subprocess.Popen[bytes]:
+    command, env = compose_rig(deployment, name)
+    return subprocess.Popen(command, cwd=REPO, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
 
 
 def test_the_compose_arrangement_runs_a_realtime_session(deployment: Deployment) -> None:
@@ -196,13 +196,12 @@ def test_the_router_lets_a_rig_speak_only_for_itself(deployment: Deployment) -> 
 
 
 def test_a_rig_with_a_wrong_password_is_refused_clearly(deployment: Deployment) -> None:
-    service = COMPOSE["services"]["rig-goalkeeper"]
-    command = [moved(w, deployment.endpoint) for w in service["command"]]
+    command, env = compose_rig(deployment, "rig-goalkeeper")
     started = time.monotonic()
     out = subprocess.run(
-        [sys.executable, "-m", "backend.cli", *command[1:]],
+        command,
         cwd=REPO,
-        env={**os.environ, "ERLAB_ZENOH_PASSWORD": "not the password"},
+        env={**env, "ERLAB_ZENOH_PASSWORD": "not the password"},
         capture_output=True,
         text=True,
         timeout=60,
