@@ -19,6 +19,7 @@ from backend.config import Settings, get_settings
 from backend.rigs.directory import RigDirectory
 from backend.rigs.realtime import RealtimeScheduling
 from backend.services.hub import EventHub
+from backend.services.rig_control import RigSupervisor
 from backend.services.viewer import PlantViewer
 from backend.services.worker_process import RigLink
 from backend.services.workers import WorkerPool
@@ -58,6 +59,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             prefix=settings.rig_prefix,
             timeout=settings.rig_timeout,
             priority=settings.rig_priority,
+            missed_limit=settings.rig_missed_limit,
         )
         pool = WorkerPool(settings.db_path, repo, hub, size=settings.workers, link=link)
         peer = ZenohPeer(
@@ -85,10 +87,14 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             viewer=viewer,
             rigs=rigs,
         )
+        supervisor = RigSupervisor(app.state.lab)
         try:
             yield
         finally:
+            supervisor.close()
             await asyncio.to_thread(pool.shutdown)
+            if rigs is not None:
+                rigs.close()
             viewer.close()
             peer.close()
             repo.close()

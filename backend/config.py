@@ -57,6 +57,18 @@ class Settings(BaseSettings):
         le=99,
         description="SCHED_FIFO priority of a worker's control loop during a rig trial (0: normal scheduling).",
     )
+    rig_missed_limit: float = Field(
+        default=0.05,
+        ge=0,
+        le=1,
+        description="Fraction of a rig trial's samples whose deadline may be missed before the session pauses "
+        "(this host's own vCPU stalls cause 1-5 misses per 12 000).",
+    )
+    log_level: str = Field(
+        default="info",
+        pattern="^(debug|info|warning|error|critical)$",
+        description="Level of the lab's log lines (lifecycle events, access lines).",
+    )
     workers: int | None = Field(
         default=None, ge=1, le=256, description="Learner worker processes (default: CPU count)."
     )

@@ -27,6 +27,8 @@ def to_block(traj: Trajectory) -> SampleBlock:
         u_index=traj.u_index,
         u_next_index=traj.u_next_index,
         terminal=traj.terminal if traj.terminal is not None else np.zeros(traj.length, np.bool_),
+        applied_differs=traj.applied_differs,
+        fault=traj.fault,
     )
 
 
@@ -41,6 +43,8 @@ def to_trajectory(block: SampleBlock) -> Trajectory:
         r=block.r,
         u_next_index=block.u_next_index,
         terminal=block.terminal,
+        applied_differs=block.applied_differs,
+        fault=block.fault,
     )
 
 
@@ -61,8 +65,11 @@ class Recorder:
     def __call__(self, event: Event) -> None:
         if event.kind == "trajectory":
             traj: Trajectory = event.data["trajectory"]
+            actions = (
+                None if traj.timing is None else ("applied" if traj.applied_differs is not None else "sent")
+            )
             self.repo.add_trajectory(
-                self.session_id, to_block(traj), outcome=traj.outcome, timing=traj.timing
+                self.session_id, to_block(traj), outcome=traj.outcome, timing=traj.timing, actions=actions
             )
         elif event.kind == "evaluation":
             extra: dict[str, Any] = {

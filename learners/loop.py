@@ -36,7 +36,7 @@ Learner = ERLearner | TraceLearner | LSPILearner
 @dataclass
 class Event:
     """Something the session did: ``trajectory`` (samples collected), ``stage`` (learning done),
-    ``evaluation`` (a curve point)."""
+    ``evaluation`` (a curve point), ``fault`` (the plant could not carry out the trial: not learned from)."""
 
     kind: str
     l: int
@@ -109,6 +109,8 @@ class LearningSession:
         self.curve: list[dict[str, float]] = []
         self.wall_learning = 0.0
         self.pruned = 0
+        self.last_fault: str | None = None
+        """The reason the latest trajectory was not learned from (a rig went safe), or None."""
         self.observer: Callable[[int, FloatArray, FloatArray, float, dict[str, Any]], None] | None = None
         """Called after every plant step with (τ, x_{k+1}, u_k, r_{k+1}, info): for live views."""
 
@@ -127,6 +129,12 @@ class LearningSession:
     def _nearest_action(self, u: float) -> int:
         return int(np.argmin(np.abs(self.actions[:, 0] - u)))
 
+    def _applied_index(self, applied: FloatArray) -> int | None:
+        """The index of the action set's member equal to ``applied`` (to 1e-9), or None."""
+        close = np.all(np.abs(self.actions - np.asarray(applied)) <= 1e-9, axis=1)
+        hits = np.flatnonzero(close)
+        return int(hits[0]) if hits.size else None
+
     def _choose(self, x: FloatArray, previous: int, guided: bool) -> tuple[int, bool]:
         if guided and self.guide is not None:
             return self._nearest_action(self.guide(x)), True
@@ -142,27 +150,55 @@ class LearningSession:
         ui, uni = np.zeros(T, np.int64), np.zeros(T, np.int64)
         terminal = np.zeros(T, np.bool_)
         self.learner.begin_trajectory()
+        # an online learner updates during the trial: keep θ to undo it if the plant faults the trial
+        theta_before = self.learner.theta.copy() if self.learner.online else None
         x = self.plant.reset(self.rng)
         a, _ = self._choose(x, -1, guided_steps > 0)
         outcome = None
+        fault: str | None = None
+        verified = False
+        differs = np.zeros(T, np.bool_)
         n = 0
         for tau in range(T):
             x_next, r, term, info = self.plant.step(self.actions[a])
             if self.observer is not None:
                 self.observer(tau, x_next, self.actions[a], r, info)
-            X[tau], U[tau], R[tau], Xn[tau], ui[tau], terminal[tau] = x, self.actions[a], r, x_next, a, term
+            applied = info.get("applied")
+            if applied is not None:
+                # a real plant's word on what it applied (after its clipping, safe mode, watchdog) is what
+                # the sample records; the index follows it when it is one of the action set
+                verified = True
+                a_applied = self._applied_index(applied)
+                differs[tau] = not np.array_equal(applied, self.actions[a])
+                if a_applied is None:
+                    fault = fault or (
+                        f"the plant applied {np.asarray(applied).tolist()}, not an action of the set"
+                    )
+                    a_applied = a
+                U[tau] = applied
+                a = a_applied
+            else:
+                U[tau] = self.actions[a]
+            X[tau], R[tau], Xn[tau], ui[tau], terminal[tau] = x, r, x_next, a, term
+            if tau > 0:
+                uni[tau - 1] = a  # the action taken at x_k, as applied
             # The action at x′ is drawn now: SARSA's u′, and the next sample's u.
             a_next, explored_next = self._choose(x_next, a, tau + 1 < guided_steps)
             uni[tau] = a_next
+            n = tau + 1
+            fault = fault or info.get("fault")
+            if fault is not None:
+                break
             if self.learner.online:
                 self.learner.observe(x, a, r, x_next, a_next, term, explored_next)
-            n = tau + 1
             x, a = x_next, a_next
             if term:
                 outcome = info.get("outcome")
                 break
         finish = getattr(self.plant, "finish_trial", None)
         timing = finish() if finish is not None else None  # a rig goes safe while we learn
+        if fault is not None and theta_before is not None:
+            self.learner.theta = theta_before
         traj = Trajectory(
             l=self.l + 1,
             first_k=self.k,
@@ -176,6 +212,8 @@ class LearningSession:
             outcome=outcome,
             guided_steps=min(guided_steps, n),
             timing=timing,
+            fault=fault,
+            applied_differs=differs[:n] if verified else None,
         )
         return traj
 
@@ -213,7 +251,8 @@ class LearningSession:
         if self.l == 0:
             events.append(self._evaluation_event())
         traj = self.collect()
-        self._remember(traj)
+        if traj.fault is None:
+            self._remember(traj)
         self.l += 1
         self.k += traj.length
         events.append(
@@ -230,6 +269,11 @@ class LearningSession:
                 },
             )
         )
+        if traj.fault is not None:
+            # not learned from: no learning stage, no evaluation; the caller pauses with the reason
+            self.last_fault = traj.fault
+            events.append(Event("fault", self.l, {"fault": traj.fault}))
+            return list(events)
         t0 = time.perf_counter()
         stats = self.learner.end_trajectory(self.memory, self.rng)
         self.wall_learning += time.perf_counter() - t0
@@ -276,9 +320,11 @@ class LearningSession:
         }
 
     def restore(self, snapshot: dict[str, Any], trajectories: list[Trajectory]) -> None:
-        """Load a snapshot and the trajectories collected up to it (in order)."""
+        """Load a snapshot and the trajectories collected up to it (in order); faulted ones stay out of D,
+        as they did when they were collected."""
         for traj in trajectories:
-            self._remember(traj)
+            if traj.fault is None:
+                self._remember(traj)
         self.l, self.k, self.updates = int(snapshot["l"]), int(snapshot["k"]), int(snapshot["updates"])
         self.learner.theta = np.array(snapshot["theta"], dtype=np.float64)
         self.rng.bit_generator.state = snapshot["rng"]

@@ -41,6 +41,11 @@ class Trajectory:
     guided_steps: int = 0
     timing: dict[str, Any] | None = None
     """Timing statistics of a real-time rig trial (latency, jitter, missed deadlines)."""
+    fault: str | None = None
+    """Why the trial is not learned from (a rig went safe or its watchdog fired), or None."""
+    applied_differs: NDArray[np.bool_] | None = None
+    """Per sample, whether the plant applied another action than the one sent; None where the plant does
+    not report what it applied (simulators, protocol-1 rigs)."""
 
     @property
     def length(self) -> int:

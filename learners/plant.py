@@ -26,7 +26,11 @@ class Plant(Protocol):
         ...
 
     def step(self, u: FloatArray) -> tuple[FloatArray, float, bool, dict[str, Any]]:
-        """Apply u for one sample: (next observation, reward, terminated, info)."""
+        """Apply u for one sample: (next observation, reward, terminated, info).
+
+        A real plant may add ``info["applied"]``, the action it really applied (the sample stores that),
+        and ``info["fault"]``, why it could not carry on the trial (the trial ends and is not learned from).
+        """
         ...
 
 

@@ -9,7 +9,19 @@ import numpy as np
 
 from storage.records import SampleBlock
 
-SAMPLE_FIELDS = ("k", "l", "tau", "x", "u", "x_next", "r", "u_index", "u_next_index", "terminal")
+SAMPLE_FIELDS = (
+    "k",
+    "l",
+    "tau",
+    "x",
+    "u",
+    "x_next",
+    "r",
+    "u_index",
+    "u_next_index",
+    "terminal",
+    "applied_differs",
+)
 
 
 def blob(a: np.ndarray, dtype: str) -> bytes:
@@ -36,12 +48,14 @@ def sample_row(session_id: int, block: SampleBlock) -> tuple[Any, ...]:
         blob(block.u_index, "int32"),
         blob(block.u_next_index, "int32"),
         blob(block.terminal, "uint8"),
+        None if block.applied_differs is None else blob(block.applied_differs, "uint8"),
     )
 
 
 def block_from_row(row: tuple[Any, ...]) -> SampleBlock:
-    """A row of (l, first_k, count, state_dim, action_dim, x, u, x_next, r, u_index, u_next_index, terminal)."""
-    l, k0, n, sd, ad, x, u, xn, r, ui, uni, term = row
+    """A row of (l, first_k, count, state_dim, action_dim, x, u, x_next, r, u_index, u_next_index, terminal,
+    applied_differs, fault)."""
+    l, k0, n, sd, ad, x, u, xn, r, ui, uni, term, differs, fault = row
     return SampleBlock(
         l=int(l),
         first_k=int(k0),
@@ -52,6 +66,8 @@ def block_from_row(row: tuple[Any, ...]) -> SampleBlock:
         u_index=array(ui, "int32", (n,)).astype(np.int64),
         u_next_index=array(uni, "int32", (n,)).astype(np.int64),
         terminal=array(term, "uint8", (n,)).astype(np.bool_),
+        applied_differs=None if differs is None else array(differs, "uint8", (n,)).astype(np.bool_),
+        fault=fault,
     )
 
 
@@ -71,4 +87,13 @@ def concatenate(blocks: list[SampleBlock]) -> dict[str, np.ndarray]:
         "u_index": np.concatenate([b.u_index for b in blocks]),
         "u_next_index": np.concatenate([b.u_next_index for b in blocks]),
         "terminal": np.concatenate([b.terminal for b in blocks]),
+        # 1 where a rig applied another action than the lab sent, 0 where it applied it, −1 unknown
+        "applied_differs": np.concatenate(
+            [
+                np.full(b.count, -1, np.int8)
+                if b.applied_differs is None
+                else b.applied_differs.astype(np.int8)
+                for b in blocks
+            ]
+        ),
     }

@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+PAUSE_CAUSES = ("user", "rig", "rig_offline", "rig_conflict", "estop")
 SESSION_STATUSES = ("created", "queued", "running", "paused", "finished", "stopped", "failed", "interrupted")
 
 
@@ -24,6 +25,10 @@ class SampleBlock:
     u_index: NDArray[np.int64]
     u_next_index: NDArray[np.int64]
     terminal: NDArray[np.bool_]
+    applied_differs: NDArray[np.bool_] | None = None
+    """Per sample: the rig applied another action than the lab sent (None: not reported)."""
+    fault: str | None = None
+    """Why the trajectory is kept out of replay (its rig went safe mid-trial), or None."""
 
     @property
     def count(self) -> int:
@@ -37,8 +42,9 @@ class SampleBlock:
             )
         if self.u.ndim != 2 or self.u.shape[0] != n:
             raise ValueError(f"trajectory {self.l}: u must be ({n}, action_dim), got {self.u.shape}")
-        for name in ("u_index", "u_next_index", "terminal"):
-            if getattr(self, name).shape != (n,):
+        for name in ("u_index", "u_next_index", "terminal", "applied_differs"):
+            value = getattr(self, name)
+            if value is not None and value.shape != (n,):
                 raise ValueError(f"trajectory {self.l}: {name} must have {n} entries")
         for name in ("x", "u", "x_next", "r"):
             if not np.all(np.isfinite(getattr(self, name))):
@@ -59,6 +65,9 @@ class SessionRecord:
     started_at: float | None
     finished_at: float | None
     error: str | None
+    paused_by: str | None = None
+    """Why a paused session is paused: 'user', 'rig' (a refusal, a fault, broken timing), 'rig_offline' or
+    'rig_conflict' (these two resume by themselves), 'estop' (its rig was stopped while it waited)."""
     trajectories: int = 0
     samples: int = 0
 

@@ -18,10 +18,17 @@ import numpy as np
 from storage.blobs import array, blob, block_from_row, concatenate, sample_row
 from storage.connection import BUSY_TIMEOUT_MS, open_reader, translate
 from storage.errors import NotFoundError, StorageError
-from storage.records import SESSION_STATUSES, ExperimentRecord, SampleBlock, SessionRecord, Snapshot
+from storage.records import (
+    PAUSE_CAUSES,
+    SESSION_STATUSES,
+    ExperimentRecord,
+    SampleBlock,
+    SessionRecord,
+    Snapshot,
+)
 from storage.writer import Writer
 
-_SESSION_COLUMNS = "id, experiment_id, plant, source, algorithm, config, seed, status, created_at, started_at, finished_at, error"
+_SESSION_COLUMNS = "id, experiment_id, plant, source, algorithm, config, seed, status, created_at, started_at, finished_at, error, paused_by"
 
 
 class Repository:
@@ -112,17 +119,38 @@ class Repository:
 
         return self._writer.run(job)
 
-    def set_status(self, session_id: int, status: str, *, error: str | None = None) -> None:
+    def set_status(
+        self,
+        session_id: int,
+        status: str,
+        *,
+        error: str | None = None,
+        paused_by: str | None = None,
+        unless: tuple[str, ...] = (),
+    ) -> bool:
+        """Set a session's status (and, for 'paused', why). With ``unless``, leave a session whose status is
+        one of those as it is (a worker must not overwrite the server's 'stopped'). True when written."""
         if status not in SESSION_STATUSES:
             raise ValueError(f"status: unknown {status!r}; allowed: {list(SESSION_STATUSES)}")
+        if paused_by is not None and paused_by not in PAUSE_CAUSES:
+            raise ValueError(f"paused_by: unknown {paused_by!r}; allowed: {list(PAUSE_CAUSES)}")
+        if status == "paused" and paused_by is None:
+            paused_by = "user"
 
-        def job(c: sqlite3.Connection) -> None:
+        def job(c: sqlite3.Connection) -> bool:
             now = time.time()
+            guard = f" AND status NOT IN ({', '.join('?' * len(unless))})" if unless else ""
             cur = c.execute(
-                "UPDATE sessions SET status = ?, error = CASE WHEN ? = 'running' THEN NULL ELSE COALESCE(?, error) END "
-                "WHERE id = ?",
-                (status, status, error, session_id),
+                # a pause says its own reason (none for a user's); other statuses keep the last error
+                "UPDATE sessions SET status = ?, error = CASE WHEN ? IN ('running', 'paused') THEN ? "
+                "ELSE COALESCE(?, error) END, paused_by = ? WHERE id = ?" + guard,
+                (status, status, error, error, paused_by, session_id, *unless),
             )
+            exists = (
+                cur.rowcount > 0 or c.execute("SELECT 1 FROM sessions WHERE id = ?", (session_id,)).fetchone()
+            )
+            if cur.rowcount == 0 and unless and exists:
+                return False
             if cur.rowcount == 0:
                 raise NotFoundError(f"session {session_id} does not exist")
             if status == "running":
@@ -136,13 +164,14 @@ class Repository:
                 "INSERT INTO events (session_id, at, level, kind, message) VALUES (?, ?, ?, 'status', ?)",
                 (session_id, now, level, status if error is None else f"{status}: {error}"),
             )
+            return True
 
-        self._writer.run(job)
+        return bool(self._writer.run(job))
 
     def _session(self, row: tuple[Any, ...]) -> SessionRecord:
-        rec = SessionRecord(*row[:12])
+        rec = SessionRecord(*row[:13])
         rec.config = json.loads(row[5])
-        rec.trajectories, rec.samples = int(row[12] or 0), int(row[13] or 0)
+        rec.trajectories, rec.samples = int(row[13] or 0), int(row[14] or 0)
         return rec
 
     def get_session(self, session_id: int) -> SessionRecord:
@@ -204,16 +233,18 @@ class Repository:
         *,
         outcome: str | None = None,
         timing: dict[str, Any] | None = None,
+        actions: str | None = None,
     ) -> None:
-        """A trajectory and all its samples, in one transaction."""
+        """A trajectory and all its samples, in one transaction. ``actions`` says whose word the stored
+        actions are: 'applied' (the rig reported them), 'sent' (the lab's, unverified), None (a simulator)."""
         block.validate()
         row = sample_row(session_id, block)
         start = blob(block.x[0] if block.count else np.zeros(block.x.shape[1]), "float64")
 
         def job(c: sqlite3.Connection) -> None:
             c.execute(
-                "INSERT INTO trajectories (session_id, l, first_k, length, start_state, outcome, timing, created_at) "
-                "VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
+                "INSERT INTO trajectories (session_id, l, first_k, length, start_state, outcome, timing, created_at, "
+                "fault, actions) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
                 (
                     session_id,
                     block.l,
@@ -223,9 +254,11 @@ class Repository:
                     outcome,
                     None if timing is None else json.dumps(timing),
                     time.time(),
+                    block.fault,
+                    actions,
                 ),
             )
-            c.execute("INSERT INTO samples VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)", row)
+            c.execute("INSERT INTO samples VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)", row)
 
         self._writer.run(job)
 
@@ -358,8 +391,9 @@ class Repository:
     def blocks(self, session_id: int, *, from_l: int = 0, to_l: int | None = None) -> list[SampleBlock]:
         """The sample blocks of trajectories from_l ≤ l ≤ to_l, in order."""
         rows = self._read(
-            "SELECT l, first_k, count, state_dim, action_dim, x, u, x_next, r, u_index, u_next_index, terminal "
-            "FROM samples WHERE session_id = ? AND l >= ? AND l <= ? ORDER BY l",
+            "SELECT s.l, s.first_k, s.count, s.state_dim, s.action_dim, s.x, s.u, s.x_next, s.r, s.u_index, "
+            "s.u_next_index, s.terminal, s.applied_differs, t.fault FROM samples s JOIN trajectories t "
+            "ON t.session_id = s.session_id AND t.l = s.l WHERE s.session_id = ? AND s.l >= ? AND s.l <= ? ORDER BY s.l",
             (session_id, from_l, to_l if to_l is not None else 2**62),
         )
         return [block_from_row(row) for row in rows]
@@ -370,13 +404,31 @@ class Repository:
 
     def trajectories(self, session_id: int) -> list[dict[str, Any]]:
         rows = self._read(
-            "SELECT l, first_k, length, outcome, timing FROM trajectories WHERE session_id = ? ORDER BY l",
+            "SELECT l, first_k, length, outcome, timing, fault, actions FROM trajectories WHERE session_id = ? ORDER BY l",
             (session_id,),
         )
         return [
-            {"l": l, "first_k": k, "length": n, "outcome": o, "timing": None if t is None else json.loads(t)}
-            for l, k, n, o, t in rows
+            {
+                "l": l,
+                "first_k": k,
+                "length": n,
+                "outcome": o,
+                "timing": None if t is None else json.loads(t),
+                "fault": fault,
+                "learned_from": fault is None,
+                "actions": actions,
+            }
+            for l, k, n, o, t, fault, actions in rows
         ]
+
+    def paused_by(self, causes: tuple[str, ...]) -> list[SessionRecord]:
+        """Paused sessions whose pause has one of these causes (indexed)."""
+        rows = self._read(
+            f"SELECT {_SESSION_COLUMNS}, 0, 0 FROM sessions WHERE status = 'paused' AND paused_by IN "
+            f"({', '.join('?' * len(causes))}) ORDER BY id",
+            causes,
+        )
+        return [self._session(r) for r in rows]
 
     def discard_after(self, session_id: int, l: int) -> int:
         """Delete the trajectories (with samples), evaluations and snapshots after trajectory l: what a

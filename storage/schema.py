@@ -13,6 +13,7 @@ C-order BLOB:
 | u_index       | int32              | (count,)          | index of u_k in the session's action set   |
 | u_next_index  | int32              | (count,)          | index of the action drawn at x_{k+1}       |
 | terminal      | uint8              | (count,)          | 1 where x_{k+1} ended the trial            |
+| applied_differs | uint8 or NULL    | (count,)          | 1 where a rig applied another action than the lab sent (u is the applied one); NULL where the plant does not report it |
 
 Sample τ of the block has k = first_k + τ and trajectory index l; (k, l, τ, x, u, x′, r) is the paper's
 tuple (Algorithm 1, line 8).
@@ -20,7 +21,7 @@ tuple (Algorithm 1, line 8).
 
 from __future__ import annotations
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
 
 # MIGRATIONS[i] upgrades a database at user_version i to i + 1.
 MIGRATIONS: list[str] = [
@@ -106,6 +107,15 @@ MIGRATIONS: list[str] = [
         message    TEXT NOT NULL
     );
     CREATE INDEX events_by_session ON events(session_id, id);
+    """,
+    # 2: what a rig really did — the applied-action flags, a trial's fault (not learned from) and whose word
+    # its actions are; why a session is paused (only a rig's absence or conflict resumes by itself)
+    """
+    ALTER TABLE samples ADD COLUMN applied_differs BLOB;
+    ALTER TABLE trajectories ADD COLUMN fault TEXT;
+    ALTER TABLE trajectories ADD COLUMN actions TEXT;
+    ALTER TABLE sessions ADD COLUMN paused_by TEXT;
+    CREATE INDEX sessions_by_paused ON sessions(status, paused_by);
     """,
 ]
 assert len(MIGRATIONS) == SCHEMA_VERSION

@@ -2,11 +2,22 @@
 
 from fastapi import APIRouter
 
-from backend.api.routes import algorithms, experiments, health, plants, results, sessions, stream, viewer
+from backend.api.routes import (
+    algorithms,
+    experiments,
+    health,
+    plants,
+    results,
+    rigs,
+    sessions,
+    stream,
+    viewer,
+)
 
 api_router = APIRouter(prefix="/api")
 api_router.include_router(health.router)
 api_router.include_router(plants.router)
+api_router.include_router(rigs.router)
 api_router.include_router(algorithms.router)
 api_router.include_router(sessions.router)
 api_router.include_router(results.router)

@@ -62,6 +62,11 @@ class SessionOut(BaseModel):
     started_at: float | None
     finished_at: float | None
     error: str | None
+    paused_by: str | None = Field(
+        default=None,
+        description="why a paused session is paused: user, rig, rig_offline, rig_conflict (these two resume "
+        "by themselves when the rig is back), estop",
+    )
     progress: Progress
 
 
@@ -80,3 +85,38 @@ class ExperimentOut(BaseModel):
     params: dict[str, Any]
     created_at: float
     sessions: list[SessionOut]
+
+
+class RigStateOut(BaseModel):
+    k: int
+    rig_time: float
+    state: list[float]
+    flags: int
+    applied: list[float] | None = Field(description="what the rig applied before this state (protocol 2)")
+    outcome: str | None
+    age_s: float | None = Field(description="seconds since this state arrived")
+
+
+class RigOut(BaseModel):
+    rig: str
+    valid: bool = Field(
+        description="the id is 1-64 ASCII letters, digits, '-' or '_'; no session runs on an invalid one"
+    )
+    online: bool
+    conflict: bool = Field(description="more than one rig answers for this id: no session starts or goes on")
+    instances: int = Field(description="how many rigs answered the latest info query")
+    problem: str | None
+    plant: str | None
+    protocol: int | None
+    can_teleport: bool | None
+    watchdog: int | None
+    ts: float | None
+    session: int | None = Field(description="the session driving the rig now")
+    last_state: RigStateOut | None
+
+
+class RigSafeOut(BaseModel):
+    rig: str
+    acknowledged: bool
+    safe_ms: float | None = Field(description="milliseconds until the rig acknowledged the stop")
+    stopped_session: int | None

@@ -45,6 +45,19 @@ def register(sub: SubParsers) -> None:
         help="user name for a router that authenticates; the password comes from ERLAB_ZENOH_PASSWORD",
     )
     serve.add_argument("--prefix", default="erlab/rigs", help="key-expression prefix")
+    serve.add_argument(
+        "--no-teleport",
+        action="store_true",
+        help="behave as a physical rig: refuse to be placed at a state (the lab drives it to each start)",
+    )
+    serve.add_argument(
+        "--protocol", type=int, choices=[1, 2], default=2, help="protocol version to speak (default 2)"
+    )
+    serve.add_argument(
+        "--record",
+        metavar="FILE.npz",
+        help="on exit, write every published state and the action applied before it (for verification)",
+    )
     serve.add_argument("--seed", type=int, default=0)
     serve.add_argument(
         "--priority",
@@ -68,6 +81,10 @@ def run_serve(args: argparse.Namespace) -> int:
         raise UsageError(str(exc)) from None
     if args.watchdog < 1:
         raise UsageError("--watchdog must be ≥ 1 sample")
+    from backend.rigs import protocol
+
+    if not protocol.valid_id(args.id):
+        raise UsageError(f"--id {args.id!r}: a rig id is 1-64 ASCII letters, digits, '-' or '_'")
     password = os.environ.get("ERLAB_ZENOH_PASSWORD")  # not an option: argv is visible to every user
     if args.user and not password:
         raise UsageError(f"--user {args.user}: set its password in ERLAB_ZENOH_PASSWORD")
@@ -86,6 +103,9 @@ def run_serve(args: argparse.Namespace) -> int:
             watchdog=args.watchdog,
             prefix=args.prefix,
             seed=args.seed,
+            can_teleport=not args.no_teleport,
+            protocol=args.protocol,
+            record=args.record is not None,
         )
     except ValueError as exc:
         peer.close()
@@ -113,6 +133,10 @@ def run_serve(args: argparse.Namespace) -> int:
     finally:
         rig.close()
         peer.close()
+        if args.record:
+            from backend.rigs.emulated import save_record
+
+            save_record(rig, args.record)
     print(
         f"rig {args.id}: stopped (missed deadlines {rig.missed}, malformed messages {rig.malformed},"
         f" overruns {rig.overruns} stalling {1000 * rig.stalled_seconds:.0f} ms)",

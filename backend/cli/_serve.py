@@ -24,6 +24,7 @@ def run(args: argparse.Namespace) -> int:
 
     from backend.app import create_app
     from backend.config import Settings
+    from backend.lifecycle import uvicorn_log_config
 
     overrides = {
         key: value
@@ -45,5 +46,11 @@ def run(args: argparse.Namespace) -> int:
     token = app.state.token
     print(f"ER Lab (database {settings.db_path})", flush=True)
     print(f"open http://{settings.host}:{settings.port}/?token={token}", flush=True)
-    uvicorn.run(app, host=settings.host, port=settings.port, log_level="info")
+    uvicorn.run(
+        app,
+        host=settings.host,
+        port=settings.port,
+        log_level=settings.log_level,
+        log_config=uvicorn_log_config(settings.log_level),
+    )
     return 0

@@ -1,10 +1,13 @@
 """A rig process that runs a simulator as if it were hardware: paced by a monotonic clock at the plant's Ts,
 the latest action held (zero-order hold), every action clipped to the plant's limits here on the rig
-side, and a watchdog that applies the safe action (zero) when no action comes for a number of samples."""
+side, a watchdog that applies the safe action (zero) when no action comes for a number of samples, and the
+emergency-stop latch: after ``estop`` it refuses ``start`` and ``prepare`` until ``arm``. Each state
+reports the action it applied (protocol version 2), so the lab stores what the plant really got."""
 
 from __future__ import annotations
 
 import logging
+import secrets
 import sys
 import threading
 import time
@@ -32,13 +35,27 @@ class EmulatedRig:
         overrun_tolerance: float = 0.1,
         prefix: str = p.DEFAULT_PREFIX,
         seed: int = 0,
+        can_teleport: bool = True,
+        protocol: int = p.PROTOCOL_VERSION,
+        record: bool = False,
     ) -> None:
+        if protocol not in p.SUPPORTED_VERSIONS:
+            raise ValueError(f"protocol {protocol}: this emulator speaks {list(p.SUPPORTED_VERSIONS)}")
         self.env = plants.make(plant, realism=realism)
         self.spec = self.env.spec_
         self.plant = plant
         self.rig_id = rig_id
         self.keys = p.keys(rig_id, prefix)
         self.watchdog = watchdog
+        self.can_teleport = can_teleport
+        self.protocol = protocol
+        self.instance = secrets.token_hex(8)
+        """Changes at every start of the process: two rigs answering for one id tell themselves apart."""
+        self.latched = False
+        self.refused = 0  # start/prepare refused while latched
+        self.actions_while_latched = 0
+        self.record: list[tuple[int, float, list[float], list[float], int]] | None = [] if record else None
+        """With ``record``: every published (k, rig time, state, applied action, flags), for verification."""
         self.rng = np.random.default_rng(seed)
         self._lock = threading.Lock()
         self._stop = threading.Event()
@@ -72,15 +89,15 @@ class EmulatedRig:
     # --- callbacks (Zenoh threads) -----------------------------------------------------------------
     def _on_action(self, sample: zenoh.Sample) -> None:
         try:
-            k, u = p.decode_action(sample.payload.to_bytes(), self.spec.action_dim)
+            k, u, _flags = p.decode_action(sample.payload.to_bytes(), self.spec.action_dim)
         except p.ProtocolError as exc:
             self.malformed += 1
             log.warning("rig %s: ignored a malformed action: %s", self.rig_id, exc)
             return
-        if not np.all(np.isfinite(u)):
-            self.malformed += 1
-            return
         with self._lock:
+            if self.latched:
+                self.actions_while_latched += 1
+                return  # an emergency stop holds: nothing moves the plant until `arm`
             self._u = np.clip(u, self.spec.action_low, self.spec.action_high)  # the rig's own limits, always
             self._u_tick = self.k
             if k < self.k:
@@ -93,14 +110,16 @@ class EmulatedRig:
             self.keys["info"],
             p.encode_json(
                 {
-                    "protocol": p.PROTOCOL_VERSION,
+                    "protocol": self.protocol,
+                    "instance": self.instance,
                     "rig": self.rig_id,
                     "plant": self.plant,
                     "state_dim": self.spec.state_dim,
                     "action_dim": self.spec.action_dim,
                     "ts": self.spec.ts,
                     "watchdog": self.watchdog,
-                    "can_teleport": True,
+                    "can_teleport": self.can_teleport,
+                    "latch": self.protocol >= 2,
                     "spec": self.spec.to_dict(),
                 }
             ),
@@ -118,10 +137,15 @@ class EmulatedRig:
     def _control(self, cmd: dict[str, Any]) -> dict[str, Any]:
         name = cmd.get("cmd")
         with self._lock:
+            if name in ("prepare", "start") and self.latched:
+                self.refused += 1
+                raise ValueError(f"{name} refused: latched by an emergency stop (send arm first)")
             if name == "prepare":
-                # The emulator can place its plant exactly ("teleport"); a physical rig would refuse and the
-                # lab would drive it there with its heuristic controller.
+                # The emulator can place its plant exactly ("teleport"); a physical rig refuses and the lab
+                # drives it there with its heuristic controller.
                 state = cmd.get("state")
+                if state is not None and not self.can_teleport:
+                    raise ValueError("prepare refused: this rig cannot teleport (can_teleport is false)")
                 options = {"state": state} if state is not None else None
                 self.obs, _ = self.env.reset(seed=int(self.rng.integers(2**31)), options=options)
                 self._trial_ended, self._outcome = False, None
@@ -130,13 +154,20 @@ class EmulatedRig:
                 self.mode = "running"
                 self._u = np.zeros(self.spec.action_dim)
                 self._u_tick = self.k
-            elif name in ("stop", "safe"):
+            elif name in ("stop", "safe", "estop"):
                 self.mode = "safe"
                 self._u = np.zeros(self.spec.action_dim)
+                if name == "estop" and self.protocol >= 2:
+                    self.latched = True
+            elif name == "arm" and self.protocol >= 2:
+                self.latched = False
             elif name == "status":
                 pass
             else:
-                raise ValueError(f"unknown command {name!r}; allowed: prepare, start, stop, safe, status")
+                allowed = "prepare, start, stop, safe, status" + (
+                    ", estop, arm" if self.protocol >= 2 else ""
+                )
+                raise ValueError(f"unknown command {name!r}; allowed: {allowed}")
             return {
                 "ok": True,
                 "k": self.k,
@@ -145,6 +176,9 @@ class EmulatedRig:
                 "missed": self.missed,
                 "malformed": self.malformed,
                 "overruns": self.overruns,
+                "latched": self.latched,
+                "refused": self.refused,
+                "actions_while_latched": self.actions_while_latched,
             }
 
     # --- the real-time loop --------------------------------------------------------------------------
@@ -205,16 +239,26 @@ class EmulatedRig:
                 frame = info.get("frame")
             if self._trial_ended:
                 flags |= p.FLAG_TRIAL_ENDED
+            if self.latched:
+                flags |= p.FLAG_LATCHED
             if self._overran:
                 flags |= p.FLAG_RIG_OVERRUN
                 self._overran = False
             self.k += 1
             self._answered.clear()
-            message = p.encode_state(self.k, time.monotonic(), self.obs, flags, self._outcome)
+            applied = np.asarray(u, dtype=np.float64)
+            rig_time = time.monotonic()
+            message = p.encode_state(
+                self.k, rig_time, self.obs, flags, self._outcome, applied, version=self.protocol
+            )
+            if self.record is not None:
+                self.record.append((self.k, rig_time, self.obs.tolist(), applied.tolist(), flags))
             k = self.k
         self._state_pub.put(message)
         if self._camera_pub is not None and frame is not None:
-            self._camera_pub.put(p.encode_camera(k, time.monotonic(), jpeg_bytes(frame)))
+            self._camera_pub.put(
+                p.encode_camera(k, time.monotonic(), jpeg_bytes(frame), version=self.protocol)
+            )
 
     def stop(self) -> None:
         self._stop.set()
@@ -240,3 +284,17 @@ def serve_command(plant: str, rig_id: str, connect: str, *extra: str) -> list[st
         connect,
         *extra,
     ]
+
+
+def save_record(rig: EmulatedRig, path: str) -> None:
+    """Write what the rig published and applied (``record=True``) as an .npz: k, rig_time, state, applied,
+    flags, one row per sample."""
+    rows = rig.record or []
+    np.savez(
+        path,
+        k=np.array([r[0] for r in rows], np.int64),
+        rig_time=np.array([r[1] for r in rows]),
+        state=np.array([r[2] for r in rows]).reshape(len(rows), rig.spec.state_dim),
+        applied=np.array([r[3] for r in rows]).reshape(len(rows), rig.spec.action_dim),
+        flags=np.array([r[4] for r in rows], np.int64),
+    )

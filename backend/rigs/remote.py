@@ -4,14 +4,21 @@ Each ``step`` publishes the action for the latest state and waits for the next o
 the next action as soon as a state arrives, so the control loop answers within the sample period while
 learning itself only runs between trials, with the rig holding safe. Trials start as on the paper's real
 pendulum (IV-A3): from a state reached by applying ±u_max for random intervals, or — for evaluation — from
-a state of X0 reached with a heuristic controller (``PendulumReacher``)."""
+a state of X0 reached with a heuristic controller (``PendulumReacher``); a rig that can teleport may be
+placed there instead.
+
+Safety is layered: every command and action first checks the session's ``halt`` (the lab's emergency
+stop), and the rig itself latches safe on ``estop`` and refuses to start until ``arm`` — which this class
+sends once, when a worker opens the rig for a session a user started or resumed. A state that shows the rig
+safe in the middle of a trial (its watchdog fired, or it stopped by itself) ends the trial as a fault: the
+loop keeps its samples but does not learn from them, and the worker pauses the session with the reason."""
 
 from __future__ import annotations
 
 import contextlib
 import threading
 import time
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 import zenoh
@@ -23,11 +30,58 @@ from plants.heuristics import PendulumReacher, random_excitation
 
 
 class RigError(RuntimeError):
-    """The rig broke the protocol or refused a command."""
+    """The rig broke the protocol: the session fails with the reason."""
 
 
 class RigOffline(RigError):  # noqa: N818 (it reads as the state it reports)
-    """The rig stopped answering (no state within the timeout)."""
+    """The rig stopped answering (no state within the timeout): the session pauses and resumes by itself
+    when the rig is back."""
+
+
+class RigHold(RigError):  # noqa: N818
+    """The rig refused a command, went safe, or timing broke down: the session pauses with the reason and
+    waits for a user's resume."""
+
+
+class RigConflict(RigHold):
+    """Two rigs answer for one id: the session pauses until one goes away, then resumes by itself."""
+
+
+class Halted(Exception):  # noqa: N818
+    """The session was stopped: nothing more may be sent to the rig for it."""
+
+
+class HaltFlag(Protocol):
+    def is_set(self) -> bool: ...
+
+
+SAFE_COMMANDS = ("safe", "estop", "stop", "status")
+"""Commands that never move the plant, and so are sent even after a halt."""
+
+
+def rig_instances(session: zenoh.Session, key: str, timeout: float) -> list[dict[str, Any]]:
+    """Every ``info`` reply for one rig id, unconsolidated: more than one means two rigs share the id."""
+    answers: list[dict[str, Any]] = []
+    replies = session.get(
+        key, target=zenoh.QueryTarget.ALL, consolidation=zenoh.ConsolidationMode.NONE, timeout=timeout
+    )
+    for reply in replies:
+        if reply.ok is None:
+            continue
+        try:
+            answer = p.decode_json(reply.ok.payload.to_bytes())
+        except p.ProtocolError:
+            answer = None
+        if isinstance(answer, dict):
+            replier = reply.replier_id
+            answer["_replier"] = str(replier.zid) if replier is not None else str(len(answers))
+            answers.append(answer)
+    return answers
+
+
+def distinct(answers: list[dict[str, Any]]) -> int:
+    """How many rigs the replies come from (by their instance, else their Zenoh session)."""
+    return len({a.get("instance") or a["_replier"] for a in answers})
 
 
 class RemotePlant:
@@ -42,6 +96,8 @@ class RemotePlant:
         timeout: float = 1.0,
         teleport: bool = False,
         realtime: RealtimeScheduling | None = None,
+        halt: HaltFlag | None = None,
+        missed_limit: float = 0.05,
     ) -> None:
         self.rig_id = rig_id
         self.keys = p.keys(rig_id, prefix)
@@ -50,20 +106,29 @@ class RemotePlant:
         self.teleport = teleport
         self.realtime = realtime
         """Real-time scheduling while a trial runs (from reset to finish_trial); batch work stays normal."""
+        self.halt = halt
+        self.missed_limit = missed_limit
+        """The fraction of a trial's samples whose deadline may be missed before the session pauses."""
+        self.pending_hold: str | None = None
+        """Set when the last trial or evaluation broke the timing limit: the worker pauses after the step."""
         # A session that has just connected learns the rig's declarations a moment later: retry briefly.
         deadline = time.monotonic() + 3 * timeout
         while True:
-            try:
-                self.info = self._query("info", None)
+            answers = rig_instances(session, self.keys["info"], timeout * 3)
+            if answers or time.monotonic() > deadline:
                 break
-            except RigOffline:
-                if time.monotonic() > deadline:
-                    raise
-                time.sleep(0.05)
-        if self.info.get("protocol") != p.PROTOCOL_VERSION:
+            time.sleep(0.05)
+        if not answers:
+            raise RigOffline(f"rig {rig_id} offline")
+        if distinct(answers) > 1:
+            raise RigConflict(f"rig {rig_id} conflict: {distinct(answers)} rigs answer for this id")
+        self.info = answers[0]
+        version = self.info.get("protocol")
+        if version not in p.SUPPORTED_VERSIONS:
             raise RigError(
-                f"rig {rig_id} speaks protocol version {self.info.get('protocol')}, this lab speaks {p.PROTOCOL_VERSION}"
+                f"rig {rig_id} speaks protocol version {version}, this lab speaks {list(p.SUPPORTED_VERSIONS)}"
             )
+        self.version: int = int(version)
         try:
             self.spec = plants.spec(str(self.info.get("plant")))
         except ValueError as exc:
@@ -75,43 +140,65 @@ class RemotePlant:
             raise RigError(
                 f"rig {rig_id}: state/action sizes {self.info.get('state_dim')}/{self.info.get('action_dim')} do not match {self.spec.name}"
             )
+        self.can_teleport = bool(self.info.get("can_teleport", False))
+        if teleport and not self.can_teleport:
+            raise RigHold(f"rig {rig_id} cannot teleport (its info says can_teleport: false)")
+        self.verified = self.version >= 2
+        """Version 2 rigs report the action they applied; a version 1 rig's actions are the lab's word."""
         self._cond = threading.Condition()
         self._latest: p.StateMessage | None = None
         self._received_at = 0.0
-        self._error: str | None = None
+        self._error: RigError | None = None
         self._sub = session.declare_subscriber(self.keys["state"], self._on_state)
         self._pub = session.declare_publisher(self.keys["action"])
         self._k = 0
         self._x = np.zeros(self.spec.state_dim)
+        self._action_flags = 0
+        self._in_trial = False
+        self._evaluating = False
         self._start_trial_stats()
 
     # --- wire ----------------------------------------------------------------------------------------
-    def _query(self, what: str, payload: dict[str, Any] | None) -> dict[str, Any]:
-        key = self.keys["info" if what == "info" else "control"]
+    def _check_halt(self) -> None:
+        if self.halt is not None and self.halt.is_set():
+            raise Halted(f"session stopped: nothing more is sent to rig {self.rig_id}")
+
+    def _query(self, payload: dict[str, Any]) -> dict[str, Any]:
         replies = self._session.get(
-            key, payload=None if payload is None else p.encode_json(payload), timeout=self.timeout * 3
+            self.keys["control"], payload=p.encode_json(payload), timeout=self.timeout * 3
         )
         for reply in replies:
             if reply.ok is None:
                 err = reply.err
                 text = err.payload.to_bytes().decode(errors="replace") if err is not None else "error"
-                raise RigError(f"rig {self.rig_id} refused {payload}: {text}")
+                with contextlib.suppress(p.ProtocolError):
+                    decoded = p.decode_json(text.encode())
+                    if isinstance(decoded, dict) and "error" in decoded:
+                        text = str(decoded["error"])
+                raise RigHold(f"rig {self.rig_id} refused {payload.get('cmd')}: {text}")
             answer = p.decode_json(reply.ok.payload.to_bytes())
             if not isinstance(answer, dict):
                 raise RigError(f"rig {self.rig_id}: malformed reply {answer!r}")
             return answer
-        raise RigOffline(f"rig {self.rig_id} offline")
+        raise RigOffline(f"rig {self.rig_id} offline (no reply to {payload.get('cmd')})")
 
     def _on_state(self, sample: zenoh.Sample) -> None:
         now = time.monotonic()
         try:
-            msg = p.decode_state(sample.payload.to_bytes(), self.spec.state_dim)
+            msg = p.decode_state(sample.payload.to_bytes(), self.spec.state_dim, self.spec.action_dim)
         except p.ProtocolError as exc:
             with self._cond:
-                self._error = f"rig {self.rig_id} sent a malformed state: {exc}"
+                self._error = RigError(f"rig {self.rig_id} sent a malformed state: {exc}")
                 self._cond.notify_all()
             return
         with self._cond:
+            if self._latest is not None and msg.k <= self._latest.k and self._error is None:
+                # one rig's k only grows: a k that repeats or goes back is a second rig with this id
+                # (or one that restarted under the lab's feet); either way the trial cannot go on
+                self._error = RigConflict(
+                    f"rig {self.rig_id} conflict: its sample counter went from {self._latest.k} to {msg.k} "
+                    "(two rigs answering for one id, or a rig restart)"
+                )
             self._latest = msg
             self._received_at = now
             self._cond.notify_all()
@@ -121,7 +208,7 @@ class RemotePlant:
         with self._cond:
             while True:
                 if self._error is not None:
-                    raise RigError(self._error)
+                    raise self._error
                 if self._latest is not None and self._latest.k > k:
                     return self._latest
                 remaining = deadline - time.monotonic()
@@ -130,30 +217,64 @@ class RemotePlant:
                 self._cond.wait(remaining)
 
     def command(self, cmd: str, **args: Any) -> dict[str, Any]:
-        return self._query("control", {"cmd": cmd, **args})
+        if cmd not in SAFE_COMMANDS:
+            self._check_halt()
+        return self._query({"cmd": cmd, **args})
+
+    def arm(self) -> None:
+        """Release the rig's emergency-stop latch for this session (version 2 rigs latch; v1 rigs do not)."""
+        if self.version < 2:
+            return
+        self.command("arm")
+        if self.halt is not None and self.halt.is_set():
+            # the stop came while the arm was on its way: latch again, so the stop stays final
+            self.go_safe_quietly(latch=True)
+            self._check_halt()
 
     def go_safe(self) -> None:
         self.command("safe")
 
-    def go_safe_quietly(self) -> None:
+    def go_safe_quietly(self, *, latch: bool = False) -> None:
         """Best effort, for when the rig may already be gone."""
         if self.realtime is not None:
             self.realtime.leave()
+        cmd = "estop" if latch and self.version >= 2 else "safe"
         with contextlib.suppress(Exception):  # nothing more can be done for a rig that is gone
-            self._session.get(self.keys["control"], payload=p.encode_json({"cmd": "safe"}), timeout=0.2)
+            list(self._session.get(self.keys["control"], payload=p.encode_json({"cmd": cmd}), timeout=0.2))
+
+    def _publish(self, u: np.ndarray) -> None:
+        self._check_halt()
+        self._pub.put(p.encode_action(self._k, u, self._action_flags, version=self.version))
+
+    def _safe_reason(self, msg: p.StateMessage) -> str | None:
+        """Why a state shows the rig not running a trial it should be running, or None."""
+        if msg.flags & (p.FLAG_TRIAL_RUNNING | p.FLAG_TRIAL_ENDED):
+            return None
+        if msg.flags & p.FLAG_LATCHED:
+            return f"rig {self.rig_id} is latched by an emergency stop"
+        if msg.flags & p.FLAG_WATCHDOG:
+            return f"rig {self.rig_id} watchdog fired: no action for {self.info.get('watchdog', '?')} samples"
+        return f"rig {self.rig_id} went safe by itself (flags {msg.flags})"
 
     # --- Plant ---------------------------------------------------------------------------------------
     def reset(self, rng: np.random.Generator, state: np.ndarray | None = None) -> np.ndarray:
+        self._check_halt()
         if self.realtime is not None:
             self.realtime.enter()
-        if state is not None and self.teleport:
+        self._evaluating = state is not None
+        self.pending_hold = None if not self._evaluating else self.pending_hold
+        place = state is not None and self.teleport and self.can_teleport
+        if place:
+            assert state is not None
             self.command("prepare", state=[float(v) for v in state])
-        elif state is None and self.spec.name != "pendulum":
-            self.command("prepare")  # a new shot, or a new random start
-        self.command("start")
-        msg = self._wait_after(self._latest.k if self._latest is not None else -1)
+        elif self.spec.name != "pendulum":
+            self.command("prepare")  # a new shot, or a new random start: the rig's own procedure
+        reply = self.command("start")
+        msg = self._wait_after(max(int(reply.get("k", -1)), self._latest.k if self._latest else -1))
         self._k, self._x = msg.k, msg.state
-        if self.spec.name == "pendulum" and not self.teleport:
+        self._in_trial = True
+        if self.spec.name == "pendulum" and not place:
+            self._action_flags = p.ACTION_DRIVE
             if state is None:
                 # the paper's way to random starts on the real rig: ±u_max for random intervals
                 for u in random_excitation(rng, ts=self.spec.ts):
@@ -164,12 +285,16 @@ class RemotePlant:
                     if reacher.reached(self._x):
                         break
                     self._drive(np.array([reacher.action(self._x)]))
+        self._action_flags = p.ACTION_EVALUATION if self._evaluating else 0
         self._start_trial_stats()
         return self._x.copy()
 
     def _drive(self, u: np.ndarray) -> p.StateMessage:
-        self._pub.put(p.encode_action(self._k, u))
+        self._publish(u)
         msg = self._wait_after(self._k)
+        reason = self._safe_reason(msg)
+        if reason is not None:
+            raise RigHold(f"{reason} while the lab drove it to a start")
         self._k, self._x = msg.k, msg.state
         return msg
 
@@ -177,7 +302,7 @@ class RemotePlant:
         x = self._x
         received = self._received_at
         sent = time.monotonic()
-        self._pub.put(p.encode_action(self._k, u))
+        self._publish(u)
         self._latencies.append(sent - received)
         with self._cond:
             if self._latest is not None and self._latest.k > self._k:
@@ -189,9 +314,24 @@ class RemotePlant:
         if msg.flags & p.FLAG_RIG_OVERRUN:
             self._overruns += 1
         self._k, self._x = msg.k, msg.state
-        reward = -float(x @ (self.spec.reward_state_weights * x) + u @ (self.spec.reward_action_weights * u))
+        applied = msg.applied if msg.applied is not None else u
+        if msg.applied is not None and not np.array_equal(msg.applied, u):
+            self._applied_differs += 1
+        # the reward of the transition the plant really made: the action it applied, not the one sent
+        reward = -float(
+            x @ (self.spec.reward_state_weights * x) + applied @ (self.spec.reward_action_weights * applied)
+        )
         terminated = bool(msg.flags & p.FLAG_TRIAL_ENDED)
-        return msg.state.copy(), reward, terminated, {"outcome": msg.outcome, "flags": msg.flags, "k": msg.k}
+        info: dict[str, Any] = {"outcome": msg.outcome, "flags": msg.flags, "k": msg.k}
+        if msg.applied is not None:
+            info["applied"] = msg.applied.copy()
+        fault = self._safe_reason(msg)
+        if fault is not None:
+            if self._evaluating:
+                raise RigHold(f"{fault} during an evaluation rollout")
+            info["fault"] = fault
+            terminated = True
+        return msg.state.copy(), reward, terminated, info
 
     def _start_trial_stats(self) -> None:
         self._latencies: list[float] = []
@@ -199,6 +339,7 @@ class RemotePlant:
         self._missed = 0
         self._missed_at: list[float] = []  # rig time of the state that showed each miss
         self._overruns = 0
+        self._applied_differs = 0
 
     def _note_missed(self, count: int, rig_time: float) -> None:
         self._missed += count
@@ -207,14 +348,22 @@ class RemotePlant:
 
     def finish_trial(self) -> dict[str, Any]:
         """Put the rig in safe mode and return the trial's timing statistics."""
-        self.go_safe()
+        self._in_trial = False
+        status = self.command("safe")
         if self.realtime is not None:
             self.realtime.leave()
         lat = np.array(self._latencies) * 1000
         periods = np.diff(np.array(self._arrivals)) * 1000 if len(self._arrivals) > 1 else np.zeros(0)
         ts_ms = self.spec.ts * 1000
+        samples = len(self._latencies)
+        if samples and self._missed > self.missed_limit * samples:
+            what = "an evaluation rollout" if self._evaluating else "the trial"
+            self.pending_hold = (
+                f"rig {self.rig_id}: {self._missed} of {samples} deadlines missed in {what}"
+                f" ({100 * self._missed / samples:.1f}% > {100 * self.missed_limit:g}%)"
+            )
         return {
-            "samples": len(self._latencies),
+            "samples": samples,
             "latency_ms_p50": float(np.percentile(lat, 50)) if lat.size else None,
             "latency_ms_p99": float(np.percentile(lat, 99)) if lat.size else None,
             "latency_ms_max": float(lat.max()) if lat.size else None,
@@ -224,6 +373,9 @@ class RemotePlant:
             "missed_deadlines": int(self._missed),
             "missed_at_rig_time": list(self._missed_at),
             "rig_overruns": int(self._overruns),
+            "applied_differs": int(self._applied_differs) if self.verified else None,
+            "rig_late_actions": status.get("missed"),
+            "actions": "applied" if self.verified else "sent (protocol 1: unverified)",
         }
 
     @property

@@ -12,7 +12,7 @@ from multiprocessing.synchronize import Event as MpEvent
 from typing import Any
 
 from backend.frames import jpeg_base64
-from backend.rigs.remote import RigError, RigOffline
+from backend.rigs.remote import Halted, RigConflict, RigError, RigHold, RigOffline
 from storage import Repository
 
 
@@ -31,6 +31,8 @@ def summarize(kind: str, data: dict[str, Any]) -> dict[str, Any]:
         }
     if kind == "evaluation":
         return {k: data[k] for k in ("trajectory", "interaction_time", "return") if k in data}
+    if kind == "fault":
+        return dict(data)
     if kind == "stage":
         return {k: v for k, v in data.items() if isinstance(v, int | float | str)}
     return data
@@ -49,12 +51,15 @@ class RigLink:
     prefix: str = "erlab/rigs"
     timeout: float = 1.0
     priority: int = 50
+    missed_limit: float = 0.05
 
 
 def worker_main(
     db_path: str, session_id: int, pause: MpEvent, stop: MpEvent, events: Any, link: RigLink | None = None
 ) -> None:
-    """Run or resume one session until it finishes, or pause/stop is asked (checked between steps)."""
+    """Run or resume one session until it finishes, or pause/stop is asked (checked between steps; on a rig,
+    a stop also ends whatever the rig is doing at once: ``RemotePlant`` checks it before every command and
+    action)."""
     from backend.recording import Recorder, load_session
 
     # Learning is batch work: let the server, its streams and real-time rig loops go first.
@@ -62,12 +67,26 @@ def worker_main(
         os.nice(5)
     repo = Repository(db_path)
     remote = None
+
+    def finish(status: str, error: str | None = None, paused_by: str | None = None) -> None:
+        # the server may have marked the session stopped already (the emergency stop): a stop is final
+        if stop.is_set():
+            status, error, paused_by = "stopped", None, None
+        if not repo.set_status(session_id, status, error=error, paused_by=paused_by, unless=("stopped",)):
+            return  # stopped by the server, which said so already
+        message: dict[str, Any] = {"status": status}
+        if error is not None:
+            message["error"] = error
+        if paused_by is not None:
+            message["paused_by"] = paused_by
+        events.put(("status", session_id, message))
+
     try:
         rec = repo.get_session(session_id)
         plant = None
         eval_states = None
         if rec.source.startswith("rig:"):
-            remote = _open_rig(rec.source[4:], rec.config.get("rig", {}), link or RigLink())
+            remote = _open_rig(rec.source[4:], rec.config.get("rig", {}), link or RigLink(), stop)
             plant = remote
             if remote.spec.x0_eval_real is not None:
                 eval_states = remote.spec.x0_eval_real  # the paper's real-system evaluation set
@@ -76,8 +95,10 @@ def worker_main(
             session.eval_states = eval_states
         if remote is not None:
             session.warm_up()
+            remote.arm()  # this run was asked for by a user (or resumes after the rig came back)
         repo.discard_after(session_id, session.l)
-        repo.set_status(session_id, "running")
+        if not repo.set_status(session_id, "running", unless=("stopped",)):
+            raise Halted("stopped before it ran")
         events.put(("status", session_id, {"status": "running", "trajectories": session.l}))
         recorder = Recorder(repo, session_id, session)
         session.observer = _StateFeed(session_id, session, events)
@@ -85,46 +106,55 @@ def worker_main(
             session.learner.progress = lambda fraction: events.put(
                 ("stage_progress", session_id, {"l": session.l, "fraction": fraction})
             )
-        final = "finished"
+        final, reason, cause = "finished", None, None
         while not session.done:
             if stop.is_set():
                 final = "stopped"
                 break
             if pause.is_set():
-                final = "paused"
+                final, cause = "paused", "user"
                 break
 
             def forward(event: Any) -> None:
                 recorder(event)
                 events.put((event.kind, session_id, summarize(event.kind, event.data)))
 
+            session.last_fault = None
             session.step(forward)
             recorder.snapshot()
             events.put(
                 ("snapshot", session_id, {"l": session.l, "interaction_time": session.interaction_time})
             )
-        repo.set_status(session_id, final)
-        events.put(("status", session_id, {"status": final, "trajectories": session.l}))
+            hold = session.last_fault or (remote.pending_hold if remote is not None else None)
+            if hold is not None:
+                final, reason, cause = "paused", hold, "rig"
+                break
+        finish(final, reason, cause)
+    except Halted:
+        finish("stopped")
+    except RigConflict as exc:
+        finish("paused", str(exc), "rig_conflict")
     except RigOffline as exc:
         # committed trajectories stay; the trial that was running is not stored (it had no learning stage)
-        repo.set_status(session_id, "paused", error=str(exc))
-        events.put(("status", session_id, {"status": "paused", "error": str(exc)}))
+        finish("paused", str(exc), "rig_offline")
+    except RigHold as exc:
+        finish("paused", str(exc), "rig")
     except Exception as exc:  # a failing session must say why, not take the pool down
         reason = f"{type(exc).__name__}: {exc}"
         try:
-            repo.set_status(session_id, "failed", error=reason)
-        finally:
+            finish("failed", reason)
+        except Exception:  # the database itself failed: the pool still hears why
             events.put(("status", session_id, {"status": "failed", "error": reason}))
     finally:
         if remote is not None:
-            remote.go_safe_quietly()
+            remote.go_safe_quietly(latch=stop.is_set())
             with contextlib.suppress(Exception):
                 remote.close()
                 remote.session.close()  # an open Zenoh session would keep the process from exiting
         repo.close()
 
 
-def _open_rig(rig_id: str, options: dict[str, Any], link: RigLink) -> Any:
+def _open_rig(rig_id: str, options: dict[str, Any], link: RigLink, stop: MpEvent) -> Any:
     from backend.rigs.realtime import RealtimeScheduling
     from backend.rigs.remote import RemotePlant
     from backend.zenoh_peer import ZenohPeer
@@ -141,10 +171,16 @@ def _open_rig(rig_id: str, options: dict[str, Any], link: RigLink) -> Any:
             timeout=link.timeout,
             teleport=bool(options.get("teleport", False)),
             realtime=RealtimeScheduling(link.priority),
+            halt=stop,
+            missed_limit=link.missed_limit,
         )
-    except RigOffline:
+    except RigError:
+        with contextlib.suppress(Exception):
+            peer.close()
         raise
     except Exception as exc:
+        with contextlib.suppress(Exception):
+            peer.close()
         raise RigError(f"rig {rig_id}: {exc}") from exc
 
 

@@ -19,6 +19,7 @@ from multiprocessing.synchronize import Event as MpEvent
 from pathlib import Path
 from typing import Any
 
+from backend.lifecycle import lifecycle
 from backend.services.hub import EventHub
 from backend.services.worker_process import RigLink, worker_main
 from storage import NotFoundError, Repository
@@ -90,13 +91,36 @@ class WorkerPool:
         self._start_waiting()
         return "queued"
 
-    def pause(self, session_id: int) -> bool:
-        return self._signal(session_id, "pause")
+    def pause(self, session_id: int, *, paused_by: str = "user", reason: str | None = None) -> bool:
+        return self._signal(session_id, "pause", paused_by=paused_by, reason=reason)
 
     def stop(self, session_id: int) -> bool:
         return self._signal(session_id, "stop")
 
-    def _signal(self, session_id: int, which: str) -> bool:
+    def running_on(self, source: str) -> int | None:
+        """The session whose worker drives this rig source now, or None."""
+        with self._lock:
+            return next((sid for sid, r in self._running.items() if r.source == source), None)
+
+    def waiting_for(self, source: str) -> list[int]:
+        """Queued sessions that will run on this rig source."""
+        with self._lock:
+            waiting = list(self._waiting)
+        out = []
+        for sid in waiting:
+            try:
+                if self.repo.get_session(sid).source == source:
+                    out.append(sid)
+            except NotFoundError:
+                continue
+        return out
+
+    def publish_status(self, session_id: int, status: str, **data: Any) -> None:
+        self._publish("status", session_id, {"status": status, **data})
+
+    def _signal(
+        self, session_id: int, which: str, *, paused_by: str = "user", reason: str | None = None
+    ) -> bool:
         with self._lock:
             if session_id in self._waiting:
                 self._waiting.remove(session_id)
@@ -105,9 +129,14 @@ class WorkerPool:
                 dequeued = False
             running = self._running.get(session_id)
         if dequeued:
-            status = "paused" if which == "pause" else "stopped"
-            self.repo.set_status(session_id, status)
-            self._publish("status", session_id, {"status": status})
+            if which == "pause":
+                self.repo.set_status(session_id, "paused", error=reason, paused_by=paused_by)
+                self._publish(
+                    "status", session_id, {"status": "paused", "paused_by": paused_by, "error": reason}
+                )
+            else:
+                self.repo.set_status(session_id, "stopped")
+                self._publish("status", session_id, {"status": "stopped"})
             return True
         if running is None:
             return False
@@ -161,6 +190,15 @@ class WorkerPool:
                 self._running[session_id] = _Running(process, pause, stop, experiment_id, source)
 
     def _publish(self, kind: str, session_id: int, data: dict[str, Any]) -> None:
+        if kind == "status":
+            lifecycle(
+                f"session.{data.get('status')}",
+                level="error" if data.get("status") == "failed" else "info",
+                session=session_id,
+                paused_by=data.get("paused_by"),
+                reason=data.get("error"),
+                safe_ms=data.get("safe_ms"),
+            )
         if kind == "state" and self.on_state is not None:
             with contextlib.suppress(Exception):  # the 3D view must never disturb the pool
                 self.on_state(session_id, data["x"])

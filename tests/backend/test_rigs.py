@@ -76,7 +76,7 @@ def test_protocol_round_trips_and_refuses_malformed_messages() -> None:
     data = p.encode_state(7, 1.5, np.array([0.1, -2.0]), p.FLAG_TRIAL_ENDED, "caught")
     msg = p.decode_state(data, 2)
     assert (msg.k, msg.rig_time, msg.state.tolist(), msg.outcome) == (7, 1.5, [0.1, -2.0], "caught")
-    assert len(data) == p.STATE_HEADER.size + 16 == 39
+    assert len(data) == p.STATE_HEADER.size + 16 + 2 == 41  # no applied action: m = 0
     with pytest.raises(p.ProtocolError, match="version 9"):
         p.decode_state(data[:0] + (9).to_bytes(2, "little") + data[2:], 2)
     with pytest.raises(p.ProtocolError, match="expected 4"):
@@ -85,8 +85,17 @@ def test_protocol_round_trips_and_refuses_malformed_messages() -> None:
         p.decode_state(data[:10])
     with pytest.raises(p.ProtocolError, match="NaN"):
         p.decode_state(p.encode_state(1, 0.0, np.array([np.nan, 0.0])), 2)
-    k, u = p.decode_action(p.encode_action(5, np.array([3.0])), 1)
-    assert (k, u.tolist()) == (5, [3.0])
+    k, u, flags = p.decode_action(p.encode_action(5, np.array([3.0]), p.ACTION_DRIVE), 1)
+    assert (k, u.tolist(), flags) == (5, [3.0], p.ACTION_DRIVE)
+    k, u, flags = p.decode_action(p.encode_action(6, np.array([1.0]), version=1), 1)  # a v1 rig's layout
+    assert (k, u.tolist(), flags) == (6, [1.0], 0)
+    # version 2 states carry the applied action; version 1 states none
+    v2 = p.decode_state(p.encode_state(3, 0.1, np.zeros(2), applied=np.array([-3.0])), 2, 1)
+    assert v2.applied is not None and v2.applied.tolist() == [-3.0] and v2.version == 2
+    v1 = p.decode_state(p.encode_state(3, 0.1, np.zeros(2), version=1), 2, 1)
+    assert v1.applied is None and v1.version == 1
+    with pytest.raises(p.ProtocolError, match="NaN"):
+        p.decode_state(p.encode_state(1, 0.0, np.zeros(2), applied=np.array([np.inf])), 2, 1)
     with pytest.raises(ValueError, match="rig id"):
         p.keys("a/b")
 
@@ -96,7 +105,7 @@ def test_a_realtime_pendulum_session_runs_with_timing_statistics(server: LabServ
     try:
         with server.client() as client:
             listed = wait_online(client, "pend1")
-            assert listed is not None and listed["name"] == "pendulum" and listed["protocol"] == 1
+            assert listed is not None and listed["name"] == "pendulum" and listed["protocol"] == 2
             body = teleport_session("pend1", 3, T=100, eval_every=3)
             created = client.post("/api/sessions", json=body)
             assert created.status_code == 201, created.text
@@ -117,6 +126,9 @@ def test_a_realtime_pendulum_session_runs_with_timing_statistics(server: LabServ
             evaluations = client.get(f"/api/sessions/{sid}/evaluations").json()
             assert [len(e["timing"]) for e in evaluations] == [4, 4]  # the real-system X0
             assert all(t["samples"] > 0 and "missed_deadlines" in t for e in evaluations for t in e["timing"])
+            # protocol 2: every stored action is the rig's word on what it applied
+            meta = client.get(f"/api/sessions/{sid}/trajectories").json()
+            assert {t["actions"] for t in meta} == {"applied"} and all(t["learned_from"] for t in meta)
     finally:
         rig.terminate()
         rig.wait(10)

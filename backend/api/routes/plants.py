@@ -19,9 +19,19 @@ def list_plants(lab: LabDep) -> list[dict[str, Any]]:
     out = [{**plants.spec(name).to_dict(), "kind": "simulated"} for name in plants.names()]
     if lab.rigs is not None:
         for rig_id in lab.rigs.online():
-            info = lab.rigs.info(rig_id, timeout=0.5)
+            entry = lab.rigs.entry(rig_id)
+            info = entry.info if entry is not None and entry.info is not None else lab.rigs.info(rig_id, 0.5)
             if info is not None and isinstance(info.get("spec"), dict):
-                out.append({**info["spec"], "kind": "rig", "rig": rig_id, "protocol": info.get("protocol")})
+                out.append(
+                    {
+                        **info["spec"],
+                        "kind": "rig",
+                        "rig": rig_id,
+                        "protocol": info.get("protocol"),
+                        "can_teleport": bool(info.get("can_teleport", False)),
+                        "conflict": entry is not None and entry.conflict,
+                    }
+                )
     return out
 
 

@@ -12,6 +12,9 @@ import plants
 from backend.api.deps import LabDep, RepoDep
 from backend.api.errors import conflict, invalid, not_found
 from backend.api.schemas import Progress, SessionCreate, SessionOut, SessionPage
+from backend.lifecycle import lifecycle
+from backend.rigs.protocol import valid_id
+from backend.services import rig_control
 from backend.services.policy_map import policy_map
 from backend.state import LabState
 from learners import resolve
@@ -41,6 +44,7 @@ def session_out(repo: Repository, rec: SessionRecord) -> SessionOut:
         started_at=rec.started_at,
         finished_at=rec.finished_at,
         error=rec.error,
+        paused_by=rec.paused_by,
         progress=Progress(
             trajectories=rec.trajectories,
             total_trajectories=total,
@@ -91,15 +95,34 @@ def source_of(lab: LabState, plant: str, source: str | dict[str, Any] | None) ->
     if not isinstance(source, dict) or "rig" not in source or set(source) - {"rig", "teleport"}:
         invalid(("source",), "source: 'simulated' or {'rig': '<id>', 'teleport': false}")
     rig_id = str(source["rig"])
+    if not valid_id(rig_id):
+        invalid(("source", "rig"), f"rig id {rig_id!r} is invalid: 1-64 ASCII letters, digits, '-' or '_'")
     if lab.rigs is None or not lab.rigs.is_online(rig_id):
         online = [] if lab.rigs is None else lab.rigs.online()
         invalid(("source", "rig"), f"rig {rig_id!r} is not online; online rigs: {online}")
-    info = lab.rigs.info(rig_id)
+    entry = lab.rigs.refresh(rig_id)
+    info = entry.info if entry is not None and entry.instances else None
     if info is None:
         invalid(("source", "rig"), f"rig {rig_id!r} does not answer its info query")
+    if entry is not None and entry.conflict:
+        invalid(("source", "rig"), f"rig {rig_id!r} conflict: {entry.instances} rigs answer for this id")
     if info.get("plant") != plant:
         invalid(("plant",), f"rig {rig_id!r} is a {info.get('plant')}, not a {plant}")
-    return f"rig:{rig_id}", {"teleport": bool(source.get("teleport", False))}
+    teleport = source.get("teleport", False)
+    if not isinstance(teleport, bool):
+        invalid(("source", "teleport"), "teleport: true or false")
+    can_teleport = bool(info.get("can_teleport", False))
+    if teleport and not can_teleport:
+        invalid(("source", "teleport"), f"rig {rig_id!r} cannot teleport (its info says can_teleport: false)")
+    if not teleport and plant == "manipulator":
+        # the lab has a procedure to drive the pendulum to a start (IV-A3), and the goalkeeper sets up its
+        # own shots; for the manipulator it has none, so its evaluation starts need a rig that places them
+        invalid(
+            ("source", "teleport"),
+            f"rig {rig_id!r}: the lab cannot drive a manipulator to its evaluation states; "
+            + ("create the session with teleport: true" if can_teleport else "this rig cannot teleport"),
+        )
+    return f"rig:{rig_id}", {"teleport": teleport}
 
 
 @router.post("", status_code=201, response_model=SessionOut)
@@ -112,6 +135,7 @@ def create_session(body: SessionCreate, lab: LabDep) -> SessionOut:
     sid = repo.create_session(
         plant=body.plant, algorithm=body.algorithm, config=config, seed=body.seed, source=source
     )
+    lifecycle("session.created", session=sid, plant=body.plant, algorithm=body.algorithm, source=source)
     return session_out(repo, repo.get_session(sid))
 
 
@@ -142,6 +166,7 @@ def start_session(session_id: int, lab: LabDep) -> SessionOut:
     if rec.status not in ("created",):
         conflict(f"session {session_id} is {rec.status}; only a created session can be started (use resume)")
     lab.pool.submit(session_id)
+    lifecycle("session.started", session=session_id)
     return session_out(lab.repo, lab.repo.get_session(session_id))
 
 
@@ -151,6 +176,7 @@ def resume_session(session_id: int, lab: LabDep) -> SessionOut:
     if rec.status not in ("paused", "interrupted"):
         conflict(f"session {session_id} is {rec.status}; only a paused or interrupted session can be resumed")
     lab.pool.submit(session_id)
+    lifecycle("session.resumed", session=session_id, by="user")
     return session_out(lab.repo, lab.repo.get_session(session_id))
 
 
@@ -165,13 +191,14 @@ def pause_session(session_id: int, lab: LabDep) -> SessionOut:
 @router.post("/{session_id}/stop", response_model=SessionOut)
 def stop_session(session_id: int, lab: LabDep) -> SessionOut:
     rec = load(lab.repo, session_id)
-    if rec.source.startswith("rig:") and lab.rigs is not None:
-        # the emergency stop: the rig goes safe now, whatever the learner is doing
-        lab.rigs.command(rec.source[4:], "safe")
     if rec.status in FINAL:
+        if rec.source.startswith("rig:") and lab.pool.running_on(rec.source) == session_id:
+            rig_control.stop_session(
+                lab, session_id
+            )  # stopped, but its worker still winds down: the rig is told again
         conflict(f"session {session_id} is already {rec.status}")
-    if not lab.pool.stop(session_id):
-        lab.repo.set_status(session_id, "stopped")
+    # the emergency stop: halt the worker, latch the rig safe, mark it stopped — in that order
+    rig_control.stop_session(lab, session_id)
     return session_out(lab.repo, lab.repo.get_session(session_id))
 
 
@@ -250,6 +277,10 @@ def get_trajectory(session_id: int, l: int, repo: RepoDep) -> dict[str, Any]:
         "rewards": b.r.tolist(),
         "outcome": meta.get("outcome"),
         "timing": meta.get("timing"),
+        "fault": meta.get("fault"),
+        "learned_from": meta.get("learned_from", True),
+        "actions": meta.get("actions"),
+        "applied_differs": None if b.applied_differs is None else b.applied_differs.tolist(),
     }
 
 
