@@ -12,7 +12,10 @@ FRONTEND_SOURCES := $(shell find frontend/src frontend/public -type f 2>/dev/nul
 FRONTEND_DIST := frontend/dist/index.html
 PYTEST_ARGS ?=
 
-.PHONY: help install frontend browser lint typecheck test run bench clean
+TOXIPROXY_VERSION := v2.11.0
+TOXIPROXY := $(TOOLS)/go/bin/server
+
+.PHONY: help install frontend browser toxiproxy lint typecheck test run bench clean
 
 help:
 	@echo "make run      set up and start the lab on http://127.0.0.1:8000"
@@ -42,6 +45,12 @@ frontend: $(FRONTEND_DIST)
 browser:
 	@bash scripts/ensure-chromium.sh
 
+# the network-fault tests put a real fault proxy between a rig and the lab (tests/backend/test_rig_network.py)
+$(TOXIPROXY):
+	GOBIN=$(CURDIR)/$(TOOLS)/go/bin go install github.com/Shopify/toxiproxy/v2/cmd/server@$(TOXIPROXY_VERSION)
+
+toxiproxy: $(TOXIPROXY)
+
 lint: install
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/ruff format --check .
@@ -50,7 +59,7 @@ typecheck: install frontend
 	$(VENV)/bin/mypy
 	cd frontend && npm run typecheck
 
-test: install frontend browser lint typecheck
+test: install frontend browser toxiproxy lint typecheck
 	$(VENV)/bin/pytest $(PYTEST_ARGS)
 
 run: install frontend

@@ -416,7 +416,7 @@ class Repository:
                 "timing": None if t is None else json.loads(t),
                 "fault": fault,
                 "learned_from": fault is None,
-                "actions": actions,
+                "action_source": actions,
             }
             for l, k, n, o, t, fault, actions in rows
         ]

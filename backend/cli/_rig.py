@@ -66,6 +66,24 @@ def register(sub: SubParsers) -> None:
         help="SCHED_FIFO priority of the rig's threads, 1-99 (0: normal scheduling; needs root or CAP_SYS_NICE)",
     )
     serve.set_defaults(handler=run_serve)
+    check = rsub.add_parser(
+        "check",
+        help="check a live rig against the protocol's obligations",
+        description="Run the protocol's obligations (docs/rig-protocol.md) against a live rig and print a "
+        "pass/fail table; exit 1 if any fails. It drives the rig (actions up to its limits, the watchdog, the "
+        "stop latch): use a rig no session uses.",
+    )
+    check.add_argument("--id", required=True, help="rig id")
+    check.add_argument(
+        "--connect",
+        action="append",
+        default=[],
+        help="Zenoh endpoint to connect to (repeatable; default the lab's tcp/127.0.0.1:7447)",
+    )
+    check.add_argument("--mode", choices=["peer", "client"], default="peer")
+    check.add_argument("--user", default=os.environ.get("ERLAB_ZENOH_USER"))
+    check.add_argument("--prefix", default="erlab/rigs")
+    check.set_defaults(handler=run_check)
 
 
 def run_serve(args: argparse.Namespace) -> int:
@@ -143,3 +161,29 @@ def run_serve(args: argparse.Namespace) -> int:
         file=sys.stderr,
     )
     return 0
+
+
+def run_check(args: argparse.Namespace) -> int:
+    from backend.rigs import protocol
+    from backend.rigs.conformance import format_table
+    from backend.rigs.conformance import run_check as check_rig
+    from backend.zenoh_peer import ZenohPeer
+
+    if not protocol.valid_id(args.id):
+        raise UsageError(f"--id {args.id!r}: a rig id is 1-64 ASCII letters, digits, '-' or '_'")
+    peer = ZenohPeer(
+        connect=args.connect or ["tcp/127.0.0.1:7447"],
+        mode=args.mode,
+        user=args.user,
+        password=os.environ.get("ERLAB_ZENOH_PASSWORD"),
+    )
+    peer.open()
+    if peer.session is None:
+        raise UsageError(peer.error or "could not open a Zenoh session")
+    try:
+        results = check_rig(peer.session, args.id, args.prefix)
+    finally:
+        peer.close()
+    print(f"rig {args.id}: protocol conformance")
+    print(format_table(results))
+    return 0 if results and all(r.passed for r in results) else 1

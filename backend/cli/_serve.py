@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import argparse
+import os
+import sys
 from pathlib import Path
 
 from backend.cli._common import SubParsers, UsageError
@@ -45,7 +47,17 @@ def run(args: argparse.Namespace) -> int:
     app = create_app(settings)
     token = app.state.token
     print(f"ER Lab (database {settings.db_path})", flush=True)
-    print(f"open http://{settings.host}:{settings.port}/?token={token}", flush=True)
+    url = f"http://{settings.host}:{settings.port}/?token={token}"
+    if sys.stdout.isatty():
+        print(f"open {url}", flush=True)
+    else:
+        # not a terminal (a service, a log file): the token stays out of the log, in a file only we can read
+        settings.data_dir.mkdir(parents=True, exist_ok=True)
+        login = settings.data_dir / "login-url"
+        fd = os.open(login, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+        with os.fdopen(fd, "w") as f:
+            f.write(url + "\n")
+        print(f"login URL in {login} (readable by this user only)", flush=True)
     uvicorn.run(
         app,
         host=settings.host,

@@ -53,6 +53,8 @@ class EmulatedRig:
         """Changes at every start of the process: two rigs answering for one id tell themselves apart."""
         self.latched = False
         self.refused = 0  # start/prepare refused while latched
+        self.latched_at: float | None = None  # monotonic time the latest estop arrived
+        self._action_flags = 0  # of the latest action: driving to a start, evaluation, or a trial
         self.actions_while_latched = 0
         self.record: list[tuple[int, float, list[float], list[float], int]] | None = [] if record else None
         """With ``record``: every published (k, rig time, state, applied action, flags), for verification."""
@@ -64,6 +66,7 @@ class EmulatedRig:
         self.obs, _ = self.env.reset(seed=seed)
         self._u = np.zeros(self.spec.action_dim)
         self._u_tick = -(10**9)
+        self._clipped = False
         self._trial_ended = False
         self._outcome: str | None = None
         self.malformed = 0
@@ -89,7 +92,7 @@ class EmulatedRig:
     # --- callbacks (Zenoh threads) -----------------------------------------------------------------
     def _on_action(self, sample: zenoh.Sample) -> None:
         try:
-            k, u, _flags = p.decode_action(sample.payload.to_bytes(), self.spec.action_dim)
+            k, u, flags = p.decode_action(sample.payload.to_bytes(), self.spec.action_dim)
         except p.ProtocolError as exc:
             self.malformed += 1
             log.warning("rig %s: ignored a malformed action: %s", self.rig_id, exc)
@@ -99,6 +102,8 @@ class EmulatedRig:
                 self.actions_while_latched += 1
                 return  # an emergency stop holds: nothing moves the plant until `arm`
             self._u = np.clip(u, self.spec.action_low, self.spec.action_high)  # the rig's own limits, always
+            self._clipped = not np.array_equal(self._u, u)
+            self._action_flags = flags
             self._u_tick = self.k
             if k < self.k:
                 self.missed += 1
@@ -152,13 +157,14 @@ class EmulatedRig:
                 self.mode = "safe"
             elif name == "start":
                 self.mode = "running"
+                self._action_flags = 0
                 self._u = np.zeros(self.spec.action_dim)
                 self._u_tick = self.k
             elif name in ("stop", "safe", "estop"):
                 self.mode = "safe"
                 self._u = np.zeros(self.spec.action_dim)
                 if name == "estop" and self.protocol >= 2:
-                    self.latched = True
+                    self.latched, self.latched_at = True, time.monotonic()
             elif name == "arm" and self.protocol >= 2:
                 self.latched = False
             elif name == "status":
@@ -179,7 +185,18 @@ class EmulatedRig:
                 "latched": self.latched,
                 "refused": self.refused,
                 "actions_while_latched": self.actions_while_latched,
+                "latched_at": self.latched_at,
+                "phase": self.phase,
             }
+
+    @property
+    def phase(self) -> str:
+        """What the lab is doing with the rig, from its latest action's flags (emulator's own report)."""
+        if self.mode != "running":
+            return "idle"
+        if self._action_flags & p.ACTION_DRIVE:
+            return "drive"
+        return "evaluation" if self._action_flags & p.ACTION_EVALUATION else "trial"
 
     # --- the real-time loop --------------------------------------------------------------------------
     def run(self, duration: float | None = None) -> None:
@@ -223,6 +240,8 @@ class EmulatedRig:
                 else:
                     u = self._u
                     flags |= p.FLAG_TRIAL_RUNNING
+                    if self._clipped:
+                        flags |= p.FLAG_ACTION_CLIPPED
             else:
                 u = np.zeros(self.spec.action_dim)
                 flags |= p.FLAG_SAFE

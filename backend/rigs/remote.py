@@ -154,6 +154,8 @@ class RemotePlant:
         self._k = 0
         self._x = np.zeros(self.spec.state_dim)
         self._action_flags = 0
+        self._rig_missed_at_start: Any = None
+        self._watchdog_fired = False
         self._in_trial = False
         self._evaluating = False
         self._start_trial_stats()
@@ -199,6 +201,8 @@ class RemotePlant:
                     f"rig {self.rig_id} conflict: its sample counter went from {self._latest.k} to {msg.k} "
                     "(two rigs answering for one id, or a rig restart)"
                 )
+            if msg.flags & p.FLAG_WATCHDOG:
+                self._watchdog_fired = True  # flagged on one state only: the latest may just say safe
             self._latest = msg
             self._received_at = now
             self._cond.notify_all()
@@ -252,7 +256,7 @@ class RemotePlant:
             return None
         if msg.flags & p.FLAG_LATCHED:
             return f"rig {self.rig_id} is latched by an emergency stop"
-        if msg.flags & p.FLAG_WATCHDOG:
+        if msg.flags & p.FLAG_WATCHDOG or self._watchdog_fired:
             return f"rig {self.rig_id} watchdog fired: no action for {self.info.get('watchdog', '?')} samples"
         return f"rig {self.rig_id} went safe by itself (flags {msg.flags})"
 
@@ -270,6 +274,8 @@ class RemotePlant:
         elif self.spec.name != "pendulum":
             self.command("prepare")  # a new shot, or a new random start: the rig's own procedure
         reply = self.command("start")
+        self._watchdog_fired = False
+        self._rig_missed_at_start = reply.get("missed")
         msg = self._wait_after(max(int(reply.get("k", -1)), self._latest.k if self._latest else -1))
         self._k, self._x = msg.k, msg.state
         self._in_trial = True
@@ -374,7 +380,8 @@ class RemotePlant:
             "missed_at_rig_time": list(self._missed_at),
             "rig_overruns": int(self._overruns),
             "applied_differs": int(self._applied_differs) if self.verified else None,
-            "rig_late_actions": status.get("missed"),
+            # actions that reached the rig after the state they answered had been superseded (rig's count)
+            "rig_late_actions": _delta(status.get("missed"), self._rig_missed_at_start),
             "actions": "applied" if self.verified else "sent (protocol 1: unverified)",
         }
 
@@ -385,3 +392,7 @@ class RemotePlant:
     def close(self) -> None:
         self._sub.undeclare()
         self._pub.undeclare()
+
+
+def _delta(now: Any, then: Any) -> int | None:
+    return int(now) - int(then) if isinstance(now, int) and isinstance(then, int) else None

@@ -9,14 +9,12 @@ import sys
 import time
 from collections.abc import Iterator
 from pathlib import Path
-from typing import Any
 
-import httpx
 import numpy as np
 import pytest
 
 from backend.rigs import protocol as p
-from backend.rigs.emulated import serve_command
+from tests.backend.rig_support import start_rig, teleport_session, wait_online, wait_status
 from tests.conftest import REPO, LabServer, start_server, stop_server
 
 
@@ -25,51 +23,6 @@ def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LabServer]:
     srv = start_server(tmp_path_factory.mktemp("rigs"), extra_env={"ERLAB_RIG_TIMEOUT": "1.0"})
     yield srv
     stop_server(srv)
-
-
-def start_rig(server: LabServer, plant: str, rig_id: str, *extra: str) -> subprocess.Popen[bytes]:
-    return subprocess.Popen(
-        serve_command(plant, rig_id, f"tcp/127.0.0.1:{server.zenoh_port}", *extra),
-        cwd=REPO,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-    )
-
-
-def wait_online(
-    client: httpx.Client, rig_id: str, online: bool = True, timeout: float = 30
-) -> dict[str, Any] | None:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        rigs = {r["rig"]: r for r in client.get("/api/plants").json() if r["kind"] == "rig"}
-        if (rig_id in rigs) == online:
-            return rigs.get(rig_id)
-        time.sleep(0.2)
-    raise AssertionError(f"rig {rig_id} did not go {'online' if online else 'offline'}")
-
-
-def wait_status(
-    client: httpx.Client, sid: int, statuses: tuple[str, ...], timeout: float = 120
-) -> dict[str, Any]:
-    deadline = time.monotonic() + timeout
-    body: dict[str, Any] = {}
-    while time.monotonic() < deadline:
-        body = client.get(f"/api/sessions/{sid}").json()
-        if body["status"] in statuses:
-            return body
-        time.sleep(0.1)
-    raise AssertionError(f"session {sid} did not reach {statuses}: {body}")
-
-
-def teleport_session(rig_id: str, trajectories: int, **params: int) -> dict[str, Any]:
-    """The body of an ER-Q session on a pendulum rig that places each start state ("teleport")."""
-    return {
-        "plant": "pendulum",
-        "algorithm": "er-q-samples",
-        "trajectories": trajectories,
-        "params": params,
-        "source": {"rig": rig_id, "teleport": True},
-    }
 
 
 def test_protocol_round_trips_and_refuses_malformed_messages() -> None:
@@ -128,7 +81,7 @@ def test_a_realtime_pendulum_session_runs_with_timing_statistics(server: LabServ
             assert all(t["samples"] > 0 and "missed_deadlines" in t for e in evaluations for t in e["timing"])
             # protocol 2: every stored action is the rig's word on what it applied
             meta = client.get(f"/api/sessions/{sid}/trajectories").json()
-            assert {t["actions"] for t in meta} == {"applied"} and all(t["learned_from"] for t in meta)
+            assert {t["action_source"] for t in meta} == {"applied"} and all(t["learned_from"] for t in meta)
     finally:
         rig.terminate()
         rig.wait(10)

@@ -19,7 +19,7 @@ router = APIRouter(prefix="/sessions", tags=["sessions"])
 @router.get("/{session_id}/trajectories")
 def list_trajectories(session_id: int, repo: RepoDep) -> list[dict[str, Any]]:
     """Every stored trajectory's l, first k, length, outcome (goalkeeper: caught/goal/…), rig timing, and for a
-    rig: whose word its actions are (``applied``: the rig's, ``sent``: the lab's, protocol 1) and the
+    rig: whose word its actions are (``action_source``: ``applied``: the rig's, ``sent``: the lab's, protocol 1) and the
     ``fault`` that kept it out of replay (``learned_from`` false)."""
     load(repo, session_id)
     return repo.trajectories(session_id)

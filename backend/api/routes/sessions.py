@@ -279,7 +279,7 @@ def get_trajectory(session_id: int, l: int, repo: RepoDep) -> dict[str, Any]:
         "timing": meta.get("timing"),
         "fault": meta.get("fault"),
         "learned_from": meta.get("learned_from", True),
-        "actions": meta.get("actions"),
+        "action_source": meta.get("action_source"),
         "applied_differs": None if b.applied_differs is None else b.applied_differs.tolist(),
     }
 

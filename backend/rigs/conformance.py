@@ -1,0 +1,327 @@
+"""``erlab rig check``: the protocol's obligations (docs/rig-protocol.md) tried against a live rig.
+
+The check drives the rig: it starts a trial, applies actions beyond the limits (the rig must clip them to
+its own limits), goes quiet (the watchdog must fire), sends malformed actions (they must be ignored),
+stops it with ``estop`` (``start`` must then be refused until ``arm``). Run it on a rig that no session
+uses, with the plant free to move by its action limits for a few seconds.
+"""
+
+from __future__ import annotations
+
+import itertools
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import zenoh
+
+import plants
+from backend.rigs import protocol as p
+from backend.rigs.remote import distinct, rig_instances
+
+
+@dataclass
+class Result:
+    name: str
+    passed: bool
+    detail: str
+
+
+class _Wire:
+    """A Zenoh view of one rig: its states as they arrive, its control queryable, its action key."""
+
+    def __init__(self, session: zenoh.Session, rig_id: str, prefix: str) -> None:
+        self.session = session
+        self.keys = p.keys(rig_id, prefix)
+        self.cond = threading.Condition()
+        self.states: list[tuple[float, p.StateMessage | None, str | None]] = []
+        self.sub = session.declare_subscriber(self.keys["state"], self._on_state)
+        self.pub = session.declare_publisher(self.keys["action"])
+
+    def _on_state(self, sample: zenoh.Sample) -> None:
+        now = time.monotonic()
+        try:
+            entry: tuple[float, p.StateMessage | None, str | None] = (
+                now,
+                p.decode_state(sample.payload.to_bytes()),
+                None,
+            )
+        except p.ProtocolError as exc:
+            entry = (now, None, str(exc))
+        with self.cond:
+            self.states.append(entry)
+            self.cond.notify_all()
+
+    def control(self, cmd: str, **args: Any) -> tuple[bool, Any]:
+        for reply in self.session.get(
+            self.keys["control"], payload=p.encode_json({"cmd": cmd, **args}), timeout=3.0
+        ):
+            if reply.ok is not None:
+                return True, p.decode_json(reply.ok.payload.to_bytes())
+            return False, reply.err.payload.to_bytes().decode(
+                errors="replace"
+            ) if reply.err is not None else ""
+        return False, "no reply"
+
+    def next_state(self, after: int, timeout: float = 1.0) -> p.StateMessage | None:
+        deadline = time.monotonic() + timeout
+        with self.cond:
+            while True:
+                for _, msg, _ in reversed(self.states):
+                    if msg is not None and msg.k > after:
+                        return msg
+                remaining = deadline - time.monotonic()
+                if remaining <= 0:
+                    return None
+                self.cond.wait(remaining)
+
+    def latest_k(self) -> int:
+        with self.cond:
+            return next((m.k for _, m, _ in reversed(self.states) if m is not None), -1)
+
+    def since(self, t: float) -> list[p.StateMessage]:
+        with self.cond:
+            return [m for at, m, _ in self.states if at >= t and m is not None]
+
+    def close(self) -> None:
+        self.sub.undeclare()
+        self.pub.undeclare()
+
+
+def run_check(session: zenoh.Session, rig_id: str, prefix: str = p.DEFAULT_PREFIX) -> list[Result]:
+    results: list[Result] = []
+
+    def record(name: str, passed: bool, detail: str) -> bool:
+        results.append(Result(name, passed, detail))
+        return passed
+
+    # a session that has just connected learns the rig's declarations a moment later: ask for a few seconds
+    deadline = time.monotonic() + 5.0
+    while not (answers := rig_instances(session, p.keys(rig_id, prefix)["info"], 3.0)):
+        if time.monotonic() > deadline:
+            break
+        time.sleep(0.1)
+    if not answers:
+        record("info reply", False, "no reply to the info query")
+        return results
+    info = answers[0]
+    missing = [
+        f
+        for f in (
+            "protocol",
+            "rig",
+            "plant",
+            "state_dim",
+            "action_dim",
+            "ts",
+            "watchdog",
+            "can_teleport",
+            "spec",
+        )
+        if f not in info
+    ]
+    spec = None
+    problem = ""
+    if missing:
+        problem = f"missing {missing}"
+    elif info["rig"] != rig_id:
+        problem = f"rig is {info['rig']!r}, not {rig_id!r}"
+    elif info["plant"] not in plants.names():
+        problem = f"unknown plant {info['plant']!r}"
+    else:
+        spec = plants.spec(info["plant"])
+        if (info["state_dim"], info["action_dim"]) != (spec.state_dim, spec.action_dim):
+            problem = f"sizes {info['state_dim']}/{info['action_dim']}, the {spec.name} has {spec.state_dim}/{spec.action_dim}"
+        elif abs(float(info["ts"]) - spec.ts) > 1e-9:
+            problem = f"ts {info['ts']} s, the {spec.name}'s is {spec.ts} s"
+        elif not isinstance(info["spec"], dict) or "name" not in info["spec"]:
+            problem = "spec is not the plant's spec object"
+    record(
+        "info reply",
+        not problem and distinct(answers) == 1,
+        problem
+        or (
+            f"{distinct(answers)} rigs answer for this id"
+            if distinct(answers) > 1
+            else f"protocol {info['protocol']}, {info['plant']}, Ts {info['ts']} s, watchdog {info['watchdog']}"
+        ),
+    )
+    if spec is None:
+        return results
+    version = int(info["protocol"])
+    record(
+        "version fields",
+        version in p.SUPPORTED_VERSIONS,
+        f"protocol {version}; this lab speaks {list(p.SUPPORTED_VERSIONS)}",
+    )
+    wire = _Wire(session, rig_id, prefix)
+    try:
+        _run_obligations(wire, spec, version, int(info["watchdog"]), bool(info["can_teleport"]), record)
+    finally:
+        wire.control("safe")
+        wire.close()
+    return results
+
+
+def _run_obligations(
+    wire: _Wire,
+    spec: plants.PlantSpec,
+    version: int,
+    watchdog: int,
+    can_teleport: bool,
+    record: Callable[[str, bool, str], bool],
+) -> None:
+    ts = spec.ts
+    u_high = spec.action_high
+    time.sleep(max(0.5, 60 * ts))  # states while idle
+    idle = wire.since(time.monotonic() - max(0.5, 60 * ts) + 0.05)
+    ks = [m.k for m in idle]
+    increasing = all(b > a for a, b in itertools.pairwise(ks))
+    versions = {m.version for m in idle}
+    record(
+        "states while idle",
+        len(idle) > 5 and increasing and versions <= {version},
+        f"{len(idle)} states, k strictly increasing: {increasing}, versions {sorted(versions)}",
+    )
+
+    ok, status = wire.control("status")
+    fields = {"ok", "k", "mode", "missed", "malformed"}
+    ok_unknown, _ = wire.control("no-such-command")
+    ok_safe, safe = wire.control("safe")
+    record(
+        "control commands",
+        ok
+        and isinstance(status, dict)
+        and fields <= set(status)
+        and not ok_unknown
+        and ok_safe
+        and safe.get("mode") == "safe",
+        f"status fields {sorted(status) if isinstance(status, dict) else status}; unknown command refused: {not ok_unknown}",
+    )
+
+    if version >= 2:
+        wire.control("arm")
+    if can_teleport:
+        wire.control("prepare", state=[0.0] * spec.state_dim)
+    elif spec.name != "pendulum":
+        wire.control("prepare")
+    started, reply = wire.control("start")
+    if not started:
+        record("sampling at Ts", False, f"start refused: {reply}")
+        return
+    # answer every state for ~100 samples with an action 10x beyond the limit: sampling, clipping
+    msg = wire.next_state(int(reply.get("k", -1)))
+    t_first = time.monotonic()
+    clipped_ok, flags_ok, n = True, True, 0
+    over = 10 * u_high
+    while msg is not None and n < 100:
+        wire.pub.put(p.encode_action(msg.k, over, version=version))
+        nxt = wire.next_state(msg.k)
+        if nxt is None:
+            break
+        if n > 2:  # the first answers may meet a held action
+            if version >= 2 and (nxt.applied is None or not np.allclose(nxt.applied, u_high)):
+                clipped_ok = False
+            if not nxt.flags & p.FLAG_ACTION_CLIPPED:
+                flags_ok = False
+        msg, n = nxt, n + 1
+    running = wire.since(t_first)
+    periods = np.diff([m.rig_time for m in running]) if len(running) > 2 else np.zeros(0)
+    mean = float(periods.mean()) if periods.size else float("nan")
+    record(
+        "sampling at Ts",
+        n >= 100 and abs(mean - ts) <= 0.1 * ts,
+        f"{n} states answered, rig-time period {1000 * mean:.2f} ms (Ts {1000 * ts:g} ms)",
+    )
+    record(
+        "clipping",
+        clipped_ok and flags_ok,
+        ("applied " if version >= 2 else "")
+        + f"{'=' if clipped_ok else '≠'} the limit {u_high.tolist()} for {over.tolist()}; flag 1 {'set' if flags_ok else 'missing'}",
+    )
+
+    # malformed actions: ignored and counted, the last valid action held
+    _, before = wire.control("status")
+    assert msg is not None
+    good = 0.5 * u_high
+    wire.pub.put(p.encode_action(msg.k, good, version=version))
+    bad = [
+        b"\x07\x00garbage",  # an unknown version, too short
+        p.encode_action(msg.k, np.full(spec.action_dim + 1, 0.1), version=version),  # wrong size
+        p.encode_action(msg.k, np.full(spec.action_dim, np.nan), version=version),  # NaN
+        p.encode_action(msg.k, good, version=version)[:-1],  # truncated
+    ]
+    for blob in bad:
+        wire.pub.put(blob)
+    time.sleep(3 * ts)
+    cur = wire.next_state(wire.latest_k())
+    wire.pub.put(p.encode_action(cur.k if cur else 0, good, version=version))
+    after_state = wire.next_state(cur.k if cur else 0)
+    _, after = wire.control("status")
+    counted = int(after.get("malformed", 0)) - int(before.get("malformed", 0))
+    held = after_state is not None and (
+        version < 2 or (after_state.applied is not None and np.allclose(after_state.applied, good))
+    )
+    record(
+        "malformed actions ignored",
+        counted >= len(bad)
+        and held
+        and after_state is not None
+        and bool(after_state.flags & p.FLAG_TRIAL_RUNNING),
+        f"{counted} of {len(bad)} counted, the valid action held: {held}",
+    )
+
+    # watchdog: go quiet while running
+    t_quiet = time.monotonic()
+    time.sleep(min(watchdog + 5, 2.0 / ts) * ts)  # a watchdog longer than 2 s fails
+    quiet = wire.since(t_quiet)
+    fired = next((i for i, m in enumerate(quiet) if m.flags & p.FLAG_WATCHDOG), None)
+    safe_after = fired is not None and all(m.flags & p.FLAG_SAFE for m in quiet[fired:])
+    zero = fired is not None and (
+        version < 2 or all(m.applied is not None and not np.any(m.applied) for m in quiet[fired:])
+    )
+    record(
+        "watchdog",
+        fired is not None and fired <= watchdog + 3 and safe_after and zero,
+        f"flags 4|64 after {fired} quiet samples (watchdog {watchdog}); safe and zero after: {safe_after and zero}",
+    )
+
+    # the emergency-stop latch (protocol 2)
+    if version < 2:
+        record("stop latch", True, "protocol 1: no latch (a protocol 2 rig must have one)")
+        return
+    wire.control("arm")
+    wire.control("start")
+    ok_e, _ = wire.control("estop")
+    latched_state = wire.next_state(wire.latest_k())
+    refused_start, why = wire.control("start")
+    refused_prepare, _ = wire.control("prepare")
+    wire.pub.put(p.encode_action(wire.latest_k(), 0.5 * u_high, version=version))
+    moved = wire.next_state(wire.latest_k())
+    still = moved is not None and moved.applied is not None and not np.any(moved.applied)
+    ok_arm, _ = wire.control("arm")
+    ok_start, _ = wire.control("start")
+    record(
+        "stop latch",
+        ok_e
+        and latched_state is not None
+        and bool(latched_state.flags & p.FLAG_LATCHED)
+        and not refused_start
+        and not refused_prepare
+        and still
+        and ok_arm
+        and ok_start,
+        f"estop → flag 256 {'set' if latched_state is not None and latched_state.flags & p.FLAG_LATCHED else 'missing'}; start {'refused' if not refused_start else 'ACCEPTED'} ({str(why)[:60]}); actions ignored: {still}; arm then start: {ok_arm and ok_start}",
+    )
+
+
+def format_table(results: list[Result]) -> str:
+    width = max(len(r.name) for r in results)
+    lines = [f"{'obligation':<{width}}  result  detail", f"{'-' * width}  ------  ------"]
+    lines += [f"{r.name:<{width}}  {'pass' if r.passed else 'FAIL':<6}  {r.detail}" for r in results]
+    passed = sum(r.passed for r in results)
+    lines.append(f"{passed} passed, {len(results) - passed} failed")
+    return "\n".join(lines)

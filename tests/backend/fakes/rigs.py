@@ -1,0 +1,91 @@
+"""Rigs that misbehave on purpose, run as real rig processes over Zenoh:
+``python -m tests.backend.fakes.rigs KIND ID ENDPOINT``.
+
+- ``refusing``: an emulated pendulum whose motor driver refuses ``start`` from its third trial on (a rig's
+  own reason that the lab must show and pause on, not fail on).
+- ``broken``: an emulated pendulum that ignores the protocol's safety obligations — it does not clip, has no
+  watchdog, no stop latch, and counts no malformed action — for the conformance check to catch.
+- ``token``: only a liveliness token under the id (for ids the lab must list as invalid).
+"""
+
+from __future__ import annotations
+
+import json
+import signal
+import sys
+import threading
+from typing import Any
+
+import numpy as np
+import zenoh
+
+from backend.rigs import protocol as p
+from backend.rigs.emulated import EmulatedRig
+
+
+class RefusingRig(EmulatedRig):
+    starts = 0
+
+    def _control(self, cmd: dict[str, Any]) -> dict[str, Any]:
+        if cmd.get("cmd") == "start":
+            self.starts += 1
+            if self.starts >= 3:
+                raise ValueError("motor driver fault: over-temperature (82 °C)")
+        return super()._control(cmd)
+
+
+class BrokenRig(EmulatedRig):
+    def _on_action(self, sample: zenoh.Sample) -> None:
+        data = sample.payload.to_bytes()
+        try:
+            _k, u, _ = p.decode_action(data, self.spec.action_dim)
+        except p.ProtocolError:
+            # applies whatever numbers it can read: no clipping, no malformed count
+            u = np.frombuffer(data[-8:], dtype="<f8").copy() if len(data) >= 8 else np.zeros(1)
+            if not np.all(np.isfinite(u)):
+                u = np.zeros(1)
+        with self._lock:
+            self._u = u  # not clipped
+            self._u_tick = self.k + 10**9  # its watchdog never sees the lab go quiet
+
+    def _control(self, cmd: dict[str, Any]) -> dict[str, Any]:
+        if cmd.get("cmd") == "estop":
+            cmd = {"cmd": "safe"}  # no latch
+        if cmd.get("cmd") == "arm":
+            cmd = {"cmd": "status"}
+        return super()._control(cmd)
+
+
+def _session(endpoint: str) -> zenoh.Session:
+    conf = zenoh.Config()
+    conf.insert_json5("mode", '"peer"')
+    conf.insert_json5("connect/endpoints", json.dumps([endpoint]))
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    return zenoh.open(conf)
+
+
+def main() -> None:
+    kind, rig_id, endpoint = sys.argv[1:4]
+    session = _session(endpoint)
+    if kind == "token":
+        token = session.liveliness().declare_token(f"{p.DEFAULT_PREFIX}/{rig_id}/alive")
+        print("ready", flush=True)
+        done = threading.Event()
+        signal.signal(signal.SIGTERM, lambda *_: done.set())
+        done.wait()
+        token.undeclare()
+        session.close()
+        return
+    cls = {"refusing": RefusingRig, "broken": BrokenRig}[kind]
+    rig = cls(session, plant="pendulum", rig_id=rig_id)
+    signal.signal(signal.SIGTERM, lambda *_: rig.stop())
+    print("ready", flush=True)
+    try:
+        rig.run()
+    finally:
+        rig.close()
+        session.close()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,165 @@
+"""What the rig tests share: rig processes on the lab's Zenoh endpoint, a Zenoh peer of the test's own to
+ask a rig for its status and watch its states, and waiting for conditions instead of sleeping."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable
+from typing import Any, TypeVar
+
+import httpx
+import zenoh
+
+from backend.rigs import protocol as p
+from backend.rigs.emulated import serve_command
+from tests.conftest import REPO, LabServer
+
+T = TypeVar("T")
+
+
+def poll_until(fn: Callable[[], T | None], timeout: float, what: str, interval: float = 0.02) -> T:
+    """Call ``fn`` until it returns something truthy; fail with ``what`` after ``timeout`` seconds."""
+    deadline = time.monotonic() + timeout
+    while True:
+        value = fn()
+        if value:
+            return value
+        if time.monotonic() > deadline:
+            raise AssertionError(f"not within {timeout} s: {what} (last: {value!r})")
+        time.sleep(interval)
+
+
+def start_rig(server: LabServer, plant: str, rig_id: str, *extra: str) -> subprocess.Popen[bytes]:
+    return subprocess.Popen(
+        serve_command(plant, rig_id, f"tcp/127.0.0.1:{server.zenoh_port}", *extra),
+        cwd=REPO,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+
+
+def start_fake(
+    server: LabServer, kind: str, rig_id: str, endpoint: str | None = None
+) -> subprocess.Popen[bytes]:
+    """A misbehaving rig of tests/backend/fakes/rigs.py, once it says it is ready."""
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "tests.backend.fakes.rigs",
+            kind,
+            rig_id,
+            endpoint or f"tcp/127.0.0.1:{server.zenoh_port}",
+        ],
+        cwd=REPO,
+        stdout=subprocess.PIPE,
+    )
+    assert proc.stdout is not None and proc.stdout.readline().strip() == b"ready"
+    return proc
+
+
+def end(proc: subprocess.Popen[bytes]) -> None:
+    proc.terminate()
+    try:
+        proc.wait(10)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
+
+
+def rig_listed(client: httpx.Client, rig_id: str) -> dict[str, Any] | None:
+    r = client.get(f"/api/rigs/{rig_id}")
+    return r.json() if r.status_code == 200 else None
+
+
+def wait_online(
+    client: httpx.Client, rig_id: str, online: bool = True, timeout: float = 30
+) -> dict[str, Any] | None:
+    """Wait until the rig is listed (with its info) as online, or gone."""
+
+    def check() -> dict[str, Any] | bool | None:
+        rigs = {r["rig"]: r for r in client.get("/api/plants").json() if r["kind"] == "rig"}
+        if (rig_id in rigs) == online:
+            return rigs.get(rig_id) or True
+        return None
+
+    found = poll_until(check, timeout, f"rig {rig_id} {'online' if online else 'offline'}", 0.1)
+    return found if isinstance(found, dict) else None
+
+
+def wait_status(
+    client: httpx.Client, sid: int, statuses: tuple[str, ...], timeout: float = 120
+) -> dict[str, Any]:
+    def check() -> dict[str, Any] | None:
+        body: dict[str, Any] = client.get(f"/api/sessions/{sid}").json()
+        return body if body["status"] in statuses else None
+
+    return poll_until(check, timeout, f"session {sid} in {statuses}", 0.05)
+
+
+def teleport_session(rig_id: str, trajectories: int, **params: int) -> dict[str, Any]:
+    """The body of an ER-Q session on a pendulum rig that places each start state ("teleport")."""
+    return {
+        "plant": "pendulum",
+        "algorithm": "er-q-samples",
+        "trajectories": trajectories,
+        "params": params,
+        "source": {"rig": rig_id, "teleport": True},
+    }
+
+
+class Probe:
+    """The test's own Zenoh peer on the lab's router: a rig's control status, and the states it publishes."""
+
+    def __init__(self, server: LabServer) -> None:
+        conf = zenoh.Config()
+        conf.insert_json5("mode", '"peer"')
+        conf.insert_json5("connect/endpoints", json.dumps([f"tcp/127.0.0.1:{server.zenoh_port}"]))
+        conf.insert_json5("scouting/multicast/enabled", "false")
+        self.session = zenoh.open(conf)
+        self._lock = threading.Lock()
+        self.states: dict[str, list[tuple[float, p.StateMessage]]] = {}
+        self._subs: list[Any] = []
+
+    def status(self, rig_id: str, timeout: float = 3.0) -> dict[str, Any]:
+        for reply in self.session.get(
+            p.keys(rig_id)["control"], payload=p.encode_json({"cmd": "status"}), timeout=timeout
+        ):
+            if reply.ok is not None:
+                answer: dict[str, Any] = p.decode_json(reply.ok.payload.to_bytes())
+                return answer
+        raise AssertionError(f"rig {rig_id} did not answer status")
+
+    def command(self, rig_id: str, cmd: str, **args: Any) -> tuple[bool, str]:
+        for reply in self.session.get(
+            p.keys(rig_id)["control"], payload=p.encode_json({"cmd": cmd, **args}), timeout=3.0
+        ):
+            if reply.ok is not None:
+                return True, reply.ok.payload.to_bytes().decode()
+            assert reply.err is not None
+            return False, reply.err.payload.to_bytes().decode()
+        raise AssertionError(f"rig {rig_id} did not answer {cmd}")
+
+    def watch(self, rig_id: str) -> None:
+        """Record every state the rig publishes from now on, with the local arrival time."""
+        self.states[rig_id] = []
+
+        def on_state(sample: zenoh.Sample) -> None:
+            msg = p.decode_state(sample.payload.to_bytes())
+            with self._lock:
+                self.states[rig_id].append((time.monotonic(), msg))
+
+        self._subs.append(self.session.declare_subscriber(p.keys(rig_id)["state"], on_state))
+
+    def seen(self, rig_id: str) -> list[tuple[float, p.StateMessage]]:
+        with self._lock:
+            return list(self.states.get(rig_id, []))
+
+    def close(self) -> None:
+        for sub in self._subs:
+            sub.undeclare()
+        self.session.close()

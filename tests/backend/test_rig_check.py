@@ -1,0 +1,84 @@
+"""``erlab rig check``: the emulator passes every obligation; a rig that skips the safety ones fails them."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from collections.abc import Iterator
+
+import pytest
+
+from tests.backend.rig_support import end, start_fake, start_rig, wait_online
+from tests.conftest import REPO, LabServer, start_server, stop_server
+
+
+@pytest.fixture(scope="module")
+def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LabServer]:
+    srv = start_server(tmp_path_factory.mktemp("rig-check"))
+    yield srv
+    stop_server(srv)
+
+
+def check(server: LabServer, rig_id: str) -> tuple[int, dict[str, str]]:
+    out = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "backend.cli",
+            "rig",
+            "check",
+            "--id",
+            rig_id,
+            "--connect",
+            f"tcp/127.0.0.1:{server.zenoh_port}",
+        ],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    rows = {}
+    for line in out.stdout.splitlines():
+        for verdict in ("pass", "FAIL"):
+            name, sep, _ = line.partition(f"  {verdict}  ")
+            if sep:
+                rows[name.strip()] = verdict
+    return out.returncode, rows
+
+
+OBLIGATIONS = {
+    "info reply",
+    "version fields",
+    "states while idle",
+    "control commands",
+    "sampling at Ts",
+    "clipping",
+    "malformed actions ignored",
+    "watchdog",
+    "stop latch",
+}
+
+
+def test_the_emulator_passes_the_conformance_check(server: LabServer) -> None:
+    rig = start_rig(server, "pendulum", "good1")
+    try:
+        with server.client() as client:
+            wait_online(client, "good1")
+        code, rows = check(server, "good1")
+        assert set(rows) == OBLIGATIONS and set(rows.values()) == {"pass"}, rows
+        assert code == 0
+    finally:
+        end(rig)
+
+
+def test_a_rig_without_its_safety_obligations_fails_the_right_lines(server: LabServer) -> None:
+    rig = start_fake(server, "broken", "broken1")
+    try:
+        with server.client() as client:
+            wait_online(client, "broken1")
+        code, rows = check(server, "broken1")
+        assert code == 1
+        failed = {name for name, verdict in rows.items() if verdict == "FAIL"}
+        assert failed == {"clipping", "malformed actions ignored", "watchdog", "stop latch"}, rows
+    finally:
+        end(rig)

@@ -1,0 +1,184 @@
+"""Network faults between a rig and the lab, made by a real fault proxy: Toxiproxy (v2.11.0, built by
+``make test`` with ``go install``) sits between the rig and the lab's Zenoh endpoint, on loopback.
+
+For each fault: no transition is stored with an action other than the one the rig applied (the rig
+records what it applied and the test compares), the session pauses when the rig drops out and resumes by
+itself when it is back, and no committed trajectory is lost."""
+
+from __future__ import annotations
+
+import subprocess
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import httpx
+import numpy as np
+import pytest
+
+from tests.backend.rig_support import end, poll_until, teleport_session, wait_online, wait_status
+from tests.conftest import REPO, LabServer, free_port, start_server, stop_server
+
+TOXIPROXY = REPO / ".tools" / "go" / "bin" / "server"  # github.com/Shopify/toxiproxy/v2/cmd/server
+
+
+@dataclass
+class Proxy:
+    api: str
+    listen: int
+
+    def toxic(self, name: str, kind: str, stream: str, **attributes: Any) -> None:
+        r = httpx.post(
+            f"{self.api}/proxies/rig/toxics",
+            json={"name": name, "type": kind, "stream": stream, "toxicity": 1.0, "attributes": attributes},
+        )
+        assert r.status_code == 200, r.text
+
+    def remove(self, name: str) -> None:
+        assert httpx.delete(f"{self.api}/proxies/rig/toxics/{name}").status_code == 204
+
+
+@pytest.fixture(scope="module")
+def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LabServer]:
+    srv = start_server(tmp_path_factory.mktemp("rig-network"), extra_env={"ERLAB_RIG_TIMEOUT": "1.0"})
+    yield srv
+    stop_server(srv)
+
+
+@pytest.fixture
+def proxy(server: LabServer) -> Iterator[Proxy]:
+    assert TOXIPROXY.exists(), f"{TOXIPROXY} is missing: `make test` builds it (go install)"
+    port, listen = free_port(), free_port()
+    proc = subprocess.Popen(
+        [str(TOXIPROXY), "-host", "127.0.0.1", "-port", str(port)],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    api = f"http://127.0.0.1:{port}"
+    try:
+        poll_until(lambda: _answers(api), 20, "toxiproxy's API")
+        r = httpx.post(
+            f"{api}/proxies",
+            json={
+                "name": "rig",
+                "listen": f"127.0.0.1:{listen}",
+                "upstream": f"127.0.0.1:{server.zenoh_port}",
+            },
+        )
+        assert r.status_code == 201, r.text
+        yield Proxy(api, listen)
+    finally:
+        proc.terminate()
+        proc.wait(10)
+
+
+def _answers(api: str) -> bool:
+    try:
+        return httpx.get(f"{api}/version", timeout=1).status_code == 200
+    except httpx.TransportError:
+        return False
+
+
+def rig_through(server: LabServer, proxy: Proxy, rig_id: str, record: Path) -> subprocess.Popen[bytes]:
+    return subprocess.Popen(
+        [*_serve(rig_id, f"tcp/127.0.0.1:{proxy.listen}"), "--record", str(record)],
+        cwd=REPO,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+
+
+def _serve(rig_id: str, endpoint: str) -> list[str]:
+    from backend.rigs.emulated import serve_command
+
+    return serve_command("pendulum", rig_id, endpoint)
+
+
+def assert_stored_is_applied(client: httpx.Client, sid: int, record: Path) -> int:
+    samples = client.get(f"/api/sessions/{sid}/samples", params={"limit": 100_000}).json()["samples"]
+    rec = np.load(record)
+    applied_for = {tuple(s): u for s, u in zip(rec["state"].tolist(), rec["applied"].tolist(), strict=True)}
+    for x_next, u in zip(samples["x_next"], samples["u"], strict=True):
+        assert applied_for[tuple(x_next)] == u
+    return len(samples["u"])
+
+
+def run_with_fault(
+    server: LabServer, proxy: Proxy, tmp_path: Path, rig_id: str, fault: Any
+) -> dict[str, Any]:
+    record = tmp_path / f"{rig_id}.npz"
+    rig = rig_through(server, proxy, rig_id, record)
+    try:
+        with server.client() as client:
+            wait_online(client, rig_id)
+            sid = client.post(
+                "/api/sessions", json=teleport_session(rig_id, 6, T=200, eval_every=100)
+            ).json()["id"]
+            client.post(f"/api/sessions/{sid}/start")
+            poll_until(
+                lambda: client.get(f"/api/sessions/{sid}").json()["progress"]["trajectories"] >= 2,
+                90,
+                "2 trials",
+            )
+            before = client.get(f"/api/sessions/{sid}").json()["progress"]["trajectories"]
+            seen = fault(client, sid)
+            done = wait_status(client, sid, ("finished", "failed"), 180)
+            assert done["status"] == "finished", done
+            trajectories = client.get(f"/api/sessions/{sid}/trajectories").json()
+            assert len(trajectories) == 6 and before <= 6  # every committed trial kept, the rest collected
+            timing = [t["timing"] for t in trajectories]
+        end(rig)
+        rig = None  # type: ignore[assignment]
+        with server.client() as client:
+            stored = assert_stored_is_applied(client, sid, record)
+        return {"seen": seen, "timing": timing, "stored": stored}
+    finally:
+        if rig is not None:
+            end(rig)
+
+
+def test_added_latency_shows_in_the_timing_and_stored_actions_stay_true(
+    server: LabServer, proxy: Proxy, tmp_path: Path
+) -> None:
+    def fault(client: httpx.Client, sid: int) -> None:
+        # 1 ms ± 1 each way (toxiproxy's latency is in whole milliseconds): about 2 ms added per round trip
+        proxy.toxic("up", "latency", "upstream", latency=1, jitter=1)
+        proxy.toxic("down", "latency", "downstream", latency=1, jitter=1)
+
+    out = run_with_fault(server, proxy, tmp_path, "lat1", fault)
+    late = out["timing"][-1]
+    assert {"rig_late_actions", "applied_differs", "missed_deadlines", "jitter_ms_max"} <= set(late)
+    assert late["period_ms_mean"] is not None and out["stored"] == 1200
+
+
+def test_a_3_s_partition_pauses_the_session_and_it_resumes_by_itself(
+    server: LabServer, proxy: Proxy, tmp_path: Path
+) -> None:
+    def fault(client: httpx.Client, sid: int) -> float:
+        t0 = time.monotonic()
+        proxy.toxic("cut-up", "timeout", "upstream", timeout=0)
+        proxy.toxic("cut-down", "timeout", "downstream", timeout=0)
+        paused = wait_status(client, sid, ("paused",), 5)
+        took = time.monotonic() - t0
+        assert paused["paused_by"] == "rig_offline" and took < 1.5, (paused, took)
+        time.sleep(max(0.0, 3.0 - (time.monotonic() - t0)))  # the partition lasts 3 s
+        proxy.remove("cut-up")
+        proxy.remove("cut-down")
+        return took
+
+    out = run_with_fault(server, proxy, tmp_path, "part1", fault)
+    assert out["seen"] < 1.5
+
+
+def test_a_reset_connection_pauses_the_session_and_it_resumes_by_itself(
+    server: LabServer, proxy: Proxy, tmp_path: Path
+) -> None:
+    def fault(client: httpx.Client, sid: int) -> None:
+        proxy.toxic("reset", "reset_peer", "upstream", timeout=0)
+        paused = wait_status(client, sid, ("paused",), 5)
+        assert paused["paused_by"] == "rig_offline", paused
+        proxy.remove("reset")
+
+    run_with_fault(server, proxy, tmp_path, "reset1", fault)

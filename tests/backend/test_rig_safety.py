@@ -1,0 +1,428 @@
+"""A stop that is final in every phase, and what a rig really did stored as the truth — against emulated
+rigs (and deliberately misbehaving ones) in their own processes over the lab's real Zenoh router."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import httpx
+import numpy as np
+import pytest
+
+from tests.backend.rig_support import (
+    Probe,
+    end,
+    poll_until,
+    rig_listed,
+    start_fake,
+    start_rig,
+    teleport_session,
+    wait_online,
+    wait_status,
+)
+from tests.conftest import REPO, TOKEN, LabServer, start_server, stop_server
+
+
+@pytest.fixture(scope="module")
+def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LabServer]:
+    srv = start_server(tmp_path_factory.mktemp("rig-safety"), extra_env={"ERLAB_RIG_TIMEOUT": "1.0"})
+    yield srv
+    stop_server(srv)
+
+
+@pytest.fixture(scope="module")
+def probe(server: LabServer) -> Iterator[Probe]:
+    pr = Probe(server)
+    yield pr
+    pr.close()
+
+
+def slow_stage_session(
+    rig_id: str, trajectories: int, *, teleport: bool = True, **params: int
+) -> dict[str, Any]:
+    body = teleport_session(rig_id, trajectories, **params)
+    body["source"]["teleport"] = teleport
+    return body
+
+
+def worker_pid(client: httpx.Client, sid: int) -> int:
+    pids = client.get("/api/health").json()["workers"]["pids"]
+    return int(pids[str(sid)])
+
+
+PHASES = {
+    # phase: (session parameters, teleport, what shows the phase)
+    "trial": ({"T": 400, "eval_every": 100}, True, lambda st, s: st["phase"] == "trial"),
+    "drive": ({"T": 100, "eval_every": 100}, False, lambda st, s: st["phase"] == "drive"),
+    "evaluation": ({"T": 50, "eval_every": 1}, True, lambda st, s: st["phase"] == "evaluation"),
+    # the learning stage: a long replay (N per sample), the rig idle while the session runs
+    "stage": (
+        {"T": 100, "eval_every": 100, "N": 400},
+        True,
+        lambda st, s: (
+            st["phase"] == "idle" and s["status"] == "running" and s["progress"]["trajectories"] >= 1
+        ),
+    ),
+}
+
+
+@pytest.mark.parametrize("phase", list(PHASES))
+def test_a_stop_is_final_in_every_phase(server: LabServer, probe: Probe, phase: str) -> None:
+    """After the stop: the rig latched safe at once, the session 'stopped' in the stop's own answer, and the
+    lab sends that rig no start, prepare or action for it again (the rig counts what it refused)."""
+    params, teleport, in_phase = PHASES[phase]
+    rig_id = f"stop-{phase}"
+    rig = start_rig(server, "pendulum", rig_id)
+    try:
+        with server.client() as client:
+            wait_online(client, rig_id)
+            sid = client.post(
+                "/api/sessions", json=slow_stage_session(rig_id, 50, teleport=teleport, **params)
+            ).json()["id"]
+            client.post(f"/api/sessions/{sid}/start")
+            poll_until(
+                lambda: in_phase(probe.status(rig_id), client.get(f"/api/sessions/{sid}").json()),
+                90,
+                f"session {sid} in its {phase} phase",
+            )
+            t0 = time.monotonic()
+            stopped = client.post(f"/api/sessions/{sid}/stop")
+            answered = time.monotonic() - t0
+            assert stopped.status_code == 200 and stopped.json()["status"] == "stopped", stopped.text
+            status = probe.status(rig_id)
+            assert status["latched"] and status["mode"] == "safe"
+            safe_after = status["latched_at"] - t0
+            assert 0 <= safe_after < 0.2, safe_after  # ≤ 20 ms measured; loose here on a shared 2-core VM
+            assert answered < 1.0
+            # the worker winds down (a learning stage ends first); then nothing it sent may have reached the rig
+            poll_until(lambda: rig_listed(client, rig_id)["session"] is None, 60, "the worker to end")  # type: ignore[index]
+            assert wait_status(client, sid, ("stopped",), timeout=1)["status"] == "stopped"
+            after = probe.status(rig_id)
+            assert after["refused"] == 0, after  # no start or prepare was even tried
+            assert after["actions_while_latched"] <= 1, after  # at most the one in flight at the stop
+            assert after["latched"] and after["mode"] == "safe"
+            print(f"{phase}: rig safe {1000 * safe_after:.1f} ms after the stop request")
+            if phase == "trial":
+                # only a new user action arms the rig again: a new session runs on it
+                body = teleport_session(rig_id, 1, T=20, eval_every=100)
+                new = client.post("/api/sessions", json=body).json()["id"]
+                client.post(f"/api/sessions/{new}/start")
+                assert wait_status(client, new, ("finished", "failed", "paused"), 90)["status"] == "finished"
+    finally:
+        end(rig)
+
+
+def test_a_stop_while_queued_leaves_the_session_on_the_rig_alone(server: LabServer, probe: Probe) -> None:
+    rig = start_rig(server, "pendulum", "busy1")
+    try:
+        with server.client() as client:
+            wait_online(client, "busy1")
+            first = client.post(
+                "/api/sessions", json=teleport_session("busy1", 6, T=200, eval_every=100)
+            ).json()["id"]
+            second = client.post(
+                "/api/sessions", json=teleport_session("busy1", 2, T=50, eval_every=100)
+            ).json()["id"]
+            client.post(f"/api/sessions/{first}/start")
+            wait_status(client, first, ("running",), 60)
+            client.post(f"/api/sessions/{second}/start")
+            assert client.get(f"/api/sessions/{second}").json()["status"] == "queued"
+            assert client.post(f"/api/sessions/{second}/stop").json()["status"] == "stopped"
+            assert not probe.status("busy1")["latched"]  # the running session's rig was not touched
+            assert wait_status(client, first, ("finished", "failed", "paused"), 120)["status"] == "finished"
+            assert client.get(f"/api/sessions/{second}").json()["progress"]["samples"] == 0
+    finally:
+        end(rig)
+
+
+def test_the_rig_stop_route_stops_its_session_and_pauses_those_waiting(
+    server: LabServer, probe: Probe
+) -> None:
+    rig = start_rig(server, "pendulum", "estop1")
+    try:
+        with server.client() as client:
+            wait_online(client, "estop1")
+            first = client.post(
+                "/api/sessions", json=teleport_session("estop1", 20, T=200, eval_every=100)
+            ).json()["id"]
+            waiting = client.post("/api/sessions", json=teleport_session("estop1", 2, T=50)).json()["id"]
+            client.post(f"/api/sessions/{first}/start")
+            wait_status(client, first, ("running",), 60)
+            client.post(f"/api/sessions/{waiting}/start")
+            listed = poll_until(lambda: rig_listed(client, "estop1"), 5, "rig listed")
+            assert listed["session"] == first and listed["online"] and listed["protocol"] == 2
+            r = client.post("/api/rigs/estop1/safe")
+            assert r.status_code == 200 and r.json()["acknowledged"] and r.json()["stopped_session"] == first
+            assert client.get(f"/api/sessions/{first}").json()["status"] == "stopped"
+            held = client.get(f"/api/sessions/{waiting}").json()
+            assert (
+                held["status"] == "paused"
+                and held["paused_by"] == "estop"
+                and "emergency stop" in held["error"]
+            )
+            assert probe.status("estop1")["latched"]
+            assert client.post("/api/rigs/nosuch/safe").status_code == 404
+    finally:
+        end(rig)
+
+
+def test_a_frozen_worker_fires_the_watchdog_the_trial_is_kept_but_not_learned_from(
+    server: LabServer, probe: Probe
+) -> None:
+    rig = start_rig(server, "pendulum", "wd2", "--watchdog", "10")
+    try:
+        with server.client() as client:
+            wait_online(client, "wd2")
+            sid = client.post("/api/sessions", json=teleport_session("wd2", 4, T=300, eval_every=100)).json()[
+                "id"
+            ]
+            client.post(f"/api/sessions/{sid}/start")
+            poll_until(
+                lambda: client.get(f"/api/sessions/{sid}").json()["progress"]["trajectories"] >= 1,
+                60,
+                "a first trial",
+            )
+            poll_until(lambda: probe.status("wd2")["phase"] == "trial", 10, "a learning trial")
+            pid = worker_pid(client, sid)
+            os.kill(pid, signal.SIGSTOP)  # the worker freezes for 0.5 s: 100 samples without an action
+            time.sleep(0.5)
+            os.kill(pid, signal.SIGCONT)
+            paused = wait_status(client, sid, ("paused", "failed", "finished"), 30)
+            assert paused["status"] == "paused" and paused["paused_by"] == "rig", paused
+            assert "rig wd2 watchdog fired: no action for 10 samples" in paused["error"]
+            trajectories = client.get(f"/api/sessions/{sid}/trajectories").json()
+            faulted = [t for t in trajectories if not t["learned_from"]]
+            assert len(faulted) == 1 and "watchdog" in faulted[0]["fault"]
+            detail = client.get(f"/api/sessions/{sid}/trajectories/{faulted[0]['l']}").json()
+            # the last transition is the rig's: it applied zero (safe), not what the lab had sent
+            assert detail["actions"][-1] == [0.0] and detail["applied_differs"][-1] is True
+            resumed = client.post(f"/api/sessions/{sid}/resume")
+            assert resumed.status_code == 200
+            done = wait_status(client, sid, ("finished", "failed", "paused"), 120)
+            assert done["status"] == "finished", done
+            assert len(client.get(f"/api/sessions/{sid}/trajectories").json()) == 4
+    finally:
+        end(rig)
+
+
+def test_two_rigs_with_one_id_are_a_conflict(server: LabServer) -> None:
+    one = start_rig(server, "pendulum", "dup1")
+    two = None
+    try:
+        with server.client() as client:
+            wait_online(client, "dup1")
+            sid = client.post(
+                "/api/sessions", json=teleport_session("dup1", 6, T=300, eval_every=100)
+            ).json()["id"]
+            client.post(f"/api/sessions/{sid}/start")
+            wait_status(client, sid, ("running",), 60)
+            two = start_rig(server, "pendulum", "dup1", "--seed", "1")
+            paused = wait_status(client, sid, ("paused", "failed", "finished"), 60)
+            assert paused["status"] == "paused" and paused["paused_by"] == "rig_conflict", paused
+            assert "conflict" in paused["error"]
+            listed = poll_until(
+                lambda: (rig_listed(client, "dup1") or {}).get("conflict") and rig_listed(client, "dup1"),
+                10,
+                "a conflict",
+            )
+            assert listed["instances"] == 2
+            refused = client.post("/api/sessions", json=teleport_session("dup1", 1))
+            assert refused.status_code == 422 and "conflict" in refused.text
+            end(two)
+            two = None
+            # one went away: the session goes on by itself
+            done = wait_status(client, sid, ("finished", "failed"), 180)
+            assert done["status"] == "finished", done
+            assert all(t["learned_from"] for t in client.get(f"/api/sessions/{sid}/trajectories").json())
+    finally:
+        end(one)
+        if two is not None:
+            end(two)
+
+
+@pytest.mark.parametrize("bad", ["bad.id", "bad id", "bäd"])
+def test_bad_rig_ids_are_listed_invalid_and_never_run(server: LabServer, bad: str) -> None:
+    cli = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "backend.cli",
+            "rig",
+            "serve",
+            "--plant",
+            "pendulum",
+            "--id",
+            bad,
+            "--connect",
+            "tcp/127.0.0.1:1",
+        ],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert cli.returncode == 2 and "rig id" in cli.stderr
+    token = start_fake(server, "token", bad)
+    try:
+        with server.client() as client:
+            listed = poll_until(
+                lambda: next((r for r in client.get("/api/rigs").json() if r["rig"] == bad), None),
+                10,
+                "the bad id listed",
+            )
+            assert listed["valid"] is False and "not a valid rig id" in listed["problem"]
+            assert all(r.get("rig") != bad for r in client.get("/api/plants").json())
+            r = client.post(
+                "/api/sessions",
+                json={"plant": "pendulum", "algorithm": "er-q-samples", "source": {"rig": bad}},
+            )
+            assert r.status_code == 422 and "invalid" in r.text
+    finally:
+        end(token)
+
+
+def test_a_rig_that_comes_back_resumes_its_session_by_itself(server: LabServer) -> None:
+    rig = start_rig(server, "pendulum", "back1")
+    try:
+        with server.client() as client:
+            wait_online(client, "back1")
+            sid = client.post(
+                "/api/sessions", json=teleport_session("back1", 5, T=200, eval_every=100)
+            ).json()["id"]
+            user = client.post(
+                "/api/sessions", json=teleport_session("back1", 5, T=200, eval_every=100)
+            ).json()["id"]
+            client.post(f"/api/sessions/{sid}/start")
+            poll_until(
+                lambda: client.get(f"/api/sessions/{sid}").json()["progress"]["trajectories"] >= 2,
+                60,
+                "2 trials",
+            )
+            rig.send_signal(signal.SIGKILL)
+            rig.wait()
+            paused = wait_status(client, sid, ("paused", "failed"), 10)
+            assert paused["paused_by"] == "rig_offline" and "rig back1 offline" in paused["error"]
+            rig = start_rig(server, "pendulum", "back1")
+            poll_until(
+                lambda: (
+                    (rig_listed(client, "back1") or {}).get("last_state")
+                    and rig_listed(client, "back1")["online"]
+                ),
+                30,
+                "back1 publishing",
+            )  # type: ignore[index]
+            back_at = time.monotonic()
+            wait_status(client, sid, ("queued", "running", "finished"), 10)
+            assert time.monotonic() - back_at < 2.0
+            assert wait_status(client, sid, ("finished", "failed", "paused"), 120)["status"] == "finished"
+            # a session the user paused stays paused when its rig comes back
+            client.post(f"/api/sessions/{user}/start")
+            wait_status(client, user, ("running",), 60)
+            assert client.post(f"/api/sessions/{user}/pause").status_code == 200
+            wait_status(client, user, ("paused",), 60)
+            end(rig)
+            rig = start_rig(server, "pendulum", "back1")
+            poll_until(lambda: (rig_listed(client, "back1") or {}).get("online"), 30, "back1 online again")
+            time.sleep(1.0)  # four supervisor rounds: long enough to resume it, were it allowed to
+            body = client.get(f"/api/sessions/{user}").json()
+            assert body["status"] == "paused" and body["paused_by"] == "user"
+    finally:
+        end(rig)
+
+
+def test_a_rig_that_cannot_teleport_is_driven_and_its_refusal_pauses(server: LabServer) -> None:
+    rig = start_rig(server, "pendulum", "phys1", "--no-teleport")
+    refusing = start_fake(server, "refusing", "refuse1")
+    try:
+        with server.client() as client:
+            wait_online(client, "phys1")
+            r = client.post("/api/sessions", json=teleport_session("phys1", 2))
+            assert r.status_code == 422 and "cannot teleport" in r.text
+            body = teleport_session("phys1", 2, T=100, eval_every=100)
+            body["source"] = {"rig": "phys1"}
+            sid = client.post("/api/sessions", json=body).json()["id"]
+            client.post(f"/api/sessions/{sid}/start")
+            done = wait_status(client, sid, ("finished", "failed", "paused"), 240)
+            assert done["status"] == "finished", (
+                done
+            )  # learning starts and evaluation states reached by driving
+            wait_online(client, "refuse1")
+            body["source"] = {"rig": "refuse1"}
+            body["trajectories"] = 5
+            sid = client.post("/api/sessions", json=body).json()["id"]
+            client.post(f"/api/sessions/{sid}/start")
+            paused = wait_status(client, sid, ("finished", "failed", "paused"), 240)
+            assert paused["status"] == "paused" and paused["paused_by"] == "rig", paused
+            assert "refused start: motor driver fault: over-temperature" in paused["error"]
+    finally:
+        end(rig)
+        end(refusing)
+
+
+def test_a_protocol_1_rig_still_works_with_its_actions_marked_unverified(server: LabServer) -> None:
+    rig = start_rig(server, "pendulum", "old1", "--protocol", "1")
+    try:
+        with server.client() as client:
+            wait_online(client, "old1")
+            sid = client.post("/api/sessions", json=teleport_session("old1", 2, T=50, eval_every=100)).json()[
+                "id"
+            ]
+            client.post(f"/api/sessions/{sid}/start")
+            assert wait_status(client, sid, ("finished", "failed", "paused"), 120)["status"] == "finished"
+            meta = client.get(f"/api/sessions/{sid}/trajectories").json()
+            assert {t["action_source"] for t in meta} == {"sent"}
+            assert meta[0]["timing"]["actions"].startswith("sent (protocol 1")
+    finally:
+        end(rig)
+
+
+def test_stored_transitions_are_what_the_rig_applied(server: LabServer, tmp_path: Path) -> None:
+    """The rig records every state it published and the action it applied before it; each stored sample's
+    action must be the rig's applied one for the state it led to."""
+    record = tmp_path / "applied.npz"
+    rig = start_rig(server, "pendulum", "truth1", "--record", str(record))
+    try:
+        with server.client() as client:
+            wait_online(client, "truth1")
+            sid = client.post(
+                "/api/sessions", json=teleport_session("truth1", 3, T=200, eval_every=100)
+            ).json()["id"]
+            client.post(f"/api/sessions/{sid}/start")
+            assert wait_status(client, sid, ("finished", "failed", "paused"), 120)["status"] == "finished"
+            samples = client.get(f"/api/sessions/{sid}/samples", params={"limit": 1000}).json()["samples"]
+    finally:
+        end(rig)
+    rec = np.load(record)
+    applied_for = {tuple(s): u for s, u in zip(rec["state"].tolist(), rec["applied"].tolist(), strict=True)}
+    assert len(samples["x_next"]) == 600
+    for x_next, u in zip(samples["x_next"], samples["u"], strict=True):
+        assert applied_for[tuple(x_next)] == u
+
+
+def test_lifecycle_lines_are_logged_and_no_line_carries_the_token(server: LabServer) -> None:
+    with server.client() as client:
+        httpx.get(f"{server.url}/?token={TOKEN}", follow_redirects=False)
+        httpx.get(f"{server.url}/api/health?token={TOKEN}")
+        client.get("/api/rigs")
+    log = poll_until(
+        lambda: (t := server.log.read_text()) and "GET /?token=***" in t and t, 10, "the access line"
+    )
+    assert TOKEN not in log
+    for event in (
+        "event=session.created",
+        "event=session.started",
+        "event=session.paused",
+        "event=rig.online",
+        "event=rig.offline",
+        "event=rig.estop",
+        "event=session.stopped",
+    ):
+        assert event in log, event
+    assert "safe_ms=" in log and 'reason="rig' in log
