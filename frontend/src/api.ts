@@ -50,6 +50,7 @@ export interface Session {
   started_at: number | null;
   finished_at: number | null;
   error: string | null;
+  paused_by: string | null;
   progress: Progress;
 }
 
@@ -103,6 +104,32 @@ export interface Band {
 }
 export interface ExperimentCurves { experiment: number; algorithms: Record<string, Band> }
 export interface Reference { plant: string; mean_return: number | null; grid: number | null; note: string }
+
+export interface RigState {
+  k: number;
+  rig_time: number;
+  state: number[];
+  flags: number;
+  applied: number[] | null;
+  outcome: string | null;
+  age_s: number | null;
+}
+export interface Rig {
+  rig: string;
+  valid: boolean;
+  online: boolean;
+  conflict: boolean;
+  instances: number;
+  problem: string | null;
+  plant: string | null;
+  protocol: number | null;
+  can_teleport: boolean | null;
+  watchdog: number | null;
+  ts: number | null;
+  session: number | null;
+  last_state: RigState | null;
+}
+export interface RigSafe { rig: string; acknowledged: boolean; safe_ms: number | null; stopped_session: number | null }
 
 export interface ViewerInfo { url: string; port: number; clients: number; plant: string | null; playing: Record<string, unknown> }
 
@@ -158,6 +185,8 @@ export const api = {
     request<Experiment>("POST", "/api/experiments", body),
   experiment: (id: number) => request<Experiment>("GET", `/api/experiments/${id}`),
   viewer: () => request<ViewerInfo>("GET", "/api/viewer"),
+  rigs: () => request<Rig[]>("GET", "/api/rigs"),
+  rigSafe: (id: string) => request<RigSafe>("POST", `/api/rigs/${encodeURIComponent(id)}/safe`),
   view: (id: number, body: { what: "trajectory" | "rollout" | "live"; l?: number; state?: number[]; seconds?: number }) =>
     request<Record<string, unknown>>("POST", `/api/sessions/${id}/view`, body),
   experimentCurves: (id: number, perRun = false) => request<ExperimentCurves>("GET", `/api/experiments/${id}/curves?per_run=${perRun}`),

@@ -2,6 +2,7 @@ import { api } from "./api";
 import { el } from "./components/dom";
 import { experimentPage, newExperimentPage } from "./pages/experiment";
 import { newSessionPage } from "./pages/newSession";
+import { rigsPage } from "./pages/rigs";
 import { sessionPage } from "./pages/session";
 import { sessionsPage } from "./pages/sessions";
 import "./style.css";
@@ -14,6 +15,7 @@ async function render(view: HTMLElement, page: string | undefined, arg: string |
   if (page === "experiment" && arg) return experimentPage(view, Number(arg));
   if (page === "new") return newSessionPage(view);
   if (page === "new-experiment") return newExperimentPage(view);
+  if (page === "rigs") return rigsPage(view);
   return sessionsPage(view);
 }
 
@@ -47,7 +49,7 @@ async function start(): Promise<void> {
   if (!app) return;
   const status = el("span", { id: "status" }, "connecting…");
   app.append(
-    el("header", {}, el("a", { href: "#/sessions", class: "brand" }, "ER Lab"), el("nav", {}, el("a", { href: "#/sessions" }, "Sessions"), el("a", { href: "#/new" }, "New session"), el("a", { href: "#/new-experiment" }, "New experiment")), status),
+    el("header", {}, el("a", { href: "#/sessions", class: "brand" }, "ER Lab"), el("nav", {}, el("a", { href: "#/sessions" }, "Sessions"), el("a", { href: "#/new" }, "New session"), el("a", { href: "#/new-experiment" }, "New experiment"), el("a", { href: "#/rigs" }, "Rigs")), status),
     el("main"),
   );
   try {

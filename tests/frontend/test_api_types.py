@@ -40,6 +40,9 @@ def test_session_types_match_the_schema() -> None:
     assert ts_fields("SessionPage") == schema_fields("SessionPage")
     assert ts_fields("Experiment") == schema_fields("ExperimentOut")
     assert ts_fields("Health") == schema_fields("Health")
+    assert ts_fields("Rig") == schema_fields("RigOut")
+    assert ts_fields("RigState") == schema_fields("RigStateOut")
+    assert ts_fields("RigSafe") == schema_fields("RigSafeOut")
 
 
 def test_every_route_the_client_calls_exists() -> None:

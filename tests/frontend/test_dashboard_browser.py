@@ -332,3 +332,36 @@ def test_a_rig_in_the_form_timing_on_the_page_and_the_3d_view_following_it(page:
     finally:
         rig.terminate()
         rig.wait(10)
+
+
+def test_the_rigs_page_lists_rigs_and_its_stop_button_stops_one(page: Page, server: LabServer) -> None:
+    import subprocess
+    import sys
+
+    rig = subprocess.Popen(
+        [sys.executable, "-m", "backend.cli", "rig", "serve", "--plant", "pendulum", "--id", "uirig2", "--no-teleport", "--connect", f"tcp/127.0.0.1:{server.zenoh_port}"],
+        cwd=REPO,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    try:
+        page.goto(f"{server.url}/#/rigs")
+        row = page.locator("#rigs tr[data-rig='uirig2']")
+        expect(row).to_have_attribute("data-health", "online", timeout=30_000)
+        expect(row.locator("td.plant")).to_have_text("pendulum")
+        expect(row.locator("td.teleport")).to_have_text("no")
+        expect(row.locator("td.flags")).to_contain_text("safe", timeout=10_000)
+        with server.client() as client:
+            body = {"plant": "pendulum", "algorithm": "er-q-samples", "trajectories": 30, "params": {"T": 300, "eval_every": 100}, "source": {"rig": "uirig2"}}
+            sid = client.post("/api/sessions", json=body).json()["id"]
+            client.post(f"/api/sessions/{sid}/start")
+            expect(row.locator("td.session")).to_have_text(f"#{sid}", timeout=60_000)
+            expect(row.locator("td.flags")).to_contain_text("running", timeout=30_000)
+            row.locator("button[data-action=rig-safe]").click()
+            expect(page.locator("#rig-note")).to_contain_text(f"session #{sid} stopped", timeout=5_000)
+            expect(row.locator("td.flags")).to_contain_text("latched", timeout=5_000)
+            assert client.get(f"/api/sessions/{sid}").json()["status"] == "stopped"
+        shot(page, "rigs")
+    finally:
+        rig.terminate()
+        rig.wait(10)

@@ -131,3 +131,54 @@ def test_pruned_sessions_resume_bit_exactly() -> None:
     resumed.restore(part.snapshot(), trajs)
     resumed.run()
     np.testing.assert_array_equal(resumed.theta, full.theta)
+
+
+class _RigLike:
+    """A simulator that reports what it applied, like a protocol-2 rig: from sample ``safe_from`` of trial
+    ``fault_trial`` on it goes safe (applies zero and says why), as a rig whose watchdog fired."""
+
+    def __init__(self, fault_trial: int, safe_from: int = 20) -> None:
+        self.inner = simulated("pendulum")
+        self.spec = self.inner.spec
+        self.fault_trial, self.safe_from = fault_trial, safe_from
+        self.trial, self.tau = 0, 0
+
+    def reset(self, rng: np.random.Generator, state: np.ndarray | None = None) -> np.ndarray:
+        if state is None:
+            self.trial += 1
+        self.tau = 0
+        return self.inner.reset(rng, state)
+
+    def step(self, u: np.ndarray) -> tuple[np.ndarray, float, bool, dict[str, object]]:
+        self.tau += 1
+        faulted = self.trial == self.fault_trial and self.tau >= self.safe_from
+        applied = np.zeros_like(u) if faulted else u
+        x, r, term, info = self.inner.step(applied)
+        info = {**info, "applied": applied}
+        if faulted:
+            info["fault"] = "rig test watchdog fired"
+        return x, r, term, info
+
+
+@pytest.mark.parametrize("algorithm", ["er-q-samples", "sarsa-lambda"])
+def test_a_faulted_trial_is_kept_but_not_learned_from(algorithm: str) -> None:
+    cfg = resolve(algorithm, "pendulum", {"trajectories": 3, "T": 100, "eval_every": 100})
+    session = LearningSession(_RigLike(fault_trial=2), algorithm, cfg, seed=2)
+    events = session.step()
+    theta_before_fault = session.theta.copy()
+    events += session.step()  # the second trial faults
+    # not learned from: no learning stage, and an online learner's updates during it are undone
+    np.testing.assert_array_equal(session.theta, theta_before_fault)
+    traj = next(e.data["trajectory"] for e in events if e.kind == "trajectory" and e.l == 2)
+    assert traj.fault == "rig test watchdog fired" and traj.length == 20  # the trial ends at the fault
+    assert (
+        traj.applied_differs is not None and traj.applied_differs[-1] and not traj.applied_differs[:-1].any()
+    )
+    assert traj.u[-1].tolist() == [0.0]  # the stored action is what the plant applied
+    assert [e.kind for e in events[-2:]] == ["trajectory", "fault"] and session.last_fault == traj.fault
+    assert session.memory.size == 100  # only the first trial is in D
+    # a fresh session restored from the stored trajectories leaves the faulted one out of D as well
+    again = LearningSession(_RigLike(fault_trial=2), algorithm, cfg, seed=2)
+    again.restore(session.snapshot(), [e.data["trajectory"] for e in events if e.kind == "trajectory"])
+    assert again.memory.size == 100
+    np.testing.assert_array_equal(again.theta, session.theta)

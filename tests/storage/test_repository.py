@@ -224,3 +224,29 @@ def test_blocks_validate_shapes(tmp_path: Path) -> None:
     with Repository(tmp_path / "lab.db") as repo, pytest.raises(ValueError, match="x_next"):
         sid = repo.create_session(plant="pendulum", algorithm="x", config={}, seed=0)
         repo.add_trajectory(sid, wrong)
+
+
+def test_a_version_1_database_is_migrated_keeping_its_data(tmp_path: Path) -> None:
+    """Schema 2 adds what a rig really did (applied-action flags, trial faults, action source) and why a
+    session is paused; a file of schema 1 opens with its rows intact and those columns empty."""
+    from storage.schema import MIGRATIONS
+
+    path = tmp_path / "v1.db"
+    conn = sqlite3.connect(path)
+    conn.executescript(MIGRATIONS[0])
+    conn.execute(
+        "INSERT INTO sessions (plant, source, algorithm, config, seed, status, created_at, error) "
+        "VALUES ('pendulum', 'rig:rig1', 'er-q-samples', '{}', 3, 'paused', 1.0, 'rig rig1 offline')"
+    )
+    conn.execute("PRAGMA user_version = 1")
+    conn.commit()
+    conn.close()
+    with Repository(path) as repo:
+        assert repo.check()["schema_version"] == SCHEMA_VERSION == 2
+        rec = repo.get_session(1)
+        assert (rec.seed, rec.status, rec.error, rec.paused_by) == (3, "paused", "rig rig1 offline", None)
+        repo.add_trajectory(1, block(1, 5))
+        assert repo.trajectories(1)[0]["learned_from"] and repo.blocks(1)[0].applied_differs is None
+        assert repo.set_status(1, "paused", error="rig rig1 offline", paused_by="rig_offline")
+        assert [r.id for r in repo.paused_by(("rig_offline",))] == [1]
+        assert not repo.set_status(1, "running", unless=("paused",))  # the guard leaves it as it is
