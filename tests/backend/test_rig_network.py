@@ -83,7 +83,9 @@ def _answers(api: str) -> bool:
 
 def rig_through(server: LabServer, proxy: Proxy, rig_id: str, record: Path) -> subprocess.Popen[bytes]:
     return subprocess.Popen(
-        [*_serve(rig_id, f"tcp/127.0.0.1:{proxy.listen}"), "--record", str(record)],
+        # a client: it keeps to its one endpoint, the proxy (a peer would also reach the lab's router directly
+        # once gossip told it the router's own address, and the faults would miss it)
+        [*_serve(rig_id, f"tcp/127.0.0.1:{proxy.listen}"), "--mode", "client", "--record", str(record)],
         cwd=REPO,
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,

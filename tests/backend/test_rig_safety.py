@@ -406,7 +406,36 @@ def test_stored_transitions_are_what_the_rig_applied(server: LabServer, tmp_path
         assert applied_for[tuple(x_next)] == u
 
 
+def test_too_many_missed_deadlines_pause_the_session_with_the_reason(server: LabServer, probe: Probe) -> None:
+    """A worker frozen 0.25 s on a rig whose watchdog is long: ~50 of 300 deadlines missed (> 5%); the rig's
+    applied actions make the data true, so the trial is learned from, but the session pauses."""
+    rig = start_rig(server, "pendulum", "late1", "--watchdog", "2000")
+    try:
+        with server.client() as client:
+            wait_online(client, "late1")
+            sid = client.post(
+                "/api/sessions", json=teleport_session("late1", 3, T=300, eval_every=100)
+            ).json()["id"]
+            client.post(f"/api/sessions/{sid}/start")
+            pid = poll_until(
+                lambda: client.get("/api/health").json()["workers"]["pids"].get(str(sid)), 30, "a worker"
+            )
+            poll_until(lambda: probe.status("late1")["phase"] == "trial", 30, "a learning trial")
+            os.kill(int(pid), signal.SIGSTOP)
+            time.sleep(0.25)
+            os.kill(int(pid), signal.SIGCONT)
+            paused = wait_status(client, sid, ("paused", "failed", "finished"), 60)
+            assert paused["status"] == "paused" and paused["paused_by"] == "rig", paused
+            assert "deadlines missed in the trial" in paused["error"] and "> 5%" in paused["error"]
+            trajectories = client.get(f"/api/sessions/{sid}/trajectories").json()
+            assert trajectories and trajectories[-1]["learned_from"]
+            assert trajectories[-1]["timing"]["missed_deadlines"] > 15
+    finally:
+        end(rig)
+
+
 def test_lifecycle_lines_are_logged_and_no_line_carries_the_token(server: LabServer) -> None:
+    """Runs last in this module: the sessions and stops above wrote the lines it reads."""
     with server.client() as client:
         httpx.get(f"{server.url}/?token={TOKEN}", follow_redirects=False)
         httpx.get(f"{server.url}/api/health?token={TOKEN}")

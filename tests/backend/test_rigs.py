@@ -132,8 +132,8 @@ def test_the_rig_killed_mid_trial_pauses_the_session_and_it_resumes(server: LabS
         )  # committed trials intact, the cut one not stored
         rig = start_rig(server, "pendulum", "pend2")
         try:
-            time.sleep(1.0)
-            assert client.post(f"/api/sessions/{sid}/resume").status_code == 200
+            # back and idle: the session resumes by itself (docs/rig-protocol.md, "Offline and back")
+            wait_status(client, sid, ("queued", "running", "finished"), timeout=30)
             done = wait_status(client, sid, ("finished", "failed", "paused"), timeout=180)
             assert done["status"] == "finished", done
             assert done["progress"]["trajectories"] == 8
