@@ -151,6 +151,13 @@ class RemotePlant:
         self._error: RigError | None = None
         self._sub = session.declare_subscriber(self.keys["state"], self._on_state)
         self._pub = session.declare_publisher(self.keys["action"])
+        # A client's publisher drops its puts until the router has told it of a matching subscriber: wait for
+        # the rig's, or the first actions of a trial would be lost and its watchdog fire.
+        deadline = time.monotonic() + 3 * timeout
+        while not self._pub.matching_status.matching:  # type: ignore[attr-defined]  # (the stub says bool)
+            if time.monotonic() > deadline:
+                raise RigOffline(f"rig {rig_id} offline: no subscriber for its actions is known to this lab")
+            time.sleep(0.01)
         self._k = 0
         self._x = np.zeros(self.spec.state_dim)
         self._action_flags = 0

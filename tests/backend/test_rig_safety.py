@@ -337,7 +337,7 @@ def test_a_rig_that_comes_back_resumes_its_session_by_itself(server: LabServer) 
         end(rig)
 
 
-def test_a_rig_that_cannot_teleport_is_driven_and_its_refusal_pauses(server: LabServer) -> None:
+def test_a_rig_that_cannot_teleport_is_driven_and_its_refusal_pauses(server: LabServer, probe: Probe) -> None:
     rig = start_rig(server, "pendulum", "phys1", "--no-teleport")
     refusing = start_fake(server, "refusing", "refuse1")
     try:
@@ -345,20 +345,25 @@ def test_a_rig_that_cannot_teleport_is_driven_and_its_refusal_pauses(server: Lab
             wait_online(client, "phys1")
             r = client.post("/api/sessions", json=teleport_session("phys1", 2))
             assert r.status_code == 422 and "cannot teleport" in r.text
-            body = teleport_session("phys1", 2, T=100, eval_every=100)
+            body = teleport_session("phys1", 20, T=100, eval_every=100)
             body["source"] = {"rig": "phys1"}
             sid = client.post("/api/sessions", json=body).json()["id"]
             client.post(f"/api/sessions/{sid}/start")
-            done = wait_status(client, sid, ("finished", "failed", "paused"), 240)
-            assert done["status"] == "finished", (
-                done
-            )  # learning starts and evaluation states reached by driving
+            # the first evaluation drives the rig to each of the four real-system starts, then a trial
+            poll_until(
+                lambda: client.get(f"/api/sessions/{sid}").json()["progress"]["trajectories"] >= 1,
+                120,
+                "a trial",
+            )
+            evaluation = client.get(f"/api/sessions/{sid}/evaluations").json()[0]
+            assert len(evaluation["timing"]) == 4 and all(t["samples"] > 0 for t in evaluation["timing"])
+            assert client.get(f"/api/sessions/{sid}").json()["status"] == "running"  # never refused
+            client.post(f"/api/sessions/{sid}/stop")
             wait_online(client, "refuse1")
-            body["source"] = {"rig": "refuse1"}
-            body["trajectories"] = 5
+            body = teleport_session("refuse1", 5, T=100, eval_every=100)
             sid = client.post("/api/sessions", json=body).json()["id"]
             client.post(f"/api/sessions/{sid}/start")
-            paused = wait_status(client, sid, ("finished", "failed", "paused"), 240)
+            paused = wait_status(client, sid, ("finished", "failed", "paused"), 120)
             assert paused["status"] == "paused" and paused["paused_by"] == "rig", paused
             assert "refused start: motor driver fault: over-temperature" in paused["error"]
     finally:
@@ -407,14 +412,14 @@ def test_stored_transitions_are_what_the_rig_applied(server: LabServer, tmp_path
 
 
 def test_too_many_missed_deadlines_pause_the_session_with_the_reason(server: LabServer, probe: Probe) -> None:
-    """A worker frozen 0.25 s on a rig whose watchdog is long: ~50 of 300 deadlines missed (> 5%); the rig's
+    """A worker frozen 0.4 s on a rig whose watchdog is long: ~80 of 1000 deadlines missed (> 5%); the rig's
     applied actions make the data true, so the trial is learned from, but the session pauses."""
     rig = start_rig(server, "pendulum", "late1", "--watchdog", "2000")
     try:
         with server.client() as client:
             wait_online(client, "late1")
             sid = client.post(
-                "/api/sessions", json=teleport_session("late1", 3, T=300, eval_every=100)
+                "/api/sessions", json=teleport_session("late1", 3, T=1000, eval_every=100)
             ).json()["id"]
             client.post(f"/api/sessions/{sid}/start")
             pid = poll_until(
@@ -422,14 +427,15 @@ def test_too_many_missed_deadlines_pause_the_session_with_the_reason(server: Lab
             )
             poll_until(lambda: probe.status("late1")["phase"] == "trial", 30, "a learning trial")
             os.kill(int(pid), signal.SIGSTOP)
-            time.sleep(0.25)
+            time.sleep(0.4)
             os.kill(int(pid), signal.SIGCONT)
             paused = wait_status(client, sid, ("paused", "failed", "finished"), 60)
-            assert paused["status"] == "paused" and paused["paused_by"] == "rig", paused
+            timings = [t["timing"] for t in client.get(f"/api/sessions/{sid}/trajectories").json()]
+            assert paused["status"] == "paused" and paused["paused_by"] == "rig", (paused, timings)
             assert "deadlines missed in the trial" in paused["error"] and "> 5%" in paused["error"]
             trajectories = client.get(f"/api/sessions/{sid}/trajectories").json()
             assert trajectories and trajectories[-1]["learned_from"]
-            assert trajectories[-1]["timing"]["missed_deadlines"] > 15
+            assert trajectories[-1]["timing"]["missed_deadlines"] > 50
     finally:
         end(rig)
 
