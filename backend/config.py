@@ -47,6 +47,11 @@ class Settings(BaseSettings):
     viewer_port: int = Field(
         default=8081, ge=0, le=65535, description="Port of the viser 3D view (the next free one if taken)."
     )
+    viewer_url: str | None = Field(
+        default=None,
+        description="The 3D view's address as browsers reach it (default http://<host>:<its port>/; the "
+        "request's Host header is never used, a client could set it to anything).",
+    )
     rig_prefix: str = Field(default="erlab/rigs", description="Key-expression prefix of the rigs.")
     rig_timeout: float = Field(
         default=1.0, gt=0, le=60, description="Seconds without a rig state before the rig counts as offline."

@@ -70,6 +70,12 @@ class SessionRecord:
     'rig_conflict' (these two resume by themselves), 'estop' (its rig was stopped while it waited)."""
     trajectories: int = 0
     samples: int = 0
+    latest_return: float | None = None
+    """The latest evaluation's average return."""
+    updates: int = 0
+    """Updates done, as of the latest snapshot."""
+    exploration: dict[str, Any] = field(default_factory=dict)
+    """The explorer's state (ε, temperature), as of the latest snapshot."""
 
 
 @dataclass

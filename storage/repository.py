@@ -29,6 +29,25 @@ from storage.records import (
 from storage.writer import Writer
 
 _SESSION_COLUMNS = "id, experiment_id, plant, source, algorithm, config, seed, status, created_at, started_at, finished_at, error, paused_by"
+# what a session's summary needs beyond its row, each an indexed lookup (no curve or snapshot is loaded):
+# trajectories, samples, the latest evaluation's return, the latest snapshot's updates and exploration
+_SESSION_SUMMARY = (
+    "(SELECT COUNT(*) FROM trajectories t WHERE t.session_id = s.id), "
+    "(SELECT SUM(length) FROM trajectories t WHERE t.session_id = s.id), "
+    "(SELECT average_return FROM evaluations e WHERE e.session_id = s.id ORDER BY l DESC LIMIT 1), "
+    "(SELECT json_extract(state, '$.updates') || ' ' || COALESCE(json_extract(state, '$.exploration'), '{}') "
+    "FROM snapshots p WHERE p.session_id = s.id ORDER BY l DESC LIMIT 1)"
+)
+
+
+def _next_id(c: sqlite3.Connection, table: str) -> int:
+    """The next id of ``table``, never one handed out before (deleted ones included)."""
+    row = c.execute(
+        f"UPDATE id_sequence SET last = MAX(last, (SELECT COALESCE(MAX(id), 0) FROM {table})) + 1 "
+        "WHERE name = ? RETURNING last",
+        (table,),
+    ).fetchone()
+    return int(row[0])
 
 
 class Repository:
@@ -76,11 +95,12 @@ class Repository:
         self, *, name: str, plant: str, algorithms: list[str], runs: int, params: dict[str, Any]
     ) -> int:
         def job(c: sqlite3.Connection) -> int:
-            cur = c.execute(
-                "INSERT INTO experiments (name, plant, algorithms, runs, params, created_at) VALUES (?, ?, ?, ?, ?, ?)",
-                (name, plant, json.dumps(algorithms), runs, json.dumps(params), time.time()),
+            eid = _next_id(c, "experiments")
+            c.execute(
+                "INSERT INTO experiments (id, name, plant, algorithms, runs, params, created_at) VALUES (?, ?, ?, ?, ?, ?, ?)",
+                (eid, name, plant, json.dumps(algorithms), runs, json.dumps(params), time.time()),
             )
-            return int(cur.lastrowid or 0)
+            return eid
 
         return self._writer.run(job)
 
@@ -105,12 +125,12 @@ class Repository:
         experiment_id: int | None = None,
     ) -> int:
         def job(c: sqlite3.Connection) -> int:
-            cur = c.execute(
-                "INSERT INTO sessions (experiment_id, plant, source, algorithm, config, seed, status, created_at) "
-                "VALUES (?, ?, ?, ?, ?, ?, 'created', ?)",
-                (experiment_id, plant, source, algorithm, json.dumps(config), seed, time.time()),
+            sid = _next_id(c, "sessions")
+            c.execute(
+                "INSERT INTO sessions (id, experiment_id, plant, source, algorithm, config, seed, status, created_at) "
+                "VALUES (?, ?, ?, ?, ?, ?, ?, 'created', ?)",
+                (sid, experiment_id, plant, source, algorithm, json.dumps(config), seed, time.time()),
             )
-            sid = int(cur.lastrowid or 0)
             c.execute(
                 "INSERT INTO events (session_id, at, level, kind, message) VALUES (?, ?, 'info', 'status', 'created')",
                 (sid, time.time()),
@@ -172,12 +192,16 @@ class Repository:
         rec = SessionRecord(*row[:13])
         rec.config = json.loads(row[5])
         rec.trajectories, rec.samples = int(row[13] or 0), int(row[14] or 0)
+        rec.latest_return = None if row[15] is None else float(row[15])
+        if row[16] is not None:
+            updates, _, exploration = str(row[16]).partition(" ")
+            rec.updates = int(float(updates or 0))
+            rec.exploration = json.loads(exploration or "{}")
         return rec
 
     def get_session(self, session_id: int) -> SessionRecord:
         rows = self._read(
-            f"SELECT {_SESSION_COLUMNS}, (SELECT COUNT(*) FROM trajectories t WHERE t.session_id = s.id), "
-            "(SELECT SUM(length) FROM trajectories t WHERE t.session_id = s.id) FROM sessions s WHERE id = ?",
+            f"SELECT {_SESSION_COLUMNS}, {_SESSION_SUMMARY} FROM sessions s WHERE id = ?",
             (session_id,),
         )
         if not rows:
@@ -211,9 +235,7 @@ class Repository:
                 args.append(value)
         clause = f"WHERE {' AND '.join(where)}" if where else ""
         rows = self._read(
-            f"SELECT {_SESSION_COLUMNS}, (SELECT COUNT(*) FROM trajectories t WHERE t.session_id = s.id), "
-            f"(SELECT SUM(length) FROM trajectories t WHERE t.session_id = s.id) FROM sessions s {clause} "
-            "ORDER BY id LIMIT ? OFFSET ?",
+            f"SELECT {_SESSION_COLUMNS}, {_SESSION_SUMMARY} FROM sessions s {clause} ORDER BY id LIMIT ? OFFSET ?",
             (*args, limit, offset),
         )
         return [self._session(r) for r in rows]
@@ -398,6 +420,23 @@ class Repository:
         )
         return [block_from_row(row) for row in rows]
 
+    def sample_page(self, session_id: int, offset: int, limit: int) -> tuple[int, dict[str, np.ndarray]]:
+        """(total, the samples offset … offset + limit − 1 as arrays): reads only the blocks that hold them
+        (the row index of each block comes from the small (l, count) columns, not the blobs)."""
+        rows = self._read("SELECT l, count FROM samples WHERE session_id = ? ORDER BY l", (session_id,))
+        counts = np.array([r[1] for r in rows], dtype=np.int64)
+        starts = np.concatenate([[0], np.cumsum(counts)]) if len(rows) else np.zeros(1, np.int64)
+        total = int(starts[-1])
+        end = min(offset + limit, total)
+        if offset >= end:
+            return total, concatenate([])
+        first = int(np.searchsorted(starts, offset, side="right") - 1)
+        last = int(np.searchsorted(starts, end, side="left") - 1)
+        blocks = self.blocks(session_id, from_l=int(rows[first][0]), to_l=int(rows[last][0]))
+        arrays = concatenate(blocks)
+        skip = offset - int(starts[first])
+        return total, {name: a[skip : skip + end - offset] for name, a in arrays.items()}
+
     def load_samples(self, session_id: int) -> dict[str, np.ndarray]:
         """Every sample of a session as contiguous arrays: k, l, tau, x, u, x_next, r, u_index, u_next_index, terminal."""
         return concatenate(self.blocks(session_id))
@@ -424,7 +463,7 @@ class Repository:
     def paused_by(self, causes: tuple[str, ...]) -> list[SessionRecord]:
         """Paused sessions whose pause has one of these causes (indexed)."""
         rows = self._read(
-            f"SELECT {_SESSION_COLUMNS}, 0, 0 FROM sessions WHERE status = 'paused' AND paused_by IN "
+            f"SELECT {_SESSION_COLUMNS}, 0, 0, NULL, NULL FROM sessions WHERE status = 'paused' AND paused_by IN "
             f"({', '.join('?' * len(causes))}) ORDER BY id",
             causes,
         )

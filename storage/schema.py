@@ -109,13 +109,17 @@ MIGRATIONS: list[str] = [
     CREATE INDEX events_by_session ON events(session_id, id);
     """,
     # 2: what a rig really did — the applied-action flags, a trial's fault (not learned from) and whose word
-    # its actions are; why a session is paused (only a rig's absence or conflict resumes by itself)
+    # its actions are; why a session is paused (only a rig's absence or conflict resumes by itself); ids
+    # handed out once only (INTEGER PRIMARY KEY alone reuses a deleted highest id)
     """
     ALTER TABLE samples ADD COLUMN applied_differs BLOB;
     ALTER TABLE trajectories ADD COLUMN fault TEXT;
     ALTER TABLE trajectories ADD COLUMN actions TEXT;
     ALTER TABLE sessions ADD COLUMN paused_by TEXT;
     CREATE INDEX sessions_by_paused ON sessions(status, paused_by);
+    CREATE TABLE id_sequence (name TEXT PRIMARY KEY, last INTEGER NOT NULL) WITHOUT ROWID;
+    INSERT INTO id_sequence SELECT 'sessions', COALESCE(MAX(id), 0) FROM sessions;
+    INSERT INTO id_sequence SELECT 'experiments', COALESCE(MAX(id), 0) FROM experiments;
     """,
 ]
 assert len(MIGRATIONS) == SCHEMA_VERSION

@@ -4,19 +4,55 @@ from __future__ import annotations
 
 from typing import Any
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, JsonValue
+
+PLANTS: list[JsonValue] = ["pendulum", "manipulator", "goalkeeper"]
+ALGORITHMS: list[JsonValue] = [
+    "er-q-samples",
+    "er-q-trajectories",
+    "er-sarsa-samples",
+    "er-sarsa-trajectories",
+    "q-lambda",
+    "sarsa-lambda",
+    "lspi-online",
+]
+"""What the schema advertises (tests/backend/test_hardening.py checks them against the registries); the
+routes validate with their own messages."""
+
+
+def _replace_schema(schema: dict[str, Any]) -> Any:
+    def apply(field_schema: dict[str, Any]) -> None:
+        field_schema.clear()
+        field_schema.update(schema)
+
+    return apply
+
+
+_SESSION_SOURCE = {
+    "description": "'simulated' (default) or {'rig': id, 'teleport': false}",
+    "anyOf": [
+        {"type": "string", "enum": ["simulated"]},
+        {
+            "type": "object",
+            "properties": {"rig": {"type": "string", "minLength": 1}, "teleport": {"type": "boolean"}},
+            "required": ["rig"],
+            "additionalProperties": False,
+        },
+        {"type": "null"},
+    ],
+}
 
 
 class SessionCreate(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
-    plant: str = Field(description="pendulum, manipulator or goalkeeper")
-    algorithm: str = Field(description="one of GET /api/algorithms")
+    plant: str = Field(description="pendulum, manipulator or goalkeeper", json_schema_extra={"enum": PLANTS})
+    algorithm: str = Field(description="one of GET /api/algorithms", json_schema_extra={"enum": ALGORITHMS})
     params: dict[str, Any] = Field(default_factory=dict, description="hyperparameter overrides")
     seed: int = Field(default=0, ge=0, le=2**31 - 1)
     trajectories: int | None = Field(default=None, ge=1, le=100_000)
     source: str | dict[str, Any] | None = Field(
-        default=None, description="'simulated' (default) or {'rig': id}"
+        default=None, json_schema_extra=_replace_schema(_SESSION_SOURCE)
     )
 
 
@@ -24,8 +60,10 @@ class ExperimentCreate(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     name: str = Field(min_length=1, max_length=200)
-    plant: str
-    algorithms: list[str] = Field(min_length=1, max_length=20)
+    plant: str = Field(json_schema_extra={"enum": PLANTS})
+    algorithms: list[str] = Field(
+        min_length=1, max_length=20, json_schema_extra={"items": {"type": "string", "enum": ALGORITHMS}}
+    )
     runs: int = Field(ge=1, le=100)
     params: dict[str, Any] = Field(default_factory=dict)
     trajectories: int | None = Field(default=None, ge=1, le=100_000)
@@ -33,9 +71,34 @@ class ExperimentCreate(BaseModel):
     start: bool = Field(default=True, description="queue every session at once")
     source: str | dict[str, Any] | None = Field(
         default=None,
-        description="'simulated' (default), {'rig': id} or {'rig': [id, ...]}: the k-th session on rig k mod "
-        "the count; "
-        "a rig runs one session at a time, the others wait in the queue",
+        json_schema_extra=_replace_schema(
+            {
+                "description": "'simulated' (default), {'rig': id} or {'rig': [id, ...]}: the k-th session on rig "
+                "k mod the count; a rig runs one session at a time, the others wait in the queue",
+                "anyOf": [
+                    *_SESSION_SOURCE["anyOf"][:1],
+                    {
+                        "type": "object",
+                        "properties": {
+                            "rig": {
+                                "anyOf": [
+                                    {"type": "string", "minLength": 1},
+                                    {
+                                        "type": "array",
+                                        "items": {"type": "string", "minLength": 1},
+                                        "minItems": 1,
+                                    },
+                                ]
+                            },
+                            "teleport": {"type": "boolean"},
+                        },
+                        "required": ["rig"],
+                        "additionalProperties": False,
+                    },
+                    {"type": "null"},
+                ],
+            }
+        ),
     )
 
 
@@ -120,3 +183,13 @@ class RigSafeOut(BaseModel):
     acknowledged: bool
     safe_ms: float | None = Field(description="milliseconds until the rig acknowledged the stop")
     stopped_session: int | None
+
+
+class ErrorOut(BaseModel):
+    detail: Any = Field(description="what is wrong: a message, or a list of field errors (422)")
+
+
+CSV: dict[int | str, dict[str, Any]] = {
+    200: {"content": {"text/csv": {"schema": {"type": "string"}}}, "description": "CSV, streamed"}
+}
+"""The answer of the export routes, as the OpenAPI document must state it (not JSON)."""

@@ -9,9 +9,9 @@ import json
 from collections.abc import Mapping
 from http.cookies import SimpleCookie
 from typing import Any
-from urllib.parse import parse_qs
+from urllib.parse import parse_qs, quote
 
-from starlette.types import ASGIApp, Receive, Scope, Send
+from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 COOKIE = "erlab_token"
 OPEN_PATHS = ("/api/health",)
@@ -62,6 +62,34 @@ async def _reply(
     await send({"type": "http.response.body", "body": payload})
 
 
+def safe_location(path: str) -> str | None:
+    """Where the login redirect may send the browser: a path on this server, or None when the path is not
+    one (``//host`` and ``/\\host`` are other servers to a browser; a control character could split the
+    header)."""
+    if any(ord(c) < 0x20 or ord(c) == 0x7F for c in path):
+        return None
+    if not path.startswith("/") or path[1:2] in ("/", "\\") or "\\" in path:
+        return "/"
+    return path
+
+
+async def _read_limited(receive: Receive, limit: int) -> tuple[list[Message], bool]:
+    """The request's body messages, read as they stream (a chunked body announces no length), and whether
+    it stayed within ``limit`` bytes. Reading stops at the limit."""
+    messages: list[Message] = []
+    size = 0
+    while True:
+        message = await receive()
+        messages.append(message)
+        if message["type"] != "http.request":
+            return messages, True
+        size += len(message.get("body", b""))
+        if size > limit:
+            return messages, False
+        if not message.get("more_body", False):
+            return messages, True
+
+
 class TokenMiddleware:
     def __init__(self, app: ASGIApp, token: str) -> None:
         self.app = app
@@ -76,6 +104,20 @@ class TokenMiddleware:
         if length is not None and length.isdigit() and int(length) > MAX_BODY:
             await _reply(send, 413, {"detail": f"request body over {MAX_BODY} bytes"})
             return
+        if length is None and scope.get("method") in ("POST", "PUT", "PATCH"):
+            # no length announced (chunked): count the body as it streams, then hand the app what was read
+            messages, within = await _read_limited(receive, MAX_BODY)
+            if not within:
+                await _reply(
+                    send, 413, {"detail": f"request body over {MAX_BODY} bytes"}, [(b"connection", b"close")]
+                )
+                return
+            pending = iter(messages)
+
+            async def replay() -> Message:
+                return next(pending, None) or await receive()
+
+            receive = replay
         path: str = scope["path"]
         if path in OPEN_PATHS:
             await self.app(scope, receive, send)
@@ -85,13 +127,17 @@ class TokenMiddleware:
             if not token_ok(query["token"], self.token):
                 await _reply(send, 401, {"detail": "wrong token"})
                 return
+            location = safe_location(path)
+            if location is None:
+                await _reply(send, 400, {"detail": "the path holds control characters"})
+                return
             cookie = f"{COOKIE}={self.token}; HttpOnly; SameSite=Strict; Path=/"
             await send(
                 {
                     "type": "http.response.start",
                     "status": 303,
                     "headers": [
-                        (b"location", path.encode()),
+                        (b"location", quote(location, safe="/-._~!$&'()*+,;=:@%").encode("ascii")),
                         (b"set-cookie", cookie.encode()),
                         (b"content-length", b"0"),
                     ],

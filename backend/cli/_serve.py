@@ -64,5 +64,6 @@ def run(args: argparse.Namespace) -> int:
         port=settings.port,
         log_level=settings.log_level,
         log_config=uvicorn_log_config(settings.log_level),
+        timeout_graceful_shutdown=5,  # streams end when their clients go; nothing may hold a SIGTERM longer
     )
     return 0

@@ -4,9 +4,10 @@
 export interface Health {
   status: string;
   version: string;
-  database: string;
-  zenoh: Record<string, unknown>;
-  workers: { size: number; running: number[]; queued: number[] };
+  // the rest only with the token (the dashboard has it)
+  database?: string;
+  zenoh?: Record<string, unknown>;
+  workers?: { size: number; running: number[]; queued: number[] };
 }
 
 export interface StateDim { name: string; unit: string; low: number; high: number; wraps: boolean }

@@ -8,10 +8,12 @@ from backend import __version__
 from tests.conftest import LabServer
 
 
-def test_health_reports_version_and_database_without_a_token(lab_server: LabServer) -> None:
-    body = httpx.get(f"{lab_server.url}/api/health").json()
-    assert body["status"] == "ok"
-    assert body["version"] == __version__
+def test_health_reports_version_and_database_with_the_token(lab_server: LabServer) -> None:
+    assert httpx.get(f"{lab_server.url}/api/health").json() == {"status": "ok", "version": __version__}
+    with lab_server.client() as client:
+        body = client.get("/api/health").json()
+        assert body["status"] == "ok"
+        assert body["version"] == __version__
     assert body["database"].endswith("erlab.db")
     assert str(lab_server.data_dir) in body["database"]
     assert body["workers"]["size"] >= 1

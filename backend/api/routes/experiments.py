@@ -3,15 +3,15 @@
 from __future__ import annotations
 
 from collections.abc import Iterator
-from typing import Any
+from typing import Annotated, Any
 
-from fastapi import APIRouter
+from fastapi import APIRouter, Query
 from fastapi.responses import StreamingResponse
 
-from backend.api.deps import LabDep, RepoDep
+from backend.api.deps import ExperimentId, LabDep, RepoDep
 from backend.api.errors import invalid, not_found
 from backend.api.routes.sessions import resolve_config, session_out, source_of
-from backend.api.schemas import ExperimentCreate, ExperimentOut
+from backend.api.schemas import CSV, ExperimentCreate, ExperimentOut
 from backend.services.aggregate import aggregate
 from storage import NotFoundError
 
@@ -86,13 +86,16 @@ def _sources(lab: Any, body: ExperimentCreate) -> list[tuple[str, dict[str, Any]
 
 
 @router.get("/{experiment_id}", response_model=ExperimentOut)
-def get_experiment(experiment_id: int, repo: RepoDep) -> ExperimentOut:
+def get_experiment(experiment_id: ExperimentId, repo: RepoDep) -> ExperimentOut:
     return _out(repo, experiment_id)
 
 
 @router.get("/{experiment_id}/curves")
 def experiment_curves(
-    experiment_id: int, repo: RepoDep, per_run: bool = False, points: int = 0
+    experiment_id: ExperimentId,
+    repo: RepoDep,
+    per_run: bool = False,
+    points: Annotated[int, Query(ge=0, le=100_000)] = 0,
 ) -> dict[str, Any]:
     try:
         exp = repo.get_experiment(experiment_id)
@@ -109,8 +112,8 @@ def experiment_curves(
     return out
 
 
-@router.get("/{experiment_id}/export")
-def export_experiment(experiment_id: int, repo: RepoDep) -> StreamingResponse:
+@router.get("/{experiment_id}/export", response_class=StreamingResponse, responses=CSV)
+def export_experiment(experiment_id: ExperimentId, repo: RepoDep) -> StreamingResponse:
     """Every run's curve as CSV: algorithm, session, seed, trajectory, interaction_time, return."""
     try:
         repo.get_experiment(experiment_id)

@@ -8,7 +8,7 @@ from typing import Annotated, Any
 from fastapi import APIRouter, Query
 
 import plants
-from backend.api.deps import RepoDep
+from backend.api.deps import OptionalIndex, RepoDep, SessionId
 from backend.api.errors import not_found
 from backend.api.routes.sessions import load, raise_query
 from backend.services.rollout import greedy_rollout
@@ -17,7 +17,7 @@ router = APIRouter(prefix="/sessions", tags=["sessions"])
 
 
 @router.get("/{session_id}/trajectories")
-def list_trajectories(session_id: int, repo: RepoDep) -> list[dict[str, Any]]:
+def list_trajectories(session_id: SessionId, repo: RepoDep) -> list[dict[str, Any]]:
     """Every stored trajectory's l, first k, length, outcome (goalkeeper: caught/goal/…), rig timing, and for a
     rig: whose word its actions are (``action_source``: ``applied``: the rig's, ``sent``: the lab's, protocol 1) and the
     ``fault`` that kept it out of replay (``learned_from`` false)."""
@@ -26,7 +26,7 @@ def list_trajectories(session_id: int, repo: RepoDep) -> list[dict[str, Any]]:
 
 
 @router.get("/{session_id}/evaluations")
-def list_evaluations(session_id: int, repo: RepoDep) -> list[dict[str, Any]]:
+def list_evaluations(session_id: SessionId, repo: RepoDep) -> list[dict[str, Any]]:
     """Every evaluation of the greedy policy: the curve point with the return from each start state of X0,
     the horizon, and for the goalkeeper each evaluation shot's outcome."""
     load(repo, session_id)
@@ -35,11 +35,11 @@ def list_evaluations(session_id: int, repo: RepoDep) -> list[dict[str, Any]]:
 
 @router.get("/{session_id}/rollout")
 def rollout(
-    session_id: int,
+    session_id: SessionId,
     repo: RepoDep,
     start: str,
     seconds: Annotated[float, Query(gt=0, le=120)] = 3.0,
-    l: int | None = None,
+    l: OptionalIndex = None,
 ) -> dict[str, Any]:
     """The greedy policy of the snapshot at l (default: the latest) from ``start`` (comma-separated state)
     on the simulated plant: t, states, actions, rewards and the discounted return."""

@@ -9,15 +9,25 @@ from fastapi import APIRouter, Query
 from fastapi.responses import StreamingResponse
 
 import plants
-from backend.api.deps import LabDep, RepoDep
+from backend.api.deps import (
+    LabDep,
+    Offset,
+    OptionalExperiment,
+    OptionalIndex,
+    RepoDep,
+    SessionId,
+    Since,
+    TrajectoryIndex,
+)
 from backend.api.errors import conflict, invalid, not_found
-from backend.api.schemas import Progress, SessionCreate, SessionOut, SessionPage
+from backend.api.schemas import CSV, Progress, SessionCreate, SessionOut, SessionPage
 from backend.lifecycle import lifecycle
 from backend.rigs.protocol import valid_id
 from backend.services import rig_control
 from backend.services.policy_map import policy_map
 from backend.state import LabState
 from learners import resolve
+from learners.config import ConfigError
 from storage import NotFoundError, Repository, SessionRecord
 from storage.export import csv_chunks
 
@@ -27,10 +37,8 @@ FINAL = ("finished", "stopped", "failed")
 
 
 def session_out(repo: Repository, rec: SessionRecord) -> SessionOut:
-    curve = repo.curve(rec.id, since=-1) if rec.status != "created" else []
     total = int(rec.config.get("trajectories", 0))
     ts = plants.spec(rec.plant).ts
-    counters = repo.latest_counters(rec.id) if rec.trajectories else {}
     return SessionOut(
         id=rec.id,
         experiment_id=rec.experiment_id,
@@ -50,9 +58,9 @@ def session_out(repo: Repository, rec: SessionRecord) -> SessionOut:
             total_trajectories=total,
             samples=rec.samples,
             interaction_seconds=rec.samples * ts,
-            updates=int(counters.get("updates", 0)),
-            exploration=counters.get("exploration", {}),
-            latest_return=curve[-1]["return"] if curve else None,
+            updates=rec.updates,
+            exploration=rec.exploration,
+            latest_return=rec.latest_return,
         ),
     )
 
@@ -74,17 +82,14 @@ def resolve_config(
     if trajectories is not None:
         overrides["trajectories"] = trajectories
     try:
-        cfg = resolve(algorithm, plant, overrides)
-    except ValueError as exc:
-        message = str(exc)
-        if message.startswith("unknown algorithm"):
-            invalid(("algorithm",), message)
-        field = message.split(" ", 1)[0].rstrip(":")
-        if message.startswith("unknown hyperparameter"):
-            field = message.split("'")[1]
-        invalid(("params", field), message)
+        cfg = resolve(algorithm, plant, overrides, strict=True)
+    except ConfigError as exc:
+        invalid(("algorithm",) if exc.field == "algorithm" else ("params", exc.field), str(exc))
     if cfg.rbf_points is not None and len(cfg.rbf_points) != plants.spec(plant).state_dim:
-        invalid(("params", "rbf_points"), f"rbf_points: need {plants.spec(plant).state_dim} values")
+        invalid(
+            ("params", "rbf_points"),
+            f"rbf_points: need {plants.spec(plant).state_dim} values, one per state dimension of the {plant}",
+        )
     return dataclasses.asdict(cfg)
 
 
@@ -145,8 +150,8 @@ def list_sessions(
     status: str | None = None,
     plant: str | None = None,
     algorithm: str | None = None,
-    experiment: int | None = None,
-    offset: Annotated[int, Query(ge=0)] = 0,
+    experiment: OptionalExperiment = None,
+    offset: Offset = 0,
     limit: Annotated[int, Query(ge=1, le=1000)] = 100,
 ) -> SessionPage:
     items = repo.list_sessions(
@@ -156,12 +161,12 @@ def list_sessions(
 
 
 @router.get("/{session_id}", response_model=SessionOut)
-def get_session(session_id: int, repo: RepoDep) -> SessionOut:
+def get_session(session_id: SessionId, repo: RepoDep) -> SessionOut:
     return session_out(repo, load(repo, session_id))
 
 
 @router.post("/{session_id}/start", response_model=SessionOut)
-def start_session(session_id: int, lab: LabDep) -> SessionOut:
+def start_session(session_id: SessionId, lab: LabDep) -> SessionOut:
     rec = load(lab.repo, session_id)
     if rec.status not in ("created",):
         conflict(f"session {session_id} is {rec.status}; only a created session can be started (use resume)")
@@ -171,7 +176,7 @@ def start_session(session_id: int, lab: LabDep) -> SessionOut:
 
 
 @router.post("/{session_id}/resume", response_model=SessionOut)
-def resume_session(session_id: int, lab: LabDep) -> SessionOut:
+def resume_session(session_id: SessionId, lab: LabDep) -> SessionOut:
     rec = load(lab.repo, session_id)
     if rec.status not in ("paused", "interrupted"):
         conflict(f"session {session_id} is {rec.status}; only a paused or interrupted session can be resumed")
@@ -181,7 +186,7 @@ def resume_session(session_id: int, lab: LabDep) -> SessionOut:
 
 
 @router.post("/{session_id}/pause", response_model=SessionOut)
-def pause_session(session_id: int, lab: LabDep) -> SessionOut:
+def pause_session(session_id: SessionId, lab: LabDep) -> SessionOut:
     rec = load(lab.repo, session_id)
     if rec.status not in ("queued", "running") or not lab.pool.pause(session_id):
         conflict(f"session {session_id} is {rec.status}; only a queued or running session can be paused")
@@ -189,7 +194,7 @@ def pause_session(session_id: int, lab: LabDep) -> SessionOut:
 
 
 @router.post("/{session_id}/stop", response_model=SessionOut)
-def stop_session(session_id: int, lab: LabDep) -> SessionOut:
+def stop_session(session_id: SessionId, lab: LabDep) -> SessionOut:
     rec = load(lab.repo, session_id)
     if rec.status in FINAL:
         if rec.source.startswith("rig:") and lab.pool.running_on(rec.source) == session_id:
@@ -203,15 +208,18 @@ def stop_session(session_id: int, lab: LabDep) -> SessionOut:
 
 
 @router.delete("/{session_id}", status_code=204)
-def delete_session(session_id: int, lab: LabDep) -> None:
+def delete_session(session_id: SessionId, lab: LabDep) -> None:
     rec = load(lab.repo, session_id)
-    if rec.status in ("queued", "running") or lab.pool.is_active(session_id):
+    if rec.status in ("queued", "running"):
         conflict(f"session {session_id} is {rec.status}; stop it before deleting")
+    # stopped, but its worker may still be finishing a step (a learning stage): let it end first
+    if lab.pool.is_active(session_id) and not lab.pool.wait_ended(session_id, timeout=30):
+        conflict(f"session {session_id} is {rec.status} but its worker has not ended yet; try again")
     lab.repo.delete_session(session_id)
 
 
 @router.get("/{session_id}/curve")
-async def get_curve(session_id: int, repo: RepoDep, since: int = -1) -> list[dict[str, Any]]:
+async def get_curve(session_id: SessionId, repo: RepoDep, since: Since = -1) -> list[dict[str, Any]]:
     # the hottest route (every open page polls or resyncs it): two indexed reads, done on the event loop
     # instead of a thread hop
     points = repo.curve(session_id, since=since)
@@ -222,9 +230,9 @@ async def get_curve(session_id: int, repo: RepoDep, since: int = -1) -> list[dic
 
 @router.get("/{session_id}/policy")
 def get_policy(
-    session_id: int,
+    session_id: SessionId,
     repo: RepoDep,
-    l: int | None = None,
+    l: OptionalIndex = None,
     resolution: Annotated[int, Query(ge=2, le=400)] = 50,
     dims: str = "0,1",
     fixed: str | None = None,
@@ -260,7 +268,7 @@ def raise_query(message: str) -> None:
 
 
 @router.get("/{session_id}/trajectories/{l}")
-def get_trajectory(session_id: int, l: int, repo: RepoDep) -> dict[str, Any]:
+def get_trajectory(session_id: SessionId, l: TrajectoryIndex, repo: RepoDep) -> dict[str, Any]:
     rec = load(repo, session_id)
     blocks = repo.blocks(session_id, from_l=l, to_l=l)
     if not blocks:
@@ -286,21 +294,21 @@ def get_trajectory(session_id: int, l: int, repo: RepoDep) -> dict[str, Any]:
 
 @router.get("/{session_id}/samples")
 def get_samples(
-    session_id: int,
+    session_id: SessionId,
     repo: RepoDep,
-    offset: Annotated[int, Query(ge=0)] = 0,
+    offset: Offset = 0,
     limit: Annotated[int, Query(ge=1, le=100_000)] = 1000,
 ) -> dict[str, Any]:
     load(repo, session_id)
-    arrays = repo.load_samples(session_id)
-    total = int(arrays["r"].shape[0])
-    sl = slice(offset, min(offset + limit, total))
+    total, arrays = repo.sample_page(session_id, offset, limit)
     cols = ("k", "l", "tau", "x", "u", "x_next", "r")
-    return {"total": total, "offset": offset, "samples": {c: arrays[c][sl].tolist() for c in cols}}
+    return {"total": total, "offset": offset, "samples": {c: arrays[c].tolist() for c in cols}}
 
 
-@router.get("/{session_id}/export")
-def export(session_id: int, repo: RepoDep, format: str = "csv", what: str = "samples") -> StreamingResponse:
+@router.get("/{session_id}/export", response_class=StreamingResponse, responses=CSV)
+def export(
+    session_id: SessionId, repo: RepoDep, format: str = "csv", what: str = "samples"
+) -> StreamingResponse:
     load(repo, session_id)
     if format != "csv":
         raise_query(

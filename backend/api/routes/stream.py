@@ -5,10 +5,12 @@ from __future__ import annotations
 
 import asyncio
 from typing import Any
+from urllib.parse import urlsplit
 
 from fastapi import APIRouter, WebSocket, WebSocketDisconnect
 from starlette.concurrency import run_in_threadpool
 
+from backend.api.deps import MAX_INT
 from backend.api.security import presented_token, token_ok
 from backend.state import LabState
 from storage import NotFoundError
@@ -16,31 +18,72 @@ from storage import NotFoundError
 router = APIRouter(tags=["stream"])
 
 
-async def _authorized(ws: WebSocket) -> LabState | None:
+def same_origin(ws: WebSocket) -> bool:
+    """A browser always sends Origin: it must be this server (the Host it asked for). A page elsewhere
+    could otherwise ride on the cookie (SameSite protects only same-site). Scripts send no Origin."""
+    origin = ws.headers.get("origin")
+    if origin is None:
+        return True
+    parsed = urlsplit(origin)
+    return parsed.scheme in ("http", "https") and parsed.netloc == ws.headers.get("host", "")
+
+
+async def _authorized(ws: WebSocket, object_id: int) -> LabState | None:
     lab: LabState = ws.app.state.lab
+    # accept, then close with a code a browser can read (a refused handshake is an anonymous 403)
     if not token_ok(presented_token(ws.headers, ws.cookies, ws.query_params), lab.token):
-        # accept, then close with a code a browser can read (a refused handshake is an anonymous 403)
         await ws.accept()
         await ws.close(code=4401, reason="missing or wrong token")
+        return None
+    if not same_origin(ws):
+        await ws.accept()
+        await ws.close(code=4403, reason="a stream is served to pages of this server only")
+        return None
+    if not 1 <= object_id <= MAX_INT:
+        await ws.accept()
+        await ws.close(code=4404, reason=f"no such id {object_id}")
         return None
     return lab
 
 
 async def _pump(ws: WebSocket, queue: asyncio.Queue[dict[str, Any]], sent: dict[int, int]) -> None:
-    """Forward live messages, dropping evaluation points already sent from history."""
-    while True:
-        message = await queue.get()
-        if message.get("type") == "evaluation":
-            sid = int(message["session"])
-            if message["trajectory"] <= sent.get(sid, -1):
-                continue
-            sent[sid] = message["trajectory"]
-        await ws.send_json(message)
+    """Forward live messages, dropping evaluation points already sent from history, until the client goes:
+    a receiver runs beside the sender, so a client that disconnects ends the task at once instead of
+    leaving it parked on a queue that may never get another message."""
+
+    async def send() -> None:
+        while True:
+            message = await queue.get()
+            if message.get("type") == "evaluation":
+                sid = int(message["session"])
+                if message["trajectory"] <= sent.get(sid, -1):
+                    continue
+                sent[sid] = message["trajectory"]
+            await ws.send_json(message)
+
+    async def receive() -> None:
+        while (await ws.receive())["type"] != "websocket.disconnect":
+            pass  # the client has nothing to say; anything it sends is ignored
+
+    tasks = [asyncio.ensure_future(send()), asyncio.ensure_future(receive())]
+    try:
+        done, _ = await asyncio.wait(tasks, return_when=asyncio.FIRST_COMPLETED)
+        for task in done:
+            if (
+                not task.cancelled()
+                and task.exception() is not None
+                and not isinstance(task.exception(), WebSocketDisconnect | RuntimeError)
+            ):
+                raise task.exception()  # type: ignore[misc]
+    finally:
+        for task in tasks:
+            task.cancel()
+        await asyncio.gather(*tasks, return_exceptions=True)
 
 
 @router.websocket("/sessions/{session_id}/stream")
 async def session_stream(ws: WebSocket, session_id: int, since: int = -1) -> None:
-    lab = await _authorized(ws)
+    lab = await _authorized(ws, session_id)
     if lab is None:
         return
     topic = f"session:{session_id}"
@@ -53,11 +96,11 @@ async def session_stream(ws: WebSocket, session_id: int, since: int = -1) -> Non
             await ws.close(code=4404, reason=str(exc))
             return
         await ws.accept()
-        history = await run_in_threadpool(lab.repo.curve, session_id, since)
+        history = await run_in_threadpool(lab.repo.curve, session_id, max(-1, min(since, MAX_INT)))
         await ws.send_json(
             {"type": "hello", "session": session_id, "status": rec.status, "trajectories": rec.trajectories}
         )
-        sent: dict[int, int] = {session_id: since}
+        sent: dict[int, int] = {session_id: max(-1, min(since, MAX_INT))}
         for point in history:
             await ws.send_json({"type": "evaluation", "session": session_id, **point})
             sent[session_id] = point["trajectory"]
@@ -70,7 +113,7 @@ async def session_stream(ws: WebSocket, session_id: int, since: int = -1) -> Non
 
 @router.websocket("/experiments/{experiment_id}/stream")
 async def experiment_stream(ws: WebSocket, experiment_id: int) -> None:
-    lab = await _authorized(ws)
+    lab = await _authorized(ws, experiment_id)
     if lab is None:
         return
     topic = f"experiment:{experiment_id}"

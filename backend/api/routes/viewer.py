@@ -5,12 +5,12 @@ from __future__ import annotations
 from typing import Any, Literal
 
 import numpy as np
-from fastapi import APIRouter, Request
+from fastapi import APIRouter
 from pydantic import BaseModel, ConfigDict, Field
 from starlette.concurrency import run_in_threadpool
 
 import plants
-from backend.api.deps import LabDep
+from backend.api.deps import LabDep, SessionId
 from backend.api.errors import invalid, not_found
 from backend.api.routes.sessions import load
 from backend.services.rollout import greedy_rollout
@@ -30,13 +30,16 @@ class ViewRequest(BaseModel):
 
 
 @router.get("/viewer")
-async def viewer_info(lab: LabDep, request: Request) -> dict[str, Any]:
+async def viewer_info(lab: LabDep) -> dict[str, Any]:
     info = await run_in_threadpool(lab.viewer.info)
-    return {**info, "url": f"http://{request.url.hostname}:{info['port']}/"}
+    settings = lab.settings
+    host = "127.0.0.1" if settings.host in ("0.0.0.0", "::", "") else settings.host
+    url = settings.viewer_url or f"http://{host}:{info['port']}/"
+    return {**info, "url": url}
 
 
 @router.post("/sessions/{session_id}/view")
-def view_session(session_id: int, body: ViewRequest, lab: LabDep) -> dict[str, Any]:
+def view_session(session_id: SessionId, body: ViewRequest, lab: LabDep) -> dict[str, Any]:
     rec = load(lab.repo, session_id)
     if body.what == "live":
         return lab.viewer.follow(rec.plant, session_id)
