@@ -27,9 +27,12 @@ $(UV):
 	python3 -m venv $(TOOLS)
 	$(TOOLS)/bin/pip install --quiet --disable-pip-version-check uv==$(UV_VERSION)
 
-# .venv is rebuilt whenever the lock changes; `uv sync --frozen` never re-resolves.
+# .venv is rebuilt whenever the lock changes; `uv sync --frozen` never re-resolves. Bytecode is compiled
+# at install (site-packages and the project's own packages): these machines set PYTHONDONTWRITEBYTECODE=1,
+# and without .pyc files every `erlab` start compiled what it imported (4 s for --help instead of 0.1 s).
 $(VENV)/.synced: uv.lock pyproject.toml | $(UV)
-	$(UV) sync --frozen --python python3
+	$(UV) sync --frozen --python python3 --compile-bytecode
+	$(PY) -m compileall -q -j 0 backend plants learners storage
 	@touch $@
 
 install: $(VENV)/.synced

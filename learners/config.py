@@ -125,26 +125,87 @@ RANGES: dict[str, tuple[float, float, bool, bool]] = {
 }
 
 
+MAX_RBF_POINTS = 100
+"""Most RBF centres along one state dimension."""
+MAX_STATE_FEATURES = 20_000
+"""Most state features (the product of ``rbf_points``): θ holds this many per discrete action."""
+
+
+class ConfigError(ValueError):
+    """A hyperparameter that cannot be used, with the field it is about."""
+
+    def __init__(self, field: str, message: str) -> None:
+        super().__init__(message)
+        self.field = field
+
+
+def _shown(value: Any) -> str:
+    text = repr(value)
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
+def _check_type(name: str, annotation: str, value: Any) -> None:
+    """Each field holds its declared type (JSON gives '5', 5.5 and true for an integer just as easily)."""
+    if annotation == "int" and (isinstance(value, bool) or not isinstance(value, int)):
+        raise ConfigError(name, f"{name}: expected an integer, got {_shown(value)}")
+    if annotation == "float":
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ConfigError(name, f"{name}: expected a number, got {_shown(value)}")
+        if isinstance(value, float) and not math.isfinite(value):
+            raise ConfigError(name, f"{name}: expected a finite number, got {value}")
+    if annotation == "bool" and not isinstance(value, bool):
+        raise ConfigError(name, f"{name}: expected true or false, got {_shown(value)}")
+
+
+def _check_rbf_points(points: Any) -> None:
+    if points is None:
+        return
+    if not isinstance(points, tuple) or not points:
+        raise ConfigError("rbf_points", f"rbf_points: expected a list of integers, got {_shown(points)}")
+    for p in points:
+        if isinstance(p, bool) or not isinstance(p, int):
+            raise ConfigError("rbf_points", f"rbf_points: expected integers, got {_shown(p)}")
+        if not 2 <= p <= MAX_RBF_POINTS:
+            raise ConfigError(
+                "rbf_points", f"rbf_points: {_shown(p)} centres; each dimension takes 2 to {MAX_RBF_POINTS}"
+            )
+    features = math.prod(points)
+    if features > MAX_STATE_FEATURES:
+        raise ConfigError(
+            "rbf_points",
+            f"rbf_points: {list(points)} make {features} state features; at most {MAX_STATE_FEATURES}",
+        )
+
+
 def validate(cfg: Common) -> None:
-    """Raise ValueError naming the first field outside its range."""
+    """Raise ConfigError naming the first field of the wrong type or outside its range."""
     for f in dataclasses.fields(cfg):
         value = getattr(cfg, f.name)
+        _check_type(f.name, str(f.type), value)
         if f.name in RANGES:
             lo, hi, lo_in, hi_in = RANGES[f.name]
-            if isinstance(value, bool) or not isinstance(value, int | float) or math.isnan(value):
-                raise ValueError(f"{f.name}: expected a number, got {value!r}")
+            if isinstance(value, bool) or not isinstance(value, int | float):
+                raise ConfigError(f.name, f"{f.name}: expected a number, got {_shown(value)}")
+            if isinstance(value, float) and math.isnan(value):
+                raise ConfigError(f.name, f"{f.name}: expected a number, got nan")
             ok = (value >= lo if lo_in else value > lo) and (value <= hi if hi_in else value < hi)
             if not ok:
                 left, right = "[" if lo_in else "(", "]" if hi_in else ")"
-                raise ValueError(
-                    f"{f.name} = {value} is outside {left}{lo}, {hi}{right}: {FIELD_DOCS.get(f.name, '')}"
+                raise ConfigError(
+                    f.name,
+                    f"{f.name} = {_shown(value)} is outside {left}{lo}, {hi}{right}: {FIELD_DOCS.get(f.name, '')}",
                 )
+    _check_rbf_points(cfg.rbf_points)
     if cfg.exploration not in ("epsilon", "softmax"):
-        raise ValueError(f"exploration: expected 'epsilon' or 'softmax', got {cfg.exploration!r}")
+        raise ConfigError(
+            "exploration", f"exploration: expected 'epsilon' or 'softmax', got {_shown(cfg.exploration)}"
+        )
     if isinstance(cfg, ERConfig) and cfg.budget not in ("paper", "fixed"):
-        raise ValueError(f"budget: expected 'paper' or 'fixed', got {cfg.budget!r}")
+        raise ConfigError("budget", f"budget: expected 'paper' or 'fixed', got {_shown(cfg.budget)}")
     if isinstance(cfg, ERConfig) and cfg.prune not in ("none", "oldest", "prototypes"):
-        raise ValueError(f"prune: expected 'none', 'oldest' or 'prototypes', got {cfg.prune!r}")
+        raise ConfigError(
+            "prune", f"prune: expected 'none', 'oldest' or 'prototypes', got {_shown(cfg.prune)}"
+        )
 
 
 # The paper's settings per plant (Section IV); fields not named keep the dataclass defaults.
@@ -197,13 +258,19 @@ ALGORITHMS: dict[str, AlgorithmInfo] = {
 }
 
 
-def _coerce(cls: type[Common], name: str, value: Any) -> Any:
+def _coerce(cls: type[Common], name: str, value: Any, strict: bool = False) -> Any:
+    """The value as the field's type. Strings are read (the command line's ``--param T=300``) unless
+    ``strict`` (JSON, where a string for a number is a mistake to report)."""
     fields = {f.name: f for f in dataclasses.fields(cls)}
     if name not in fields:
-        raise ValueError(f"unknown hyperparameter {name!r} for this algorithm; allowed: {sorted(fields)}")
+        raise ConfigError(
+            name, f"unknown hyperparameter {name!r} for this algorithm; allowed: {sorted(fields)}"
+        )
     default = getattr(cls(), name)
-    if not isinstance(value, str):
-        return tuple(value) if name == "rbf_points" and value is not None else value
+    if name == "rbf_points" and isinstance(value, list):
+        return tuple(value)
+    if not isinstance(value, str) or strict:
+        return value
     try:
         if name == "rbf_points":
             return tuple(int(p) for p in value.replace("x", ",").split(",") if p)
@@ -216,19 +283,22 @@ def _coerce(cls: type[Common], name: str, value: Any) -> Any:
         if isinstance(default, float):
             return float(value)
     except ValueError:
-        raise ValueError(f"{name}: cannot read {value!r} as {type(default).__name__}") from None
+        raise ConfigError(name, f"{name}: cannot read {_shown(value)} as {type(default).__name__}") from None
     return value
 
 
-def resolve(algorithm: str, plant: str, overrides: dict[str, Any] | None = None) -> Common:
-    """The full configuration for (algorithm, plant) with overrides applied and validated."""
+def resolve(
+    algorithm: str, plant: str, overrides: dict[str, Any] | None = None, *, strict: bool = False
+) -> Common:
+    """The full configuration for (algorithm, plant) with overrides applied and validated (``strict``: no
+    string is read as a number — for JSON input)."""
     if algorithm not in ALGORITHMS:
-        raise ValueError(f"unknown algorithm {algorithm!r}; allowed: {list(ALGORITHMS)}")
+        raise ConfigError("algorithm", f"unknown algorithm {algorithm!r}; allowed: {list(ALGORITHMS)}")
     cls = ALGORITHMS[algorithm].config
     names = {f.name for f in dataclasses.fields(cls)}
     values = {k: v for k, v in PLANT_DEFAULTS.get(plant, {}).items() if k in names}
     for key, value in (overrides or {}).items():
-        values[key] = _coerce(cls, key, value)
+        values[key] = _coerce(cls, key, value, strict)
     cfg = cls(**values)
     validate(cfg)
     return cfg

@@ -12,3 +12,9 @@ class UsageError(Exception):
 
 class SubParsers(Protocol):
     def add_parser(self, name: str, **kwargs: Any) -> argparse.ArgumentParser: ...
+
+
+# Names the parsers offer, written here so that building the parser imports no numerical code (numba alone
+# takes 0.4 s); tests/backend/test_cli.py checks them against plants.names() and the reproduction suites.
+PLANT_NAMES = ("pendulum", "manipulator", "goalkeeper")
+SUITE_NAMES = ("goalkeeper", "manipulator", "pendulum", "realtime-pendulum")

@@ -5,18 +5,19 @@ from __future__ import annotations
 import argparse
 import json
 
-import plants
-from backend.cli._common import SubParsers, UsageError
+from backend.cli._common import PLANT_NAMES, SubParsers, UsageError
 
 
 def register(sub: SubParsers) -> None:
     p = sub.add_parser("plants", help="list the plants or print a spec", description=__doc__)
-    p.add_argument("name", nargs="?", help=f"plant to describe (one of: {', '.join(plants.names())})")
+    p.add_argument("name", nargs="?", help=f"plant to describe (one of: {', '.join(PLANT_NAMES)})")
     p.add_argument("--json", action="store_true", help="print the spec as JSON")
     p.set_defaults(handler=run)
 
 
 def run(args: argparse.Namespace) -> int:
+    import plants
+
     if args.name is None:
         for name in plants.names():
             spec = plants.spec(name)

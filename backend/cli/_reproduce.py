@@ -9,12 +9,10 @@ import shlex
 import sys
 from pathlib import Path
 
-from backend.cli._common import SubParsers, UsageError
+from backend.cli._common import SUITE_NAMES, SubParsers, UsageError
 
 
 def register(sub: SubParsers) -> None:
-    from backend.reproduction import SUITES
-
     p = sub.add_parser(
         "reproduce",
         help="reproduce a result of the paper and write docs/reproduction/<name>.md",
@@ -22,7 +20,7 @@ def register(sub: SubParsers) -> None:
         + " Without --url the lab is started in this process (visible in the dashboard at its address "
         "while it runs); the experiments are stored in its SQLite file like any other.",
     )
-    p.add_argument("name", choices=sorted(SUITES), help="which part of the paper's Section IV")
+    p.add_argument("name", choices=SUITE_NAMES, help="which part of the paper's Section IV")
     p.add_argument("--runs", type=int, help="runs per algorithm (default: the paper's 20)")
     p.add_argument(
         "--quick", action="store_true", help="a reduced version (few runs, short) in a few minutes"

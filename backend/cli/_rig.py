@@ -7,7 +7,7 @@ import os
 import signal
 import sys
 
-from backend.cli._common import SubParsers, UsageError
+from backend.cli._common import PLANT_NAMES, SubParsers, UsageError
 
 
 def register(sub: SubParsers) -> None:
@@ -18,7 +18,7 @@ def register(sub: SubParsers) -> None:
         help="serve an emulated rig",
         description="Run a simulated plant as a real-time rig over Zenoh.",
     )
-    serve.add_argument("--plant", required=True, choices=["pendulum", "manipulator", "goalkeeper"])
+    serve.add_argument("--plant", required=True, choices=PLANT_NAMES)
     serve.add_argument("--id", required=True, help="rig id (letters, digits, '-', '_')")
     serve.add_argument("--noise", type=float, default=0.0, help="sensor noise std (observation units)")
     serve.add_argument("--friction", type=float, default=0.0, help="Coulomb friction torque, Nm")

@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 from backend import __version__
+from tests.conftest import REPO
 
 
 def erlab(*args: str) -> subprocess.CompletedProcess[str]:
@@ -117,3 +118,19 @@ def test_db_check_and_export(tmp_path: Path) -> None:
     corrupt.write_text("not sqlite")
     bad = erlab("db", "check", "--db", str(corrupt))
     assert bad.returncode == 2 and "is not an SQLite database" in bad.stderr and "Traceback" not in bad.stderr
+
+
+def test_the_parsers_offer_the_real_plant_and_suite_names() -> None:
+    """The names are written in backend/cli/_common.py so that `erlab --help` imports no numerical code."""
+    import plants
+    from backend.cli._common import PLANT_NAMES, SUITE_NAMES
+    from backend.reproduction import SUITES
+
+    assert plants.names() == PLANT_NAMES
+    assert list(SUITE_NAMES) == sorted(SUITES)
+
+
+def test_help_imports_no_numerical_code() -> None:
+    code = "import sys; from backend.cli import build_parser; build_parser(); print(sorted(m for m in ('numba', 'numpy', 'matplotlib', 'zenoh', 'plants') if m in sys.modules))"
+    out = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, timeout=60)
+    assert out.stdout.strip() == "[]", out.stdout + out.stderr
