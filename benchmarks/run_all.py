@@ -5,6 +5,14 @@ import sys
 from pathlib import Path
 
 here = Path(__file__).parent
-for script in ("replay.py", "storage.py", "api.py", "api_scale.py", "cli.py", "realtime.py", "paper_pendulum.py"):
+for script in (
+    "replay.py",
+    "storage.py",
+    "api.py",
+    "api_scale.py",
+    "cli.py",
+    "realtime.py",
+    "paper_pendulum.py",
+):
     print(f"== {script}", flush=True)
     subprocess.run([sys.executable, str(here / script)], check=True)

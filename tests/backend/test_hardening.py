@@ -275,7 +275,8 @@ def test_the_openapi_document_tells_the_truth(server: LabServer) -> None:
     from backend.api.schemas import ALGORITHMS, PLANTS
 
     assert list(plants.names()) == PLANTS and list(learners.ALGORITHMS) == ALGORITHMS
-    doc = httpx.get(f"{server.url}/openapi.json").json()
+    with server.client() as client:
+        doc = client.get("/openapi.json").json()
     export = doc["paths"]["/api/sessions/{session_id}/export"]["get"]["responses"]["200"]["content"]
     assert list(export) == ["text/csv"]
     responses = doc["paths"]["/api/sessions/{session_id}"]["delete"]["responses"]
