@@ -107,7 +107,7 @@ def main() -> None:
         built = time.perf_counter() - t0
         srv = start_server(Path(tmp))
         try:
-            with srv.client(timeout=120) as client:
+            with srv.client() as client:
                 timed(client, "/api/sessions?limit=100", 5)  # warm up
                 health = timed(client, "/api/health", 200)
                 offsets = np.linspace(0, args.sessions - 100, 20).astype(int)
