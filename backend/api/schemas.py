@@ -193,3 +193,19 @@ CSV: dict[int | str, dict[str, Any]] = {
     200: {"content": {"text/csv": {"schema": {"type": "string"}}}, "description": "CSV, streamed"}
 }
 """The answer of the export routes, as the OpenAPI document must state it (not JSON)."""
+
+
+class Samples(BaseModel):
+    k: list[int]
+    l: list[int]
+    tau: list[int]
+    x: list[list[float]]
+    u: list[list[float]]
+    x_next: list[list[float]]
+    r: list[float]
+
+
+class SamplePage(BaseModel):
+    total: int = Field(description="samples the session has")
+    offset: int
+    samples: Samples = Field(description="the page, column by column: (k, l, τ, x, u, x′, r)")

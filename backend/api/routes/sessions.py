@@ -5,8 +5,10 @@ from __future__ import annotations
 import dataclasses
 from typing import Annotated, Any
 
+import numpy as np
+import orjson
 from fastapi import APIRouter, Query
-from fastapi.responses import StreamingResponse
+from fastapi.responses import Response, StreamingResponse
 
 import plants
 from backend.api.deps import (
@@ -20,7 +22,7 @@ from backend.api.deps import (
     TrajectoryIndex,
 )
 from backend.api.errors import conflict, invalid, not_found
-from backend.api.schemas import CSV, Progress, SessionCreate, SessionOut, SessionPage
+from backend.api.schemas import CSV, Progress, SamplePage, SessionCreate, SessionOut, SessionPage
 from backend.lifecycle import lifecycle
 from backend.rigs.protocol import valid_id
 from backend.services import rig_control
@@ -292,17 +294,24 @@ def get_trajectory(session_id: SessionId, l: TrajectoryIndex, repo: RepoDep) -> 
     }
 
 
-@router.get("/{session_id}/samples")
+@router.get("/{session_id}/samples", response_model=SamplePage)
 def get_samples(
     session_id: SessionId,
     repo: RepoDep,
     offset: Offset = 0,
     limit: Annotated[int, Query(ge=1, le=100_000)] = 1000,
-) -> dict[str, Any]:
+) -> Response:
     load(repo, session_id)
     total, arrays = repo.sample_page(session_id, offset, limit)
     cols = ("k", "l", "tau", "x", "u", "x_next", "r")
-    return {"total": total, "offset": offset, "samples": {c: arrays[c].tolist() for c in cols}}
+    # the arrays encoded straight from numpy (orjson): the route's generic serialization turned up to
+    # 100 000 × 8 numbers into Python objects and validated each (166 ms for 60 000 samples)
+    payload = {
+        "total": total,
+        "offset": offset,
+        "samples": {c: np.ascontiguousarray(arrays[c]) for c in cols},
+    }
+    return Response(orjson.dumps(payload, option=orjson.OPT_SERIALIZE_NUMPY), media_type="application/json")
 
 
 @router.get("/{session_id}/export", response_class=StreamingResponse, responses=CSV)
