@@ -74,7 +74,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             peer.open()
             # the router carries every rig state and action: its threads run real-time like the loops' own
             RealtimeScheduling(settings.rig_priority, threads=peer.threads).enter()
-        viewer = PlantViewer(host=settings.host, port=settings.viewer_port)
+        viewer = PlantViewer(
+            host="127.0.0.1", port=settings.viewer_port
+        )  # loopback only: reached through the lab
         pool.on_state = viewer.on_state
         rigs = RigDirectory(peer.session, settings.rig_prefix) if peer.session is not None else None
         app.state.lab = LabState(

@@ -49,8 +49,8 @@ class Settings(BaseSettings):
     )
     viewer_url: str | None = Field(
         default=None,
-        description="The 3D view's address as browsers reach it (default http://<host>:<its port>/; the "
-        "request's Host header is never used, a client could set it to anything).",
+        description="The 3D view's address as browsers reach it (default /api/viewer/ui/, served through the "
+        "lab behind its token; the request's Host header is never used, a client could set it to anything).",
     )
     rig_prefix: str = Field(default="erlab/rigs", description="Key-expression prefix of the rigs.")
     rig_timeout: float = Field(

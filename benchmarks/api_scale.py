@@ -1,6 +1,7 @@
 """The API at scale: 10 000 sessions in the database, 20 of them with 60 000 samples each. Measures the
 session list (``GET /api/sessions?limit=100`` at offsets across the table), a page of samples
-(``GET /api/sessions/{id}/samples?limit=100000``, all 60 000 of one session) with the server's RSS before
+(``GET /api/sessions/{id}/samples?limit=100000``: all 60 000 of one session, and a full page of 100 000
+from one session of 120 000) with the server's RSS before
 and after, and one session's summary — each beside ``GET /api/health`` on the same server in the same run
 (the baseline: a route that reads nothing). A real server on loopback; the database is built with the
 repository first (one transaction per trajectory, as sessions write them).
@@ -26,8 +27,9 @@ from storage import Repository, SampleBlock, Snapshot
 from tests.conftest import start_server, stop_server
 
 
-def build(db: Path, sessions: int, big: int, samples: int) -> list[int]:
-    """Sessions with a config, a curve of 21 points and a snapshot each; ``big`` of them with samples."""
+def build(db: Path, sessions: int, big: int, samples: int, huge: int = 0) -> list[int]:
+    """Sessions with a config, a curve of 21 points and a snapshot each; ``big`` of them with ``samples``
+    samples, and the first of those with ``huge`` instead when it is larger (for a full 100 000-sample page)."""
     rng = np.random.default_rng(0)
     config = {"T": 300, "trajectories": 200, "alpha": 0.1, "N": 10, "eval_every": 10}
     big_ids = []
@@ -50,7 +52,8 @@ def build(db: Path, sessions: int, big: int, samples: int) -> list[int]:
             )
             if i < big:
                 big_ids.append(sid)
-                for l in range(1, samples // 300 + 1):
+                count = max(samples, huge) if i == 0 else samples
+                for l in range(1, count // 300 + 1):
                     n = 300
                     repo.add_trajectory(
                         sid,
@@ -99,11 +102,12 @@ def main() -> None:
     parser.add_argument("--sessions", type=int, default=10_000)
     parser.add_argument("--big", type=int, default=20)
     parser.add_argument("--samples", type=int, default=60_000)
+    parser.add_argument("--huge", type=int, default=120_000, help="samples of the first big session")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
-        big = build(Path(tmp) / "erlab.db", args.sessions, args.big, args.samples)
+        big = build(Path(tmp) / "erlab.db", args.sessions, args.big, args.samples, args.huge)
         built = time.perf_counter() - t0
         srv = start_server(Path(tmp))
         try:
@@ -116,9 +120,10 @@ def main() -> None:
                 ]
                 one = timed(client, f"/api/sessions/{big[0]}", 200)
                 rss_before = rss_mb(srv.process.pid)
+                full = timed(client, f"/api/sessions/{big[0]}/samples?offset=10000&limit=100000", 10)
                 pages = [
                     m
-                    for sid in big[:5]
+                    for sid in big[1:6]
                     for m in timed(client, f"/api/sessions/{sid}/samples?limit=100000", 2)
                 ]
                 rss_peak = rss_mb(srv.process.pid)
@@ -137,6 +142,7 @@ def main() -> None:
         "list_100": summary(listing),
         "one_session": summary(one),
         "samples_page_all": summary(pages),
+        "samples_page_100000": summary(full),
         "list_p99_over_baseline_p99": round(float(np.percentile(listing, 99) / np.percentile(health, 99)), 1),
         "rss_mb": {
             "before_pages": round(rss_before, 1),

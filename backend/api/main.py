@@ -18,6 +18,7 @@ from backend.api.routes import (
     sessions,
     stream,
     viewer,
+    viewer_proxy,
 )
 from backend.api.schemas import ErrorOut
 
@@ -31,7 +32,7 @@ ERRORS: dict[int | str, dict[str, Any]] = {
 
 api_router = APIRouter(prefix="/api")
 api_router.include_router(health.router)
-for module in (plants, rigs, algorithms, sessions, results, experiments, stream, viewer):
+for module in (plants, rigs, algorithms, sessions, results, experiments, stream, viewer, viewer_proxy):
     api_router.include_router(module.router, responses=ERRORS)
 
 _METHODS = ["GET", "POST", "PUT", "PATCH", "DELETE", "HEAD", "OPTIONS"]

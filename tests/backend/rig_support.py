@@ -163,3 +163,22 @@ class Probe:
         for sub in self._subs:
             sub.undeclare()
         self.session.close()
+
+
+def start_session(client: httpx.Client, body: dict[str, Any]) -> int:
+    """Create a session and start it; its id."""
+    created = client.post("/api/sessions", json=body)
+    assert created.status_code == 201, created.text
+    sid = int(created.json()["id"])
+    assert client.post(f"/api/sessions/{sid}/start").status_code == 200
+    return sid
+
+
+def wait_trajectories(client: httpx.Client, sid: int, n: int, timeout: float = 60) -> dict[str, Any]:
+    """Wait until the session has stored at least ``n`` trajectories; its body then."""
+
+    def check() -> dict[str, Any] | None:
+        body: dict[str, Any] = client.get(f"/api/sessions/{sid}").json()
+        return body if body["progress"]["trajectories"] >= n else None
+
+    return poll_until(check, timeout, f"session {sid} with {n} trajectories", 0.05)

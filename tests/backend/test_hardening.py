@@ -291,3 +291,24 @@ def test_the_reference_is_answered_from_the_shipped_file(server: LabServer) -> N
     with server.client() as client:
         answer = client.get("/api/plants/pendulum/reference").json()
     assert answer == json.loads(shipped_path("pendulum").read_text())
+
+
+def test_the_3d_view_is_behind_the_token(server: LabServer) -> None:
+    """viser has no authentication of its own: it listens on loopback and the lab relays it."""
+    import viser
+
+    assert httpx.get(f"{server.url}/api/viewer/ui/").status_code == 401
+    with (
+        connect(f"{server.ws_url}/api/viewer/ui", subprotocols=[f"viser-v{viser.__version__}"]) as ws,  # type: ignore[list-item]
+        pytest.raises(ConnectionClosed) as closed,
+    ):
+        ws.recv(timeout=10)
+    assert closed.value.rcvd is not None and closed.value.rcvd.code == 4401
+    with server.client() as client:
+        page = client.get("/api/viewer/ui/")
+        assert page.status_code == 200 and "<html" in page.text.lower()
+        assert client.get("/api/viewer").json()["url"] == "/api/viewer/ui/"
+    url = f"{server.ws_url}/api/viewer/ui?token={server.token}"
+    with connect(url, subprotocols=[f"viser-v{viser.__version__}"]) as ws:  # type: ignore[list-item]
+        assert ws.subprotocol == f"viser-v{viser.__version__}"
+        assert ws.recv(timeout=10)  # viser's first scene message, relayed

@@ -18,7 +18,15 @@ import httpx
 import numpy as np
 import pytest
 
-from tests.backend.rig_support import end, poll_until, teleport_session, wait_online, wait_status
+from tests.backend.rig_support import (
+    end,
+    poll_until,
+    start_session,
+    teleport_session,
+    wait_online,
+    wait_status,
+    wait_trajectories,
+)
 from tests.conftest import REPO, LabServer, free_port, start_server, stop_server
 
 TOXIPROXY = REPO / ".tools" / "go" / "bin" / "server"  # github.com/Shopify/toxiproxy/v2/cmd/server
@@ -115,15 +123,8 @@ def run_with_fault(
     try:
         with server.client() as client:
             wait_online(client, rig_id)
-            sid = client.post(
-                "/api/sessions", json=teleport_session(rig_id, 6, T=200, eval_every=100)
-            ).json()["id"]
-            client.post(f"/api/sessions/{sid}/start")
-            poll_until(
-                lambda: client.get(f"/api/sessions/{sid}").json()["progress"]["trajectories"] >= 2,
-                90,
-                "2 trials",
-            )
+            sid = start_session(client, teleport_session(rig_id, 6, T=200, eval_every=100))
+            wait_trajectories(client, sid, 2, 90)
             before = client.get(f"/api/sessions/{sid}").json()["progress"]["trajectories"]
             seen = fault(client, sid)
             done = wait_status(client, sid, ("finished", "failed"), 180)

@@ -23,9 +23,11 @@ from tests.backend.rig_support import (
     rig_listed,
     start_fake,
     start_rig,
+    start_session,
     teleport_session,
     wait_online,
     wait_status,
+    wait_trajectories,
 )
 from tests.conftest import REPO, TOKEN, LabServer, start_server, stop_server
 
@@ -83,10 +85,7 @@ def test_a_stop_is_final_in_every_phase(server: LabServer, probe: Probe, phase: 
     try:
         with server.client() as client:
             wait_online(client, rig_id)
-            sid = client.post(
-                "/api/sessions", json=slow_stage_session(rig_id, 50, teleport=teleport, **params)
-            ).json()["id"]
-            client.post(f"/api/sessions/{sid}/start")
+            sid = start_session(client, slow_stage_session(rig_id, 50, teleport=teleport, **params))
             poll_until(
                 lambda: in_phase(probe.status(rig_id), client.get(f"/api/sessions/{sid}").json()),
                 90,
@@ -112,8 +111,7 @@ def test_a_stop_is_final_in_every_phase(server: LabServer, probe: Probe, phase: 
             if phase == "trial":
                 # only a new user action arms the rig again: a new session runs on it
                 body = teleport_session(rig_id, 1, T=20, eval_every=100)
-                new = client.post("/api/sessions", json=body).json()["id"]
-                client.post(f"/api/sessions/{new}/start")
+                new = start_session(client, body)
                 assert wait_status(client, new, ("finished", "failed", "paused"), 90)["status"] == "finished"
     finally:
         end(rig)
@@ -180,15 +178,8 @@ def test_a_frozen_worker_fires_the_watchdog_the_trial_is_kept_but_not_learned_fr
     try:
         with server.client() as client:
             wait_online(client, "wd2")
-            sid = client.post(
-                "/api/sessions", json=teleport_session("wd2", 3, T=1000, eval_every=100)
-            ).json()["id"]
-            client.post(f"/api/sessions/{sid}/start")
-            poll_until(
-                lambda: client.get(f"/api/sessions/{sid}").json()["progress"]["trajectories"] >= 1,
-                60,
-                "a first trial",
-            )
+            sid = start_session(client, teleport_session("wd2", 3, T=1000, eval_every=100))
+            wait_trajectories(client, sid, 1, 60)
             poll_until(lambda: probe.status("wd2")["phase"] == "trial", 10, "a learning trial")
             pid = worker_pid(client, sid)
             os.kill(pid, signal.SIGSTOP)  # the worker freezes for 0.5 s: 100 samples without an action
@@ -218,10 +209,7 @@ def test_two_rigs_with_one_id_are_a_conflict(server: LabServer) -> None:
     try:
         with server.client() as client:
             wait_online(client, "dup1")
-            sid = client.post(
-                "/api/sessions", json=teleport_session("dup1", 6, T=300, eval_every=100)
-            ).json()["id"]
-            client.post(f"/api/sessions/{sid}/start")
+            sid = start_session(client, teleport_session("dup1", 6, T=300, eval_every=100))
             wait_status(client, sid, ("running",), 60)
             two = start_rig(server, "pendulum", "dup1", "--seed", "1")
             paused = wait_status(client, sid, ("paused", "failed", "finished"), 60)
@@ -300,11 +288,7 @@ def test_a_rig_that_comes_back_resumes_its_session_by_itself(server: LabServer) 
                 "/api/sessions", json=teleport_session("back1", 5, T=200, eval_every=100)
             ).json()["id"]
             client.post(f"/api/sessions/{sid}/start")
-            poll_until(
-                lambda: client.get(f"/api/sessions/{sid}").json()["progress"]["trajectories"] >= 2,
-                60,
-                "2 trials",
-            )
+            wait_trajectories(client, sid, 2, 60)
             rig.send_signal(signal.SIGKILL)
             rig.wait()
             paused = wait_status(client, sid, ("paused", "failed"), 10)
@@ -347,22 +331,16 @@ def test_a_rig_that_cannot_teleport_is_driven_and_its_refusal_pauses(server: Lab
             assert r.status_code == 422 and "cannot teleport" in r.text
             body = teleport_session("phys1", 20, T=100, eval_every=100)
             body["source"] = {"rig": "phys1"}
-            sid = client.post("/api/sessions", json=body).json()["id"]
-            client.post(f"/api/sessions/{sid}/start")
+            sid = start_session(client, body)
             # the first evaluation drives the rig to each of the four real-system starts, then a trial
-            poll_until(
-                lambda: client.get(f"/api/sessions/{sid}").json()["progress"]["trajectories"] >= 1,
-                120,
-                "a trial",
-            )
+            wait_trajectories(client, sid, 1, 120)
             evaluation = client.get(f"/api/sessions/{sid}/evaluations").json()[0]
             assert len(evaluation["timing"]) == 4 and all(t["samples"] > 0 for t in evaluation["timing"])
             assert client.get(f"/api/sessions/{sid}").json()["status"] == "running"  # never refused
             client.post(f"/api/sessions/{sid}/stop")
             wait_online(client, "refuse1")
             body = teleport_session("refuse1", 5, T=100, eval_every=100)
-            sid = client.post("/api/sessions", json=body).json()["id"]
-            client.post(f"/api/sessions/{sid}/start")
+            sid = start_session(client, body)
             paused = wait_status(client, sid, ("finished", "failed", "paused"), 120)
             assert paused["status"] == "paused" and paused["paused_by"] == "rig", paused
             assert "refused start: motor driver fault: over-temperature" in paused["error"]
@@ -396,10 +374,7 @@ def test_stored_transitions_are_what_the_rig_applied(server: LabServer, tmp_path
     try:
         with server.client() as client:
             wait_online(client, "truth1")
-            sid = client.post(
-                "/api/sessions", json=teleport_session("truth1", 3, T=200, eval_every=100)
-            ).json()["id"]
-            client.post(f"/api/sessions/{sid}/start")
+            sid = start_session(client, teleport_session("truth1", 3, T=200, eval_every=100))
             assert wait_status(client, sid, ("finished", "failed", "paused"), 120)["status"] == "finished"
             samples = client.get(f"/api/sessions/{sid}/samples", params={"limit": 1000}).json()["samples"]
     finally:
@@ -418,10 +393,7 @@ def test_too_many_missed_deadlines_pause_the_session_with_the_reason(server: Lab
     try:
         with server.client() as client:
             wait_online(client, "late1")
-            sid = client.post(
-                "/api/sessions", json=teleport_session("late1", 3, T=1000, eval_every=100)
-            ).json()["id"]
-            client.post(f"/api/sessions/{sid}/start")
+            sid = start_session(client, teleport_session("late1", 3, T=1000, eval_every=100))
             pid = poll_until(
                 lambda: client.get("/api/health").json()["workers"]["pids"].get(str(sid)), 30, "a worker"
             )

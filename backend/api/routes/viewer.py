@@ -32,10 +32,8 @@ class ViewRequest(BaseModel):
 @router.get("/viewer")
 async def viewer_info(lab: LabDep) -> dict[str, Any]:
     info = await run_in_threadpool(lab.viewer.info)
-    settings = lab.settings
-    host = "127.0.0.1" if settings.host in ("0.0.0.0", "::", "") else settings.host
-    url = settings.viewer_url or f"http://{host}:{info['port']}/"
-    return {**info, "url": url}
+    # the 3D view is served through the lab (backend/api/routes/viewer_proxy.py), behind its token
+    return {**info, "url": lab.settings.viewer_url or "/api/viewer/ui/"}
 
 
 @router.post("/sessions/{session_id}/view")

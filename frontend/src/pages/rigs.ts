@@ -55,7 +55,7 @@ class RigRow {
     set("flags", s ? flagText(s.flags) : "–");
     set("applied", s?.applied ? `[${s.applied.map((v) => fmt(v, 2)).join(", ")}]` : "–");
     this.row.dataset.flags = String(s?.flags ?? 0);
-    this.stop.disabled = !r.valid;
+    this.stop.disabled = !r.valid || !r.online; // an offline rig cannot hear it; its own watchdog holds it safe
   }
 }
 

@@ -1,0 +1,84 @@
+"""The 3D view behind the lab's token: viser listens on loopback only, and the browser reaches it through
+the lab — its page at ``/api/viewer/ui/`` (the token middleware guards it like every route) and its
+WebSocket at ``/api/viewer/ui`` (token and Origin checked here, then every frame relayed both ways).
+viser itself has no authentication; this way there is no unauthenticated way to it from outside the host."""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+
+import httpx
+import websockets
+from fastapi import APIRouter, Request, WebSocket
+from fastapi.responses import Response
+from starlette.concurrency import run_in_threadpool
+from websockets.asyncio.client import connect
+
+from backend.api.deps import LabDep
+from backend.api.routes.stream import same_origin
+from backend.api.security import presented_token, token_ok
+from backend.state import LabState
+
+router = APIRouter(tags=["viewer"])
+PREFIX = "/viewer/ui"
+
+
+async def _upstream(lab: LabState) -> int:
+    info = await run_in_threadpool(lab.viewer.info)  # starts viser on first use
+    return int(info["port"])
+
+
+@router.get(PREFIX + "/{path:path}", include_in_schema=False)
+async def viewer_page(path: str, lab: LabDep, request: Request) -> Response:
+    port = await _upstream(lab)
+    async with httpx.AsyncClient(timeout=30) as client:
+        r = await client.get(f"http://127.0.0.1:{port}/{path}", params=request.query_params)
+    keep = {k: v for k, v in r.headers.items() if k.lower() in ("content-type", "cache-control", "etag")}
+    return Response(r.content, status_code=r.status_code, headers=keep)
+
+
+@router.websocket(PREFIX)
+async def viewer_socket(ws: WebSocket) -> None:
+    lab: LabState = ws.app.state.lab
+    if not token_ok(presented_token(ws.headers, ws.cookies, ws.query_params), lab.token) or not same_origin(
+        ws
+    ):
+        await ws.accept()
+        await ws.close(code=4401, reason="the 3D view needs the lab's token")
+        return
+    port = await _upstream(lab)
+    protocols = [p.strip() for p in ws.headers.get("sec-websocket-protocol", "").split(",") if p.strip()]
+    try:
+        upstream = await connect(f"ws://127.0.0.1:{port}", subprotocols=protocols or None, max_size=None)  # type: ignore[arg-type]
+    except (OSError, websockets.WebSocketException):
+        await ws.accept()
+        await ws.close(code=1011, reason="the 3D view is not running")
+        return
+    await ws.accept(subprotocol=upstream.subprotocol)
+
+    async def browser_to_viser() -> None:
+        while True:
+            message = await ws.receive()
+            if message["type"] == "websocket.disconnect":
+                return
+            data = message.get("bytes")
+            await upstream.send(data if data is not None else message.get("text", ""))
+
+    async def viser_to_browser() -> None:
+        async for data in upstream:
+            if isinstance(data, bytes):
+                await ws.send_bytes(data)
+            else:
+                await ws.send_text(data)
+
+    tasks = [asyncio.ensure_future(browser_to_viser()), asyncio.ensure_future(viser_to_browser())]
+    try:
+        await asyncio.wait(tasks, return_when=asyncio.FIRST_COMPLETED)
+    finally:
+        for task in tasks:
+            task.cancel()
+        await asyncio.gather(*tasks, return_exceptions=True)
+        await upstream.close()
+        with contextlib.suppress(Exception):
+            await ws.close()
