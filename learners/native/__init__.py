@@ -4,7 +4,8 @@ The numba kernels in ``learners._replay`` take any shape at run time; this path 
 grid points per axis) into the machine code, so the dot products over the features unroll and vectorise.
 A shape is compiled once with the system C compiler (``cc``, gcc on the lab's machines) and the shared
 library is cached like numba caches its kernels: in ``$ERLAB_KERNEL_CACHE`` or ``~/.cache/erlab/kernels``,
-named by a hash of the source, the flags and the shape, written atomically so concurrent workers may race.
+named by a hash of the source, the flags, the shape and the machine (CPU model and flags, compiler
+version: ``-march=native`` code is for this CPU only), written atomically so concurrent workers may race.
 
 ``kernel_for`` returns ``None`` when no compiler is available, the build fails, or ``ERLAB_NATIVE=0``: the
 caller then uses the numba kernels, which give the same results to rounding (tests/learners check both).
@@ -227,6 +228,33 @@ def cache_dir() -> Path:
     return Path(base) / "erlab" / "kernels"
 
 
+@functools.cache
+def machine_key(compiler: str) -> str:
+    """What ``-march=native`` compiles for: the CPU's model and feature flags, and the compiler's version.
+    A cache shared between machines (a home on NFS, a cluster's image) must not hand one CPU's kernel to
+    another, which could lack an instruction it uses and crash."""
+    model, flags = "", ""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            name, _, value = line.partition(":")
+            name = name.strip()
+            if name == "model name" and not model:
+                model = value.strip()
+            elif name in ("flags", "Features") and not flags:
+                flags = " ".join(sorted(value.split()))
+            if model and flags:
+                break
+    except OSError:
+        model = platform.processor()
+    try:
+        version = subprocess.run(
+            [compiler, "--version"], capture_output=True, text=True, timeout=30
+        ).stdout.splitlines()[0]
+    except (OSError, IndexError, subprocess.TimeoutExpired):
+        version = "unknown"
+    return "\n".join((platform.machine(), model, flags, version))
+
+
 def _defines(points: tuple[int, ...], n_actions: int) -> list[str]:
     return [
         f"-DSTRIDE={stride_for(points)}",
@@ -245,7 +273,13 @@ def _build(points: tuple[int, ...], n_actions: int) -> Path:
         raise OSError("no C compiler (cc) on PATH")
     defines = _defines(points, n_actions)
     key = hashlib.sha256(
-        b"\0".join([SOURCE.read_bytes(), " ".join((compiler, *FLAGS, *defines, platform.machine())).encode()])
+        b"\0".join(
+            [
+                SOURCE.read_bytes(),
+                " ".join((compiler, *FLAGS, *defines)).encode(),
+                machine_key(compiler).encode(),
+            ]
+        )
     ).hexdigest()[:20]
     target = cache_dir() / f"replay-{key}.so"
     if target.is_file():

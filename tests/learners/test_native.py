@@ -146,3 +146,22 @@ def test_chained_trajectories_reuse_features_exactly(
         np.testing.assert_allclose(
             kernel.from_layout(got), expected, rtol=1e-9, atol=1e-9 * np.abs(expected).max()
         )
+
+
+def test_a_kernel_built_for_another_cpu_is_not_reused(
+    fresh_kernels: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The kernels are compiled with -march=native: the cache key holds the CPU's model and flags and the
+    compiler's version, so a cache shared with another machine rebuilds instead of loading its kernel."""
+    points, n_actions = (5, 5), 3
+    here = native._build(points, n_actions)
+    assert native._build(points, n_actions) == here  # the same machine: the cached kernel
+    real = native.machine_key
+    monkeypatch.setattr(
+        native, "machine_key", lambda compiler: real(compiler).replace("avx2", "no-avx2") + "\nother CPU"
+    )
+    there = native._build(points, n_actions)
+    assert there != here and there.is_file() and here.is_file()
+    assert sorted(p.name for p in fresh_kernels.glob("replay-*.so")) == sorted([here.name, there.name])
+    key = real("cc")
+    assert "\n" in key and key.split("\n")[2]  # the CPU flags are part of it
