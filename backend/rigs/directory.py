@@ -27,10 +27,22 @@ class RigEntry:
     online: bool = False
     info: dict[str, Any] | None = None
     instances: int = 0
-    last_state: p.StateMessage | None = None
+    last_payload: bytes | None = None
+    """The latest state message as it arrived: decoded only when asked for (every rig publishes at its Ts,
+    and this runs in the server process)."""
     last_state_at: float | None = None  # time.monotonic() of its arrival
     invalid_reason: str | None = None
     since: float = field(default_factory=time.time)
+
+    @property
+    def last_state(self) -> p.StateMessage | None:
+        """The latest well-formed state, or None."""
+        if self.last_payload is None:
+            return None
+        try:
+            return p.decode_state(self.last_payload)
+        except p.ProtocolError:
+            return None
 
     @property
     def conflict(self) -> bool:
@@ -99,13 +111,10 @@ class RigDirectory:
         rig_id = self._rig_of(str(sample.key_expr))
         if not rig_id:
             return
-        try:
-            msg = p.decode_state(sample.payload.to_bytes())
-        except p.ProtocolError:
-            return
+        payload = sample.payload.to_bytes()
         with self._lock:
             entry = self._entry(rig_id)
-            entry.last_state, entry.last_state_at = msg, time.monotonic()
+            entry.last_payload, entry.last_state_at = payload, time.monotonic()
 
     # --- info, refreshed -----------------------------------------------------------------------------
     def _resync_tokens(self) -> None:

@@ -165,11 +165,16 @@ class Probe:
         self.session.close()
 
 
-def start_session(client: httpx.Client, body: dict[str, Any]) -> int:
-    """Create a session and start it; its id."""
+def create_session(client: httpx.Client, body: dict[str, Any]) -> int:
+    """Create a session; its id."""
     created = client.post("/api/sessions", json=body)
     assert created.status_code == 201, created.text
-    sid = int(created.json()["id"])
+    return int(created.json()["id"])
+
+
+def start_session(client: httpx.Client, body: dict[str, Any]) -> int:
+    """Create a session and start it; its id."""
+    sid = create_session(client, body)
     assert client.post(f"/api/sessions/{sid}/start").status_code == 200
     return sid
 

@@ -6,7 +6,6 @@ from __future__ import annotations
 import os
 import signal
 import subprocess
-import sys
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -16,8 +15,10 @@ import httpx
 import numpy as np
 import pytest
 
+from backend.rigs.emulated import serve_command
 from tests.backend.rig_support import (
     Probe,
+    create_session,
     end,
     poll_until,
     rig_listed,
@@ -122,12 +123,8 @@ def test_a_stop_while_queued_leaves_the_session_on_the_rig_alone(server: LabServ
     try:
         with server.client() as client:
             wait_online(client, "busy1")
-            first = client.post(
-                "/api/sessions", json=teleport_session("busy1", 6, T=200, eval_every=100)
-            ).json()["id"]
-            second = client.post(
-                "/api/sessions", json=teleport_session("busy1", 2, T=50, eval_every=100)
-            ).json()["id"]
+            first = create_session(client, teleport_session("busy1", 6, T=200, eval_every=100))
+            second = create_session(client, teleport_session("busy1", 2, T=50, eval_every=100))
             client.post(f"/api/sessions/{first}/start")
             wait_status(client, first, ("running",), 60)
             client.post(f"/api/sessions/{second}/start")
@@ -147,10 +144,8 @@ def test_the_rig_stop_route_stops_its_session_and_pauses_those_waiting(
     try:
         with server.client() as client:
             wait_online(client, "estop1")
-            first = client.post(
-                "/api/sessions", json=teleport_session("estop1", 20, T=200, eval_every=100)
-            ).json()["id"]
-            waiting = client.post("/api/sessions", json=teleport_session("estop1", 2, T=50)).json()["id"]
+            first = create_session(client, teleport_session("estop1", 20, T=200, eval_every=100))
+            waiting = create_session(client, teleport_session("estop1", 2, T=50))
             client.post(f"/api/sessions/{first}/start")
             wait_status(client, first, ("running",), 60)
             client.post(f"/api/sessions/{waiting}/start")
@@ -238,19 +233,7 @@ def test_two_rigs_with_one_id_are_a_conflict(server: LabServer) -> None:
 @pytest.mark.parametrize("bad", ["bad.id", "bad id", "bäd"])
 def test_bad_rig_ids_are_listed_invalid_and_never_run(server: LabServer, bad: str) -> None:
     cli = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "backend.cli",
-            "rig",
-            "serve",
-            "--plant",
-            "pendulum",
-            "--id",
-            bad,
-            "--connect",
-            "tcp/127.0.0.1:1",
-        ],
+        serve_command("pendulum", bad, "tcp/127.0.0.1:1"),
         cwd=REPO,
         capture_output=True,
         text=True,
@@ -281,12 +264,8 @@ def test_a_rig_that_comes_back_resumes_its_session_by_itself(server: LabServer) 
     try:
         with server.client() as client:
             wait_online(client, "back1")
-            sid = client.post(
-                "/api/sessions", json=teleport_session("back1", 5, T=200, eval_every=100)
-            ).json()["id"]
-            user = client.post(
-                "/api/sessions", json=teleport_session("back1", 5, T=200, eval_every=100)
-            ).json()["id"]
+            sid = create_session(client, teleport_session("back1", 5, T=200, eval_every=100))
+            user = create_session(client, teleport_session("back1", 5, T=200, eval_every=100))
             client.post(f"/api/sessions/{sid}/start")
             wait_trajectories(client, sid, 2, 60)
             rig.send_signal(signal.SIGKILL)
