@@ -110,7 +110,8 @@ class RemotePlant:
         self.missed_limit = missed_limit
         """The fraction of a trial's samples whose deadline may be missed before the session pauses."""
         self.pending_hold: str | None = None
-        """Set when the last trial or evaluation broke the timing limit: the worker pauses after the step."""
+        """Set when a trial or evaluation rollout broke the timing limit: the worker pauses after the step
+        (and clears it before the next)."""
         # A session that has just connected learns the rig's declarations a moment later: retry briefly.
         deadline = time.monotonic() + 3 * timeout
         while True:
@@ -273,7 +274,6 @@ class RemotePlant:
         if self.realtime is not None:
             self.realtime.enter()
         self._evaluating = state is not None
-        self.pending_hold = None if not self._evaluating else self.pending_hold
         place = state is not None and self.teleport and self.can_teleport
         if place:
             assert state is not None

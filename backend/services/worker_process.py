@@ -120,6 +120,8 @@ def worker_main(
                 events.put((event.kind, session_id, summarize(event.kind, event.data)))
 
             session.last_fault = None
+            if remote is not None:
+                remote.pending_hold = None
             session.step(forward)
             recorder.snapshot()
             events.put(

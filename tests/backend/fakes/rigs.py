@@ -3,6 +3,8 @@
 
 - ``refusing``: an emulated pendulum whose motor driver refuses ``start`` from its third trial on (a rig's
   own reason that the lab must show and pause on, not fail on).
+- ``skipping``: an emulated pendulum whose states skip a sample counter value every 10 samples of a
+  trial (a lossy link, deterministically): 10% missed deadlines.
 - ``broken``: an emulated pendulum that ignores the protocol's safety obligations — it does not clip, has no
   watchdog, no stop latch, and counts no malformed action — for the conformance check to catch.
 - ``token``: only a liveliness token under the id (for ids the lab must list as invalid).
@@ -32,6 +34,17 @@ class RefusingRig(EmulatedRig):
             if self.starts >= 3:
                 raise ValueError("motor driver fault: over-temperature (82 °C)")
         return super()._control(cmd)
+
+
+class SkippingRig(EmulatedRig):
+    """Numbers its states as if every 10th one was lost on the way while a trial runs: the lab sees a gap
+    in k there, a missed deadline, 10% of a trial's samples."""
+
+    def _tick(self) -> None:
+        super()._tick()
+        if self.mode == "running" and self.k % 10 == 0:
+            with self._lock:
+                self.k += 1
 
 
 class BrokenRig(EmulatedRig):
@@ -76,7 +89,7 @@ def main() -> None:
         token.undeclare()
         session.close()
         return
-    cls = {"refusing": RefusingRig, "broken": BrokenRig}[kind]
+    cls = {"refusing": RefusingRig, "broken": BrokenRig, "skipping": SkippingRig}[kind]
     rig = cls(session, plant="pendulum", rig_id=rig_id)
     signal.signal(signal.SIGTERM, lambda *_: rig.stop())
     print("ready", flush=True)
