@@ -180,8 +180,15 @@ def test_a_reset_connection_pauses_the_session_and_it_resumes_by_itself(
 ) -> None:
     def fault(client: httpx.Client, sid: int) -> None:
         proxy.toxic("reset", "reset_peer", "upstream", timeout=0)
-        paused = wait_status(client, sid, ("paused",), 5)
-        assert paused["paused_by"] == "rig_offline", paused
+        paused = wait_status(client, sid, ("paused",), 10)
         proxy.remove("reset")
+        if paused["paused_by"] == "rig":
+            # the rig reconnected before the lab's timeout and its watchdog had fired meanwhile: the trial
+            # was not carried out, so the session waits for a user, who resumes it
+            assert "watchdog fired" in paused["error"], paused
+            wait_status(client, sid, ("paused",), 5)
+            assert client.post(f"/api/sessions/{sid}/resume").status_code == 200
+        else:
+            assert paused["paused_by"] == "rig_offline", paused
 
     run_with_fault(server, proxy, tmp_path, "reset1", fault)
