@@ -11,7 +11,8 @@ from typing import Any
 import numpy as np
 
 from learners import LearningSession, Plant, resolve, simulated
-from learners.loop import Event
+from learners.events import Evaluated, Event, StageDone, TrajectoryCollected, TrialFaulted
+from learners.loop import Observer
 from learners.memory import Trajectory
 from storage import Repository, SampleBlock, Snapshot
 
@@ -63,26 +64,32 @@ class Recorder:
         self.session = session
 
     def __call__(self, event: Event) -> None:
-        if event.kind == "trajectory":
-            traj: Trajectory = event.data["trajectory"]
-            actions = (
-                None if traj.timing is None else ("applied" if traj.applied_differs is not None else "sent")
-            )
-            self.repo.add_trajectory(
-                self.session_id, to_block(traj), outcome=traj.outcome, timing=traj.timing, actions=actions
-            )
-        elif event.kind == "evaluation":
-            extra: dict[str, Any] = {
-                k: event.data[k] for k in ("horizon", "outcomes", "timing") if k in event.data
-            }
-            self.repo.add_evaluation(
-                self.session_id,
-                l=event.l,
-                interaction_time=event.data["interaction_time"],
-                average_return=event.data["return"],
-                returns=event.data["returns"],
-                extra=extra,
-            )
+        match event:
+            case TrajectoryCollected(trajectory=traj):
+                actions = (
+                    None
+                    if traj.timing is None
+                    else ("applied" if traj.applied_differs is not None else "sent")
+                )
+                self.repo.add_trajectory(
+                    self.session_id, to_block(traj), outcome=traj.outcome, timing=traj.timing, actions=actions
+                )
+            case Evaluated():
+                extra: dict[str, Any] = {"horizon": event.horizon}
+                if event.outcomes is not None:
+                    extra["outcomes"] = event.outcomes
+                if event.timing is not None:
+                    extra["timing"] = event.timing
+                self.repo.add_evaluation(
+                    self.session_id,
+                    l=event.l,
+                    interaction_time=event.interaction_time,
+                    average_return=event.mean_return,
+                    returns=event.returns,
+                    extra=extra,
+                )
+            case StageDone() | TrialFaulted():
+                pass  # the snapshot after the step holds the stage's result; the fault is on the trajectory
 
     def snapshot(self) -> None:
         snap = self.session.snapshot()
@@ -112,13 +119,28 @@ def new_session(
     )
 
 
-def load_session(repo: Repository, session_id: int, plant: Plant | None = None) -> LearningSession:
+def load_session(
+    repo: Repository,
+    session_id: int,
+    plant: Plant | None = None,
+    *,
+    eval_states: np.ndarray | None = None,
+    observer: Observer | None = None,
+    progress: Callable[[float], None] | None = None,
+) -> LearningSession:
     """The learning session as stored: fresh if nothing ran yet, otherwise resumed from its last snapshot
-    with the samples of the trajectories up to it (later, unsnapshotted trajectories are collected again)."""
+    with the samples of the trajectories up to it (later, unsnapshotted trajectories are collected again).
+    The keywords are ``LearningSession``'s hooks."""
     rec = repo.get_session(session_id)
     cfg = resolve(rec.algorithm, rec.plant, {k: v for k, v in rec.config.items() if k != "rig"})
     session = LearningSession(
-        plant if plant is not None else simulated(rec.plant), rec.algorithm, cfg, seed=rec.seed
+        plant if plant is not None else simulated(rec.plant),
+        rec.algorithm,
+        cfg,
+        seed=rec.seed,
+        eval_states=eval_states,
+        observer=observer,
+        progress=progress,
     )
     snap = repo.latest_snapshot(session_id)
     if snap is None:

@@ -44,7 +44,7 @@ async def poll(url: str, token: str, sid: int, clients: int, seconds: float, int
                     latencies.append(time.perf_counter() - t0)
                 points = r.json()
                 if points:
-                    since = points[-1]["trajectory"]
+                    since = points[-1]["l"]
                 await asyncio.sleep(interval)
 
         await asyncio.gather(*(one(i) for i in range(clients)))

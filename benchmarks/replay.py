@@ -9,6 +9,7 @@ use) and the generic numba kernel (``learners._replay``, the fallback without a 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import statistics
 import time
@@ -16,8 +17,9 @@ import time
 import numpy as np
 
 import plants
-from learners import _replay, native, reference
+from learners import native, reference
 from learners.rbf import Approximator, RBFGrid
+from learners.replay import NumbaReplay, ReplayData, to_layout
 
 
 def main() -> None:
@@ -48,7 +50,8 @@ def main() -> None:
     lens = np.full(n_traj, 300)
     traj_order = rng.integers(0, n_traj, args.updates // 300)
 
-    grid_arrays = (approx.grid.low, approx.widths, approx.counts, approx.kappas)
+    data = ReplayData(x, xn, u, un, r, terminal, starts, lens, 0.1, 0.98, False, *approx.kernel_grid)
+    sarsa_data = dataclasses.replace(data, sarsa=True)
 
     c_kernel = native.kernel_for(grid.points, spec.n_actions)
     if c_kernel is None:
@@ -56,21 +59,15 @@ def main() -> None:
 
     def kernel(name: str) -> float:
         impl, _, algorithm = name.partition(" ")
-        module = c_kernel if impl == "c" else _replay
-        th = (
-            c_kernel.to_layout(approx.zeros())
-            if impl == "c"
-            else _replay.to_padded(approx.zeros(), grid.points)
-        )
-        sarsa = "sarsa" in algorithm
+        replay = c_kernel if impl == "c" else NumbaReplay()
+        th = to_layout(approx.zeros(), grid.points)
+        bundle = sarsa_data if "sarsa" in algorithm else data
         t0 = time.perf_counter()
         if algorithm.endswith("trajectories"):
-            module.replay_trajectories(
-                th, traj_order, starts, lens, x, xn, u, un, r, terminal, 0.1, 0.98, sarsa, *grid_arrays
-            )
+            replay.replay_trajectories(th, traj_order, bundle)
             n = int(lens[traj_order].sum())
         else:
-            module.replay_samples(th, order, x, xn, u, un, r, terminal, 0.1, 0.98, sarsa, *grid_arrays)
+            replay.replay_samples(th, order, bundle)
             n = order.shape[0]
         return n / (time.perf_counter() - t0)
 

@@ -8,16 +8,21 @@ Public face::
 """
 
 from learners.config import ALGORITHMS, describe, resolve
-from learners.loop import Event, LearningSession
+from learners.events import Evaluated, Event, StageDone, TrajectoryCollected, TrialFaulted
+from learners.loop import LearningSession
 from learners.plant import CompiledPlant, GymPlant, Plant, simulated
 
 __all__ = [
     "ALGORITHMS",
     "CompiledPlant",
+    "Evaluated",
     "Event",
     "GymPlant",
     "LearningSession",
     "Plant",
+    "StageDone",
+    "TrajectoryCollected",
+    "TrialFaulted",
     "describe",
     "resolve",
     "simulated",

@@ -11,8 +11,8 @@ Formulation (exact, memory-light):
   factor by a recurrence (relative error ~1e-15); normalising per axis is exact because the normaliser is
   separable. A sample is then 2·D doubles of state instead of Π P_d features, and random replay stays in
   cache.
-* φ̄(x) = w(x) ⊗ f_last(x): f_last are the last axis' factors (zero-padded to a multiple of 4 so the inner
-  loops vectorise), w the outer product of the other axes'. θ_u is viewed as a (P_rest, P_last) matrix,
+* φ̄(x) = w(x) ⊗ f_last(x): f_last are the last axis' factors (zero-padded to θ's row length,
+  ``learners.rbf.theta_stride``, so the inner loops vectorise), w the outer product of the other axes'. θ_u is viewed as a (P_rest, P_last) matrix,
   θ_uᵀ φ̄(x) = wᵀ Θ_u f_last, and the update adds α δ w f_lastᵀ.
 """
 
@@ -43,6 +43,15 @@ def _features(
     rest_weights(f, counts, w)
 
 
+@numba.njit(cache=True)
+def _factor_rows(th: np.ndarray, counts: np.ndarray) -> np.ndarray:
+    """Zeroed per-axis factor rows, as wide as the widest axis and as θ's padded last axis."""
+    width = th.shape[2]
+    for c in counts:
+        width = max(width, c)
+    return np.zeros((counts.shape[0], width))
+
+
 @numba.njit(cache=True, fastmath=True, inline="always")
 def _q(th: np.ndarray, a: int, w: np.ndarray, f_last: np.ndarray) -> float:
     """wᵀ Θ_a f_last, one contiguous dot product per row of Θ_a (vectorises with fastmath)."""
@@ -70,7 +79,7 @@ def _update(
     gamma: float,
     sarsa: bool,
     low: np.ndarray,
-    width: np.ndarray,
+    spacing: np.ndarray,
     counts: np.ndarray,
     kappa: np.ndarray,
     f: np.ndarray,
@@ -80,7 +89,7 @@ def _update(
     n_rest, n_last = th.shape[1], th.shape[2]
     target = r[s]
     if not terminal[s]:
-        _features(x_next[s], low, width, counts, kappa, f, w)
+        _features(x_next[s], low, spacing, counts, kappa, f, w)
         if sarsa:
             target += gamma * _q(th, u_next_index[s], w, f[last])
         else:
@@ -91,7 +100,7 @@ def _update(
                     best = q_a
             target += gamma * best
     u = u_index[s]
-    _features(x[s], low, width, counts, kappa, f, w)
+    _features(x[s], low, spacing, counts, kappa, f, w)
     f_now = f[last]
     delta = target - _q(th, u, w, f_now)
     step = alpha * delta
@@ -116,14 +125,14 @@ def replay_samples(
     gamma: float,
     sarsa: bool,
     low: np.ndarray,
-    width: np.ndarray,
+    spacing: np.ndarray,
     counts: np.ndarray,
     kappa: np.ndarray,
 ) -> float:
     """Algorithm 2: one update per entry of ``order`` (sample indices). Returns the mean |δ|.
 
-    ``th`` is the padded parameter array (M, P_rest, P_last_padded), updated in place."""
-    f = np.zeros((counts.shape[0], th.shape[2]))
+    ``th`` is θ in ``learners.replay.to_layout`` (M, P_rest, stride), updated in place."""
+    f = _factor_rows(th, counts)
     w = np.empty(th.shape[1])
     total = 0.0
     for j in range(order.shape[0]):
@@ -141,7 +150,7 @@ def replay_samples(
                 gamma,
                 sarsa,
                 low,
-                width,
+                spacing,
                 counts,
                 kappa,
                 f,
@@ -167,12 +176,12 @@ def replay_trajectories(
     gamma: float,
     sarsa: bool,
     low: np.ndarray,
-    width: np.ndarray,
+    spacing: np.ndarray,
     counts: np.ndarray,
     kappa: np.ndarray,
 ) -> float:
     """Algorithm 3: each trajectory of ``traj_order`` replayed in causal order. Returns the mean |δ|."""
-    f = np.zeros((counts.shape[0], th.shape[2]))
+    f = _factor_rows(th, counts)
     w = np.empty(th.shape[1])
     total = 0.0
     updates = 0
@@ -193,7 +202,7 @@ def replay_trajectories(
                     gamma,
                     sarsa,
                     low,
-                    width,
+                    spacing,
                     counts,
                     kappa,
                     f,
@@ -202,22 +211,3 @@ def replay_trajectories(
             )
             updates += 1
     return total / max(updates, 1)
-
-
-def pad_width(points: int) -> int:
-    return -(-points // 4) * 4
-
-
-def to_padded(theta: np.ndarray, points: tuple[int, ...]) -> np.ndarray:
-    """θ (M, P) -> (M, P_rest, P_last padded with zeros)."""
-    m = theta.shape[0]
-    last = points[-1]
-    rest = int(np.prod(points[:-1])) if len(points) > 1 else 1
-    out = np.zeros((m, rest, max(pad_width(last), pad_width(max(points)))))
-    out[:, :, :last] = theta.reshape(m, rest, last)
-    return out
-
-
-def from_padded(th: np.ndarray, points: tuple[int, ...]) -> np.ndarray:
-    m = th.shape[0]
-    return np.ascontiguousarray(th[:, :, : points[-1]]).reshape(m, -1)

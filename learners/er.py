@@ -9,7 +9,8 @@ a fixed number per stage), each on
 
 with the temporal difference of Q-learning (max over the next actions) or SARSA (the next action taken).
 The updates themselves run in one compiled kernel per stage: the C kernel built for this approximator's
-shape (``learners.native``) where a C compiler is available, else the numba kernel (``learners._replay``);
+shape (``learners.native``) where a C compiler is available, else the numba kernel (``learners._replay``),
+chosen by ``learners.replay.kernel_for`` and fed one ``ReplayData`` bundle;
 both give the same θ to rounding.
 """
 
@@ -20,10 +21,10 @@ from typing import Any
 
 import numpy as np
 
-from learners import _replay, native
 from learners.config import ERConfig
 from learners.memory import SampleMemory
 from learners.rbf import Approximator
+from learners.replay import ReplayData, from_layout, kernel_for, to_layout
 
 PROGRESS_CHUNK = 1 << 20
 """Updates per kernel call in a stage; progress is reported between calls."""
@@ -33,7 +34,14 @@ class ERLearner:
     online = False
 
     def __init__(
-        self, cfg: ERConfig, approx: Approximator, gamma: float, *, sarsa: bool, trajectories: bool
+        self,
+        cfg: ERConfig,
+        approx: Approximator,
+        gamma: float,
+        *,
+        sarsa: bool,
+        trajectories: bool,
+        progress: Callable[[float], None] | None = None,
     ) -> None:
         self.cfg = cfg
         self.approx = approx
@@ -41,7 +49,7 @@ class ERLearner:
         self.sarsa = sarsa
         self.replay_trajectories = trajectories
         self.theta = approx.zeros()
-        self.progress: Callable[[float], None] | None = None
+        self.progress = progress
         """Called with the fraction done between chunks of a long update stage."""
 
     def begin_trajectory(self) -> None:
@@ -58,23 +66,10 @@ class ERLearner:
 
     def end_trajectory(self, memory: SampleMemory, rng: np.random.Generator) -> dict[str, float]:
         points = self.approx.grid.points
-        fast = native.kernel_for(points, self.theta.shape[0])
-        # each kernel has its own θ layout (the last axis padded for its inner loops)
-        th = fast.to_layout(self.theta) if fast is not None else _replay.to_padded(self.theta, points)
+        kernel = kernel_for(points, self.theta.shape[0])
+        th = to_layout(self.theta, points)
+        data = ReplayData.of(memory, self.approx, alpha=self.cfg.alpha, gamma=self.gamma, sarsa=self.sarsa)
         n = memory.size
-        grid = (self.approx.grid.low, self.approx.widths, self.approx.counts, self.approx.kappas)
-        data = (
-            memory.x[:n],
-            memory.x_next[:n],
-            memory.u_index[:n],
-            memory.u_next_index[:n],
-            memory.r[:n],
-            memory.terminal[:n],
-            self.cfg.alpha,
-            self.gamma,
-            self.sarsa,
-            *grid,
-        )
         if self.replay_trajectories:
             # N·l trajectories (paper); with the fixed budget, as many as give about updates_per_stage
             count = (
@@ -83,32 +78,23 @@ class ERLearner:
                 else max(1, round(self.cfg.updates_per_stage / max(1.0, n / memory.n_traj)))
             )
             order = rng.integers(0, memory.n_traj, count)
-            starts, lens = memory.traj_start[: memory.n_traj], memory.traj_len[: memory.n_traj]
-            per_item = lens[order]
+            per_item = data.traj_len[order]
             chunk = max(1, PROGRESS_CHUNK // max(1, int(per_item.mean())))
-
-            def run(part: np.ndarray) -> float:
-                if fast is not None:
-                    return fast.replay_trajectories(th, part, starts, lens, *data)
-                return float(_replay.replay_trajectories(th, part, starts, lens, *data))
+            run: Callable[[np.ndarray, np.ndarray, ReplayData], float] = kernel.replay_trajectories
         else:
             order = rng.integers(0, n, self.stage_size(memory))
             per_item = np.ones(order.shape[0], np.int64)
             chunk = PROGRESS_CHUNK
-
-            def run(part: np.ndarray) -> float:
-                if fast is not None:
-                    return fast.replay_samples(th, part, *data)
-                return float(_replay.replay_samples(th, part, *data))
+            run = kernel.replay_samples
 
         # One kernel call per chunk: the same updates in the same order, with progress between chunks.
         total_td, updates = 0.0, 0
         for begin in range(0, order.shape[0], chunk):
             part = order[begin : begin + chunk]
             done = int(per_item[begin : begin + chunk].sum())
-            total_td += run(part) * done
+            total_td += run(th, part, data) * done
             updates += done
             if self.progress is not None and order.shape[0] > chunk:
                 self.progress(min(1.0, (begin + chunk) / order.shape[0]))
-        self.theta = fast.from_layout(th) if fast is not None else _replay.from_padded(th, points)
+        self.theta = from_layout(th, points)
         return {"updates": updates, "mean_abs_td": total_td / max(updates, 1)}

@@ -8,12 +8,11 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-import numba
 import numpy as np
 from numpy.typing import NDArray
 
 from learners.plant import Plant
-from learners.rbf import Approximator, expand_into, factors_into, greedy
+from learners.rbf import Approximator
 
 FloatArray = NDArray[np.float64]
 
@@ -21,49 +20,6 @@ FloatArray = NDArray[np.float64]
 def horizon(gamma: float, tail: float = 1e-3) -> int:
     """Smallest H with γ^H ≤ tail: the rewards after H weigh at most ``tail`` of a constant reward stream."""
     return math.ceil(math.log(tail) / math.log(gamma))
-
-
-@numba.njit(cache=True)
-def q_batch(
-    theta: np.ndarray,
-    X: np.ndarray,
-    low: np.ndarray,
-    spacing: np.ndarray,
-    counts: np.ndarray,
-    kappa: np.ndarray,
-    f_width: int,
-) -> np.ndarray:
-    """Q(x, u) for every row of X and every discrete action: shape (n, M)."""
-    out = np.empty((X.shape[0], theta.shape[0]))
-    f = np.zeros((counts.shape[0], f_width))
-    phi = np.empty(theta.shape[1])
-    for s in range(X.shape[0]):
-        factors_into(X[s], low, spacing, counts, kappa, f)
-        expand_into(f, counts, phi)
-        for a in range(theta.shape[0]):
-            acc = 0.0
-            for i in range(phi.shape[0]):
-                acc += theta[a, i] * phi[i]
-            out[s, a] = acc
-    return out
-
-
-@numba.njit(cache=True)
-def greedy_batch(
-    theta: np.ndarray,
-    X: np.ndarray,
-    low: np.ndarray,
-    spacing: np.ndarray,
-    counts: np.ndarray,
-    kappa: np.ndarray,
-    f_width: int,
-) -> np.ndarray:
-    """The greedy action index (first maximum) for every row of X."""
-    q = q_batch(theta, X, low, spacing, counts, kappa, f_width)
-    out = np.empty(X.shape[0], np.int64)
-    for s in range(X.shape[0]):
-        out[s] = greedy(q[s])
-    return out
 
 
 @dataclass
@@ -87,18 +43,16 @@ def evaluate(
     spec = plant.spec
     H = horizon(spec.gamma)
     actions = spec.actions
-    args = (approx.grid.low, approx.widths, approx.counts, approx.kappas, approx.grid.factor_width)
-    step_batch = getattr(plant, "step_batch", None)
-    if step_batch is not None and not spec.episodic:
+    if plant.batched and not spec.episodic:
         X = np.array(X0, dtype=np.float64)
         total = np.zeros(X.shape[0])
         discount = 1.0
         qw, rw = spec.reward_state_weights, spec.reward_action_weights
         for _ in range(H):
-            idx = greedy_batch(theta, X, *args)
+            idx = approx.greedy(theta, X)
             U = actions[idx]
             total += discount * -((X * X) @ qw + (U * U) @ rw)
-            X = step_batch(X, U)
+            X = plant.step_batch(X, U)
             discount *= spec.gamma
         return Evaluation(float(total.mean()), total, H)
     # Plants that are stepped one trial at a time (episodic, remote): run each start state in turn.
@@ -110,18 +64,16 @@ def evaluate(
         x = plant.reset(rng, np.asarray(x0, dtype=np.float64))
         discount, acc, outcome = 1.0, 0.0, None
         for _ in range(max(H, spec.trial_steps)):
-            a = int(greedy_batch(theta, x.reshape(1, -1), *args)[0])
+            a = int(approx.greedy(theta, x)[0])
             x, r, terminated, info = plant.step(actions[a])
             acc += discount * r
             discount *= spec.gamma
             if terminated:
                 outcome = info.get("outcome")
                 break
-        finish = getattr(plant, "finish_trial", None)
-        if finish is not None:
-            stats = finish()
-            if stats is not None:
-                timing.append(stats)
+        stats = plant.finish_trial()
+        if stats is not None:
+            timing.append(stats)
         returns[j] = acc
         outcomes.append(outcome)
     return Evaluation(float(returns.mean()), returns, H, outcomes, timing or None)

@@ -2,7 +2,7 @@
 
 ``LearningSession`` runs any algorithm of ``learners.ALGORITHMS`` against any ``Plant`` (a simulator now,
 a remote rig later). It keeps the sample database D as contiguous arrays, does no I/O, and reports what
-happens through events that the storage and service layers subscribe to. All randomness flows from one
+happens through typed events (``learners.events``) that the storage and service layers subscribe to. All randomness flows from one
 numpy Generator, so a session is deterministic for a seed and resumable from
 (samples, θ, Generator state, counters).
 """
@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict
 from typing import Any
 
 import numpy as np
@@ -19,7 +19,8 @@ from numpy.typing import NDArray
 
 from learners.config import ALGORITHMS, Common, ERConfig, LSPIConfig, TraceConfig, resolve
 from learners.er import ERLearner
-from learners.evaluation import Evaluation, evaluate, greedy_batch
+from learners.evaluation import Evaluation, evaluate
+from learners.events import Evaluated, Event, StageDone, TrajectoryCollected, TrialFaulted
 from learners.exploration import Explorer
 from learners.lspi import LSPILearner
 from learners.memory import SampleMemory, Trajectory
@@ -33,21 +34,28 @@ FloatArray = NDArray[np.float64]
 Learner = ERLearner | TraceLearner | LSPILearner
 
 
-@dataclass
-class Event:
-    """Something the session did: ``trajectory`` (samples collected), ``stage`` (learning done),
-    ``evaluation`` (a curve point), ``fault`` (the plant could not carry out the trial: not learned from)."""
-
-    kind: str
-    l: int
-    data: dict[str, Any] = field(default_factory=dict)
+Observer = Callable[[int, int, FloatArray, FloatArray, float, dict[str, Any]], None]
+"""Called after every plant step with (l, τ, x_{k+1}, u_k, r_{k+1}, info), l the trajectory running: for
+live views."""
 
 
-def build_learner(algorithm: str, cfg: Common, approx: Approximator, gamma: float) -> Learner:
+def build_learner(
+    algorithm: str,
+    cfg: Common,
+    approx: Approximator,
+    gamma: float,
+    *,
+    progress: Callable[[float], None] | None = None,
+) -> Learner:
     if algorithm.startswith("er-"):
         assert isinstance(cfg, ERConfig)
         return ERLearner(
-            cfg, approx, gamma, sarsa="sarsa" in algorithm, trajectories=algorithm.endswith("trajectories")
+            cfg,
+            approx,
+            gamma,
+            sarsa="sarsa" in algorithm,
+            trajectories=algorithm.endswith("trajectories"),
+            progress=progress,
         )
     if algorithm in ("q-lambda", "sarsa-lambda"):
         assert isinstance(cfg, TraceConfig)
@@ -87,7 +95,11 @@ class LearningSession:
         seed: int = 0,
         eval_plant: Plant | None = None,
         eval_states: FloatArray | None = None,
+        observer: Observer | None = None,
+        progress: Callable[[float], None] | None = None,
     ) -> None:
+        """``eval_states`` replaces the plant's X0 (a real rig evaluates from its own set); ``observer`` sees
+        every plant step; ``progress`` hears the fraction done during long learning stages."""
         self.plant = plant
         self.spec = plant.spec
         self.algorithm = algorithm
@@ -97,7 +109,7 @@ class LearningSession:
         self.actions = self.spec.validate_actions(self.spec.actions)
         grid = RBFGrid.for_spec(self.spec, self.cfg.rbf_points)
         self.approx = Approximator(grid, self.actions.shape[0])
-        self.learner = build_learner(algorithm, self.cfg, self.approx, self.spec.gamma)
+        self.learner = build_learner(algorithm, self.cfg, self.approx, self.spec.gamma, progress=progress)
         self.explorer = Explorer(self.cfg)
         self.memory = SampleMemory(self.spec.state_dim, self.spec.action_dim)
         self.eval_plant = eval_plant if eval_plant is not None else plant
@@ -111,8 +123,7 @@ class LearningSession:
         self.pruned = 0
         self.last_fault: str | None = None
         """The reason the latest trajectory was not learned from (a rig went safe), or None."""
-        self.observer: Callable[[int, FloatArray, FloatArray, float, dict[str, Any]], None] | None = None
-        """Called after every plant step with (τ, x_{k+1}, u_k, r_{k+1}, info): for live views."""
+        self.observer = observer
 
     @property
     def theta(self) -> FloatArray:
@@ -162,7 +173,7 @@ class LearningSession:
         for tau in range(T):
             x_next, r, term, info = self.plant.step(self.actions[a])
             if self.observer is not None:
-                self.observer(tau, x_next, self.actions[a], r, info)
+                self.observer(self.l + 1, tau, x_next, self.actions[a], r, info)
             applied = info.get("applied")
             if applied is not None:
                 # a real plant's word on what it applied (after its clipping, safe mode, watchdog) is what
@@ -195,8 +206,7 @@ class LearningSession:
             if term:
                 outcome = info.get("outcome")
                 break
-        finish = getattr(self.plant, "finish_trial", None)
-        timing = finish() if finish is not None else None  # a rig goes safe while we learn
+        timing = self.plant.finish_trial()  # a rig goes safe while we learn
         if fault is not None and theta_before is not None:
             self.learner.theta = theta_before
         traj = Trajectory(
@@ -226,10 +236,7 @@ class LearningSession:
         """Compile the kernels a trial uses now, not in the middle of a real-time trial."""
         x = (self.spec.state_low + self.spec.state_high) / 2
         self.approx.q_values(self.theta, x)
-        a = self.approx
-        greedy_batch(
-            self.theta, x.reshape(1, -1), a.grid.low, a.widths, a.counts, a.kappas, a.grid.factor_width
-        )
+        self.approx.greedy(self.theta, x)
 
     def evaluate(self) -> Evaluation:
         return evaluate(
@@ -256,23 +263,20 @@ class LearningSession:
         self.l += 1
         self.k += traj.length
         events.append(
-            Event(
-                "trajectory",
+            TrajectoryCollected(
                 self.l,
-                {
-                    "trajectory": traj,
-                    "return": float(np.sum(traj.r * self.spec.gamma ** np.arange(traj.length))),
-                    "interaction_time": self.interaction_time,
-                    "samples": self.memory.size,
-                    "exploration": self.explorer.state(),
-                    "ended_at": time.time(),
-                },
+                traj,
+                discounted_return=float(np.sum(traj.r * self.spec.gamma ** np.arange(traj.length))),
+                interaction_time=self.interaction_time,
+                samples=self.memory.size,
+                exploration=self.explorer.state(),
+                ended_at=time.time(),
             )
         )
         if traj.fault is not None:
             # not learned from: no learning stage, no evaluation; the caller pauses with the reason
             self.last_fault = traj.fault
-            events.append(Event("fault", self.l, {"fault": traj.fault}))
+            events.append(TrialFaulted(self.l, traj.fault))
             return list(events)
         t0 = time.perf_counter()
         stats = self.learner.end_trajectory(self.memory, self.rng)
@@ -280,24 +284,32 @@ class LearningSession:
         self.updates += int(stats.get("updates", 0))
         self.explorer.end_trajectory()
         events.append(
-            Event(
-                "stage", self.l, {**stats, "total_updates": self.updates, "seconds": time.perf_counter() - t0}
+            StageDone(
+                self.l,
+                updates=int(stats.get("updates", 0)),
+                total_updates=self.updates,
+                seconds=time.perf_counter() - t0,
+                mean_abs_td=stats.get("mean_abs_td"),
+                samples=None if "samples" not in stats else int(stats["samples"]),
             )
         )
         if self.l % self.cfg.eval_every == 0 or self.done:
             events.append(self._evaluation_event())
         return list(events)
 
-    def _evaluation_event(self) -> Event:
+    def _evaluation_event(self) -> Evaluated:
         ev = self.evaluate()
-        point = {"trajectory": self.l, "interaction_time": self.interaction_time, "return": ev.mean_return}
-        self.curve.append(point)
-        data: dict[str, Any] = {**point, "returns": ev.returns.tolist(), "horizon": ev.horizon}
-        if ev.outcomes is not None:
-            data["outcomes"] = ev.outcomes
-        if ev.timing is not None:
-            data["timing"] = ev.timing
-        return Event("evaluation", self.l, data)
+        event = Evaluated(
+            self.l,
+            interaction_time=self.interaction_time,
+            mean_return=ev.mean_return,
+            returns=ev.returns.tolist(),
+            horizon=ev.horizon,
+            outcomes=ev.outcomes,
+            timing=ev.timing,
+        )
+        self.curve.append(event.point)
+        return event
 
     def run(self, on_event: Callable[[Event], None] | None = None) -> list[dict[str, float]]:
         while not self.done:
@@ -329,4 +341,12 @@ class LearningSession:
         self.learner.theta = np.array(snapshot["theta"], dtype=np.float64)
         self.rng.bit_generator.state = snapshot["rng"]
         self.explorer.restore(snapshot["exploration"])
-        self.curve = [dict(p) for p in snapshot["curve"]]
+        # snapshots stored before the index was named l call it "trajectory"
+        self.curve = [
+            {
+                "l": p["l"] if "l" in p else p["trajectory"],
+                "interaction_time": p["interaction_time"],
+                "return": p["return"],
+            }
+            for p in snapshot["curve"]
+        ]

@@ -18,7 +18,7 @@ import numpy as np
 
 from learners.config import LSPIConfig
 from learners.memory import SampleMemory
-from learners.rbf import Approximator, expand_into, factors_into, greedy
+from learners.rbf import Approximator, expand_into, factors_into, greedy, vector_padded
 
 
 @numba.njit(cache=True, nogil=True)
@@ -42,7 +42,7 @@ def lstdq_system(
     phi = np.empty(p)
     phi_next = np.empty(p)
     q = np.empty(m)
-    f = np.zeros((counts.shape[0], -(-counts.max() // 4) * 4))
+    f = np.zeros((counts.shape[0], vector_padded(counts.max())))
     for s in range(r.shape[0]):
         factors_into(x[s], low, spacing, counts, kappa, f)
         expand_into(f, counts, phi)
@@ -81,7 +81,7 @@ def dense_features(
     for c in counts:
         p *= c
     out = np.empty((x.shape[0], p))
-    f = np.zeros((counts.shape[0], -(-counts.max() // 4) * 4))
+    f = np.zeros((counts.shape[0], vector_padded(counts.max())))
     for s in range(x.shape[0]):
         factors_into(x[s], low, spacing, counts, kappa, f)
         expand_into(f, counts, out[s])
@@ -103,7 +103,7 @@ class LSTDQSystem:
 
     def _features(self, x: np.ndarray) -> np.ndarray:
         a = self.approx
-        return dense_features(np.ascontiguousarray(x), a.grid.low, a.widths, a.counts, a.kappas)
+        return dense_features(np.ascontiguousarray(x), *a.kernel_grid)
 
     def add(self, memory: SampleMemory) -> None:
         n = memory.size

@@ -19,7 +19,13 @@ FloatArray = NDArray[np.float64]
 
 
 class Plant(Protocol):
+    """A plant the loop can run trials on. Simulators and rigs subclass it to inherit the optional hooks'
+    defaults (no batched stepping, nothing to report at a trial's end)."""
+
     spec: PlantSpec
+    batched: ClassVar[bool] = False
+    """Whether ``step_batch`` advances many states at once (noiseless simulators): evaluations then roll
+    every start state out together."""
 
     def reset(self, rng: np.random.Generator, state: FloatArray | None = None) -> FloatArray:
         """Start a trial (from ``state`` if given) and return the first observation."""
@@ -33,8 +39,17 @@ class Plant(Protocol):
         """
         ...
 
+    def step_batch(self, X: FloatArray, U: FloatArray) -> FloatArray:
+        """x_{k+1} for every row of X under the matching row of U (only where ``batched``)."""
+        raise TypeError(f"{type(self).__name__} steps one trial at a time")
 
-class GymPlant:
+    def finish_trial(self) -> dict[str, Any] | None:
+        """Called after every trial (learning or evaluation): a real-time plant goes safe and returns the
+        trial's timing (latency, jitter, missed deadlines); a simulator has nothing to say."""
+        return None
+
+
+class GymPlant(Plant):
     """Any ``PlantEnv``, stepped through the Gymnasium API."""
 
     def __init__(self, env: PlantEnv) -> None:
@@ -51,11 +66,12 @@ class GymPlant:
         return obs, reward, terminated, info
 
 
-class CompiledPlant:
+class CompiledPlant(Plant):
     """The noiseless pendulum or manipulator, stepped by its compiled kernel (≈20× cheaper than Gymnasium's
     per-step checks); same numbers as ``GymPlant`` without realism knobs."""
 
     _STEPPERS: ClassVar[dict[str, Any]] = {"pendulum": pendulum, "manipulator": manipulator}
+    batched = True
 
     def __init__(self, name: str, **params: float) -> None:
         if name not in self._STEPPERS:

@@ -20,12 +20,32 @@ from numpy.typing import NDArray
 from plants.spec import PlantSpec
 
 FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
 _E2 = math.exp(-2.0)
+
+VECTOR = 4
+"""Doubles per SIMD vector the compiled kernels work in (AVX2: 4 × 64 bits)."""
+
+
+@numba.njit(cache=True)
+def vector_padded(n: int) -> int:
+    """n rounded up to whole vectors: the row length of every padded array the kernels read (compiled, so
+    the numba kernels call it too)."""
+    return -(-n // VECTOR) * VECTOR
+
+
+def theta_stride(points: tuple[int, ...]) -> int:
+    """Row length of the last grid axis in the replay kernels' θ layout (``learners.replay.to_layout``):
+    padded to whole vectors when that costs at most 10% more work (11 → 12 for the pendulum), else
+    unpadded (5 stays 5)."""
+    last = points[-1]
+    padded = vector_padded(last)
+    return padded if padded - last <= 0.1 * last else last
 
 
 @dataclass(frozen=True)
 class RBFGrid:
-    """Centres and widths of the grid; ``points[d]`` centres from ``low[d]`` to ``high[d]`` inclusive."""
+    """Centres and spacing of the grid; ``points[d]`` centres from ``low[d]`` to ``high[d]`` inclusive."""
 
     low: FloatArray
     high: FloatArray
@@ -50,8 +70,8 @@ class RBFGrid:
 
     @property
     def factor_width(self) -> int:
-        """Row length of a factor array: the largest axis, zero-padded to a multiple of 4."""
-        return -(-self.max_points // 4) * 4
+        """Row length of a factor array: the largest axis, zero-padded to whole vectors."""
+        return vector_padded(self.max_points)
 
     def centers(self) -> FloatArray:
         """(D, max_points) centres; unused slots are NaN."""
@@ -60,8 +80,8 @@ class RBFGrid:
             out[d, :p] = np.linspace(self.low[d], self.high[d], p)
         return out
 
-    def widths(self) -> FloatArray:
-        """Grid step per axis (the RBF radius b of the paper when κ = 1)."""
+    def spacing(self) -> FloatArray:
+        """Grid step per axis (the paper's RBF radius when κ = 1)."""
         return np.array([(self.high[d] - self.low[d]) / (p - 1) for d, p in enumerate(self.points)])
 
     def kappas(self) -> FloatArray:
@@ -146,13 +166,28 @@ def expand_into(f: np.ndarray, counts: np.ndarray, phi: np.ndarray) -> None:
 
 
 @numba.njit(cache=True)
-def q_values_into(theta: np.ndarray, phi: np.ndarray, out: np.ndarray) -> None:
-    """Q(x, u) = θ_uᵀ φ̄(x) for every discrete action u (θ has shape (M, P))."""
-    for u in range(theta.shape[0]):
-        acc = 0.0
-        for i in range(phi.shape[0]):
-            acc += theta[u, i] * phi[i]
-        out[u] = acc
+def q_batch(
+    theta: np.ndarray,
+    X: np.ndarray,
+    low: np.ndarray,
+    spacing: np.ndarray,
+    counts: np.ndarray,
+    kappa: np.ndarray,
+    f_width: int,
+) -> np.ndarray:
+    """Q(x, u) = θ_uᵀ φ̄(x) for every row of X and every discrete action: shape (n, M)."""
+    out = np.empty((X.shape[0], theta.shape[0]))
+    f = np.zeros((counts.shape[0], f_width))
+    phi = np.empty(theta.shape[1])
+    for s in range(X.shape[0]):
+        factors_into(X[s], low, spacing, counts, kappa, f)
+        expand_into(f, counts, phi)
+        for a in range(theta.shape[0]):
+            acc = 0.0
+            for i in range(phi.shape[0]):
+                acc += theta[a, i] * phi[i]
+            out[s, a] = acc
+    return out
 
 
 @numba.njit(cache=True)
@@ -165,37 +200,43 @@ def greedy(q: np.ndarray) -> int:
     return best
 
 
+@numba.njit(cache=True)
+def _greedy_rows(q: np.ndarray) -> np.ndarray:
+    out = np.empty(q.shape[0], np.int64)
+    for s in range(q.shape[0]):
+        out[s] = greedy(q[s])
+    return out
+
+
 class Approximator:
-    """φ(x, u): the grid's φ̄(x) in the block of action u, zeros elsewhere; θ has shape (M, P)."""
+    """φ(x, u): the grid's φ̄(x) in the block of action u, zeros elsewhere; θ has shape (M, P).
+
+    Everything outside the kernels asks it questions (``q_values``, ``greedy``, ``features``) instead of
+    unpacking the grid into the numba functions."""
 
     def __init__(self, grid: RBFGrid, n_actions: int) -> None:
         self.grid = grid
         self.n_actions = n_actions
         self.centers = grid.centers()
-        self.widths = grid.widths()
+        self.spacing = grid.spacing()
         self.counts = grid.counts()
         self.kappas = grid.kappas()
-        self._f = np.zeros((len(grid.points), grid.factor_width))
-        self._phi = np.zeros(grid.n_state_features)
-        self._q = np.zeros(n_actions)
 
     @property
     def n_features(self) -> int:
         return self.n_actions * self.grid.n_state_features
+
+    @property
+    def kernel_grid(self) -> tuple[FloatArray, FloatArray, IntArray, FloatArray]:
+        """(low, spacing, counts, κ): the grid as the compiled kernels take it."""
+        return self.grid.low, self.spacing, self.counts, self.kappas
 
     def zeros(self) -> FloatArray:
         return np.zeros((self.n_actions, self.grid.n_state_features))
 
     def factors(self, x: FloatArray) -> FloatArray:
         out = np.zeros((len(self.grid.points), self.grid.factor_width))
-        factors_into(
-            np.ascontiguousarray(x, dtype=np.float64),
-            self.grid.low,
-            self.widths,
-            self.counts,
-            self.kappas,
-            out,
-        )
+        factors_into(np.ascontiguousarray(x, dtype=np.float64), *self.kernel_grid, out)
         return out
 
     def features(self, x: FloatArray) -> FloatArray:
@@ -204,15 +245,13 @@ class Approximator:
         expand_into(self.factors(x), self.counts, phi)
         return phi
 
-    def q_values(self, theta: FloatArray, x: FloatArray) -> FloatArray:
-        factors_into(
-            np.ascontiguousarray(x, dtype=np.float64),
-            self.grid.low,
-            self.widths,
-            self.counts,
-            self.kappas,
-            self._f,
-        )
-        expand_into(self._f, self.counts, self._phi)
-        q_values_into(theta, self._phi, self._q)
-        return self._q.copy()
+    def q_values(self, theta: FloatArray, X: FloatArray) -> FloatArray:
+        """Q(x, u) for every action: (M,) for one state x, (n, M) for the rows of X."""
+        X = np.asarray(X, dtype=np.float64)
+        rows = np.ascontiguousarray(X.reshape(-1, X.shape[-1]))
+        q = q_batch(theta, rows, *self.kernel_grid, self.grid.factor_width)
+        return q[0] if X.ndim == 1 else q
+
+    def greedy(self, theta: FloatArray, X: FloatArray) -> IntArray:
+        """The greedy action index (first maximum, the toolbox's tie rule) of each row of X: (n,)."""
+        return _greedy_rows(self.q_values(theta, np.atleast_2d(X)))

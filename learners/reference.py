@@ -15,7 +15,7 @@ def features(grid: RBFGrid, x: FloatArray) -> FloatArray:
     """φ̄(x) by the definition: all grid centres, one exponential each, normalised."""
     axes = [np.linspace(grid.low[d], grid.high[d], p) for d, p in enumerate(grid.points)]
     centres = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, len(grid.points))
-    b = grid.widths()
+    b = grid.spacing()
     g = np.exp(-(((x - centres) / b) ** 2).sum(axis=1))
     return g / g.sum()
 

@@ -63,9 +63,7 @@ class TraceLearner:
         self.trace[:] = 0.0
 
     def _features(self, x: np.ndarray, out: np.ndarray) -> None:
-        factors_into(
-            x, self.approx.grid.low, self.approx.widths, self.approx.counts, self.approx.kappas, self._f
-        )
+        factors_into(x, *self.approx.kernel_grid, self._f)
         expand_into(self._f, self.approx.counts, out)
 
     def observe(

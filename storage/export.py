@@ -17,9 +17,9 @@ WHAT = ("samples", "curve", "trajectories")
 def csv_rows(repo: Repository, session_id: int, what: str) -> Iterator[Sequence[object]]:
     """Header then rows; samples are streamed one trajectory block at a time."""
     if what == "curve":
-        yield ["trajectory", "interaction_time", "return"]
+        yield ["l", "interaction_time", "return"]
         for p in repo.curve(session_id):
-            yield [p["trajectory"], p["interaction_time"], p["return"]]
+            yield [p["l"], p["interaction_time"], p["return"]]
         return
     if what == "trajectories":
         yield ["l", "first_k", "length", "outcome"]
@@ -84,7 +84,7 @@ def write_npz(repo: Repository, session_id: int, what: str, out: IO[bytes]) -> N
         arrays = repo.load_samples(session_id)
     elif what == "curve":
         curve = repo.curve(session_id)
-        arrays = {k: np.array([p[k] for p in curve]) for k in ("trajectory", "interaction_time", "return")}
+        arrays = {k: np.array([p[k] for p in curve]) for k in ("l", "interaction_time", "return")}
     elif what == "trajectories":
         t = repo.trajectories(session_id)
         arrays = {

@@ -389,7 +389,7 @@ class Repository:
             "SELECT l, interaction_time, average_return FROM evaluations WHERE session_id = ? AND l > ? ORDER BY l",
             (session_id, since),
         )
-        return [{"trajectory": l, "interaction_time": t, "return": r} for l, t, r in rows]
+        return [{"l": l, "interaction_time": t, "return": r} for l, t, r in rows]
 
     def evaluations(self, session_id: int) -> list[dict[str, Any]]:
         """Every evaluation point in full: l, interaction time, average and per-state returns, and what else
@@ -401,7 +401,7 @@ class Repository:
         )
         return [
             {
-                "trajectory": l,
+                "l": l,
                 "interaction_time": t,
                 "return": r,
                 "returns": json.loads(rs),

@@ -35,7 +35,7 @@ def _overrides(pairs: list[str]) -> dict[str, str]:
 
 def run(args: argparse.Namespace) -> int:
     import plants
-    from learners import LearningSession, resolve, simulated
+    from learners import Evaluated, Event, LearningSession, StageDone, resolve, simulated
 
     overrides: dict[str, object] = dict(_overrides(args.set))
     if args.trajectories is not None:
@@ -51,12 +51,11 @@ def run(args: argparse.Namespace) -> int:
     last_updates = 0
     last_time = started
 
-    def show(event: object) -> None:
+    def show(event: Event) -> None:
         nonlocal last_return, last_updates, last_time
-        kind = getattr(event, "kind", "")
-        if kind == "evaluation":
-            last_return = event.data["return"]  # type: ignore[attr-defined]
-        if args.json or kind != "stage":
+        if isinstance(event, Evaluated):
+            last_return = event.mean_return
+        if args.json or not isinstance(event, StageDone):
             return
         now = time.perf_counter()
         rate = (session.updates - last_updates) / max(now - last_time, 1e-9)

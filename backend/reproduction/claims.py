@@ -305,7 +305,7 @@ def greedy_catch_rates(evaluations: dict[str, list[dict[str, Any]]]) -> tuple[li
     runs = list(evaluations.values())
     if not runs:
         return [], []
-    points = [e["trajectory"] for e in runs[0]]
+    points = [e["l"] for e in runs[0]]
     rates = []
     for i in range(len(points)):
         outcomes = [o for run in runs if i < len(run) for o in run[i].get("outcomes") or [] if o != "wide"]

@@ -26,6 +26,7 @@ import zenoh
 import plants
 from backend.rigs import protocol as p
 from backend.rigs.realtime import RealtimeScheduling
+from learners.plant import Plant
 from plants.heuristics import PendulumReacher, random_excitation
 
 
@@ -84,7 +85,9 @@ def distinct(answers: list[dict[str, Any]]) -> int:
     return len({a.get("instance") or a["_replier"] for a in answers})
 
 
-class RemotePlant:
+class RemotePlant(Plant):
+    """A rig over Zenoh as the learner loop's ``Plant``: one trial at a time, in real time."""
+
     MISSED_TIMES_KEPT = 50  # per trial: enough to place the misses in time, bounded for the database
 
     def __init__(

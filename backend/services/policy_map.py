@@ -7,7 +7,6 @@ from typing import Any
 import numpy as np
 
 import plants
-from learners.evaluation import q_batch
 from learners.rbf import Approximator, RBFGrid
 
 
@@ -37,8 +36,8 @@ def policy_map(
     a0, a1 = np.meshgrid(axes[0], axes[1], indexing="ij")
     X[:, dims[0]] = a0.ravel()
     X[:, dims[1]] = a1.ravel()
-    q = q_batch(theta, X, grid.low, approx.widths, approx.counts, approx.kappas, grid.factor_width)
-    idx = np.argmax(q, axis=1)  # first maximum, the greedy tie rule
+    q = approx.q_values(theta, X)
+    idx = np.argmax(q, axis=1)  # the first maximum: approx.greedy's tie rule, without a second pass
     q_max = q.max(axis=1)
     actions = spec.actions[idx]
     return {

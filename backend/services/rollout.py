@@ -8,7 +8,6 @@ from dataclasses import dataclass
 import numpy as np
 
 import plants
-from learners.evaluation import greedy_batch
 from learners.rbf import Approximator, RBFGrid
 
 
@@ -39,17 +38,7 @@ def greedy_rollout(
     obs, _ = env.reset(seed=0, options={"state": start})
     states, actions, rewards = [obs], [], []
     for _ in range(max(1, round(seconds / spec.ts))):
-        a = int(
-            greedy_batch(
-                theta,
-                obs.reshape(1, -1),
-                grid.low,
-                approx.widths,
-                approx.counts,
-                approx.kappas,
-                grid.factor_width,
-            )[0]
-        )
+        a = int(approx.greedy(theta, obs)[0])
         obs, reward, terminated, _, _ = env.step(spec.actions[a])
         states.append(obs)
         actions.append(spec.actions[a])

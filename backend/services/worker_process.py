@@ -13,29 +13,30 @@ from typing import Any
 
 from backend.frames import jpeg_base64
 from backend.rigs.remote import Halted, RigConflict, RigError, RigHold, RigOffline
+from learners.events import Evaluated, Event, StageDone, TrajectoryCollected, TrialFaulted
 from storage import Repository
 
 
-def summarize(kind: str, data: dict[str, Any]) -> dict[str, Any]:
+def summarize(event: Event) -> dict[str, Any]:
     """What goes over the wire for an event (no sample arrays)."""
-    if kind == "trajectory":
-        traj = data["trajectory"]
-        return {
-            "l": traj.l,
-            "length": traj.length,
-            "outcome": traj.outcome,
-            "return": data["return"],
-            "interaction_time": data["interaction_time"],
-            "samples": data["samples"],
-            "ended_at": data["ended_at"],
-        }
-    if kind == "evaluation":
-        return {k: data[k] for k in ("trajectory", "interaction_time", "return") if k in data}
-    if kind == "fault":
-        return dict(data)
-    if kind == "stage":
-        return {k: v for k, v in data.items() if isinstance(v, int | float | str)}
-    return data
+    match event:
+        case TrajectoryCollected(trajectory=traj):
+            return {
+                "l": event.l,
+                "length": traj.length,
+                "outcome": traj.outcome,
+                "return": event.discounted_return,
+                "interaction_time": event.interaction_time,
+                "samples": event.samples,
+                "ended_at": event.ended_at,
+            }
+        case Evaluated():
+            return event.point
+        case TrialFaulted(reason=reason):
+            return {"fault": reason}
+        case StageDone():
+            fields = ("updates", "total_updates", "seconds", "mean_abs_td", "samples")
+            return {k: getattr(event, k) for k in fields if getattr(event, k) is not None}
 
 
 @dataclass(frozen=True)
@@ -90,9 +91,18 @@ def worker_main(
             plant = remote
             if remote.spec.x0_eval_real is not None:
                 eval_states = remote.spec.x0_eval_real  # the paper's real-system evaluation set
-        session = load_session(repo, session_id, plant)
-        if eval_states is not None:
-            session.eval_states = eval_states
+
+        def progress(fraction: float) -> None:
+            events.put(("stage_progress", session_id, {"l": session.l, "fraction": fraction}))
+
+        session = load_session(
+            repo,
+            session_id,
+            plant,
+            eval_states=eval_states,
+            observer=_StateFeed(session_id, events),
+            progress=progress,
+        )
         if remote is not None:
             session.warm_up()
             remote.arm()  # this run was asked for by a user (or resumes after the rig came back)
@@ -101,11 +111,6 @@ def worker_main(
             raise Halted("stopped before it ran")
         events.put(("status", session_id, {"status": "running", "trajectories": session.l}))
         recorder = Recorder(repo, session_id, session)
-        session.observer = _StateFeed(session_id, session, events)
-        if hasattr(session.learner, "progress"):
-            session.learner.progress = lambda fraction: events.put(
-                ("stage_progress", session_id, {"l": session.l, "fraction": fraction})
-            )
         final, reason, cause = "finished", None, None
         while not session.done:
             if stop.is_set():
@@ -115,9 +120,9 @@ def worker_main(
                 final, cause = "paused", "user"
                 break
 
-            def forward(event: Any) -> None:
+            def forward(event: Event) -> None:
                 recorder(event)
-                events.put((event.kind, session_id, summarize(event.kind, event.data)))
+                events.put((event.kind, session_id, summarize(event)))
 
             session.last_fault = None
             if remote is not None:
@@ -191,19 +196,18 @@ class _StateFeed:
 
     FEED_HZ = 30.0
 
-    def __init__(self, session_id: int, session: Any, events: Any) -> None:
+    def __init__(self, session_id: int, events: Any) -> None:
         self.session_id = session_id
-        self.session = session
         self.events = events
         self.last = 0.0
 
-    def __call__(self, tau: int, x: Any, u: Any, r: float, info: dict[str, Any]) -> None:
+    def __call__(self, l: int, tau: int, x: Any, u: Any, r: float, info: dict[str, Any]) -> None:
         now = time.monotonic()
         if now - self.last < 1.0 / self.FEED_HZ:
             return
         self.last = now
         message: dict[str, Any] = {
-            "l": self.session.l + 1,
+            "l": l,
             "tau": tau,
             "x": x.tolist(),
             "u": u.tolist(),

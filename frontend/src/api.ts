@@ -56,7 +56,7 @@ export interface Session {
 }
 
 export interface SessionPage { items: Session[]; offset: number; limit: number }
-export interface CurvePoint { trajectory: number; interaction_time: number; return: number }
+export interface CurvePoint { l: number; interaction_time: number; return: number }
 export interface PolicyMap {
   l: number;
   dims: number[];
@@ -195,7 +195,7 @@ export const api = {
 
 export type StreamMessage =
   | { type: "hello"; status?: string }
-  | { type: "evaluation"; session: number; trajectory: number; interaction_time: number; return: number }
+  | { type: "evaluation"; session: number; l: number; interaction_time: number; return: number }
   | { type: "trajectory"; session: number; l: number; length: number; return: number; outcome: string | null; samples: number; interaction_time: number }
   | { type: "snapshot"; session: number; l: number; interaction_time: number }
   | { type: "status"; session: number; status: string; error?: string }

@@ -23,8 +23,14 @@ import shutil
 import subprocess
 import tempfile
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+from learners.rbf import theta_stride, vector_padded
+
+if TYPE_CHECKING:
+    from learners.replay import ReplayData
 
 log = logging.getLogger(__name__)
 
@@ -67,7 +73,7 @@ _DATA_FIELDS = [
 
 def _data_struct(points: tuple[int, ...]) -> type[ctypes.Structure]:
     """replay.c's replay_data for this shape (its table, ND × PMAX × NV·4 doubles, is filled by the kernel)."""
-    width = -(-max(points) // 4) * 4
+    width = vector_padded(max(points))
     return type(
         "ReplayData",
         (ctypes.Structure,),
@@ -79,23 +85,13 @@ def _ptr(a: np.ndarray, kind: type) -> object:
     return a.ctypes.data_as(kind)
 
 
-def stride_for(points: tuple[int, ...]) -> int:
-    """Row length of the last axis in the kernel's θ layout: padded to whole vectors of 4 doubles when that
-    costs at most 10% more work (11 → 12 for the pendulum), else unpadded (5 stays 5)."""
-    last = points[-1]
-    padded = -(-last // 4) * 4
-    return padded if padded - last <= 0.1 * last else last
-
-
 class NativeReplay:
-    """The two replay stages for one shape, on θ in the kernel's layout (``to_layout`` / ``from_layout``:
-    (n_actions, Π points) with the last axis padded to ``stride``)."""
+    """The two replay stages for one shape (a ``learners.replay.ReplayKernel``), on θ in
+    ``learners.replay.to_layout``."""
 
     def __init__(self, lib: ctypes.CDLL, points: tuple[int, ...], n_actions: int) -> None:
         self.points = points
-        self.n_actions = n_actions
-        self.stride = stride_for(points)
-        self.n_features = int(np.prod(points)) // points[-1] * self.stride
+        self.theta_shape = (n_actions, int(np.prod(points)) // points[-1], theta_stride(points))
         self._struct = _data_struct(points)
         data = ctypes.POINTER(self._struct)
         self._samples = lib.erlab_replay_samples
@@ -119,59 +115,29 @@ class NativeReplay:
         lib.erlab_fvec_doubles.restype = ctypes.c_int64
         self.fvec_doubles = int(lib.erlab_fvec_doubles())
 
-    def to_layout(self, theta: np.ndarray) -> np.ndarray:
-        """Canonical θ (n_actions, Π points) → a new array in the kernel's layout."""
-        m, last = theta.shape[0], self.points[-1]
-        out = np.zeros((m, theta.shape[1] // last, self.stride))
-        out[:, :, :last] = theta.reshape(m, -1, last)
-        return out.reshape(m, -1)
-
-    def from_layout(self, th: np.ndarray) -> np.ndarray:
-        m, last = th.shape[0], self.points[-1]
-        return np.ascontiguousarray(th.reshape(m, -1, self.stride)[:, :, :last]).reshape(m, -1)
-
     def _check_theta(self, theta: np.ndarray) -> None:
-        if (
-            theta.dtype != np.float64
-            or theta.shape != (self.n_actions, self.n_features)
-            or not theta.flags.c_contiguous
-        ):
-            raise ValueError(
-                f"θ must be a C-contiguous float64 array of shape {(self.n_actions, self.n_features)}"
-            )
+        if theta.dtype != np.float64 or theta.shape != self.theta_shape or not theta.flags.c_contiguous:
+            raise ValueError(f"θ must be a C-contiguous float64 array of shape {self.theta_shape}")
 
-    def _data(
-        self,
-        x: np.ndarray,
-        x_next: np.ndarray,
-        u_index: np.ndarray,
-        u_next_index: np.ndarray,
-        r: np.ndarray,
-        terminal: np.ndarray,
-        alpha: float,
-        gamma: float,
-        sarsa: bool,
-        low: np.ndarray,
-        spacing: np.ndarray,
-        counts: np.ndarray,
-        kappa: np.ndarray,
-    ) -> tuple[ctypes.Structure, tuple[np.ndarray, ...]]:
-        if tuple(int(c) for c in counts) != self.points:
-            raise ValueError(f"grid counts {list(counts)} do not match this kernel's {list(self.points)}")
+    def _pack(self, data: ReplayData) -> tuple[ctypes.Structure, tuple[np.ndarray, ...]]:
+        if tuple(int(c) for c in data.counts) != self.points:
+            raise ValueError(
+                f"grid counts {list(data.counts)} do not match this kernel's {list(self.points)}"
+            )
         keep: tuple[np.ndarray, ...] = (
-            np.ascontiguousarray(x, np.float64),
-            np.ascontiguousarray(x_next, np.float64),
-            np.ascontiguousarray(r, np.float64),
-            np.ascontiguousarray(u_index, np.int64),
-            np.ascontiguousarray(u_next_index, np.int64),
-            np.ascontiguousarray(terminal).view(np.uint8),
-            np.ascontiguousarray(low, np.float64),
-            np.ascontiguousarray(spacing, np.float64),
-            np.ascontiguousarray(kappa, np.float64),
+            np.ascontiguousarray(data.x, np.float64),
+            np.ascontiguousarray(data.x_next, np.float64),
+            np.ascontiguousarray(data.r, np.float64),
+            np.ascontiguousarray(data.u_index, np.int64),
+            np.ascontiguousarray(data.u_next_index, np.int64),
+            np.ascontiguousarray(data.terminal).view(np.uint8),
+            np.ascontiguousarray(data.low, np.float64),
+            np.ascontiguousarray(data.spacing, np.float64),
+            np.ascontiguousarray(data.kappa, np.float64),
         )
         kinds = (_F64, _F64, _F64, _I64, _I64, ctypes.POINTER(ctypes.c_uint8), _F64, _F64, _F64)
         ptrs = [_ptr(a, k) for a, k in zip(keep, kinds, strict=True)]
-        return self._struct(*ptrs, float(alpha), float(gamma), int(bool(sarsa))), keep
+        return self._struct(*ptrs, float(data.alpha), float(data.gamma), int(bool(data.sarsa))), keep
 
     def _cache(self, packed: ctypes.Structure, n: int) -> tuple[object, object, tuple[np.ndarray, ...]]:
         """Every stored state's features and successor for this stage, or (None, None) when too large."""
@@ -185,29 +151,25 @@ class NativeReplay:
         self._build_cache(n, ctypes.byref(packed), cache.ctypes.data, successor.ctypes.data)
         return cache.ctypes.data, successor.ctypes.data, (raw, successor)
 
-    def replay_samples(self, theta: np.ndarray, order: np.ndarray, *data: object) -> float:
-        """Same arguments and result (mean |δ|) as ``learners._replay.replay_samples``; θ in ``to_layout``."""
-        self._check_theta(theta)
+    def replay_samples(self, th: np.ndarray, order: np.ndarray, data: ReplayData) -> float:
+        self._check_theta(th)
         order = np.ascontiguousarray(order, np.int64)
-        packed, _keep = self._data(*data)  # type: ignore[arg-type]
+        packed, _keep = self._pack(data)
         cache, successor, _keep_cache = self._cache(packed, _keep[0].shape[0])
         total = self._samples(
-            _ptr(theta, _F64), _ptr(order, _I64), order.shape[0], ctypes.byref(packed), cache, successor
+            _ptr(th, _F64), _ptr(order, _I64), order.shape[0], ctypes.byref(packed), cache, successor
         )
         return float(total) / max(order.shape[0], 1)
 
-    def replay_trajectories(
-        self, theta: np.ndarray, traj_order: np.ndarray, start: np.ndarray, length: np.ndarray, *data: object
-    ) -> float:
-        """Same arguments and result as ``learners._replay.replay_trajectories``; θ in ``to_layout``."""
-        self._check_theta(theta)
+    def replay_trajectories(self, th: np.ndarray, traj_order: np.ndarray, data: ReplayData) -> float:
+        self._check_theta(th)
         traj_order = np.ascontiguousarray(traj_order, np.int64)
-        start = np.ascontiguousarray(start, np.int64)
-        length = np.ascontiguousarray(length, np.int64)
-        packed, _keep = self._data(*data)  # type: ignore[arg-type]
+        start = np.ascontiguousarray(data.traj_start, np.int64)
+        length = np.ascontiguousarray(data.traj_len, np.int64)
+        packed, _keep = self._pack(data)
         cache, successor, _keep_cache = self._cache(packed, _keep[0].shape[0])
         total = self._trajectories(
-            _ptr(theta, _F64),
+            _ptr(th, _F64),
             _ptr(traj_order, _I64),
             traj_order.shape[0],
             _ptr(start, _I64),
@@ -257,7 +219,7 @@ def machine_key(compiler: str) -> str:
 
 def _defines(points: tuple[int, ...], n_actions: int) -> list[str]:
     return [
-        f"-DSTRIDE={stride_for(points)}",
+        f"-DSTRIDE={theta_stride(points)}",
         f"-DNA={n_actions}",
         f"-DND={len(points)}",
         f"-DPOINTS={','.join(str(p) for p in points)}",

@@ -75,7 +75,7 @@ def test_run_json_reports_curve_and_totals() -> None:
     )
     assert out.returncode == 0, out.stderr
     body = json.loads(out.stdout)
-    assert [p["trajectory"] for p in body["curve"]] == [0, 2, 4]
+    assert [p["l"] for p in body["curve"]] == [0, 2, 4]
     assert body["curve"][-1]["interaction_time"] == 6.0
     assert body["final_return"] == body["curve"][-1]["return"]
     assert body["updates"] == 10 * 300 * (1 + 2 + 3 + 4)  # N·l·T after each trajectory l

@@ -74,7 +74,7 @@ def test_a_realtime_pendulum_session_runs_with_timing_statistics(server: LabServ
             assert timing["latency_ms_p50"] < 5.0 and 4.0 < timing["period_ms_mean"] < 20.0
             assert "missed_deadlines" in timing and "jitter_ms_max" in timing and "rig_overruns" in timing
             curve = client.get(f"/api/sessions/{sid}/curve").json()
-            assert [c["trajectory"] for c in curve] == [0, 3]
+            assert [c["l"] for c in curve] == [0, 3]
             # the evaluation rollouts ran on the rig in real time too: one timing record per start state
             evaluations = client.get(f"/api/sessions/{sid}/evaluations").json()
             assert [len(e["timing"]) for e in evaluations] == [4, 4]  # the real-system X0

@@ -67,7 +67,7 @@ def test_a_session_runs_to_completion_with_curve_policy_and_trajectories(server:
         assert done["progress"]["updates"] == 10 * 300 * (1 + 2 + 3 + 4 + 5 + 6)  # N·l·T after each l
         assert done["progress"]["exploration"]["epsilon"] == pytest.approx(0.9886**6)
         curve = client.get(f"/api/sessions/{sid}/curve").json()
-        assert [p["trajectory"] for p in curve] == [0, 2, 4, 6]
+        assert [p["l"] for p in curve] == [0, 2, 4, 6]
         assert client.get(f"/api/sessions/{sid}/curve", params={"since": 2}).json() == curve[2:]
         policy = client.get(f"/api/sessions/{sid}/policy", params={"resolution": 20}).json()
         assert policy["l"] == 6 and len(policy["action"]) == 20 and len(policy["action"][0]) == 20
@@ -117,7 +117,7 @@ def test_pause_and_resume(server: LabServer) -> None:
         assert client.post(f"/api/sessions/{sid}/resume").status_code == 200
         assert wait_status(client, sid, ("finished",))["progress"]["trajectories"] == 60
         curve = client.get(f"/api/sessions/{sid}/curve").json()
-        assert [p["trajectory"] for p in curve] == list(range(0, 61, 5))
+        assert [p["l"] for p in curve] == list(range(0, 61, 5))
 
 
 def test_an_experiment_aggregates_runs(server: LabServer) -> None:
@@ -185,7 +185,7 @@ def test_the_stream_delivers_every_evaluation_once_and_in_order(server: LabServe
             while True:
                 msg = json.loads(ws.recv(timeout=120))
                 if msg["type"] == "evaluation":
-                    points.append(msg["trajectory"])
+                    points.append(msg["l"])
                 elif msg["type"] == "trajectory":
                     trajectories.append(msg["l"])
                 elif msg["type"] == "status":
@@ -198,7 +198,7 @@ def test_the_stream_delivers_every_evaluation_once_and_in_order(server: LabServe
         # a client that reconnects with what it has gets only the rest
         with connect(f"{url}?since=9&token={server.token}") as ws:
             assert json.loads(ws.recv(timeout=10))["type"] == "hello"
-            assert [json.loads(ws.recv(timeout=10))["trajectory"] for _ in range(3)] == [10, 11, 12]
+            assert [json.loads(ws.recv(timeout=10))["l"] for _ in range(3)] == [10, 11, 12]
 
 
 def test_a_killed_worker_marks_the_session_failed_and_keeps_its_data(server: LabServer) -> None:

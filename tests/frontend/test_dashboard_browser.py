@@ -267,7 +267,7 @@ def test_per_run_lines_and_the_experiment_csv(page: Page, server: LabServer) -> 
     expect(page.locator("#experiment-chart")).to_have_attribute("data-runs", "3", timeout=20_000)
     with server.client() as client:
         lines = client.get(f"/api/experiments/{exp['id']}/export").text.strip().splitlines()
-    assert lines[0] == "algorithm,session,seed,trajectory,interaction_time,return" and len(lines) == 1 + 3 * 3
+    assert lines[0] == "algorithm,session,seed,l,interaction_time,return" and len(lines) == 1 + 3 * 3
 
 
 def test_twenty_sessions_keep_the_sessions_page_responsive(page: Page, server: LabServer) -> None:

@@ -6,12 +6,39 @@ import numpy as np
 import pytest
 
 import plants
-from learners import _replay, reference
+from learners import reference
 from learners.rbf import Approximator, RBFGrid
+from learners.replay import NumbaReplay, ReplayData, from_layout, to_layout
+
+NUMBA = NumbaReplay()
 
 
-def grid_args(approx: Approximator) -> tuple[np.ndarray, ...]:
-    return approx.grid.low, approx.widths, approx.counts, approx.kappas
+def bundle(
+    d: dict[str, np.ndarray],
+    approx: Approximator,
+    *,
+    sarsa: bool = False,
+    starts: list[int] | None = None,
+    lens: list[int] | None = None,
+    alpha: float = 0.1,
+    gamma: float = 0.98,
+) -> ReplayData:
+    """The samples of ``random_samples`` as one replay bundle (one trajectory unless told)."""
+    n = d["r"].shape[0]
+    return ReplayData(
+        d["x"],
+        d["xn"],
+        d["u"],
+        d["un"],
+        d["r"],
+        d["terminal"],
+        np.array(starts if starts is not None else [0], np.int64),
+        np.array(lens if lens is not None else [n], np.int64),
+        alpha,
+        gamma,
+        sarsa,
+        *approx.kernel_grid,
+    )
 
 
 def random_samples(name: str, n: int, seed: int = 0) -> dict[str, np.ndarray]:
@@ -58,22 +85,9 @@ def test_sample_replay_equals_reference(name: str, sarsa: bool) -> None:
     approx = Approximator(grid, spec.n_actions)
     d = random_samples(name, 200)
     order = np.random.default_rng(1).integers(0, 200, 3000)
-    th = _replay.to_padded(approx.zeros(), grid.points)
-    _replay.replay_samples(
-        th,
-        order,
-        d["x"],
-        d["xn"],
-        d["u"],
-        d["un"],
-        d["r"],
-        d["terminal"],
-        0.1,
-        0.98,
-        sarsa,
-        *grid_args(approx),
-    )
-    got = _replay.from_padded(th, grid.points)
+    th = to_layout(approx.zeros(), grid.points)
+    NUMBA.replay_samples(th, order, bundle(d, approx, sarsa=sarsa))
+    got = from_layout(th, grid.points)
     assert_equals_reference(got, approx, d, order, sarsa)
 
 
@@ -85,39 +99,12 @@ def test_trajectory_replay_is_causal_order_of_chosen_trajectories() -> None:
     d["terminal"][:] = False
     starts, lens = np.array([0, 30, 60]), np.array([30, 30, 30])
     traj_order = np.array([2, 0, 2, 1])
-    th = _replay.to_padded(approx.zeros(), grid.points)
-    _replay.replay_trajectories(
-        th,
-        traj_order,
-        starts,
-        lens,
-        d["x"],
-        d["xn"],
-        d["u"],
-        d["un"],
-        d["r"],
-        d["terminal"],
-        0.1,
-        0.98,
-        False,
-        *grid_args(approx),
-    )
+    data = bundle(d, approx, starts=list(starts), lens=list(lens))
+    th = to_layout(approx.zeros(), grid.points)
+    NUMBA.replay_trajectories(th, traj_order, data)
     order = np.concatenate([np.arange(starts[t], starts[t] + lens[t]) for t in traj_order])
-    th2 = _replay.to_padded(approx.zeros(), grid.points)
-    _replay.replay_samples(
-        th2,
-        order,
-        d["x"],
-        d["xn"],
-        d["u"],
-        d["un"],
-        d["r"],
-        d["terminal"],
-        0.1,
-        0.98,
-        False,
-        *grid_args(approx),
-    )
+    th2 = to_layout(approx.zeros(), grid.points)
+    NUMBA.replay_samples(th2, order, data)
     np.testing.assert_array_equal(th, th2)
 
 
@@ -134,22 +121,12 @@ def test_one_update_equals_eq9_by_hand() -> None:
     delta = r + gamma * max(theta[a] @ phin for a in range(3)) - theta[u] @ phi
     expected = theta.copy()
     expected[u] += alpha * delta * phi
-    th = _replay.to_padded(theta, grid.points)
-    _replay.replay_samples(
-        th,
-        np.array([0]),
-        x[None],
-        xn[None],
-        np.array([u]),
-        np.array([0]),
-        np.array([r]),
-        np.array([False]),
-        alpha,
-        gamma,
-        False,
-        *grid_args(approx),
+    th = to_layout(theta, grid.points)
+    one = {"x": x[None], "xn": xn[None], "u": np.array([u]), "un": np.array([0]), "r": np.array([r])}
+    NUMBA.replay_samples(
+        th, np.array([0]), bundle({**one, "terminal": np.array([False])}, approx, alpha=alpha, gamma=gamma)
     )
-    np.testing.assert_allclose(_replay.from_padded(th, grid.points), expected, rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(from_layout(th, grid.points), expected, rtol=1e-12, atol=1e-14)
 
 
 def test_a_stage_in_chunks_equals_one_call(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -158,14 +135,14 @@ def test_a_stage_in_chunks_equals_one_call(monkeypatch: pytest.MonkeyPatch) -> N
 
     def run(chunk: int) -> tuple[np.ndarray, list[float]]:
         monkeypatch.setattr(er_module, "PROGRESS_CHUNK", chunk)
+        seen: list[float] = []
         s = LearningSession(
             simulated("pendulum"),
             "er-q-trajectories",
             resolve("er-q-trajectories", "pendulum", {"trajectories": 4}),
             seed=2,
+            progress=seen.append,
         )
-        seen: list[float] = []
-        s.learner.progress = seen.append  # type: ignore[union-attr]
         s.run()
         return s.theta.copy(), seen
 

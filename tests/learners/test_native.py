@@ -10,9 +10,10 @@ import numpy as np
 import pytest
 
 import plants
-from learners import LearningSession, _replay, native, resolve, simulated
+from learners import LearningSession, native, resolve, simulated
 from learners.rbf import Approximator, RBFGrid
-from tests.learners.test_kernels import assert_equals_reference, grid_args, random_samples
+from learners.replay import from_layout, to_layout
+from tests.learners.test_kernels import NUMBA, assert_equals_reference, bundle, random_samples
 
 
 @pytest.fixture(autouse=True)
@@ -22,10 +23,6 @@ def fresh_kernels(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Iterator[P
     native.kernel_for.cache_clear()
     yield cache
     native.kernel_for.cache_clear()
-
-
-def _data(d: dict[str, np.ndarray], sarsa: bool) -> tuple[object, ...]:
-    return (d["x"], d["xn"], d["u"], d["un"], d["r"], d["terminal"], 0.1, 0.98, sarsa)
 
 
 @pytest.mark.parametrize("name", ["pendulum", "manipulator", "goalkeeper"])
@@ -39,12 +36,12 @@ def test_native_sample_replay_equals_reference(name: str, sarsa: bool, fresh_ker
     assert list(fresh_kernels.glob("replay-*.so")), "the library lands in the configured cache"
     d = random_samples(name, 200)
     order = np.random.default_rng(1).integers(0, 200, 3000)
-    th = kernel.to_layout(approx.zeros())
-    mean_td = kernel.replay_samples(th, order, *_data(d, sarsa), *grid_args(approx))
-    got = kernel.from_layout(th)
+    th = to_layout(approx.zeros(), grid.points)
+    mean_td = kernel.replay_samples(th, order, bundle(d, approx, sarsa=sarsa))
+    got = from_layout(th, grid.points)
     assert_equals_reference(got, approx, d, order, sarsa)
-    padded = _replay.to_padded(approx.zeros(), grid.points)
-    numba_td = _replay.replay_samples(padded, order, *_data(d, sarsa), *grid_args(approx))
+    padded = to_layout(approx.zeros(), grid.points)
+    numba_td = NUMBA.replay_samples(padded, order, bundle(d, approx, sarsa=sarsa))
     assert mean_td == pytest.approx(numba_td, rel=1e-9)
 
 
@@ -55,14 +52,14 @@ def test_native_trajectory_replay_equals_numba() -> None:
     kernel = native.kernel_for(grid.points, 3)
     assert kernel is not None
     d = random_samples("pendulum", 90)
-    starts, lens = np.array([0, 30, 60]), np.array([30, 30, 30])
+    data = bundle(d, approx, starts=[0, 30, 60], lens=[30, 30, 30])
     traj_order = np.array([2, 0, 2, 1, 1])
-    th = kernel.to_layout(approx.zeros())
-    kernel.replay_trajectories(th, traj_order, starts, lens, *_data(d, False), *grid_args(approx))
-    got = kernel.from_layout(th)
-    padded = _replay.to_padded(approx.zeros(), grid.points)
-    _replay.replay_trajectories(padded, traj_order, starts, lens, *_data(d, False), *grid_args(approx))
-    want = _replay.from_padded(padded, grid.points)
+    th = to_layout(approx.zeros(), grid.points)
+    kernel.replay_trajectories(th, traj_order, data)
+    got = from_layout(th, grid.points)
+    padded = to_layout(approx.zeros(), grid.points)
+    NUMBA.replay_trajectories(padded, traj_order, data)
+    want = from_layout(padded, grid.points)
     np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-12)
 
 
@@ -73,19 +70,18 @@ def test_native_kernel_refuses_another_shape() -> None:
     approx = Approximator(RBFGrid.for_spec(spec, (5, 5)), 3)
     d = random_samples("pendulum", 10)
     with pytest.raises(ValueError, match="shape"):
-        kernel.replay_samples(approx.zeros(), np.array([0]), *_data(d, False), *grid_args(approx))
-    assert kernel.to_layout(np.ones((3, 121))).shape == (3, 132)  # 11 padded to 12
+        kernel.replay_samples(approx.zeros(), np.array([0]), bundle(d, approx))
+    assert to_layout(np.ones((3, 121)), (11, 11)).shape == (3, 11, 12)  # 11 padded to 12
+    assert to_layout(np.ones((3, 25)), (5, 5)).shape == (3, 5, 5)  # 5 stays 5 (8 would be 60% more work)
     np.testing.assert_array_equal(
-        kernel.from_layout(kernel.to_layout(np.arange(363.0).reshape(3, 121))),
+        from_layout(to_layout(np.arange(363.0).reshape(3, 121), (11, 11)), (11, 11)),
         np.arange(363.0).reshape(3, 121),
     )
-    wide = Approximator(RBFGrid.for_spec(spec, (5, 5)), 3)
     with pytest.raises(ValueError, match="grid counts"):
         kernel.replay_samples(
-            kernel.to_layout(Approximator(RBFGrid.for_spec(spec), 3).zeros()),
+            to_layout(Approximator(RBFGrid.for_spec(spec), 3).zeros(), (11, 11)),
             np.array([0]),
-            *_data(d, False),
-            *grid_args(wide),
+            bundle(d, approx),
         )
 
 
@@ -130,21 +126,21 @@ def test_chained_trajectories_reuse_features_exactly(
     d["terminal"][59] = True  # one trajectory ends in a terminal sample
     chained = np.arange(120) % 40 != 39
     d["xn"][chained] = d["x"][1:][chained[:-1]]
-    starts, lens = np.array([0, 40, 80]), np.array([40, 40, 40])
+    data = bundle(d, approx, sarsa=sarsa, starts=[0, 40, 80], lens=[40, 40, 40])
     traj_order = np.array([1, 0, 2, 1, 2])
     order = np.random.default_rng(2).integers(0, 120, 2000)
-    th_t, th_s = kernel.to_layout(approx.zeros()), kernel.to_layout(approx.zeros())
-    kernel.replay_trajectories(th_t, traj_order, starts, lens, *_data(d, sarsa), *grid_args(approx))
-    kernel.replay_samples(th_s, order, *_data(d, sarsa), *grid_args(approx))
-    want_t = _replay.to_padded(approx.zeros(), grid.points)
-    want_s = _replay.to_padded(approx.zeros(), grid.points)
-    _replay.replay_trajectories(want_t, traj_order, starts, lens, *_data(d, sarsa), *grid_args(approx))
-    _replay.replay_samples(want_s, order, *_data(d, sarsa), *grid_args(approx))
+    th_t, th_s = to_layout(approx.zeros(), grid.points), to_layout(approx.zeros(), grid.points)
+    kernel.replay_trajectories(th_t, traj_order, data)
+    kernel.replay_samples(th_s, order, data)
+    want_t = to_layout(approx.zeros(), grid.points)
+    want_s = to_layout(approx.zeros(), grid.points)
+    NUMBA.replay_trajectories(want_t, traj_order, data)
+    NUMBA.replay_samples(want_s, order, data)
     for got, want in ((th_t, want_t), (th_s, want_s)):
-        expected = _replay.from_padded(want, grid.points)
+        expected = from_layout(want, grid.points)
         assert np.abs(expected).max() > 1.0
         np.testing.assert_allclose(
-            kernel.from_layout(got), expected, rtol=1e-9, atol=1e-9 * np.abs(expected).max()
+            from_layout(got, grid.points), expected, rtol=1e-9, atol=1e-9 * np.abs(expected).max()
         )
 
 

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from learners import _replay
 from learners.lspi import lstdq_system
+from learners.replay import NumbaReplay, ReplayData
 
 KAPPA = np.array([400.0])  # so sharp that the RBFs are one-hot: the same kernels, tabular
 
@@ -32,9 +32,11 @@ def chain_trajectory(n: int) -> dict[str, np.ndarray]:
 
 
 def replay(theta: np.ndarray, order: np.ndarray, t: dict[str, np.ndarray], gamma: float, n: int) -> None:
-    _replay.replay_samples(
-        theta, order, t["x"], t["xn"], t["u"], t["u"], t["r"], t["terminal"], 1.0, gamma, False, *tabular(n)
+    one = np.array([0], np.int64), np.array([n - 1], np.int64)
+    data = ReplayData(
+        t["x"], t["xn"], t["u"], t["u"], t["r"], t["terminal"], *one, 1.0, gamma, False, *tabular(n)
     )
+    NumbaReplay().replay_samples(theta, order, data)
 
 
 def test_fig1_plain_q_learning_propagates_one_step_er_the_whole_trajectory() -> None:
@@ -156,10 +158,7 @@ def test_lspi_block_system_equals_the_per_sample_reference() -> None:
             memory.r[:k],
             memory.terminal[:k],
             0.98,
-            approx.grid.low,
-            approx.widths,
-            approx.counts,
-            approx.kappas,
+            *approx.kernel_grid,
         )
         np.testing.assert_allclose(got_A, want_A, rtol=1e-9, atol=1e-12)
         np.testing.assert_allclose(got_b, want_b, rtol=1e-9, atol=1e-12)

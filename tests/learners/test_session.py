@@ -7,6 +7,8 @@ import pytest
 
 from learners import ALGORITHMS, LearningSession, resolve, simulated
 from learners.evaluation import horizon
+from learners.events import TrajectoryCollected, TrialFaulted
+from learners.plant import Plant
 
 
 def test_horizon_leaves_a_tail_below_a_thousandth() -> None:
@@ -20,7 +22,7 @@ def test_a_short_run_improves_over_theta_zero(algorithm: str) -> None:
     cfg = resolve(algorithm, "pendulum", {"trajectories": 20, "eval_every": 20})
     session = LearningSession(simulated("pendulum"), algorithm, cfg, seed=1)
     curve = session.run()
-    assert curve[0]["trajectory"] == 0 and curve[-1]["trajectory"] == 20
+    assert curve[0]["l"] == 0 and curve[-1]["l"] == 20
     assert curve[-1]["interaction_time"] == pytest.approx(20 * 300 * 0.005)
     if algorithm != "q-lambda":  # the paper: Q(λ) may diverge; that is shown, not asserted away
         assert curve[-1]["return"] > curve[0]["return"] + 300
@@ -48,8 +50,8 @@ def test_resume_from_snapshot_and_samples_is_bit_exact() -> None:
     trajectories = []
     for _ in range(5):
         for event in first.step():
-            if event.kind == "trajectory":
-                trajectories.append(event.data["trajectory"])
+            if isinstance(event, TrajectoryCollected):
+                trajectories.append(event.trajectory)
     snap = first.snapshot()
     resumed = LearningSession(simulated("pendulum"), "er-q-trajectories", cfg, seed=7)
     resumed.restore(snap, trajectories)
@@ -64,8 +66,8 @@ def test_goalkeeper_with_easy_missions_runs_episodic_shots() -> None:
     outcomes = []
     for _ in range(6):
         for event in session.step():
-            if event.kind == "trajectory":
-                traj = event.data["trajectory"]
+            if isinstance(event, TrajectoryCollected):
+                traj = event.trajectory
                 outcomes.append(traj.outcome)
                 assert traj.length < 40  # a shot ends when caught or past the arm
     assert all(o in ("caught", "goal", "wide") for o in outcomes)
@@ -126,14 +128,14 @@ def test_pruned_sessions_resume_bit_exactly() -> None:
     part = LearningSession(simulated("pendulum"), "er-q-samples", cfg, seed=4)
     trajs = []
     for _ in range(5):
-        trajs += [e.data["trajectory"] for e in part.step() if e.kind == "trajectory"]
+        trajs += [e.trajectory for e in part.step() if isinstance(e, TrajectoryCollected)]
     resumed = LearningSession(simulated("pendulum"), "er-q-samples", cfg, seed=4)
     resumed.restore(part.snapshot(), trajs)
     resumed.run()
     np.testing.assert_array_equal(resumed.theta, full.theta)
 
 
-class _RigLike:
+class _RigLike(Plant):
     """A simulator that reports what it applied, like a protocol-2 rig: from sample ``safe_from`` of trial
     ``fault_trial`` on it goes safe (applies zero and says why), as a rig whose watchdog fired."""
 
@@ -169,16 +171,17 @@ def test_a_faulted_trial_is_kept_but_not_learned_from(algorithm: str) -> None:
     events += session.step()  # the second trial faults
     # not learned from: no learning stage, and an online learner's updates during it are undone
     np.testing.assert_array_equal(session.theta, theta_before_fault)
-    traj = next(e.data["trajectory"] for e in events if e.kind == "trajectory" and e.l == 2)
+    traj = next(e.trajectory for e in events if isinstance(e, TrajectoryCollected) and e.l == 2)
     assert traj.fault == "rig test watchdog fired" and traj.length == 20  # the trial ends at the fault
     assert (
         traj.applied_differs is not None and traj.applied_differs[-1] and not traj.applied_differs[:-1].any()
     )
     assert traj.u[-1].tolist() == [0.0]  # the stored action is what the plant applied
-    assert [e.kind for e in events[-2:]] == ["trajectory", "fault"] and session.last_fault == traj.fault
+    assert [type(e) for e in events[-2:]] == [TrajectoryCollected, TrialFaulted]
+    assert session.last_fault == traj.fault
     assert session.memory.size == 100  # only the first trial is in D
     # a fresh session restored from the stored trajectories leaves the faulted one out of D as well
     again = LearningSession(_RigLike(fault_trial=2), algorithm, cfg, seed=2)
-    again.restore(session.snapshot(), [e.data["trajectory"] for e in events if e.kind == "trajectory"])
+    again.restore(session.snapshot(), [e.trajectory for e in events if isinstance(e, TrajectoryCollected)])
     assert again.memory.size == 100
     np.testing.assert_array_equal(again.theta, session.theta)

@@ -53,8 +53,8 @@ def test_status_curve_snapshot_and_events(tmp_path: Path) -> None:
             repo.add_evaluation(
                 sid, l=l, interaction_time=1.5 * l, average_return=-100.0 + l, returns=[-1.0, -2.0]
             )
-        assert [p["trajectory"] for p in repo.curve(sid)] == [0, 10, 20]
-        assert [p["trajectory"] for p in repo.curve(sid, since=10)] == [20]
+        assert [p["l"] for p in repo.curve(sid)] == [0, 10, 20]
+        assert [p["l"] for p in repo.curve(sid, since=10)] == [20]
         theta = np.arange(12.0).reshape(3, 4)
         repo.add_snapshot(
             sid, Snapshot(l=20, interaction_time=30.0, theta=theta, state={"rng": {"a": 2**70}})

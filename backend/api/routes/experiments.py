@@ -114,7 +114,7 @@ def experiment_curves(
 
 @router.get("/{experiment_id}/export", response_class=StreamingResponse, responses=CSV)
 def export_experiment(experiment_id: ExperimentId, repo: RepoDep) -> StreamingResponse:
-    """Every run's curve as CSV: algorithm, session, seed, trajectory, interaction_time, return."""
+    """Every run's curve as CSV: algorithm, session, seed, l, interaction_time, return."""
     try:
         repo.get_experiment(experiment_id)
     except NotFoundError as exc:
@@ -122,10 +122,10 @@ def export_experiment(experiment_id: ExperimentId, repo: RepoDep) -> StreamingRe
     sessions = repo.list_sessions(experiment_id=experiment_id, limit=10_000)
 
     def rows() -> Iterator[str]:
-        yield "algorithm,session,seed,trajectory,interaction_time,return\n"
+        yield "algorithm,session,seed,l,interaction_time,return\n"
         for s in sessions:
             for point in repo.curve(s.id):
-                yield f"{s.algorithm},{s.id},{s.seed},{point['trajectory']},{point['interaction_time']!r},{point['return']!r}\n"
+                yield f"{s.algorithm},{s.id},{s.seed},{point['l']},{point['interaction_time']!r},{point['return']!r}\n"
 
     return StreamingResponse(
         rows(),

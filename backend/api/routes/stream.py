@@ -56,9 +56,9 @@ async def _pump(ws: WebSocket, queue: asyncio.Queue[dict[str, Any]], sent: dict[
             message = await queue.get()
             if message.get("type") == "evaluation":
                 sid = int(message["session"])
-                if message["trajectory"] <= sent.get(sid, -1):
+                if message["l"] <= sent.get(sid, -1):
                     continue
-                sent[sid] = message["trajectory"]
+                sent[sid] = message["l"]
             await ws.send_json(message)
 
     async def receive() -> None:
@@ -103,7 +103,7 @@ async def session_stream(ws: WebSocket, session_id: int, since: int = -1) -> Non
         sent: dict[int, int] = {session_id: max(-1, min(since, MAX_INT))}
         for point in history:
             await ws.send_json({"type": "evaluation", "session": session_id, **point})
-            sent[session_id] = point["trajectory"]
+            sent[session_id] = point["l"]
         await _pump(ws, queue, sent)
     except WebSocketDisconnect:
         pass
@@ -140,7 +140,7 @@ async def experiment_stream(ws: WebSocket, experiment_id: int) -> None:
         for s in sessions:
             for point in await run_in_threadpool(lab.repo.curve, s.id):
                 await ws.send_json({"type": "evaluation", "session": s.id, **point})
-                sent[s.id] = point["trajectory"]
+                sent[s.id] = point["l"]
         await _pump(ws, queue, sent)
     except WebSocketDisconnect:
         pass

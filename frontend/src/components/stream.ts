@@ -26,7 +26,7 @@ export class LiveStream {
     };
     socket.onmessage = (event) => {
       const msg = JSON.parse(String(event.data)) as StreamMessage;
-      if (msg.type === "evaluation") this.since = Math.max(this.since, msg.trajectory);
+      if (msg.type === "evaluation") this.since = Math.max(this.since, msg.l);
       this.onMessage(msg);
     };
     socket.onclose = () => {

@@ -75,7 +75,7 @@ export async function sessionPage(root: HTMLElement, id: number): Promise<() => 
   const history = await api.curve(id);
   chart.add(history);
   curveBox.dataset.points = String(chart.length);
-  const lastSeen = history.length > 0 ? history[history.length - 1].trajectory : -1;
+  const lastSeen = history.length > 0 ? history[history.length - 1].l : -1;
 
   const renderStats = () => {
     const p = session.progress;
