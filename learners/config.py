@@ -1,7 +1,8 @@
 """Hyperparameters: one typed dataclass per algorithm family, defaults from the paper per plant.
 
-Every field has a one-line doc (``FIELD_DOCS``) and a range that ``validate`` enforces with an error naming
-the field. ``resolve(algorithm, plant, overrides)`` gives the configuration a session runs with.
+Every field carries its one-line doc and its range or choices (``hp``, in the field's metadata), which
+``validate`` enforces with an error naming the field and ``describe`` hands to the API and the dashboard.
+``resolve(algorithm, plant, overrides)`` gives the configuration a session runs with.
 """
 
 from __future__ import annotations
@@ -9,120 +10,146 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import Any, Literal, get_args
+
+import plants
 
 Exploration = Literal["epsilon", "softmax"]
 Budget = Literal["paper", "fixed"]
 Prune = Literal["none", "oldest", "prototypes"]
 
 
+@dataclass(frozen=True)
+class Range:
+    """The values a numeric hyperparameter may take."""
+
+    low: float
+    high: float
+    low_inclusive: bool = True
+    high_inclusive: bool = True
+
+    def __contains__(self, value: float) -> bool:
+        above = value >= self.low if self.low_inclusive else value > self.low
+        below = value <= self.high if self.high_inclusive else value < self.high
+        return above and below
+
+    def __str__(self) -> str:
+        left, right = "[" if self.low_inclusive else "(", "]" if self.high_inclusive else ")"
+        return f"{left}{self.low}, {self.high}{right}"
+
+
+def hp(default: Any, doc: str, valid: Range | None = None, *, choices: tuple[str, ...] = ()) -> Any:
+    """A hyperparameter field: its default, its one-line doc, and the range or choices it must lie in."""
+    return field(default=default, metadata={"doc": doc, "range": valid, "choices": choices})
+
+
+def doc_of(f: dataclasses.Field[Any]) -> str:
+    return str(f.metadata.get("doc", ""))
+
+
+def range_of(f: dataclasses.Field[Any]) -> Range | None:
+    valid = f.metadata.get("range")
+    return valid if isinstance(valid, Range) else None
+
+
 @dataclass(kw_only=True)
 class Common:
     """Fields every algorithm has."""
 
-    T: int = 300
-    """Trajectory (trial) length in samples."""
-    trajectories: int = 200
-    """Number of trajectories (learning trials) in a run."""
-    alpha: float = 0.1
-    """Learning rate α ∈ (0, 1]."""
-    exploration: Exploration = "epsilon"
-    """Basic exploration strategy: ε-greedy or softmax."""
-    epsilon0: float = 1.0
-    """Initial exploration probability ε (kept constant along a trajectory)."""
-    epsilon_decay: float = 0.9886
-    """Factor applied to ε after every trajectory."""
-    temperature: float = 1.0
-    """Softmax temperature (Q units) at the first trajectory."""
-    temperature_decay: float = 1.0
-    """Factor applied to the temperature after every trajectory."""
-    beta: float = 0.0
-    """Dynamic exploration inertia β ∈ [0, 1]: probability of repeating the previous action."""
-    easy_mission_steps: int = 0
-    """Easy missions: samples led by the heuristic controller in the first trajectory (0 = off)."""
-    easy_mission_shrink: int = 0
-    """Easy missions: guided samples removed after every trajectory."""
-    rbf_points: tuple[int, ...] | None = None
-    """RBF grid points per state dimension (None = the paper's grid for the plant)."""
-    eval_every: int = 10
-    """Evaluate the greedy policy after every this many trajectories (and after the first and last)."""
+    T: int = hp(300, "Trajectory (trial) length in samples.", Range(1, 100_000))
+    trajectories: int = hp(200, "Number of trajectories (learning trials) in a run.", Range(1, 100_000))
+    alpha: float = hp(0.1, "Learning rate α ∈ (0, 1].", Range(0.0, 1.0, low_inclusive=False))
+    exploration: Exploration = hp(
+        "epsilon",
+        "Basic exploration strategy: ε-greedy or softmax.",
+        choices=get_args(Exploration),
+    )
+    epsilon0: float = hp(
+        1.0,
+        "Initial exploration probability ε (kept constant along a trajectory).",
+        Range(0.0, 1.0),
+    )
+    epsilon_decay: float = hp(
+        0.9886,
+        "Factor applied to ε after every trajectory.",
+        Range(0.0, 1.0, low_inclusive=False),
+    )
+    temperature: float = hp(
+        1.0,
+        "Softmax temperature (Q units) at the first trajectory.",
+        Range(0.0, math.inf, low_inclusive=False, high_inclusive=False),
+    )
+    temperature_decay: float = hp(
+        1.0,
+        "Factor applied to the temperature after every trajectory.",
+        Range(0.0, 1.0, low_inclusive=False),
+    )
+    beta: float = hp(
+        0.0,
+        "Dynamic exploration inertia β ∈ [0, 1]: probability of repeating the previous action.",
+        Range(0.0, 1.0),
+    )
+    easy_mission_steps: int = hp(
+        0,
+        "Easy missions: samples led by the heuristic controller in the first trajectory (0 = off).",
+        Range(0, 100_000),
+    )
+    easy_mission_shrink: int = hp(
+        0,
+        "Easy missions: guided samples removed after every trajectory.",
+        Range(0, 100_000),
+    )
+    rbf_points: tuple[int, ...] | None = hp(
+        None,
+        "RBF grid points per state dimension (None = the paper's grid for the plant).",
+    )
+    eval_every: int = hp(
+        10,
+        "Evaluate the greedy policy after every this many trajectories (and after the first and last).",
+        Range(1, 100_000),
+    )
 
 
 @dataclass(kw_only=True)
 class ERConfig(Common):
     """ER-Q-learning / ER-SARSA (Algorithms 1–3)."""
 
-    N: int = 10
-    """Number of replays: the paper's budget performs N·l·T updates after trajectory l."""
-    budget: Budget = "paper"
-    """'paper' = N·l·T updates per stage; 'fixed' = updates_per_stage updates (real-time setting)."""
-    updates_per_stage: int = 30000
-    """Updates per stage when budget = 'fixed'."""
-    prune: Prune = "none"
-    """Keep the replay set bounded: 'none', drop the 'oldest' samples, or cluster them into 'prototypes'."""
-    prune_cap: int = 100_000
-    """Largest replay set (samples) before pruning applies."""
+    N: int = hp(
+        10,
+        "Number of replays: the paper's budget performs N·l·T updates after trajectory l.",
+        Range(1, 10_000),
+    )
+    budget: Budget = hp(
+        "paper",
+        "'paper' = N·l·T updates per stage; 'fixed' = updates_per_stage updates (real-time setting).",
+        choices=get_args(Budget),
+    )
+    updates_per_stage: int = hp(30000, "Updates per stage when budget = 'fixed'.", Range(1, 10**9))
+    prune: Prune = hp(
+        "none",
+        "Keep the replay set bounded: 'none', drop the 'oldest' samples, or cluster them into 'prototypes'.",
+        choices=get_args(Prune),
+    )
+    prune_cap: int = hp(100_000, "Largest replay set (samples) before pruning applies.", Range(1, 10**9))
 
 
 @dataclass(kw_only=True)
 class TraceConfig(Common):
     """Gradient Q(λ) / SARSA(λ) with replacing traces (eq. 10–11)."""
 
-    lam: float = 0.9
-    """Trace decay rate λ ∈ [0, 1)."""
-    trace_gamma: bool = False
-    """Decay traces by γλ (the common convention) instead of the paper's λ."""
+    lam: float = hp(0.9, "Trace decay rate λ ∈ [0, 1).", Range(0.0, 1.0, high_inclusive=False))
+    trace_gamma: bool = hp(False, "Decay traces by γλ (the common convention) instead of the paper's λ.")
 
 
 @dataclass(kw_only=True)
 class LSPIConfig(Common):
     """LSPI interleaved with online collection: one LSTD-Q + improvement step after each trajectory."""
 
-    ridge: float = 1e-6
-    """Ridge added to A's diagonal, guarding against a singular A early on."""
-
-
-def _field_docs(*classes: type) -> dict[str, str]:
-    """The string literal under each dataclass field (the one-line docs above), read from the source."""
-    import ast
-    import inspect
-
-    docs: dict[str, str] = {}
-    for cls in classes:
-        body = ast.parse(inspect.getsource(cls)).body[0]
-        assert isinstance(body, ast.ClassDef)
-        for node, nxt in zip(body.body, body.body[1:], strict=False):
-            if (
-                isinstance(node, ast.AnnAssign)
-                and isinstance(node.target, ast.Name)
-                and isinstance(nxt, ast.Expr)
-                and isinstance(nxt.value, ast.Constant)
-            ):
-                docs[node.target.id] = str(nxt.value.value)
-    return docs
-
-
-FIELD_DOCS: dict[str, str] = _field_docs(Common, ERConfig, TraceConfig, LSPIConfig)
-
-RANGES: dict[str, tuple[float, float, bool, bool]] = {
-    # name: (low, high, low inclusive, high inclusive)
-    "alpha": (0.0, 1.0, False, True),
-    "T": (1, 100_000, True, True),
-    "trajectories": (1, 100_000, True, True),
-    "epsilon0": (0.0, 1.0, True, True),
-    "epsilon_decay": (0.0, 1.0, False, True),
-    "temperature": (0.0, math.inf, False, False),
-    "temperature_decay": (0.0, 1.0, False, True),
-    "beta": (0.0, 1.0, True, True),
-    "easy_mission_steps": (0, 100_000, True, True),
-    "easy_mission_shrink": (0, 100_000, True, True),
-    "eval_every": (1, 100_000, True, True),
-    "N": (1, 10_000, True, True),
-    "updates_per_stage": (1, 10**9, True, True),
-    "lam": (0.0, 1.0, True, False),
-    "prune_cap": (1, 10**9, True, True),
-    "ridge": (0.0, math.inf, True, False),
-}
+    ridge: float = hp(
+        1e-6,
+        "Ridge added to A's diagonal, guarding against a singular A early on.",
+        Range(0.0, math.inf, high_inclusive=False),
+    )
 
 
 MAX_RBF_POINTS = 100
@@ -177,35 +204,26 @@ def _check_rbf_points(points: Any) -> None:
         )
 
 
+def _check_field(f: dataclasses.Field[Any], value: Any) -> None:
+    _check_type(f.name, str(f.type), value)
+    valid, choices = range_of(f), f.metadata.get("choices", ())
+    if valid is not None:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ConfigError(f.name, f"{f.name}: expected a number, got {_shown(value)}")
+        if isinstance(value, float) and math.isnan(value):
+            raise ConfigError(f.name, f"{f.name}: expected a number, got nan")
+        if value not in valid:
+            raise ConfigError(f.name, f"{f.name} = {_shown(value)} is outside {valid}: {doc_of(f)}")
+    if choices and value not in choices:
+        allowed = " or ".join(repr(c) for c in choices)
+        raise ConfigError(f.name, f"{f.name}: expected {allowed}, got {_shown(value)}")
+
+
 def validate(cfg: Common) -> None:
-    """Raise ConfigError naming the first field of the wrong type or outside its range."""
+    """Raise ConfigError naming the first field of the wrong type, outside its range or its choices."""
     for f in dataclasses.fields(cfg):
-        value = getattr(cfg, f.name)
-        _check_type(f.name, str(f.type), value)
-        if f.name in RANGES:
-            lo, hi, lo_in, hi_in = RANGES[f.name]
-            if isinstance(value, bool) or not isinstance(value, int | float):
-                raise ConfigError(f.name, f"{f.name}: expected a number, got {_shown(value)}")
-            if isinstance(value, float) and math.isnan(value):
-                raise ConfigError(f.name, f"{f.name}: expected a number, got nan")
-            ok = (value >= lo if lo_in else value > lo) and (value <= hi if hi_in else value < hi)
-            if not ok:
-                left, right = "[" if lo_in else "(", "]" if hi_in else ")"
-                raise ConfigError(
-                    f.name,
-                    f"{f.name} = {_shown(value)} is outside {left}{lo}, {hi}{right}: {FIELD_DOCS.get(f.name, '')}",
-                )
+        _check_field(f, getattr(cfg, f.name))
     _check_rbf_points(cfg.rbf_points)
-    if cfg.exploration not in ("epsilon", "softmax"):
-        raise ConfigError(
-            "exploration", f"exploration: expected 'epsilon' or 'softmax', got {_shown(cfg.exploration)}"
-        )
-    if isinstance(cfg, ERConfig) and cfg.budget not in ("paper", "fixed"):
-        raise ConfigError("budget", f"budget: expected 'paper' or 'fixed', got {_shown(cfg.budget)}")
-    if isinstance(cfg, ERConfig) and cfg.prune not in ("none", "oldest", "prototypes"):
-        raise ConfigError(
-            "prune", f"prune: expected 'none', 'oldest' or 'prototypes', got {_shown(cfg.prune)}"
-        )
 
 
 # The paper's settings per plant (Section IV); fields not named keep the dataclass defaults.
@@ -292,6 +310,8 @@ def resolve(
 ) -> Common:
     """The full configuration for (algorithm, plant) with overrides applied and validated (``strict``: no
     string is read as a number — for JSON input)."""
+    if plant not in plants.names():
+        raise ConfigError("plant", f"unknown plant {plant!r}; allowed: {list(plants.names())}")
     if algorithm not in ALGORITHMS:
         raise ConfigError("algorithm", f"unknown algorithm {algorithm!r}; allowed: {list(ALGORITHMS)}")
     cls = ALGORITHMS[algorithm].config
@@ -301,6 +321,11 @@ def resolve(
         values[key] = _coerce(cls, key, value, strict)
     cfg = cls(**values)
     validate(cfg)
+    dims = plants.spec(plant).state_dim
+    if cfg.rbf_points is not None and len(cfg.rbf_points) != dims:
+        raise ConfigError(
+            "rbf_points", f"rbf_points: need {dims} values, one per state dimension of the {plant}"
+        )
     return cfg
 
 
@@ -309,14 +334,14 @@ def describe(algorithm: str, plant: str) -> list[dict[str, Any]]:
     cfg = resolve(algorithm, plant)
     out = []
     for f in dataclasses.fields(cfg):
-        lo_hi = RANGES.get(f.name)
+        valid = range_of(f)
         out.append(
             {
                 "name": f.name,
                 "type": str(f.type),
                 "default": getattr(cfg, f.name),
-                "range": None if lo_hi is None else [lo_hi[0], lo_hi[1]],
-                "doc": FIELD_DOCS.get(f.name, ""),
+                "range": None if valid is None else [valid.low, valid.high],
+                "doc": doc_of(f),
             }
         )
     return out

@@ -47,11 +47,10 @@ def evaluate(
         X = np.array(X0, dtype=np.float64)
         total = np.zeros(X.shape[0])
         discount = 1.0
-        qw, rw = spec.reward_state_weights, spec.reward_action_weights
         for _ in range(H):
             idx = approx.greedy(theta, X)
             U = actions[idx]
-            total += discount * -((X * X) @ qw + (U * U) @ rw)
+            total += discount * spec.reward(X, U)
             X = plant.step_batch(X, U)
             discount *= spec.gamma
         return Evaluation(float(total.mean()), total, H)

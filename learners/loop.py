@@ -28,7 +28,6 @@ from learners.plant import Plant
 from learners.pruning import prune
 from learners.rbf import Approximator, RBFGrid
 from learners.traces import TraceLearner
-from plants.heuristics import GoalkeeperGuide
 
 FloatArray = NDArray[np.float64]
 Learner = ERLearner | TraceLearner | LSPILearner
@@ -64,12 +63,6 @@ def build_learner(
         assert isinstance(cfg, LSPIConfig)
         return LSPILearner(cfg, approx, gamma)
     raise ValueError(f"unknown algorithm {algorithm!r}; allowed: {list(ALGORITHMS)}")
-
-
-def _guide_for(name: str) -> Callable[[FloatArray], float] | None:
-    if name == "goalkeeper":
-        return GoalkeeperGuide().action
-    return None
 
 
 class _Emitter(list[Event]):
@@ -114,7 +107,7 @@ class LearningSession:
         self.memory = SampleMemory(self.spec.state_dim, self.spec.action_dim)
         self.eval_plant = eval_plant if eval_plant is not None else plant
         self.eval_states = self.spec.x0_eval if eval_states is None else eval_states
-        self.guide = _guide_for(self.spec.name)
+        self.guide = self.spec.easy_mission_guide
         self.l = 0
         self.k = 0
         self.updates = 0
@@ -148,7 +141,7 @@ class LearningSession:
 
     def _choose(self, x: FloatArray, previous: int, guided: bool) -> tuple[int, bool]:
         if guided and self.guide is not None:
-            return self._nearest_action(self.guide(x)), True
+            return self._nearest_action(self.guide.action(x)), True
         return self.explorer.choose(self.approx.q_values(self.theta, x), previous, self.rng)
 
     def collect(self) -> Trajectory:

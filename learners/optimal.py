@@ -114,7 +114,7 @@ def reference_return(
     X = np.repeat(nodes, m, axis=0)
     U = np.tile(actions, (nodes.shape[0], 1))
     Xn = plant.step_batch(X, U)
-    R = -((X * X) @ spec.reward_state_weights + (U * U) @ spec.reward_action_weights).reshape(-1, m)
+    R = spec.reward(X, U).reshape(-1, m)
     idx, wts = _interp_setup(Xn, low, high, n, wrap0)
     V, iterations = _value_iteration(R, idx, wts, spec.gamma, tol, 100_000)
     X0 = spec.x0_eval if X0 is None else X0
@@ -127,11 +127,11 @@ def reference_return(
         Ucand = np.tile(actions, (S.shape[0], 1))
         nxt = plant.step_batch(cand, Ucand)
         ci, cw = _interp_setup(nxt, low, high, n, wrap0)
-        r_c = -((cand * cand) @ spec.reward_state_weights + (Ucand * Ucand) @ spec.reward_action_weights)
+        r_c = spec.reward(cand, Ucand)
         q = (r_c + spec.gamma * (cw * V[ci]).sum(axis=1)).reshape(-1, m)
         a = np.argmax(q, axis=1)
         U_now = actions[a]
-        total += disc * -((S * S) @ spec.reward_state_weights + (U_now * U_now) @ spec.reward_action_weights)
+        total += disc * spec.reward(S, U_now)
         S = plant.step_batch(S, U_now)
         disc *= spec.gamma
     return Reference(n, float(total.mean()), total, iterations)

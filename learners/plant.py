@@ -11,7 +11,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 import plants
-from plants import manipulator, pendulum
 from plants._env import PlantEnv
 from plants.spec import PlantSpec
 
@@ -67,48 +66,45 @@ class GymPlant(Plant):
 
 
 class CompiledPlant(Plant):
-    """The noiseless pendulum or manipulator, stepped by its compiled kernel (≈20× cheaper than Gymnasium's
-    per-step checks); same numbers as ``GymPlant`` without realism knobs."""
+    """A noiseless plant whose observation is its state (the pendulum, the manipulator), stepped by its
+    compiled model (``PlantEnv.exact_step``) without Gymnasium's per-step checks (4.7 against 17.5 µs a
+    pendulum step on the lab's machine), with the same numbers as ``GymPlant`` without realism knobs
+    (tests/learners/test_compiled_plant.py checks it step for step)."""
 
-    _STEPPERS: ClassVar[dict[str, Any]] = {"pendulum": pendulum, "manipulator": manipulator}
     batched = True
 
     def __init__(self, name: str, **params: float) -> None:
-        if name not in self._STEPPERS:
-            raise ValueError(f"no compiled stepper for {name!r}; allowed: {list(self._STEPPERS)}")
-        module = self._STEPPERS[name]
-        self.spec = plants.spec(name)
-        self._module = module
-        self.params = module.params_with(plants.Realism(), **params)
+        env = plants.make(name, **params)
+        if not env.steps_exactly:
+            exact = [n for n in plants.names() if plants.make(n).steps_exactly]
+            raise ValueError(f"no compiled stepper for {name!r}; allowed: {exact}")
+        self.env = env
+        self.spec = env.spec_
         self._x = np.zeros(self.spec.state_dim)
-        self._out = np.zeros(self.spec.state_dim)
-        self._qw = self.spec.reward_state_weights
-        self._rw = self.spec.reward_action_weights
+        self._obs = np.zeros(self.spec.state_dim)
 
     def reset(self, rng: np.random.Generator, state: FloatArray | None = None) -> FloatArray:
         if state is None:
             self._x = rng.uniform(self.spec.state_low, self.spec.state_high)
         else:
             self._x = np.asarray(state, dtype=np.float64).copy()
-        return self._x.copy()
+        # as the env: the model runs on the state, the learner sees it wrapped and bounded
+        self._obs = self.env.wrap_and_bound(self._x)
+        return self._obs.copy()
 
     def step(self, u: FloatArray) -> tuple[FloatArray, float, bool, dict[str, Any]]:
-        x = self._x
-        reward = -float(x @ (self._qw * x) + u @ (self._rw * u))
-        if self.spec.action_dim == 1:
-            self._module.step(x, float(u[0]), self.params, self._out)
-        else:
-            self._module.step(x, u, self.params, self._out)
-        self._x = self._out.copy()
-        return self._x.copy(), reward, False, {}
+        reward = float(self.spec.reward(self._obs, u))
+        self._x = self.env.exact_step(self._x, u)
+        self._obs = self.env.wrap_and_bound(self._x)
+        return self._obs.copy(), reward, False, {}
 
     def step_batch(self, X: FloatArray, U: FloatArray) -> FloatArray:
-        kernel = self._module.step_batch_kernel
-        return kernel(np.ascontiguousarray(X), np.ascontiguousarray(U.reshape(X.shape[0], -1)), self.params)
+        return self.env.step_batch(X, U)
 
 
 def simulated(name: str, realism: plants.Realism | None = None) -> Plant:
     """The fastest exact simulator for a plant: compiled where there are no realism knobs."""
-    if realism is None and name in CompiledPlant._STEPPERS:
+    env = plants.make(name, realism=realism)
+    if realism is None and env.steps_exactly:
         return CompiledPlant(name)
-    return GymPlant(plants.make(name, realism=realism))
+    return GymPlant(env)

@@ -1,14 +1,17 @@
-"""The Gymnasium base class the three plants share: validation, clipping, delay, sensor noise, reward."""
+"""The Gymnasium base class the three plants share: validation, clipping, delay, sensor noise, reward,
+physical parameters, and the exact (noiseless) stepping that evaluations and the compiled simulator use."""
 
 from __future__ import annotations
 
 from collections import deque
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
 
+from plants._kernels import as_params, wrap_and_bound
 from plants.spec import FloatArray, PlantSpec
 
 
@@ -41,6 +44,35 @@ class Realism:
             raise ValueError(f"mismatch must be < 1 (a relative spread), got {self.mismatch}")
 
 
+@dataclass(frozen=True)
+class Parameters:
+    """A plant's physical parameters: their defaults, their order in the vector the compiled step functions
+    take, and which of them the ``mismatch`` knob perturbs."""
+
+    plant: str
+    defaults: Mapping[str, float]
+    order: tuple[str, ...]
+    physical: tuple[str, ...]
+    """The parameters a real rig could differ in (not g, not the friction knobs, not the limits)."""
+
+    def vector(
+        self, realism: Realism, rng: np.random.Generator | None = None, **overrides: float
+    ) -> np.ndarray:
+        """The parameter vector for the given realism knobs and explicit overrides."""
+        values = dict(self.defaults)
+        values["coulomb"] = realism.coulomb_friction
+        values["stiction"] = max(realism.stiction, realism.coulomb_friction)
+        if realism.mismatch > 0:
+            rng = rng if rng is not None else np.random.default_rng(0)
+            for name in self.physical:
+                values[name] *= 1.0 + realism.mismatch * float(rng.uniform(-1.0, 1.0))
+        for name, value in overrides.items():
+            if name not in values:
+                raise ValueError(f"unknown {self.plant} parameter {name!r}; allowed: {sorted(values)}")
+            values[name] = float(value)
+        return as_params(values, self.order)
+
+
 def check_vector(name: str, value: Any, size: int) -> FloatArray:
     """A finite float64 vector of the given size, or ValueError naming what is wrong."""
     try:
@@ -55,21 +87,37 @@ def check_vector(name: str, value: Any, size: int) -> FloatArray:
 
 
 class PlantEnv(gym.Env[FloatArray, FloatArray]):
-    """Shared mechanics; subclasses supply the physics (``_advance``), the first state and the observation."""
+    """Shared mechanics; subclasses supply the physics (``_advance``), the first state and the observation.
+
+    A plant whose observation is its whole state supplies ``_exact_step`` (its compiled step, noiseless and
+    without delay) and sets ``steps_exactly``: it then steps many states at once (``step_batch``) and runs
+    as ``learners.CompiledPlant``."""
 
     metadata = {  # noqa: RUF012 (Gymnasium declares it an instance attribute)
         "render_modes": ["rgb_array"],
         "render_fps": 25,
     }
     spec_: ClassVar[PlantSpec]
+    parameters: ClassVar[Parameters | None] = None
+    """The physical parameters ``params`` is built from (None: the plant sets up its own)."""
+    steps_exactly: ClassVar[bool] = False
+    """Whether ``exact_step`` and ``step_batch`` exist (the observation determines the next state)."""
 
-    def __init__(self, *, realism: Realism | None = None, render_mode: str | None = None) -> None:
+    def __init__(
+        self, *, realism: Realism | None = None, render_mode: str | None = None, **params: float
+    ) -> None:
         spec = self.spec_
         self.realism = realism or Realism()
+        if self.parameters is not None:
+            # a fixed seed: a mismatched plant is the same plant every time it is made
+            self.params = self.parameters.vector(self.realism, np.random.default_rng(12345), **params)
+        elif params:
+            raise ValueError(f"{spec.name} takes no physical parameters, got {sorted(params)}")
         noise = np.broadcast_to(
             np.asarray(self.realism.sensor_noise, dtype=np.float64), (spec.state_dim,)
         ).copy()
         self._noise = noise
+        self._wraps = np.array(spec.wraps, dtype=np.bool_)
         self.render_mode = render_mode
         self.observation_space = gym.spaces.Box(spec.state_low, spec.state_high, dtype=np.float64)
         self.action_space = gym.spaces.Box(spec.action_low, spec.action_high, dtype=np.float64)
@@ -102,6 +150,32 @@ class PlantEnv(gym.Env[FloatArray, FloatArray]):
     def _done(self) -> tuple[bool, dict[str, Any]]:
         return False, {}
 
+    def _exact_step(self, x: FloatArray, u: FloatArray, out: FloatArray) -> None:
+        """The next state from x under u, written to ``out`` (plants with ``steps_exactly``)."""
+        raise ValueError(f"{self.spec_.name}: no exact stepping from observations")
+
+    def _step_batch(self, X: FloatArray, U: FloatArray) -> FloatArray:
+        out = np.empty_like(X)
+        for i in range(X.shape[0]):
+            self._exact_step(X[i], U[i], out[i])
+        return out
+
+    # --- exact stepping (no noise, no delay) --------------------------------------------------------
+    def exact_step(self, x: FloatArray, u: FloatArray) -> FloatArray:
+        """x_{k+1} from x_k under u_k by the model alone: equal to ``step`` without realism knobs."""
+        out = np.empty(self.spec_.state_dim)
+        self._exact_step(x, u, out)
+        return out
+
+    def step_batch(self, X: FloatArray, U: FloatArray) -> FloatArray:
+        """Step many states at once (no noise, no delay); equal to single noiseless steps."""
+        spec = self.spec_
+        X = np.ascontiguousarray(X, dtype=np.float64).reshape(-1, spec.state_dim)
+        U = np.ascontiguousarray(U, dtype=np.float64).reshape(-1, spec.action_dim)
+        if X.shape[0] != U.shape[0]:
+            raise ValueError(f"step_batch: {X.shape[0]} states but {U.shape[0]} actions")
+        return self._step_batch(X, U)
+
     # --- Gymnasium API ------------------------------------------------------------------------------
     @property
     def state(self) -> FloatArray:
@@ -130,8 +204,7 @@ class PlantEnv(gym.Env[FloatArray, FloatArray]):
         u_req = check_vector("action", action, spec.action_dim)
         u = np.clip(u_req, spec.action_low, spec.action_high)
         clipped = bool(np.any(u != u_req))
-        obs = self._obs
-        reward = -float(obs @ (spec.reward_state_weights * obs) + u @ (spec.reward_action_weights * u))
+        reward = float(spec.reward(self._obs, u))
         self._pending.append(u)
         u_acting = self._pending.popleft()
         extra = self._advance(u_acting)
@@ -152,15 +225,9 @@ class PlantEnv(gym.Env[FloatArray, FloatArray]):
         obs = self._observe_true()
         if np.any(self._noise > 0):
             obs = obs + self.np_random.normal(0.0, 1.0, obs.shape) * self._noise
-        return self._wrap_and_bound(obs)
+        return self.wrap_and_bound(obs)
 
-    def _wrap_and_bound(self, obs: FloatArray) -> FloatArray:
+    def wrap_and_bound(self, obs: FloatArray) -> FloatArray:
+        """What is observed of a state: angles wrapped to [low, high), the other dimensions saturated."""
         spec = self.spec_
-        out = obs.copy()
-        for d, wraps in enumerate(spec.wraps):
-            lo, hi = spec.state_low[d], spec.state_high[d]
-            if wraps:
-                out[d] = (out[d] - lo) % (hi - lo) + lo
-            else:
-                out[d] = min(max(out[d], lo), hi)
-        return out
+        return wrap_and_bound(np.asarray(obs, dtype=np.float64), spec.state_low, spec.state_high, self._wraps)

@@ -21,6 +21,18 @@ def clip(value: float, low: float, high: float) -> float:
     return min(max(value, low), high)
 
 
+@numba.njit(cache=True)
+def wrap_and_bound(obs: np.ndarray, low: np.ndarray, high: np.ndarray, wraps: np.ndarray) -> np.ndarray:
+    """A copy of obs with the dimensions marked in ``wraps`` wrapped to [low, high), the others clipped."""
+    out = obs.copy()
+    for d in range(out.shape[0]):
+        if wraps[d]:
+            out[d] = (out[d] - low[d]) % (high[d] - low[d]) + low[d]
+        else:
+            out[d] = min(max(out[d], low[d]), high[d])
+    return out
+
+
 @numba.njit(cache=True, inline="always")
 def friction_torque(
     velocity: float, driving: float, coulomb: float, stiction: float, v_stribeck: float

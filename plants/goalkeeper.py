@@ -75,6 +75,20 @@ HALF_FOV = PI / 4
 ARM_LIMIT = PI / 2
 MAX_TORQUE = 0.3
 
+
+@dataclass(frozen=True, kw_only=True)
+class GoalkeeperGuide:
+    """The heuristic that leads the first phase of an easy mission: turn the arm towards the ball."""
+
+    gain: float = 3.0
+    """Torque per rad of ball angle, Nm/rad."""
+    max_torque: float = 0.3
+    """Torque limit, Nm."""
+
+    def action(self, x: FloatArray) -> float:
+        return float(np.clip(self.gain * x[0], -self.max_torque, self.max_torque))
+
+
 SPEC = PlantSpec(
     name="goalkeeper",
     title="Robotic soccer goalkeeper with a camera",
@@ -96,6 +110,8 @@ SPEC = PlantSpec(
     x0_eval=np.array([[b, a] for b in (-0.3, -0.1, 0.0, 0.1, 0.3) for a in (-0.4, 0.0, 0.4)]),
     rbf_points=(4, 4),
     episodic=True,
+    easy_mission_guide=GoalkeeperGuide(),
+    has_camera=True,
     source="Adam, Buşoniu, Babuška, Section IV-C; geometry and motor chosen here (see plants/goalkeeper.py)",
     extra={"arm_length": 0.2, "camera_arm": 0.05, "goal_half_width": 0.2, "frame": [160, 120]},
 )
@@ -304,7 +320,7 @@ class GoalkeeperEnv(PlantEnv):
         return np.array([self._theta_b, self._arm[0]])
 
     def _measure(self) -> FloatArray:
-        return self._wrap_and_bound(self._observe_true())
+        return self.wrap_and_bound(self._observe_true())
 
     def _render_frame(self) -> np.ndarray:
         cx, cy = self.camera_position()
@@ -331,8 +347,8 @@ class GoalkeeperEnv(PlantEnv):
     def render(self) -> np.ndarray:
         return self._frame.copy()
 
-    def step_batch(self, X: FloatArray, U: FloatArray) -> FloatArray:
+    def _exact_step(self, x: FloatArray, u: FloatArray, out: FloatArray) -> None:
         raise ValueError(
             "goalkeeper: the reduced state [θ_b, θ1] does not determine the next state (the ball's "
-            "position and speed are hidden), so batch stepping from reduced states is not defined"
+            "position and speed are hidden), so exact stepping from reduced states is not defined"
         )

@@ -47,8 +47,8 @@ from typing import Any, ClassVar
 import numba
 import numpy as np
 
-from plants._env import PlantEnv, Realism
-from plants._kernels import as_params, clip, friction_torque, wrap_angle
+from plants._env import Parameters, PlantEnv, Realism
+from plants._kernels import clip, friction_torque, wrap_angle
 from plants.spec import FloatArray, PlantSpec, arr
 
 PI = math.pi
@@ -77,7 +77,12 @@ DEFAULT_PARAMS: dict[str, float] = {
     "stiction": 0.0,
     "v_stribeck": 0.1,
 }
-_PHYSICAL = ("l1", "m1", "m2", "I1", "I2", "c1", "c2", "b1", "b2")
+PARAMETERS = Parameters(
+    "manipulator",
+    DEFAULT_PARAMS,
+    PARAM_ORDER,
+    physical=("l1", "m1", "m2", "I1", "I2", "c1", "c2", "b1", "b2"),
+)
 
 _ANGLES = tuple(k * PI / 3 for k in range(-3, 4))
 SPEC = PlantSpec(
@@ -183,34 +188,20 @@ def step_batch_kernel(X: np.ndarray, U: np.ndarray, p: np.ndarray) -> np.ndarray
 
 
 def params_with(realism: Realism, rng: np.random.Generator | None = None, **overrides: float) -> np.ndarray:
-    values = dict(DEFAULT_PARAMS)
-    values["coulomb"] = realism.coulomb_friction
-    values["stiction"] = max(realism.stiction, realism.coulomb_friction)
-    if realism.mismatch > 0:
-        rng = rng if rng is not None else np.random.default_rng(0)
-        for name in _PHYSICAL:
-            values[name] *= 1.0 + realism.mismatch * float(rng.uniform(-1.0, 1.0))
-    for name, value in overrides.items():
-        if name not in values:
-            raise ValueError(f"unknown manipulator parameter {name!r}; allowed: {sorted(values)}")
-        values[name] = float(value)
-    return as_params(values, PARAM_ORDER)
+    """The parameter vector for a plant with the given realism knobs and explicit overrides."""
+    return PARAMETERS.vector(realism, rng, **overrides)
 
 
 class ManipulatorEnv(PlantEnv):
     """Gymnasium environment of the two-link manipulator (see the module docstring)."""
 
     spec_: ClassVar[PlantSpec] = SPEC
+    parameters = PARAMETERS
+    steps_exactly = True
     metadata = {  # noqa: RUF012 (Gymnasium declares it an instance attribute)
         "render_modes": ["rgb_array"],
         "render_fps": 20,
     }
-
-    def __init__(
-        self, *, realism: Realism | None = None, render_mode: str | None = None, **params: float
-    ) -> None:
-        super().__init__(realism=realism, render_mode=render_mode)
-        self.params = params_with(self.realism, np.random.default_rng(12345), **params)
 
     def _advance(self, u: FloatArray) -> dict[str, Any]:
         out = np.empty(4)
@@ -219,10 +210,8 @@ class ManipulatorEnv(PlantEnv):
         self._x = out
         return {"velocity_limit": bool(limit)}
 
-    def step_batch(self, X: FloatArray, U: FloatArray) -> FloatArray:
-        """Step many states at once (no noise, no delay); equal to single noiseless steps."""
-        X = np.ascontiguousarray(X, dtype=np.float64).reshape(-1, 4)
-        U = np.ascontiguousarray(U, dtype=np.float64).reshape(-1, 2)
-        if X.shape[0] != U.shape[0]:
-            raise ValueError(f"step_batch: {X.shape[0]} states but {U.shape[0]} actions")
+    def _exact_step(self, x: FloatArray, u: FloatArray, out: FloatArray) -> None:
+        step(x, np.ascontiguousarray(u), self.params, out)
+
+    def _step_batch(self, X: FloatArray, U: FloatArray) -> FloatArray:
         return step_batch_kernel(X, U, self.params)

@@ -47,13 +47,14 @@ between its model and its rig), sensor noise, actuation delay, parameter mismatc
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import Any, ClassVar
 
 import numba
 import numpy as np
 
-from plants._env import PlantEnv, Realism
-from plants._kernels import as_params, clip, friction_torque, wrap_angle
+from plants._env import Parameters, PlantEnv, Realism
+from plants._kernels import clip, friction_torque, wrap_angle
 from plants.spec import FloatArray, PlantSpec, arr
 
 PI = math.pi
@@ -83,7 +84,70 @@ DEFAULT_PARAMS: dict[str, float] = {
     "v_stribeck": 0.1,
     "max_velocity": MAX_VELOCITY,
 }
-_PHYSICAL = ("m", "l", "b", "K", "R", "J")
+PARAMETERS = Parameters("pendulum", DEFAULT_PARAMS, PARAM_ORDER, physical=("m", "l", "b", "K", "R", "J"))
+
+
+@dataclass(frozen=True, kw_only=True)
+class PendulumReacher:
+    """Brings the pendulum (approximately) to a target state by energy shaping.
+
+    The motor cannot hold the weight away from the vertical (max torque K·3/R = 0.017 Nm < m g l = 0.023 Nm),
+    so the controller pumps or drains energy until the pendulum's energy equals the target's, then lets it
+    swing until it passes the target within tolerance. ``reached`` says when to hand over.
+    """
+
+    target: tuple[float, float]
+    """Target [θ, θ̇] (rad, rad/s)."""
+    gain: float = 2000.0
+    """Energy-error gain, V per J."""
+    angle_tolerance: float = 0.15
+    """How close θ must come to the target, rad."""
+    velocity_tolerance: float = 1.5
+    """How close θ̇ must come to the target, rad/s."""
+
+    def action(self, x: FloatArray) -> float:
+        u_max = MAX_VOLTAGE
+        e_target = energy(np.asarray(self.target))
+        e = energy(x)
+        velocity = float(x[1])
+        if self.target[1] == 0.0:
+            direction = math.copysign(1.0, velocity) if abs(velocity) > 1e-3 else 1.0
+            return float(np.clip(self.gain * (e_target - e) * direction, -u_max, u_max))
+        # A target that rotates: pump only along the wanted sense, brake rotation the other way.
+        wanted = math.copysign(1.0, self.target[1])
+        over_the_top = e > energy(np.zeros(2))
+        if over_the_top and velocity * wanted < 0:
+            return -math.copysign(u_max, velocity)
+        if velocity * wanted >= 0:
+            return float(np.clip(self.gain * (e_target - e) * wanted, -u_max, u_max))
+        return 0.0
+
+    def reached(self, x: FloatArray) -> bool:
+        dtheta = (x[0] - self.target[0] + math.pi) % (2 * math.pi) - math.pi
+        return abs(dtheta) <= self.angle_tolerance and abs(x[1] - self.target[1]) <= self.velocity_tolerance
+
+
+def random_excitation(
+    rng: np.random.Generator, *, ts: float, u_max: float = 3.0, max_interval: float = 0.4
+) -> FloatArray:
+    """The paper's way to reach random starting states on the real rig: u1 = ±u_max for a random
+    interval, then −u1 for another random interval. Returns the action sequence (one value per sample)."""
+    first = int(rng.integers(1, max(2, round(max_interval / ts))))
+    second = int(rng.integers(1, max(2, round(max_interval / ts))))
+    u1 = u_max if rng.random() < 0.5 else -u_max
+    return np.concatenate([np.full(first, u1), np.full(second, -u1)])
+
+
+class PendulumRigStart:
+    """The real pendulum's starts (paper IV-A3): ±u_max excitation for a random start, the energy reacher
+    for an evaluation state. The lab drives the rig with these; the rig needs no procedure of its own."""
+
+    def excitation(self, rng: np.random.Generator, *, ts: float) -> FloatArray:
+        return random_excitation(rng, ts=ts, u_max=MAX_VOLTAGE)
+
+    def reacher(self, target: FloatArray) -> PendulumReacher:
+        return PendulumReacher(target=(float(target[0]), float(target[1])))
+
 
 SPEC = PlantSpec(
     name="pendulum",
@@ -109,6 +173,7 @@ SPEC = PlantSpec(
     x0_eval_real=np.array([[-PI / 2, 0.0], [0.0, -2 * PI], [PI / 2, 0.0], [0.0, 2 * PI]]),
     rbf_points=(11, 11),
     source="Adam, Buşoniu, Babuška, Section IV-A; J from the ApproxRL toolbox (ipsetup)",
+    rig_start=PendulumRigStart(),
     extra={"mass": MASS, "length": LENGTH, "inertia": INERTIA},
 )
 
@@ -153,18 +218,7 @@ def step_batch_kernel(X: np.ndarray, U: np.ndarray, p: np.ndarray) -> np.ndarray
 
 def params_with(realism: Realism, rng: np.random.Generator | None = None, **overrides: float) -> np.ndarray:
     """The parameter vector for a plant with the given realism knobs and explicit overrides."""
-    values = dict(DEFAULT_PARAMS)
-    values["coulomb"] = realism.coulomb_friction
-    values["stiction"] = max(realism.stiction, realism.coulomb_friction)
-    if realism.mismatch > 0:
-        rng = rng if rng is not None else np.random.default_rng(0)
-        for name in _PHYSICAL:
-            values[name] *= 1.0 + realism.mismatch * float(rng.uniform(-1.0, 1.0))
-    for name, value in overrides.items():
-        if name not in values:
-            raise ValueError(f"unknown pendulum parameter {name!r}; allowed: {sorted(values)}")
-        values[name] = float(value)
-    return as_params(values, PARAM_ORDER)
+    return PARAMETERS.vector(realism, rng, **overrides)
 
 
 def energy(x: FloatArray, p: np.ndarray | None = None) -> float:
@@ -177,16 +231,12 @@ class PendulumEnv(PlantEnv):
     """Gymnasium environment of the DC-motor pendulum (see the module docstring)."""
 
     spec_: ClassVar[PlantSpec] = SPEC
+    parameters = PARAMETERS
+    steps_exactly = True
     metadata = {  # noqa: RUF012 (Gymnasium declares it an instance attribute)
         "render_modes": ["rgb_array"],
         "render_fps": 200,
     }
-
-    def __init__(
-        self, *, realism: Realism | None = None, render_mode: str | None = None, **params: float
-    ) -> None:
-        super().__init__(realism=realism, render_mode=render_mode)
-        self.params = params_with(self.realism, np.random.default_rng(12345), **params)
 
     def _advance(self, u: FloatArray) -> dict[str, Any]:
         out = np.empty(2)
@@ -195,10 +245,8 @@ class PendulumEnv(PlantEnv):
         self._x = out
         return {"velocity_limit": bool(limit)}
 
-    def step_batch(self, X: FloatArray, U: FloatArray) -> FloatArray:
-        """Step many states at once (no noise, no delay); equal to single noiseless steps."""
-        X = np.ascontiguousarray(X, dtype=np.float64).reshape(-1, 2)
-        U = np.ascontiguousarray(U, dtype=np.float64).reshape(-1, 1)
-        if X.shape[0] != U.shape[0]:
-            raise ValueError(f"step_batch: {X.shape[0]} states but {U.shape[0]} actions")
+    def _exact_step(self, x: FloatArray, u: FloatArray, out: FloatArray) -> None:
+        step(x, float(u[0]), self.params, out)
+
+    def _step_batch(self, X: FloatArray, U: FloatArray) -> FloatArray:
         return step_batch_kernel(X, U, self.params)

@@ -3,12 +3,38 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
 
 FloatArray = NDArray[np.float64]
+
+
+class Guide(Protocol):
+    """A hand-written controller that leads the first steps of an easy mission (paper IV-C)."""
+
+    def action(self, x: FloatArray) -> float: ...
+
+
+class Reacher(Protocol):
+    """Drives a real plant towards one target state; ``reached`` says when to hand over."""
+
+    def action(self, x: FloatArray) -> float: ...
+
+    def reached(self, x: FloatArray) -> bool: ...
+
+
+class RigStart(Protocol):
+    """How the lab itself brings a real rig to a trial's start when the rig cannot be placed there."""
+
+    def excitation(self, rng: np.random.Generator, *, ts: float) -> FloatArray:
+        """The actions that take the plant to a random start (one per sample)."""
+        ...
+
+    def reacher(self, target: FloatArray) -> Reacher:
+        """A controller that takes the plant to ``target`` (an evaluation start)."""
+        ...
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -61,6 +87,14 @@ class PlantSpec:
     """The paper's RBF grid, points per observation dimension."""
     episodic: bool = False
     """True where a trial ends on its own (a goalkeeper shot is caught or passes)."""
+    easy_mission_guide: Guide | None = None
+    """The controller that leads an easy mission's first steps (paper IV-C), or None where there is none."""
+    rig_start: RigStart | None = None
+    """How the lab drives a real rig to a start without teleporting it (the pendulum's excitation and
+    energy reacher, paper IV-A3); None: the rig's own ``prepare`` sets up each trial (a new shot, a random
+    pose)."""
+    has_camera: bool = False
+    """Whether a real rig streams camera frames (the goalkeeper's)."""
     source: str = ""
     """Where the numbers come from."""
     extra: dict[str, Any] = field(default_factory=dict)
@@ -77,6 +111,16 @@ class PlantSpec:
     @property
     def n_actions(self) -> int:
         return int(self.actions.shape[0])
+
+    @property
+    def rig_reaches_eval_states(self) -> bool:
+        """Whether a real rig that cannot teleport still starts from the evaluation states: the lab drives
+        it there (``rig_start``), or each trial is set up by the rig itself (an episodic shot)."""
+        return self.rig_start is not None or self.episodic
+
+    def reward(self, x: FloatArray, u: FloatArray) -> Any:
+        """r = −xᵀ Q_rew x − uᵀ R_rew u for one state and action (a float) or for rows of X and U (an array)."""
+        return -((x * x) @ self.reward_state_weights + (u * u) @ self.reward_action_weights)
 
     def validate_actions(self, actions: FloatArray) -> FloatArray:
         """Check a discrete action set against the plant's bounds; return it as a (M, action_dim) array."""
@@ -128,6 +172,12 @@ class PlantSpec:
             "x0_eval_real": None if self.x0_eval_real is None else self.x0_eval_real.tolist(),
             "rbf_points": list(self.rbf_points),
             "episodic": self.episodic,
+            "capabilities": {
+                "easy_mission_guide": self.easy_mission_guide is not None,
+                "rig_start": "lab drives" if self.rig_start is not None else "rig prepares",
+                "rig_reaches_eval_states": self.rig_reaches_eval_states,
+                "camera": self.has_camera,
+            },
             "source": self.source,
             "extra": self.extra,
         }

@@ -3,13 +3,16 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Literal, get_args
 
 import numpy as np
 from numpy.typing import NDArray
 
 PAUSE_CAUSES = ("user", "rig", "rig_offline", "rig_conflict", "estop")
-SESSION_STATUSES = ("created", "queued", "running", "paused", "finished", "stopped", "failed", "interrupted")
+SessionStatus = Literal[
+    "created", "queued", "running", "paused", "finished", "stopped", "failed", "interrupted"
+]
+SESSION_STATUSES: tuple[SessionStatus, ...] = get_args(SessionStatus)
 
 
 @dataclass

@@ -6,9 +6,10 @@ from typing import Annotated
 
 from fastapi import Depends, Path, Query, Request
 
+from backend.api.errors import not_found
 from backend.config import Settings
 from backend.state import LabState
-from storage import Repository
+from storage import ExperimentRecord, NotFoundError, Repository, SessionRecord, Snapshot
 
 
 def get_lab_state(request: Request) -> LabState:
@@ -41,3 +42,33 @@ Offset = Annotated[int, Query(ge=0, le=MAX_INT)]
 Since = Annotated[int, Query(ge=-1, le=MAX_INT, description="only points after this trajectory index")]
 OptionalIndex = Annotated[int | None, Query(ge=0, le=MAX_INT)]
 OptionalExperiment = Annotated[int | None, Query(ge=1, le=MAX_INT)]
+
+
+def session_or_404(session_id: SessionId, repo: RepoDep) -> SessionRecord:
+    try:
+        return repo.get_session(session_id)
+    except NotFoundError as exc:
+        not_found(str(exc))
+
+
+SessionDep = Annotated[SessionRecord, Depends(session_or_404)]
+"""The session named by the path's ``session_id``, or 404."""
+
+
+def experiment_or_404(experiment_id: ExperimentId, repo: RepoDep) -> ExperimentRecord:
+    try:
+        return repo.get_experiment(experiment_id)
+    except NotFoundError as exc:
+        not_found(str(exc))
+
+
+ExperimentDep = Annotated[ExperimentRecord, Depends(experiment_or_404)]
+"""The experiment named by the path's ``experiment_id``, or 404."""
+
+
+def snapshot_or_404(repo: Repository, session: SessionRecord, l: int | None = None) -> Snapshot:
+    """The session's snapshot after trajectory l (default: the latest), or 404."""
+    snap = repo.latest_snapshot(session.id) if l is None else repo.snapshot_at(session.id, l)
+    if snap is None:
+        not_found(f"session {session.id} has no policy snapshot" + ("" if l is None else f" at l = {l}"))
+    return snap

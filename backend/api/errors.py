@@ -14,6 +14,11 @@ def invalid(field: tuple[str, ...], message: str) -> NoReturn:
     )
 
 
+def invalid_query(message: str) -> NoReturn:
+    """422 for a query parameter whose value its type allows but the resource does not."""
+    raise HTTPException(status_code=422, detail=[{"loc": ["query"], "msg": message, "type": "value_error"}])
+
+
 def not_found(message: str) -> NoReturn:
     raise HTTPException(status_code=404, detail=message)
 

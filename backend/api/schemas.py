@@ -2,9 +2,14 @@
 
 from __future__ import annotations
 
+from types import SimpleNamespace
 from typing import Any
 
 from pydantic import BaseModel, ConfigDict, Field, JsonValue
+
+import plants
+from backend.services.session_status import Action, allowed_actions
+from storage import ExperimentRecord, SessionRecord
 
 PLANTS: list[JsonValue] = ["pendulum", "manipulator", "goalkeeper"]
 ALGORITHMS: list[JsonValue] = [
@@ -103,6 +108,8 @@ class ExperimentCreate(BaseModel):
 
 
 class Progress(BaseModel):
+    model_config = ConfigDict(from_attributes=True)
+
     trajectories: int
     total_trajectories: int
     samples: int
@@ -113,6 +120,8 @@ class Progress(BaseModel):
 
 
 class SessionOut(BaseModel):
+    model_config = ConfigDict(from_attributes=True)
+
     id: int
     experiment_id: int | None
     plant: str
@@ -131,6 +140,18 @@ class SessionOut(BaseModel):
         "by themselves when the rig is back), estop",
     )
     progress: Progress
+    actions: list[Action] = Field(description="what the session's status allows now (POST …/start, …)")
+
+    @classmethod
+    def of(cls, rec: SessionRecord) -> SessionOut:
+        """The stored session with what follows from it: its progress and the actions allowed now."""
+        progress = SimpleNamespace(
+            **vars(rec),
+            total_trajectories=int(rec.config.get("trajectories", 0)),
+            interaction_seconds=rec.samples * plants.spec(rec.plant).ts,
+        )
+        view = SimpleNamespace(**vars(rec), progress=progress, actions=allowed_actions(rec.status))
+        return cls.model_validate(view)
 
 
 class SessionPage(BaseModel):
@@ -140,6 +161,8 @@ class SessionPage(BaseModel):
 
 
 class ExperimentOut(BaseModel):
+    model_config = ConfigDict(from_attributes=True)
+
     id: int
     name: str
     plant: str
@@ -148,6 +171,10 @@ class ExperimentOut(BaseModel):
     params: dict[str, Any]
     created_at: float
     sessions: list[SessionOut]
+
+    @classmethod
+    def of(cls, exp: ExperimentRecord, sessions: list[SessionRecord]) -> ExperimentOut:
+        return cls.model_validate(SimpleNamespace(**vars(exp), sessions=[SessionOut.of(s) for s in sessions]))
 
 
 class RigStateOut(BaseModel):

@@ -11,8 +11,7 @@ from typing import Any
 
 from backend.reproduction.lab import LabClient, LabError
 from backend.reproduction.suites import Suite
-
-FINAL = ("finished", "stopped", "failed")
+from backend.services.session_status import FINAL
 
 
 def _bar(done: int, total: int, width: int = 30) -> str:

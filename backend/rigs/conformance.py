@@ -206,7 +206,7 @@ def _run_obligations(
         wire.control("arm")
     if can_teleport:
         wire.control("prepare", state=[0.0] * spec.state_dim)
-    elif spec.name != "pendulum":
+    elif spec.rig_start is None:
         wire.control("prepare")
     started, reply = wire.control("start")
     if not started:

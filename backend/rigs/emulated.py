@@ -79,9 +79,7 @@ class EmulatedRig:
         self._answered = threading.Event()  # the action for the latest state has arrived
         self._session = session
         self._state_pub = session.declare_publisher(self.keys["state"])
-        self._camera_pub = (
-            session.declare_publisher(self.keys["camera"]) if self.spec.name == "goalkeeper" else None
-        )
+        self._camera_pub = session.declare_publisher(self.keys["camera"]) if self.spec.has_camera else None
         self._subs = [
             session.declare_subscriber(self.keys["action"], self._on_action),
             session.declare_queryable(self.keys["info"], self._on_info),

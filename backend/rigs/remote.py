@@ -27,7 +27,6 @@ import plants
 from backend.rigs import protocol as p
 from backend.rigs.realtime import RealtimeScheduling
 from learners.plant import Plant
-from plants.heuristics import PendulumReacher, random_excitation
 
 
 class RigError(RuntimeError):
@@ -281,7 +280,7 @@ class RemotePlant(Plant):
         if place:
             assert state is not None
             self.command("prepare", state=[float(v) for v in state])
-        elif self.spec.name != "pendulum":
+        elif self.spec.rig_start is None:
             self.command("prepare")  # a new shot, or a new random start: the rig's own procedure
         reply = self.command("start")
         self._watchdog_fired = False
@@ -289,14 +288,15 @@ class RemotePlant(Plant):
         msg = self._wait_after(max(int(reply.get("k", -1)), self._latest.k if self._latest else -1))
         self._k, self._x = msg.k, msg.state
         self._in_trial = True
-        if self.spec.name == "pendulum" and not place:
+        starts = self.spec.rig_start
+        if starts is not None and not place:
             self._action_flags = p.ACTION_DRIVE
             if state is None:
-                # the paper's way to random starts on the real rig: ±u_max for random intervals
-                for u in random_excitation(rng, ts=self.spec.ts):
+                # the paper's way to random starts on the real rig (the pendulum's: ±u_max for random intervals)
+                for u in starts.excitation(rng, ts=self.spec.ts):
                     self._drive(np.array([u]))
             else:
-                reacher = PendulumReacher(target=(float(state[0]), float(state[1])))
+                reacher = starts.reacher(state)
                 for _ in range(int(10 / self.spec.ts)):
                     if reacher.reached(self._x):
                         break
@@ -334,9 +334,7 @@ class RemotePlant(Plant):
         if msg.applied is not None and not np.array_equal(msg.applied, u):
             self._applied_differs += 1
         # the reward of the transition the plant really made: the action it applied, not the one sent
-        reward = -float(
-            x @ (self.spec.reward_state_weights * x) + applied @ (self.spec.reward_action_weights * applied)
-        )
+        reward = float(self.spec.reward(x, applied))
         terminated = bool(msg.flags & p.FLAG_TRIAL_ENDED)
         info: dict[str, Any] = {"outcome": msg.outcome, "flags": msg.flags, "k": msg.k}
         if msg.applied is not None:

@@ -18,7 +18,8 @@ from storage import NotFoundError
 if TYPE_CHECKING:
     from backend.state import LabState
 
-FINAL = ("finished", "stopped", "failed")
+from backend.services.session_status import FINAL
+
 AUTO_RESUME = ("rig_offline", "rig_conflict")
 """Pause causes that end by themselves: the rig came back, or its duplicate went away."""
 

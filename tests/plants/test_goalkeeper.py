@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 import plants
-from plants.heuristics import GoalkeeperGuide
+from plants.goalkeeper import GoalkeeperGuide
 
 
 def run_shot(shot: dict[str, object], controller: GoalkeeperGuide | None, seed: int = 0) -> dict[str, object]:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 import plants
-from plants.heuristics import PendulumReacher, random_excitation
+from plants.pendulum import PendulumReacher, random_excitation
 
 
 def test_reacher_brings_the_pendulum_to_each_real_evaluation_state() -> None:

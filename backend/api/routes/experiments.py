@@ -8,32 +8,18 @@ from typing import Annotated, Any
 from fastapi import APIRouter, Query
 from fastapi.responses import StreamingResponse
 
-from backend.api.deps import ExperimentId, LabDep, RepoDep
-from backend.api.errors import invalid, not_found
-from backend.api.routes.sessions import resolve_config, session_out, source_of
+from backend.api.deps import ExperimentDep, LabDep, RepoDep
+from backend.api.errors import invalid
+from backend.api.routes.sessions import resolve_config, source_of
 from backend.api.schemas import CSV, ExperimentCreate, ExperimentOut
 from backend.services.aggregate import aggregate
-from storage import NotFoundError
+from storage import ExperimentRecord, Repository
 
 router = APIRouter(prefix="/experiments", tags=["experiments"])
 
 
-def _out(lab_repo: Any, experiment_id: int) -> ExperimentOut:
-    try:
-        exp = lab_repo.get_experiment(experiment_id)
-    except NotFoundError as exc:
-        not_found(str(exc))
-    sessions = lab_repo.list_sessions(experiment_id=experiment_id, limit=10_000)
-    return ExperimentOut(
-        id=exp.id,
-        name=exp.name,
-        plant=exp.plant,
-        algorithms=exp.algorithms,
-        runs=exp.runs,
-        params=exp.params,
-        created_at=exp.created_at,
-        sessions=[session_out(lab_repo, s) for s in sessions],
-    )
+def _out(repo: Repository, exp: ExperimentRecord) -> ExperimentOut:
+    return ExperimentOut.of(exp, repo.list_sessions(experiment_id=exp.id, limit=10_000))
 
 
 @router.post("", status_code=201, response_model=ExperimentOut)
@@ -71,7 +57,7 @@ def create_experiment(body: ExperimentCreate, lab: LabDep) -> ExperimentOut:
     if body.start:
         for sid in ids:
             lab.pool.submit(sid)
-    return _out(repo, eid)
+    return _out(repo, repo.get_experiment(eid))
 
 
 def _sources(lab: Any, body: ExperimentCreate) -> list[tuple[str, dict[str, Any]]]:
@@ -86,23 +72,19 @@ def _sources(lab: Any, body: ExperimentCreate) -> list[tuple[str, dict[str, Any]
 
 
 @router.get("/{experiment_id}", response_model=ExperimentOut)
-def get_experiment(experiment_id: ExperimentId, repo: RepoDep) -> ExperimentOut:
-    return _out(repo, experiment_id)
+def get_experiment(exp: ExperimentDep, repo: RepoDep) -> ExperimentOut:
+    return _out(repo, exp)
 
 
 @router.get("/{experiment_id}/curves")
 def experiment_curves(
-    experiment_id: ExperimentId,
+    exp: ExperimentDep,
     repo: RepoDep,
     per_run: bool = False,
     points: Annotated[int, Query(ge=0, le=100_000)] = 0,
 ) -> dict[str, Any]:
-    try:
-        exp = repo.get_experiment(experiment_id)
-    except NotFoundError as exc:
-        not_found(str(exc))
-    sessions = repo.list_sessions(experiment_id=experiment_id, limit=10_000)
-    out: dict[str, Any] = {"experiment": experiment_id, "algorithms": {}}
+    sessions = repo.list_sessions(experiment_id=exp.id, limit=10_000)
+    out: dict[str, Any] = {"experiment": exp.id, "algorithms": {}}
     for alg in exp.algorithms:
         runs = [(s.id, s.seed, repo.curve(s.id)) for s in sessions if s.algorithm == alg]
         entry = aggregate([c for _, _, c in runs], points=points)
@@ -113,13 +95,9 @@ def experiment_curves(
 
 
 @router.get("/{experiment_id}/export", response_class=StreamingResponse, responses=CSV)
-def export_experiment(experiment_id: ExperimentId, repo: RepoDep) -> StreamingResponse:
+def export_experiment(exp: ExperimentDep, repo: RepoDep) -> StreamingResponse:
     """Every run's curve as CSV: algorithm, session, seed, l, interaction_time, return."""
-    try:
-        repo.get_experiment(experiment_id)
-    except NotFoundError as exc:
-        not_found(str(exc))
-    sessions = repo.list_sessions(experiment_id=experiment_id, limit=10_000)
+    sessions = repo.list_sessions(experiment_id=exp.id, limit=10_000)
 
     def rows() -> Iterator[str]:
         yield "algorithm,session,seed,l,interaction_time,return\n"
@@ -130,5 +108,5 @@ def export_experiment(experiment_id: ExperimentId, repo: RepoDep) -> StreamingRe
     return StreamingResponse(
         rows(),
         media_type="text/csv",
-        headers={"Content-Disposition": f'attachment; filename="experiment-{experiment_id}.csv"'},
+        headers={"Content-Disposition": f'attachment; filename="experiment-{exp.id}.csv"'},
     )

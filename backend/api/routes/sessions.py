@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
 import numpy as np
 import orjson
@@ -17,81 +17,47 @@ from backend.api.deps import (
     OptionalExperiment,
     OptionalIndex,
     RepoDep,
+    SessionDep,
     SessionId,
     Since,
     TrajectoryIndex,
+    snapshot_or_404,
 )
-from backend.api.errors import conflict, invalid, not_found
-from backend.api.schemas import CSV, Progress, SamplePage, SessionCreate, SessionOut, SessionPage
+from backend.api.errors import conflict, invalid, invalid_query, not_found
+from backend.api.schemas import CSV, SamplePage, SessionCreate, SessionOut, SessionPage
 from backend.lifecycle import lifecycle
 from backend.rigs.protocol import valid_id
 from backend.services import rig_control
 from backend.services.policy_map import policy_map
+from backend.services.session_status import FINAL, Action, refusal
 from backend.state import LabState
 from learners import resolve
 from learners.config import ConfigError
-from storage import NotFoundError, Repository, SessionRecord
+from storage import SessionRecord
 from storage.export import csv_chunks
+from storage.records import SessionStatus
 
 router = APIRouter(prefix="/sessions", tags=["sessions"])
 
-FINAL = ("finished", "stopped", "failed")
 
-
-def session_out(repo: Repository, rec: SessionRecord) -> SessionOut:
-    total = int(rec.config.get("trajectories", 0))
-    ts = plants.spec(rec.plant).ts
-    return SessionOut(
-        id=rec.id,
-        experiment_id=rec.experiment_id,
-        plant=rec.plant,
-        source=rec.source,
-        algorithm=rec.algorithm,
-        seed=rec.seed,
-        status=rec.status,
-        config=rec.config,
-        created_at=rec.created_at,
-        started_at=rec.started_at,
-        finished_at=rec.finished_at,
-        error=rec.error,
-        paused_by=rec.paused_by,
-        progress=Progress(
-            trajectories=rec.trajectories,
-            total_trajectories=total,
-            samples=rec.samples,
-            interaction_seconds=rec.samples * ts,
-            updates=rec.updates,
-            exploration=rec.exploration,
-            latest_return=rec.latest_return,
-        ),
-    )
-
-
-def load(repo: Repository, session_id: int) -> SessionRecord:
-    try:
-        return repo.get_session(session_id)
-    except NotFoundError as exc:
-        not_found(str(exc))
+def allow(action: Action, session: SessionRecord) -> None:
+    """409 unless the session's status allows ``action`` (the status machine: services/session_status)."""
+    reason = refusal(action, session.id, session.status)
+    if reason is not None:
+        conflict(reason)
 
 
 def resolve_config(
     plant: str, algorithm: str, params: dict[str, Any], trajectories: int | None
 ) -> dict[str, Any]:
     """The full configuration, or 422 naming the field that is wrong."""
-    if plant not in plants.names():
-        invalid(("plant",), f"unknown plant {plant!r}; allowed: {list(plants.names())}")
     overrides = dict(params)
     if trajectories is not None:
         overrides["trajectories"] = trajectories
     try:
         cfg = resolve(algorithm, plant, overrides, strict=True)
     except ConfigError as exc:
-        invalid(("algorithm",) if exc.field == "algorithm" else ("params", exc.field), str(exc))
-    if cfg.rbf_points is not None and len(cfg.rbf_points) != plants.spec(plant).state_dim:
-        invalid(
-            ("params", "rbf_points"),
-            f"rbf_points: need {plants.spec(plant).state_dim} values, one per state dimension of the {plant}",
-        )
+        invalid((exc.field,) if exc.field in ("plant", "algorithm") else ("params", exc.field), str(exc))
     return dataclasses.asdict(cfg)
 
 
@@ -121,12 +87,12 @@ def source_of(lab: LabState, plant: str, source: str | dict[str, Any] | None) ->
     can_teleport = bool(info.get("can_teleport", False))
     if teleport and not can_teleport:
         invalid(("source", "teleport"), f"rig {rig_id!r} cannot teleport (its info says can_teleport: false)")
-    if not teleport and plant == "manipulator":
-        # the lab has a procedure to drive the pendulum to a start (IV-A3), and the goalkeeper sets up its
-        # own shots; for the manipulator it has none, so its evaluation starts need a rig that places them
+    if not teleport and not plants.spec(plant).rig_reaches_eval_states:
+        # the lab drives the pendulum to a start (IV-A3) and the goalkeeper sets up its own shots; for the
+        # manipulator it has no procedure, so its evaluation starts need a rig that places them
         invalid(
             ("source", "teleport"),
-            f"rig {rig_id!r}: the lab cannot drive a manipulator to its evaluation states; "
+            f"rig {rig_id!r}: the lab cannot drive a {plant} to its evaluation states; "
             + ("create the session with teleport: true" if can_teleport else "this rig cannot teleport"),
         )
     return f"rig:{rig_id}", {"teleport": teleport}
@@ -143,13 +109,13 @@ def create_session(body: SessionCreate, lab: LabDep) -> SessionOut:
         plant=body.plant, algorithm=body.algorithm, config=config, seed=body.seed, source=source
     )
     lifecycle("session.created", session=sid, plant=body.plant, algorithm=body.algorithm, source=source)
-    return session_out(repo, repo.get_session(sid))
+    return SessionOut.of(repo.get_session(sid))
 
 
 @router.get("", response_model=SessionPage)
 def list_sessions(
     repo: RepoDep,
-    status: str | None = None,
+    status: SessionStatus | None = None,
     plant: str | None = None,
     algorithm: str | None = None,
     experiment: OptionalExperiment = None,
@@ -159,65 +125,58 @@ def list_sessions(
     items = repo.list_sessions(
         status=status, plant=plant, algorithm=algorithm, experiment_id=experiment, offset=offset, limit=limit
     )
-    return SessionPage(items=[session_out(repo, r) for r in items], offset=offset, limit=limit)
+    return SessionPage(items=[SessionOut.of(r) for r in items], offset=offset, limit=limit)
 
 
 @router.get("/{session_id}", response_model=SessionOut)
-def get_session(session_id: SessionId, repo: RepoDep) -> SessionOut:
-    return session_out(repo, load(repo, session_id))
+def get_session(session: SessionDep) -> SessionOut:
+    return SessionOut.of(session)
 
 
 @router.post("/{session_id}/start", response_model=SessionOut)
-def start_session(session_id: SessionId, lab: LabDep) -> SessionOut:
-    rec = load(lab.repo, session_id)
-    if rec.status not in ("created",):
-        conflict(f"session {session_id} is {rec.status}; only a created session can be started (use resume)")
-    lab.pool.submit(session_id)
-    lifecycle("session.started", session=session_id)
-    return session_out(lab.repo, lab.repo.get_session(session_id))
+def start_session(session: SessionDep, lab: LabDep) -> SessionOut:
+    allow("start", session)
+    lab.pool.submit(session.id)
+    lifecycle("session.started", session=session.id)
+    return SessionOut.of(lab.repo.get_session(session.id))
 
 
 @router.post("/{session_id}/resume", response_model=SessionOut)
-def resume_session(session_id: SessionId, lab: LabDep) -> SessionOut:
-    rec = load(lab.repo, session_id)
-    if rec.status not in ("paused", "interrupted"):
-        conflict(f"session {session_id} is {rec.status}; only a paused or interrupted session can be resumed")
-    lab.pool.submit(session_id)
-    lifecycle("session.resumed", session=session_id, by="user")
-    return session_out(lab.repo, lab.repo.get_session(session_id))
+def resume_session(session: SessionDep, lab: LabDep) -> SessionOut:
+    allow("resume", session)
+    lab.pool.submit(session.id)
+    lifecycle("session.resumed", session=session.id, by="user")
+    return SessionOut.of(lab.repo.get_session(session.id))
 
 
 @router.post("/{session_id}/pause", response_model=SessionOut)
-def pause_session(session_id: SessionId, lab: LabDep) -> SessionOut:
-    rec = load(lab.repo, session_id)
-    if rec.status not in ("queued", "running") or not lab.pool.pause(session_id):
-        conflict(f"session {session_id} is {rec.status}; only a queued or running session can be paused")
-    return session_out(lab.repo, lab.repo.get_session(session_id))
+def pause_session(session: SessionDep, lab: LabDep) -> SessionOut:
+    allow("pause", session)
+    if not lab.pool.pause(session.id):
+        conflict(f"session {session.id} has ended meanwhile; there is nothing to pause")
+    return SessionOut.of(lab.repo.get_session(session.id))
 
 
 @router.post("/{session_id}/stop", response_model=SessionOut)
-def stop_session(session_id: SessionId, lab: LabDep) -> SessionOut:
-    rec = load(lab.repo, session_id)
-    if rec.status in FINAL:
-        if rec.source.startswith("rig:") and lab.pool.running_on(rec.source) == session_id:
-            rig_control.stop_session(
-                lab, session_id
-            )  # stopped, but its worker still winds down: the rig is told again
-        conflict(f"session {session_id} is already {rec.status}")
+def stop_session(session: SessionDep, lab: LabDep) -> SessionOut:
+    winding_down = session.source.startswith("rig:") and lab.pool.running_on(session.source) == session.id
+    if session.status in FINAL and winding_down:
+        rig_control.stop_session(
+            lab, session.id
+        )  # stopped, but its worker still winds down: tell the rig again
+    allow("stop", session)
     # the emergency stop: halt the worker, latch the rig safe, mark it stopped — in that order
-    rig_control.stop_session(lab, session_id)
-    return session_out(lab.repo, lab.repo.get_session(session_id))
+    rig_control.stop_session(lab, session.id)
+    return SessionOut.of(lab.repo.get_session(session.id))
 
 
 @router.delete("/{session_id}", status_code=204)
-def delete_session(session_id: SessionId, lab: LabDep) -> None:
-    rec = load(lab.repo, session_id)
-    if rec.status in ("queued", "running"):
-        conflict(f"session {session_id} is {rec.status}; stop it before deleting")
+def delete_session(session: SessionDep, lab: LabDep) -> None:
+    allow("delete", session)
     # stopped, but its worker may still be finishing a step (a learning stage): let it end first
-    if lab.pool.is_active(session_id) and not lab.pool.wait_ended(session_id, timeout=30):
-        conflict(f"session {session_id} is {rec.status} but its worker has not ended yet; try again")
-    lab.repo.delete_session(session_id)
+    if lab.pool.is_active(session.id) and not lab.pool.wait_ended(session.id, timeout=30):
+        conflict(f"session {session.id} is {session.status} but its worker has not ended yet; try again")
+    lab.repo.delete_session(session.id)
 
 
 @router.get("/{session_id}/curve")
@@ -232,17 +191,14 @@ async def get_curve(session_id: SessionId, repo: RepoDep, since: Since = -1) -> 
 
 @router.get("/{session_id}/policy")
 def get_policy(
-    session_id: SessionId,
+    rec: SessionDep,
     repo: RepoDep,
     l: OptionalIndex = None,
     resolution: Annotated[int, Query(ge=2, le=400)] = 50,
     dims: str = "0,1",
     fixed: str | None = None,
 ) -> dict[str, Any]:
-    rec = load(repo, session_id)
-    snap = repo.latest_snapshot(session_id) if l is None else repo.snapshot_at(session_id, l)
-    if snap is None:
-        not_found(f"session {session_id} has no policy snapshot" + ("" if l is None else f" at l = {l}"))
+    snap = snapshot_or_404(repo, rec, l)
     try:
         parts = [int(d) for d in dims.split(",")]
         if len(parts) != 2:
@@ -259,24 +215,17 @@ def get_policy(
             fixed=fixed_values,
         )
     except ValueError as exc:
-        raise_query(str(exc))
+        invalid_query(str(exc))
     return {"l": snap.l, "interaction_time": snap.interaction_time, **out}
 
 
-def raise_query(message: str) -> None:
-    from fastapi import HTTPException
-
-    raise HTTPException(status_code=422, detail=[{"loc": ["query"], "msg": message, "type": "value_error"}])
-
-
 @router.get("/{session_id}/trajectories/{l}")
-def get_trajectory(session_id: SessionId, l: TrajectoryIndex, repo: RepoDep) -> dict[str, Any]:
-    rec = load(repo, session_id)
-    blocks = repo.blocks(session_id, from_l=l, to_l=l)
+def get_trajectory(rec: SessionDep, l: TrajectoryIndex, repo: RepoDep) -> dict[str, Any]:
+    blocks = repo.blocks(rec.id, from_l=l, to_l=l)
     if not blocks:
-        not_found(f"session {session_id} has no trajectory {l}")
+        not_found(f"session {rec.id} has no trajectory {l}")
     b = blocks[0]
-    meta = next((t for t in repo.trajectories(session_id) if t["l"] == l), {})
+    meta = next((t for t in repo.trajectories(rec.id) if t["l"] == l), {})
     ts = plants.spec(rec.plant).ts
     return {
         "l": l,
@@ -296,13 +245,12 @@ def get_trajectory(session_id: SessionId, l: TrajectoryIndex, repo: RepoDep) -> 
 
 @router.get("/{session_id}/samples", response_model=SamplePage)
 def get_samples(
-    session_id: SessionId,
+    rec: SessionDep,
     repo: RepoDep,
     offset: Offset = 0,
     limit: Annotated[int, Query(ge=1, le=100_000)] = 1000,
 ) -> Response:
-    load(repo, session_id)
-    total, arrays = repo.sample_page(session_id, offset, limit)
+    total, arrays = repo.sample_page(rec.id, offset, limit)
     cols = ("k", "l", "tau", "x", "u", "x_next", "r")
     # the arrays encoded straight from numpy (orjson): the route's generic serialization turned up to
     # 100 000 × 8 numbers into Python objects and validated each (166 ms for 60 000 samples)
@@ -316,17 +264,17 @@ def get_samples(
 
 @router.get("/{session_id}/export", response_class=StreamingResponse, responses=CSV)
 def export(
-    session_id: SessionId, repo: RepoDep, format: str = "csv", what: str = "samples"
+    rec: SessionDep,
+    repo: RepoDep,
+    format: Literal["csv", "npz"] = "csv",
+    what: Literal["samples", "curve", "trajectories"] = "samples",
 ) -> StreamingResponse:
-    load(repo, session_id)
     if format != "csv":
-        raise_query(
-            f"format: only 'csv' over HTTP (npz: `erlab export {session_id} --format npz`), got {format!r}"
+        invalid_query(
+            f"format: only 'csv' over HTTP (npz: `erlab export {rec.id} --format npz`), got {format!r}"
         )
-    if what not in ("samples", "curve", "trajectories"):
-        raise_query(f"what: 'samples', 'curve' or 'trajectories', got {what!r}")
     return StreamingResponse(
-        csv_chunks(repo, session_id, what),
+        csv_chunks(repo, rec.id, what),
         media_type="text/csv",
-        headers={"Content-Disposition": f'attachment; filename="session-{session_id}-{what}.csv"'},
+        headers={"Content-Disposition": f'attachment; filename="session-{rec.id}-{what}.csv"'},
     )

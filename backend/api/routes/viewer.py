@@ -10,9 +10,8 @@ from pydantic import BaseModel, ConfigDict, Field
 from starlette.concurrency import run_in_threadpool
 
 import plants
-from backend.api.deps import LabDep, SessionId
+from backend.api.deps import LabDep, SessionDep, snapshot_or_404
 from backend.api.errors import invalid, not_found
-from backend.api.routes.sessions import load
 from backend.services.rollout import greedy_rollout
 
 router = APIRouter(tags=["viewer"])
@@ -37,8 +36,8 @@ async def viewer_info(lab: LabDep) -> dict[str, Any]:
 
 
 @router.post("/sessions/{session_id}/view")
-def view_session(session_id: SessionId, body: ViewRequest, lab: LabDep) -> dict[str, Any]:
-    rec = load(lab.repo, session_id)
+def view_session(rec: SessionDep, body: ViewRequest, lab: LabDep) -> dict[str, Any]:
+    session_id = rec.id
     if body.what == "live":
         return lab.viewer.follow(rec.plant, session_id)
     if body.what == "trajectory":
@@ -49,9 +48,7 @@ def view_session(session_id: SessionId, body: ViewRequest, lab: LabDep) -> dict[
         b = blocks[0]
         replay = np.vstack([b.x, b.x_next[-1:]])
         return lab.viewer.show(rec.plant, replay, {"session": session_id, "what": "trajectory", "l": l})
-    snap = lab.repo.latest_snapshot(session_id)
-    if snap is None:
-        not_found(f"session {session_id} has no policy snapshot yet")
+    snap = snapshot_or_404(lab.repo, rec)
     spec = plants.spec(rec.plant)
     start = body.state if body.state is not None else spec.x0_eval[0].tolist()
     if len(start) != spec.state_dim:
