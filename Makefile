@@ -54,9 +54,10 @@ $(TOXIPROXY):
 
 toxiproxy: $(TOXIPROXY)
 
-lint: install
+lint: install frontend/node_modules/.package-lock.json
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/ruff format --check .
+	cd frontend && npm run lint
 
 typecheck: install frontend
 	$(VENV)/bin/mypy

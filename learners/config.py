@@ -341,6 +341,7 @@ def describe(algorithm: str, plant: str) -> list[dict[str, Any]]:
                 "type": str(f.type),
                 "default": getattr(cfg, f.name),
                 "range": None if valid is None else [valid.low, valid.high],
+                "choices": list(f.metadata.get("choices", ())) or None,
                 "doc": doc_of(f),
             }
         )

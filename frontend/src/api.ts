@@ -10,7 +10,13 @@ export interface Health {
   workers?: { size: number; running: number[]; queued: number[] };
 }
 
-export interface StateDim { name: string; unit: string; low: number; high: number; wraps: boolean }
+export interface StateDim {
+  name: string;
+  unit: string;
+  low: number;
+  high: number;
+  wraps: boolean;
+}
 export interface PlantSummary {
   name: string;
   title: string;
@@ -25,8 +31,19 @@ export interface PlantSummary {
   rig?: string;
 }
 
-export interface Hyperparameter { name: string; type: string; default: unknown; range: [number, number] | null; doc: string }
-export interface AlgorithmInfo { name: string; summary: string; hyperparameters: Record<string, Hyperparameter[]> }
+export interface Hyperparameter {
+  name: string;
+  type: string;
+  default: number | string | boolean | number[] | null;
+  range: [number, number] | null;
+  choices: string[] | null;
+  doc: string;
+}
+export interface AlgorithmInfo {
+  name: string;
+  summary: string;
+  hyperparameters: Record<string, Hyperparameter[]>;
+}
 
 export interface Progress {
   trajectories: number;
@@ -38,6 +55,23 @@ export interface Progress {
   latest_return: number | null;
 }
 
+/** A session's status, as the server's status machine names them (backend/services/session_status.py). */
+export type SessionStatus =
+  "created" | "queued" | "running" | "paused" | "finished" | "stopped" | "failed" | "interrupted";
+export const SESSION_STATUSES: readonly SessionStatus[] = [
+  "created",
+  "queued",
+  "running",
+  "paused",
+  "finished",
+  "stopped",
+  "failed",
+  "interrupted",
+];
+/** What a session's status allows now; each session lists its own (``actions``). */
+export type SessionAction = "start" | "resume" | "pause" | "stop" | "delete";
+export type ControlAction = Exclude<SessionAction, "delete">;
+
 export interface Session {
   id: number;
   experiment_id: number | null;
@@ -45,7 +79,7 @@ export interface Session {
   source: string;
   algorithm: string;
   seed: number;
-  status: string;
+  status: SessionStatus;
   config: Record<string, unknown>;
   created_at: number;
   started_at: number | null;
@@ -53,10 +87,19 @@ export interface Session {
   error: string | null;
   paused_by: string | null;
   progress: Progress;
+  actions: SessionAction[];
 }
 
-export interface SessionPage { items: Session[]; offset: number; limit: number }
-export interface CurvePoint { l: number; interaction_time: number; return: number }
+export interface SessionPage {
+  items: Session[];
+  offset: number;
+  limit: number;
+}
+export interface CurvePoint {
+  l: number;
+  interaction_time: number;
+  return: number;
+}
 export interface PolicyMap {
   l: number;
   dims: number[];
@@ -103,8 +146,16 @@ export interface Band {
   runs: number;
   per_run?: { session: number; seed: number; curve: CurvePoint[] }[];
 }
-export interface ExperimentCurves { experiment: number; algorithms: Record<string, Band> }
-export interface Reference { plant: string; mean_return: number | null; grid: number | null; note: string }
+export interface ExperimentCurves {
+  experiment: number;
+  algorithms: Record<string, Band>;
+}
+export interface Reference {
+  plant: string;
+  mean_return: number | null;
+  grid: number | null;
+  note: string;
+}
 
 export interface RigState {
   k: number;
@@ -130,11 +181,26 @@ export interface Rig {
   session: number | null;
   last_state: RigState | null;
 }
-export interface RigSafe { rig: string; acknowledged: boolean; safe_ms: number | null; stopped_session: number | null }
+export interface RigSafe {
+  rig: string;
+  acknowledged: boolean;
+  safe_ms: number | null;
+  stopped_session: number | null;
+}
 
-export interface ViewerInfo { url: string; port: number; clients: number; plant: string | null; playing: Record<string, unknown> }
+export interface ViewerInfo {
+  url: string;
+  port: number;
+  clients: number;
+  plant: string | null;
+  playing: Record<string, unknown>;
+}
 
-export interface FieldError { loc: (string | number)[]; msg: string; type: string }
+export interface FieldError {
+  loc: (string | number)[];
+  msg: string;
+  type: string;
+}
 
 export class ApiError extends Error {
   constructor(
@@ -152,13 +218,16 @@ export class ApiError extends Error {
 async function request<T>(method: string, path: string, body?: unknown): Promise<T> {
   const response = await fetch(path, {
     method,
-    headers: body === undefined ? { Accept: "application/json" } : { Accept: "application/json", "Content-Type": "application/json" },
+    headers:
+      body === undefined
+        ? { Accept: "application/json" }
+        : { Accept: "application/json", "Content-Type": "application/json" },
     body: body === undefined ? undefined : JSON.stringify(body),
   });
   if (response.status === 204) return undefined as T;
   const payload: unknown = await response.json().catch(() => null);
   if (!response.ok) {
-    const detail = payload && typeof payload === "object" && "detail" in payload ? (payload as { detail: unknown }).detail : payload;
+    const detail = payload && typeof payload === "object" && "detail" in payload ? payload.detail : payload;
     throw new ApiError(response.status, detail);
   }
   return payload as T;
@@ -172,33 +241,70 @@ export const api = {
   sessions: (query: Record<string, string> = {}) =>
     request<SessionPage>("GET", `/api/sessions?${new URLSearchParams({ limit: "500", ...query })}`),
   session: (id: number) => request<Session>("GET", `/api/sessions/${id}`),
-  createSession: (body: { plant: string; algorithm: string; params: Record<string, unknown>; seed: number; trajectories?: number; source?: { rig: string } }) =>
-    request<Session>("POST", "/api/sessions", body),
-  control: (id: number, action: "start" | "pause" | "resume" | "stop") => request<Session>("POST", `/api/sessions/${id}/${action}`),
+  createSession: (body: {
+    plant: string;
+    algorithm: string;
+    params: Record<string, unknown>;
+    seed: number;
+    trajectories?: number;
+    source?: { rig: string };
+  }) => request<Session>("POST", "/api/sessions", body),
+  control: (id: number, action: ControlAction) => request<Session>("POST", `/api/sessions/${id}/${action}`),
   deleteSession: (id: number) => request<void>("DELETE", `/api/sessions/${id}`),
   curve: (id: number, since = -1) => request<CurvePoint[]>("GET", `/api/sessions/${id}/curve?since=${since}`),
-  policy: (id: number, resolution = 60) => request<PolicyMap>("GET", `/api/sessions/${id}/policy?resolution=${resolution}`),
+  policy: (id: number, resolution = 60) =>
+    request<PolicyMap>("GET", `/api/sessions/${id}/policy?resolution=${resolution}`),
   trajectory: (id: number, l: number) => request<TrajectoryData>("GET", `/api/sessions/${id}/trajectories/${l}`),
   trajectoryList: (id: number) => request<TrajectorySummary[]>("GET", `/api/sessions/${id}/trajectories`),
   samples: (id: number, offset: number, limit: number) =>
-    request<{ total: number; samples: { x: number[][] } }>("GET", `/api/sessions/${id}/samples?offset=${offset}&limit=${limit}`),
-  createExperiment: (body: { name: string; plant: string; algorithms: string[]; runs: number; trajectories?: number; params: Record<string, unknown> }) =>
-    request<Experiment>("POST", "/api/experiments", body),
+    request<{ total: number; samples: { x: number[][] } }>(
+      "GET",
+      `/api/sessions/${id}/samples?offset=${offset}&limit=${limit}`,
+    ),
+  createExperiment: (body: {
+    name: string;
+    plant: string;
+    algorithms: string[];
+    runs: number;
+    trajectories?: number;
+    params: Record<string, unknown>;
+  }) => request<Experiment>("POST", "/api/experiments", body),
   experiment: (id: number) => request<Experiment>("GET", `/api/experiments/${id}`),
   viewer: () => request<ViewerInfo>("GET", "/api/viewer"),
   rigs: () => request<Rig[]>("GET", "/api/rigs"),
   rigSafe: (id: string) => request<RigSafe>("POST", `/api/rigs/${encodeURIComponent(id)}/safe`),
-  view: (id: number, body: { what: "trajectory" | "rollout" | "live"; l?: number; state?: number[]; seconds?: number }) =>
-    request<Record<string, unknown>>("POST", `/api/sessions/${id}/view`, body),
-  experimentCurves: (id: number, perRun = false) => request<ExperimentCurves>("GET", `/api/experiments/${id}/curves?per_run=${perRun}`),
+  view: (
+    id: number,
+    body: { what: "trajectory" | "rollout" | "live"; l?: number; state?: number[]; seconds?: number },
+  ) => request<Record<string, unknown>>("POST", `/api/sessions/${id}/view`, body),
+  experimentCurves: (id: number, perRun = false) =>
+    request<ExperimentCurves>("GET", `/api/experiments/${id}/curves?per_run=${perRun}`),
 };
 
 export type StreamMessage =
   | { type: "hello"; status?: string }
   | { type: "evaluation"; session: number; l: number; interaction_time: number; return: number }
-  | { type: "trajectory"; session: number; l: number; length: number; return: number; outcome: string | null; samples: number; interaction_time: number }
+  | {
+      type: "trajectory";
+      session: number;
+      l: number;
+      length: number;
+      return: number;
+      outcome: string | null;
+      samples: number;
+      interaction_time: number;
+    }
   | { type: "snapshot"; session: number; l: number; interaction_time: number }
-  | { type: "status"; session: number; status: string; error?: string }
+  | { type: "status"; session: number; status: SessionStatus; error?: string }
   | { type: "stage"; session: number; updates: number; total_updates: number; seconds: number }
   | { type: "stage_progress"; session: number; l: number; fraction: number }
-  | { type: "state"; session: number; l: number; tau: number; x: number[]; u: number[]; frame_jpeg?: string; ball_visible?: boolean };
+  | {
+      type: "state";
+      session: number;
+      l: number;
+      tau: number;
+      x: number[];
+      u: number[];
+      frame_jpeg?: string;
+      ball_visible?: boolean;
+    };

@@ -3,7 +3,7 @@ import { el } from "./components/dom";
 import { experimentPage, newExperimentPage } from "./pages/experiment";
 import { newSessionPage } from "./pages/newSession";
 import { rigsPage } from "./pages/rigs";
-import { sessionPage } from "./pages/session";
+import { sessionPage } from "./pages/session/index";
 import { sessionsPage } from "./pages/sessions";
 import "./style.css";
 
@@ -49,7 +49,20 @@ async function start(): Promise<void> {
   if (!app) return;
   const status = el("span", { id: "status" }, "connecting…");
   app.append(
-    el("header", {}, el("a", { href: "#/sessions", class: "brand" }, "ER Lab"), el("nav", {}, el("a", { href: "#/sessions" }, "Sessions"), el("a", { href: "#/new" }, "New session"), el("a", { href: "#/new-experiment" }, "New experiment"), el("a", { href: "#/rigs" }, "Rigs")), status),
+    el(
+      "header",
+      {},
+      el("a", { href: "#/sessions", class: "brand" }, "ER Lab"),
+      el(
+        "nav",
+        {},
+        el("a", { href: "#/sessions" }, "Sessions"),
+        el("a", { href: "#/new" }, "New session"),
+        el("a", { href: "#/new-experiment" }, "New experiment"),
+        el("a", { href: "#/rigs" }, "Rigs"),
+      ),
+      status,
+    ),
     el("main"),
   );
   try {

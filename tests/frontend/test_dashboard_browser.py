@@ -147,9 +147,20 @@ def test_the_sessions_table_lists_filters_and_controls(page: Page, server: LabSe
     expect(page.locator(f"#sessions tr[data-session='{a}']")).to_have_count(0, timeout=10_000)
     expect(page.locator(f"#sessions tr[data-session='{b}']")).to_have_count(1)
     page.select_option("#filter-status", "")
-    page.locator(f"#sessions tr[data-session='{a}'] button[data-action=start]").click()
-    expect(page.locator(f"#sessions tr[data-session='{a}']")).to_have_attribute("data-status", "finished", timeout=120_000)
+    row = page.locator(f"#sessions tr[data-session='{a}']")
+    # the buttons are the server's list of what the status allows (the same list drives the session page)
+    expect(row.locator("button")).to_have_count(3, timeout=10_000)
+    assert [row.locator("button").nth(i).get_attribute("data-action") for i in range(3)] == ["start", "stop", "delete"]
+    row.evaluate("tr => { tr.dataset.marked = 'yes'; }")  # a node rebuilt by a refresh would lose this
+    row.locator("button[data-action=start]").click()
+    expect(row).to_have_attribute("data-status", "finished", timeout=120_000)
+    expect(row).to_have_attribute("data-marked", "yes")  # updated in place through every refresh
+    expect(row.locator("button")).to_have_count(1)
+    expect(row.locator("button[data-action=delete]")).to_be_visible()
     shot(page, "sessions")
+    page.goto(f"{server.url}/#/session/{a}")
+    expect(page.locator("#session-status")).to_have_text("finished", timeout=10_000)
+    expect(page.locator("#session-controls button")).to_have_count(0)  # nothing to start, pause or stop any more
 
 
 def test_an_experiment_page_shows_a_band_per_algorithm(page: Page, server: LabServer) -> None:

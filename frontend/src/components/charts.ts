@@ -94,10 +94,11 @@ export interface BandSeries {
 export function bandChart(target: HTMLElement, bands: BandSeries[], reference: number | null, width = 760): uPlot {
   target.replaceChildren();
   const xs = Array.from(new Set(bands.flatMap((b) => b.time))).sort((a, b) => a - b);
-  const at = (b: BandSeries, values: number[]) => xs.map((x) => {
-    const i = b.time.indexOf(x);
-    return i >= 0 ? values[i] : null;
-  });
+  const at = (b: BandSeries, values: number[]) =>
+    xs.map((x) => {
+      const i = b.time.indexOf(x);
+      return i >= 0 ? values[i] : null;
+    });
   const series: uPlot.Series[] = [{}];
   const data: (number | null)[][] = [xs];
   const uBands: uPlot.Band[] = [];
@@ -113,10 +114,12 @@ export function bandChart(target: HTMLElement, bands: BandSeries[], reference: n
     uBands.push({ series: [base + 3, base + 4], fill: `${c}33` });
     for (const [r, run] of (b.runs ?? []).entries()) {
       series.push({ label: `${b.label} run ${r + 1}`, stroke: `${c}88`, width: 0.6 });
-      data.push(xs.map((x) => {
-        const i = run.time.indexOf(x);
-        return i >= 0 ? run.values[i] : null;
-      }));
+      data.push(
+        xs.map((x) => {
+          const i = run.time.indexOf(x);
+          return i >= 0 ? run.values[i] : null;
+        }),
+      );
     }
   });
   if (reference !== null) {

@@ -2,7 +2,12 @@ import type { PolicyMap } from "../api";
 
 /** The greedy policy over two state dimensions (paper Fig. 13): black = most negative action, white = most
  * positive, the visited states marked; or max-Q in a blue scale. */
-export function drawPolicy(canvas: HTMLCanvasElement, map: PolicyMap, mode: "action" | "q", visited: number[][] = []): void {
+export function drawPolicy(
+  canvas: HTMLCanvasElement,
+  map: PolicyMap,
+  mode: "action" | "q",
+  visited: number[][] = [],
+): void {
   const ctx = canvas.getContext("2d");
   if (!ctx) return;
   const n = map.x.length;

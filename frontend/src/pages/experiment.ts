@@ -26,7 +26,23 @@ export async function experimentPage(root: HTMLElement, id: number): Promise<() 
     el(
       "table",
       { id: "experiment-table" },
-      el("thead", {}, el("tr", {}, ...["algorithm", "runs", "final mean return", "final min", "final max", "time to within 5% of near-optimal [s]", "CSV"].map((h) => el("th", {}, h)))),
+      el(
+        "thead",
+        {},
+        el(
+          "tr",
+          {},
+          ...[
+            "algorithm",
+            "runs",
+            "final mean return",
+            "final min",
+            "final max",
+            "time to within 5% of near-optimal [s]",
+            "CSV",
+          ].map((h) => el("th", {}, h)),
+        ),
+      ),
       table,
     ),
   );
@@ -41,10 +57,21 @@ export async function experimentPage(root: HTMLElement, id: number): Promise<() 
     try {
       const curves: ExperimentCurves = await api.experimentCurves(id, perRun.checked);
       const ref = reference?.mean_return ?? null;
-      const bands = Object.entries(curves.algorithms).filter(([, b]) => b.time.length > 0).map(([label, b]) => ({
-        label, time: b.time, mean: b.mean, min: b.min, max: b.max, ciLow: b.ci_low, ciHigh: b.ci_high,
-        runs: (b.per_run ?? []).map((r) => ({ time: r.curve.map((p) => p.interaction_time), values: r.curve.map((p) => p.return) })),
-      }));
+      const bands = Object.entries(curves.algorithms)
+        .filter(([, b]) => b.time.length > 0)
+        .map(([label, b]) => ({
+          label,
+          time: b.time,
+          mean: b.mean,
+          min: b.min,
+          max: b.max,
+          ciLow: b.ci_low,
+          ciHigh: b.ci_high,
+          runs: (b.per_run ?? []).map((r) => ({
+            time: r.curve.map((p) => p.interaction_time),
+            values: r.curve.map((p) => p.return),
+          })),
+        }));
       if (bands.length > 0) bandChart(chartBox, bands, ref);
       chartBox.dataset.bands = String(bands.length);
       chartBox.dataset.runs = String(bands.reduce((n, b) => n + (b.runs?.length ?? 0), 0));
@@ -64,7 +91,11 @@ export async function experimentPage(root: HTMLElement, id: number): Promise<() 
             el("td", {}, fmt(b.min[last], 1)),
             el("td", {}, fmt(b.max[last], 1)),
             el("td", {}, ttt === null ? "not reached" : fmt(ttt, 1)),
-            el("td", {}, first ? el("a", { href: `/api/sessions/${first.id}/export?format=csv&what=curve` }, "first run") : ""),
+            el(
+              "td",
+              {},
+              first ? el("a", { href: `/api/sessions/${first.id}/export?format=csv&what=curve` }, "first run") : "",
+            ),
           );
         }),
       );
@@ -91,7 +122,9 @@ export async function newExperimentPage(root: HTMLElement): Promise<() => void> 
   const name = el("input", { name: "name", value: "comparison" });
   const plant = el("select", { name: "plant" });
   for (const p of plants) plant.append(el("option", { value: p.name }, p.title));
-  const boxes = algorithms.map((a) => el("label", { class: "check" }, el("input", { type: "checkbox", name: "algorithms", value: a.name }), a.name));
+  const boxes = algorithms.map((a) =>
+    el("label", { class: "check" }, el("input", { type: "checkbox", name: "algorithms", value: a.name }), a.name),
+  );
   const runs = el("input", { name: "runs", value: "3", size: "4" });
   const trajectories = el("input", { name: "trajectories", value: "", size: "6", placeholder: "paper's" });
   const form = el(
@@ -100,7 +133,13 @@ export async function newExperimentPage(root: HTMLElement): Promise<() => void> 
     el("h2", {}, "New experiment"),
     el("label", {}, "Name ", name, el("span", { class: "field-error", "data-for": "name" })),
     el("label", {}, "Plant ", plant, el("span", { class: "field-error", "data-for": "plant" })),
-    el("fieldset", {}, el("legend", {}, "Algorithms"), ...boxes, el("span", { class: "field-error", "data-for": "algorithms" })),
+    el(
+      "fieldset",
+      {},
+      el("legend", {}, "Algorithms"),
+      ...boxes,
+      el("span", { class: "field-error", "data-for": "algorithms" }),
+    ),
     el("label", {}, "Runs per algorithm ", runs, el("span", { class: "field-error", "data-for": "runs" })),
     el("label", {}, "Trajectories ", trajectories, el("span", { class: "field-error", "data-for": "trajectories" })),
     el("p", { class: "form-error" }),
@@ -109,10 +148,17 @@ export async function newExperimentPage(root: HTMLElement): Promise<() => void> 
   form.onsubmit = async (event) => {
     event.preventDefault();
     try {
-      const chosen = boxes.map((b) => b.querySelector("input") as HTMLInputElement).filter((i) => i.checked).map((i) => i.value);
+      const chosen = boxes
+        .map((b) => b.querySelector("input") as HTMLInputElement)
+        .filter((i) => i.checked)
+        .map((i) => i.value);
       const exp = await api.createExperiment({
-        name: name.value, plant: plant.value, algorithms: chosen, runs: Number(runs.value),
-        trajectories: trajectories.value ? Number(trajectories.value) : undefined, params: {},
+        name: name.value,
+        plant: plant.value,
+        algorithms: chosen,
+        runs: Number(runs.value),
+        trajectories: trajectories.value ? Number(trajectories.value) : undefined,
+        params: {},
       });
       location.hash = `#/experiment/${exp.id}`;
     } catch (error) {

@@ -2,10 +2,9 @@ import { api, ApiError, type AlgorithmInfo, type Hyperparameter } from "../api";
 import { el } from "../components/dom";
 
 function input(h: Hyperparameter): HTMLInputElement | HTMLSelectElement {
-  if (h.name === "exploration" || h.name === "budget" || h.name === "prune") {
-    const options = { exploration: ["epsilon", "softmax"], budget: ["paper", "fixed"], prune: ["none", "oldest", "prototypes"] }[h.name] ?? [];
+  if (h.choices) {
     const select = el("select", { name: h.name });
-    for (const o of options) select.append(el("option", { value: o }, o));
+    for (const o of h.choices) select.append(el("option", { value: o }, o));
     select.value = String(h.default);
     return select;
   }
@@ -22,7 +21,8 @@ function overrides(form: HTMLElement, hypers: Hyperparameter[]): Record<string, 
     const original = h.default === null ? "" : Array.isArray(h.default) ? h.default.join(",") : String(h.default);
     if (field.value === original) continue;
     const numeric = typeof h.default === "number";
-    out[h.name] = numeric && field.value.trim() !== "" && !Number.isNaN(Number(field.value)) ? Number(field.value) : field.value;
+    out[h.name] =
+      numeric && field.value.trim() !== "" && !Number.isNaN(Number(field.value)) ? Number(field.value) : field.value;
   }
   return out;
 }
@@ -62,7 +62,24 @@ export async function newSessionPage(root: HTMLElement): Promise<() => void> {
     el("label", {}, "Plant ", plant, el("span", { class: "field-error", "data-for": "plant" })),
     el("label", {}, "Algorithm ", algorithm, el("span", { class: "field-error", "data-for": "algorithm" })),
     el("label", {}, "Seed ", seed, el("span", { class: "field-error", "data-for": "seed" })),
-    el("table", { class: "params" }, el("thead", {}, el("tr", {}, el("th", {}, "hyperparameter"), el("th", {}, "value"), el("th", {}, "range"), el("th", {}, "meaning"), el("th", {}, ""))), params),
+    el(
+      "table",
+      { class: "params" },
+      el(
+        "thead",
+        {},
+        el(
+          "tr",
+          {},
+          el("th", {}, "hyperparameter"),
+          el("th", {}, "value"),
+          el("th", {}, "range"),
+          el("th", {}, "meaning"),
+          el("th", {}, ""),
+        ),
+      ),
+      params,
+    ),
     el("p", { class: "form-error" }),
     el("button", { type: "submit", id: "create" }, "Create and start"),
   );
@@ -92,7 +109,10 @@ export async function newSessionPage(root: HTMLElement): Promise<() => void> {
     try {
       const rig = plant.value.startsWith("rig:") ? plant.value.split(":")[1] : undefined;
       const created = await api.createSession({
-        plant: plantName(), algorithm: algorithm.value, seed: Number(seed.value), params: overrides(form, current),
+        plant: plantName(),
+        algorithm: algorithm.value,
+        seed: Number(seed.value),
+        params: overrides(form, current),
         ...(rig ? { source: { rig } } : {}),
       });
       await api.control(created.id, "start");

@@ -36,7 +36,11 @@ class RigRow {
       this.cells[name] = el("td", { class: name });
       this.row.append(this.cells[name]);
     }
-    this.stop = el("button", { class: "danger", "data-action": "rig-safe", "aria-label": `emergency stop of rig ${rig}` }, "stop (emergency)");
+    this.stop = el(
+      "button",
+      { class: "danger", "data-action": "rig-safe", "aria-label": `emergency stop of rig ${rig}` },
+      "stop (emergency)",
+    );
     this.stop.onclick = () => onStop(rig);
     this.row.append(el("td", {}, this.stop));
   }
@@ -62,9 +66,29 @@ class RigRow {
 export async function rigsPage(root: HTMLElement): Promise<() => void> {
   const body = el("tbody");
   const note = el("p", { id: "rig-note", role: "status" });
-  const empty = el("p", { id: "rigs-empty" }, "No rig has been seen yet: start one with `erlab rig serve --plant pendulum --id rig1 --connect tcp/127.0.0.1:7447`.");
-  const headers = ["rig", "status", "plant", "protocol", "can teleport", "session", "last state", "flags", "applied action", "stop"];
-  const table = el("table", { id: "rigs" }, el("thead", {}, el("tr", {}, ...headers.map((h) => el("th", { scope: "col" }, h)))), body);
+  const empty = el(
+    "p",
+    { id: "rigs-empty" },
+    "No rig has been seen yet: start one with `erlab rig serve --plant pendulum --id rig1 --connect tcp/127.0.0.1:7447`.",
+  );
+  const headers = [
+    "rig",
+    "status",
+    "plant",
+    "protocol",
+    "can teleport",
+    "session",
+    "last state",
+    "flags",
+    "applied action",
+    "stop",
+  ];
+  const table = el(
+    "table",
+    { id: "rigs" },
+    el("thead", {}, el("tr", {}, ...headers.map((h) => el("th", { scope: "col" }, h)))),
+    body,
+  );
   root.append(el("h1", {}, "Rigs"), note, empty, table);
   const rows = new Map<string, RigRow>();
 
@@ -72,7 +96,8 @@ export async function rigsPage(root: HTMLElement): Promise<() => void> {
     try {
       const answer = await api.rigSafe(rig);
       note.textContent = answer.acknowledged
-        ? `rig ${rig} safe and latched in ${fmt(answer.safe_ms, 1)} ms` + (answer.stopped_session === null ? "" : `; session #${answer.stopped_session} stopped`)
+        ? `rig ${rig} safe and latched in ${fmt(answer.safe_ms, 1)} ms` +
+          (answer.stopped_session === null ? "" : `; session #${answer.stopped_session} stopped`)
         : `rig ${rig} did not acknowledge the stop`;
     } catch (error) {
       note.textContent = `stop failed: ${error instanceof ApiError ? String(error.detail) : String(error)}`;

@@ -1,0 +1,84 @@
+import { api, type Session, type StreamMessage } from "../../api";
+import { CurveChart } from "../../components/charts";
+import { el } from "../../components/dom";
+import { LiveStream } from "../../components/stream";
+import { CameraPanel } from "./camera";
+import { PolicyMaps } from "./maps";
+import { SessionHeader } from "./stats";
+import { TrajectoryPanel } from "./trajectory";
+import { ViewerPanel } from "./viewer";
+
+/** A session's page: its parts (head and controls, learning curve, maps, latest trajectory, 3D view, camera),
+ * each with its own update, driven by the session's live stream. */
+export async function sessionPage(root: HTMLElement, id: number): Promise<() => void> {
+  let session: Session = await api.session(id);
+  const header = new SessionHeader(session, (s) => {
+    session = s;
+    header.update(session);
+  });
+  const curveBox = el("div", { id: "curve" });
+  const maps = new PolicyMaps(id);
+  const trajectory = new TrajectoryPanel(id, session.plant);
+  const viewer = new ViewerPanel(id);
+  const camera = new CameraPanel();
+  root.append(header.element, curveBox, maps.element, trajectory.element, viewer.element);
+  if (session.plant === "goalkeeper") root.append(camera.element);
+  header.update(session);
+
+  const chart = new CurveChart(curveBox, "average return over X0");
+  api
+    .reference(session.plant)
+    .then((ref) => chart.setReference(ref.mean_return))
+    .catch(() => undefined);
+  // the curve so far in one request; the stream then sends only what comes after it
+  const history = await api.curve(id);
+  chart.add(history);
+  curveBox.dataset.points = String(chart.length);
+  const lastSeen = history.length > 0 ? history[history.length - 1].l : -1;
+  if (session.progress.trajectories > 0) {
+    void maps.refresh();
+    void trajectory.show(session.progress.trajectories);
+  }
+
+  const onMessage = (msg: StreamMessage) => {
+    switch (msg.type) {
+      case "evaluation":
+        chart.add([msg]);
+        curveBox.dataset.points = String(chart.length);
+        session.progress.latest_return = msg.return;
+        header.update(session);
+        break;
+      case "trajectory":
+        session.progress.trajectories = msg.l;
+        session.progress.samples = msg.samples;
+        session.progress.interaction_seconds = msg.interaction_time;
+        void trajectory.show(msg.l);
+        header.update(session);
+        break;
+      case "snapshot":
+        maps.schedule();
+        break;
+      case "stage_progress":
+        header.stageProgress(msg.fraction);
+        break;
+      case "stage":
+        header.stageProgress(1);
+        session.progress.updates = msg.total_updates;
+        break;
+      case "status":
+        void api.session(id).then((s) => {
+          session = s;
+          header.update(session);
+        });
+        break;
+      case "state":
+        if (msg.frame_jpeg) camera.frame(msg.frame_jpeg, msg.x[0], msg.ball_visible ?? true);
+        break;
+    }
+  };
+  const stream = new LiveStream(`/api/sessions/${id}/stream`, onMessage, (state) => header.linkState(state), lastSeen);
+  return () => {
+    stream.close();
+    maps.close();
+  };
+}

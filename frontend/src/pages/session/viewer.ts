@@ -1,0 +1,42 @@
+import { api } from "../../api";
+import { el } from "../../components/dom";
+
+type Playable = "trajectory" | "rollout" | "live";
+
+/** The viser 3D view (relayed by the lab) and what it plays: the latest trajectory, a greedy rollout, or
+ * the running trial. */
+export class ViewerPanel {
+  readonly element: HTMLElement;
+  private readonly frame = el("iframe", { id: "viewer", width: "900", height: "460", title: "3D view" });
+  private readonly note = el("span", { id: "viewer-note", class: "caption" });
+
+  constructor(private readonly sessionId: number) {
+    const replay = el("button", { id: "view-trajectory" }, "replay latest trajectory");
+    const rollout = el("button", { id: "view-rollout" }, "greedy rollout from the first X0 state");
+    const live = el("button", { id: "view-live" }, "follow the running trial");
+    replay.onclick = () => void this.play("trajectory");
+    rollout.onclick = () => void this.play("rollout");
+    live.onclick = () => void this.play("live");
+    this.element = el(
+      "div",
+      { class: "viewer" },
+      el("h3", {}, "3D view"),
+      el("div", { class: "controls" }, replay, rollout, live, this.note),
+      this.frame,
+    );
+    api
+      .viewer()
+      .then((info) => (this.frame.src = info.url))
+      .catch(() => (this.note.textContent = "3D view unavailable"));
+  }
+
+  private async play(what: Playable): Promise<void> {
+    try {
+      const out = await api.view(this.sessionId, { what, seconds: 4 });
+      this.note.textContent = `playing ${what} (${String(out.frames)} frames, ${Number(out.seconds).toFixed(1)} s)`;
+      this.note.dataset.playing = what;
+    } catch (error) {
+      this.note.textContent = String(error);
+    }
+  }
+}
