@@ -100,6 +100,8 @@ class Recorder:
                 interaction_time=self.session.interaction_time,
                 theta=snap["theta"],
                 state=_json_ready(snap),
+                updates=self.session.updates,
+                exploration=_json_ready({"e": self.session.explorer.state()})["e"],
             ),
         )
 

@@ -83,10 +83,16 @@ class SessionRecord:
 
 @dataclass
 class Snapshot:
+    """What a resume needs after trajectory l: θ, and the caller's own state (JSON; RNG, counters)."""
+
     l: int
     interaction_time: float
     theta: NDArray[np.float64]
     state: dict[str, Any] = field(default_factory=dict)
+    updates: int = 0
+    """Updates done so far (shown in session lists)."""
+    exploration: dict[str, Any] = field(default_factory=dict)
+    """The explorer's state (ε, temperature; shown in session lists)."""
 
 
 @dataclass

@@ -35,9 +35,29 @@ _SESSION_SUMMARY = (
     "(SELECT COUNT(*) FROM trajectories t WHERE t.session_id = s.id), "
     "(SELECT SUM(length) FROM trajectories t WHERE t.session_id = s.id), "
     "(SELECT average_return FROM evaluations e WHERE e.session_id = s.id ORDER BY l DESC LIMIT 1), "
-    "(SELECT json_extract(state, '$.updates') || ' ' || COALESCE(json_extract(state, '$.exploration'), '{}') "
-    "FROM snapshots p WHERE p.session_id = s.id ORDER BY l DESC LIMIT 1)"
+    "(SELECT updates || ' ' || exploration FROM snapshots p WHERE p.session_id = s.id ORDER BY l DESC LIMIT 1)"
 )
+_SNAPSHOT_COLUMNS = "l, interaction_time, theta, theta_shape, state, updates, exploration"
+
+
+def _event(c: sqlite3.Connection, session_id: int | None, level: str, kind: str, message: str) -> None:
+    """One line of a session's event log, in the transaction of what it tells."""
+    c.execute(
+        "INSERT INTO events (session_id, at, level, kind, message) VALUES (?, ?, ?, ?, ?)",
+        (session_id, time.time(), level, kind, message),
+    )
+
+
+def _snapshot(row: tuple[Any, ...]) -> Snapshot:
+    l, t, theta, shape, state, updates, exploration = row
+    return Snapshot(
+        int(l),
+        float(t),
+        array(theta, "float64", tuple(json.loads(shape))),
+        json.loads(state),
+        int(updates),
+        json.loads(exploration),
+    )
 
 
 def _next_id(c: sqlite3.Connection, table: str) -> int:
@@ -131,10 +151,7 @@ class Repository:
                 "VALUES (?, ?, ?, ?, ?, ?, ?, 'created', ?)",
                 (sid, experiment_id, plant, source, algorithm, json.dumps(config), seed, time.time()),
             )
-            c.execute(
-                "INSERT INTO events (session_id, at, level, kind, message) VALUES (?, ?, 'info', 'status', 'created')",
-                (sid, time.time()),
-            )
+            _event(c, sid, "info", "status", "created")
             return sid
 
         return self._writer.run(job)
@@ -180,10 +197,7 @@ class Repository:
             if status in ("finished", "stopped", "failed"):
                 c.execute("UPDATE sessions SET finished_at = ? WHERE id = ?", (now, session_id))
             level = "error" if status == "failed" else "info"
-            c.execute(
-                "INSERT INTO events (session_id, at, level, kind, message) VALUES (?, ?, ?, 'status', ?)",
-                (session_id, now, level, status if error is None else f"{status}: {error}"),
-            )
+            _event(c, session_id, level, "status", status if error is None else f"{status}: {error}")
             return True
 
         return bool(self._writer.run(job))
@@ -289,7 +303,8 @@ class Repository:
 
         def job(c: sqlite3.Connection) -> None:
             c.execute(
-                "INSERT OR REPLACE INTO snapshots VALUES (?, ?, ?, ?, ?, ?, ?)",
+                "INSERT OR REPLACE INTO snapshots (session_id, l, interaction_time, theta, theta_shape, state, "
+                "created_at, updates, exploration) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
                 (
                     session_id,
                     snapshot.l,
@@ -298,45 +313,26 @@ class Repository:
                     json.dumps(list(theta.shape)),
                     json.dumps(snapshot.state),
                     time.time(),
+                    int(snapshot.updates),
+                    json.dumps(snapshot.exploration),
                 ),
             )
 
         self._writer.run(job)
 
-    def latest_counters(self, session_id: int) -> dict[str, Any]:
-        """The counters stored with the latest snapshot (no θ): l, k, updates, exploration, ..."""
-        rows = self._read(
-            "SELECT state FROM snapshots WHERE session_id = ? ORDER BY l DESC LIMIT 1", (session_id,)
-        )
-        if not rows:
-            return {}
-        state = json.loads(rows[0][0])
-        return {k: v for k, v in state.items() if k in ("l", "k", "updates", "exploration")}
-
     def latest_snapshot(self, session_id: int) -> Snapshot | None:
         rows = self._read(
-            "SELECT l, interaction_time, theta, theta_shape, state FROM snapshots WHERE session_id = ? ORDER BY l DESC LIMIT 1",
+            f"SELECT {_SNAPSHOT_COLUMNS} FROM snapshots WHERE session_id = ? ORDER BY l DESC LIMIT 1",
             (session_id,),
         )
-        if not rows:
-            return None
-        l, t, theta, shape, state = rows[0]
-        return Snapshot(
-            int(l), float(t), array(theta, "float64", tuple(json.loads(shape))), json.loads(state)
-        )
+        return _snapshot(rows[0]) if rows else None
 
     def snapshot_at(self, session_id: int, l: int) -> Snapshot | None:
         """The snapshot taken after trajectory l, or None."""
         rows = self._read(
-            "SELECT l, interaction_time, theta, theta_shape, state FROM snapshots WHERE session_id = ? AND l = ?",
-            (session_id, l),
+            f"SELECT {_SNAPSHOT_COLUMNS} FROM snapshots WHERE session_id = ? AND l = ?", (session_id, l)
         )
-        if not rows:
-            return None
-        l_, t, theta, shape, state = rows[0]
-        return Snapshot(
-            int(l_), float(t), array(theta, "float64", tuple(json.loads(shape))), json.loads(state)
-        )
+        return _snapshot(rows[0]) if rows else None
 
     def add_evaluation(
         self,
@@ -369,12 +365,7 @@ class Repository:
         self._writer.run(job)
 
     def log_event(self, session_id: int | None, level: str, kind: str, message: str) -> None:
-        self._writer.run(
-            lambda c: c.execute(
-                "INSERT INTO events (session_id, at, level, kind, message) VALUES (?, ?, ?, ?, ?)",
-                (session_id, time.time(), level, kind, message),
-            )
-        )
+        self._writer.run(lambda c: _event(c, session_id, level, kind, message))
 
     def events(self, session_id: int, since_id: int = 0) -> list[dict[str, Any]]:
         rows = self._read(
@@ -478,9 +469,12 @@ class Repository:
             c.execute("DELETE FROM evaluations WHERE session_id = ? AND l > ?", (session_id, l))
             c.execute("DELETE FROM snapshots WHERE session_id = ? AND l > ?", (session_id, l))
             if n:
-                c.execute(
-                    "INSERT INTO events (session_id, at, level, kind, message) VALUES (?, ?, 'warning', 'resume', ?)",
-                    (session_id, time.time(), f"discarded {n} trajectories after l = {l} (no snapshot)"),
+                _event(
+                    c,
+                    session_id,
+                    "warning",
+                    "resume",
+                    f"discarded {n} trajectories after l = {l} (no snapshot)",
                 )
             return int(n)
 

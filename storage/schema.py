@@ -21,7 +21,7 @@ tuple (Algorithm 1, line 8).
 
 from __future__ import annotations
 
-SCHEMA_VERSION = 2
+SCHEMA_VERSION = 3
 
 # MIGRATIONS[i] upgrades a database at user_version i to i + 1.
 MIGRATIONS: list[str] = [
@@ -120,6 +120,15 @@ MIGRATIONS: list[str] = [
     CREATE TABLE id_sequence (name TEXT PRIMARY KEY, last INTEGER NOT NULL) WITHOUT ROWID;
     INSERT INTO id_sequence SELECT 'sessions', COALESCE(MAX(id), 0) FROM sessions;
     INSERT INTO id_sequence SELECT 'experiments', COALESCE(MAX(id), 0) FROM experiments;
+    """,
+    # 3: the counters a session list shows (updates so far, the explorer's state) as columns of their own,
+    # handed over by the caller, instead of read out of the learner's snapshot JSON; the files written
+    # before kept them in that JSON, read once here
+    """
+    ALTER TABLE snapshots ADD COLUMN updates INTEGER NOT NULL DEFAULT 0;
+    ALTER TABLE snapshots ADD COLUMN exploration TEXT NOT NULL DEFAULT '{}';
+    UPDATE snapshots SET updates = CAST(COALESCE(json_extract(state, '$.updates'), 0) AS INTEGER),
+                         exploration = COALESCE(json_extract(state, '$.exploration'), '{}');
     """,
 ]
 assert len(MIGRATIONS) == SCHEMA_VERSION

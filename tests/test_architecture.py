@@ -66,3 +66,16 @@ def test_architecture_names_real_modules() -> None:
     ):
         assert module in text, f"ARCHITECTURE.md does not mention {module}"
         assert (REPO / module).exists()
+
+
+def test_every_path_architecture_names_exists() -> None:
+    """ARCHITECTURE.md stays true: every file or folder it names in backticks is in the tree."""
+    import re
+
+    text = (REPO / "ARCHITECTURE.md").read_text()
+    named = set(
+        re.findall(r"`((?:plants|learners|storage|backend|frontend|tests|benchmarks|deploy)/[\w/.-]*)`", text)
+    )
+    assert len(named) > 40
+    missing = sorted(p for p in named if not (REPO / p.rstrip("/")).exists())
+    assert missing == [], f"ARCHITECTURE.md names what does not exist: {missing}"

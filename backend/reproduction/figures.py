@@ -13,7 +13,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.figure import Figure
 
-from backend.reproduction.claims import Curve
+from backend.reproduction.metrics import Curve
 
 
 def _save(fig: Figure, path: Path) -> Path:

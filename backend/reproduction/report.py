@@ -13,15 +13,8 @@ from typing import Any
 
 import plants
 from backend.reproduction import figures
-from backend.reproduction.claims import (
-    CHECKS,
-    Claim,
-    catch_rates,
-    gap,
-    greedy_catch_rates,
-    mean_at,
-    time_within,
-)
+from backend.reproduction.claims import CHECKS, Claim
+from backend.reproduction.metrics import catch_rates, gap, greedy_catch_rates, mean_at, time_within
 from backend.reproduction.suites import Suite
 
 NOTES = {

@@ -8,8 +8,7 @@ import subprocess
 import sys
 import threading
 import time
-from collections.abc import Callable
-from typing import Any, TypeVar
+from typing import Any
 
 import httpx
 import zenoh
@@ -17,20 +16,7 @@ import zenoh
 from backend.rigs import protocol as p
 from backend.rigs.emulated import serve_command
 from tests.conftest import REPO, LabServer
-
-T = TypeVar("T")
-
-
-def poll_until(fn: Callable[[], T | None], timeout: float, what: str, interval: float = 0.02) -> T:
-    """Call ``fn`` until it returns something truthy; fail with ``what`` after ``timeout`` seconds."""
-    deadline = time.monotonic() + timeout
-    while True:
-        value = fn()
-        if value:
-            return value
-        if time.monotonic() > deadline:
-            raise AssertionError(f"not within {timeout} s: {what} (last: {value!r})")
-        time.sleep(interval)
+from tests.polling import poll_until
 
 
 def start_rig(server: LabServer, plant: str, rig_id: str, *extra: str) -> subprocess.Popen[bytes]:
@@ -89,16 +75,6 @@ def wait_online(
 
     found = poll_until(check, timeout, f"rig {rig_id} {'online' if online else 'offline'}", 0.1)
     return found if isinstance(found, dict) else None
-
-
-def wait_status(
-    client: httpx.Client, sid: int, statuses: tuple[str, ...], timeout: float = 120
-) -> dict[str, Any]:
-    def check() -> dict[str, Any] | None:
-        body: dict[str, Any] = client.get(f"/api/sessions/{sid}").json()
-        return body if body["status"] in statuses else None
-
-    return poll_until(check, timeout, f"session {sid} in {statuses}", 0.05)
 
 
 def teleport_session(rig_id: str, trajectories: int, **params: int) -> dict[str, Any]:
@@ -177,13 +153,3 @@ def start_session(client: httpx.Client, body: dict[str, Any]) -> int:
     sid = create_session(client, body)
     assert client.post(f"/api/sessions/{sid}/start").status_code == 200
     return sid
-
-
-def wait_trajectories(client: httpx.Client, sid: int, n: int, timeout: float = 60) -> dict[str, Any]:
-    """Wait until the session has stored at least ``n`` trajectories; its body then."""
-
-    def check() -> dict[str, Any] | None:
-        body: dict[str, Any] = client.get(f"/api/sessions/{sid}").json()
-        return body if body["progress"]["trajectories"] >= n else None
-
-    return poll_until(check, timeout, f"session {sid} with {n} trajectories", 0.05)

@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 from backend import __version__
+from storage.schema import SCHEMA_VERSION
 from tests.conftest import REPO
 
 
@@ -100,7 +101,7 @@ def test_db_check_and_export(tmp_path: Path) -> None:
     out = erlab("db", "check", "--db", str(db), "--json")
     assert out.returncode == 0, out.stderr
     report = json.loads(out.stdout)
-    assert report["ok"] and report["samples"] == 600 and report["schema_version"] == 2
+    assert report["ok"] and report["samples"] == 600 and report["schema_version"] == SCHEMA_VERSION
     out = erlab("export", str(sid), "--db", str(db))
     lines = out.stdout.strip().splitlines()
     assert lines[0].startswith("k,l,tau,x0,x1,u0,x_next0,x_next1,r,terminal") and len(lines) == 601

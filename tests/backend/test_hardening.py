@@ -16,6 +16,7 @@ from websockets.sync.client import connect
 
 from backend import __version__
 from tests.conftest import LabServer, start_server, stop_server
+from tests.polling import wait_status
 
 BIG = 2**63  # one past SQLite's (and a C int64's) largest integer
 
@@ -200,10 +201,7 @@ def test_samples_pages_match_the_full_read(server: LabServer) -> None:
     with server.client() as client:
         sid = session(client, T=100)["id"]
         client.post(f"/api/sessions/{sid}/start")
-        deadline = time.monotonic() + 60
-        while client.get(f"/api/sessions/{sid}").json()["status"] != "finished":
-            assert time.monotonic() < deadline
-            time.sleep(0.1)
+        wait_status(client, sid, ("finished",), timeout=60)
         whole = client.get(f"/api/sessions/{sid}/samples", params={"limit": 1000}).json()
         assert whole["total"] == 200
         for offset, limit in ((0, 1), (99, 2), (150, 100), (199, 5), (200, 3)):

@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from backend.reproduction.claims import _dip, catch_rates, gap, mean_at, time_within
+from backend.reproduction.metrics import catch_rates, dip, gap, mean_at, time_within
 from tests.conftest import REPO, free_port
 
 
@@ -144,8 +144,8 @@ def test_claim_arithmetic() -> None:
     assert time_within(c, -1384.9, 0.05) == 60
     assert time_within(c, -1384.9, 0.001) is None
     # good at t = 1, drops by 30 (of |best| = 100), then recovers: a 30% dip
-    assert _dip(_curve([0, 1, 2, 3], [-300.0, -105.0, -135.0, -100.0])) == pytest.approx(0.30)
-    assert _dip(_curve([0, 1, 2], [-300.0, -120.0, -100.0])) == 0.0
+    assert dip(_curve([0, 1, 2, 3], [-300.0, -105.0, -135.0, -100.0])) == pytest.approx(0.30)
+    assert dip(_curve([0, 1, 2], [-300.0, -120.0, -100.0])) == 0.0
     rates = catch_rates({"1": [{"outcome": "caught"}, {"outcome": "wide"}], "2": [{"outcome": "goal"}]})
     np.testing.assert_array_equal(rates, [[1.0, np.nan], [0.0, np.nan]])
 

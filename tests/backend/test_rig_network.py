@@ -18,16 +18,9 @@ import httpx
 import numpy as np
 import pytest
 
-from tests.backend.rig_support import (
-    end,
-    poll_until,
-    start_session,
-    teleport_session,
-    wait_online,
-    wait_status,
-    wait_trajectories,
-)
+from tests.backend.rig_support import end, start_session, teleport_session, wait_online
 from tests.conftest import REPO, LabServer, free_port, start_server, stop_server
+from tests.polling import poll_until, wait_status, wait_trajectories
 
 TOXIPROXY = REPO / ".tools" / "go" / "bin" / "server"  # github.com/Shopify/toxiproxy/v2/cmd/server
 
@@ -165,7 +158,11 @@ def test_a_3_s_partition_pauses_the_session_and_it_resumes_by_itself(
         proxy.toxic("cut-down", "timeout", "downstream", timeout=0)
         paused = wait_status(client, sid, ("paused",), 5)
         took = time.monotonic() - t0
-        assert paused["paused_by"] == "rig_offline" and took < 1.5, (paused, took)
+        assert paused["paused_by"] == "rig_offline" and took < 1.5, (
+            paused["paused_by"],
+            paused["error"],
+            took,
+        )
         time.sleep(max(0.0, 3.0 - (time.monotonic() - t0)))  # the partition lasts 3 s
         proxy.remove("cut-up")
         proxy.remove("cut-down")

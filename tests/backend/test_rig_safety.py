@@ -20,17 +20,15 @@ from tests.backend.rig_support import (
     Probe,
     create_session,
     end,
-    poll_until,
     rig_listed,
     start_fake,
     start_rig,
     start_session,
     teleport_session,
     wait_online,
-    wait_status,
-    wait_trajectories,
 )
 from tests.conftest import REPO, TOKEN, LabServer, start_server, stop_server
+from tests.polling import poll_until, wait_status, wait_trajectories
 
 
 @pytest.fixture(scope="module")

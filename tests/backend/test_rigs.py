@@ -9,13 +9,15 @@ import sys
 import time
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
 
 from backend.rigs import protocol as p
-from tests.backend.rig_support import start_rig, teleport_session, wait_online, wait_status
+from tests.backend.rig_support import end, start_fake, start_rig, teleport_session, wait_online
 from tests.conftest import REPO, LabServer, start_server, stop_server
+from tests.polling import poll_until, wait_status, wait_trajectories
 
 
 @pytest.fixture(scope="module")
@@ -115,11 +117,13 @@ def test_the_rig_killed_mid_trial_pauses_the_session_and_it_resumes(server: LabS
         body = teleport_session("pend2", 8, T=200, eval_every=100)
         sid = client.post("/api/sessions", json=body).json()["id"]
         client.post(f"/api/sessions/{sid}/start")
-        deadline = time.monotonic() + 120
-        while client.get(f"/api/sessions/{sid}").json()["progress"]["trajectories"] < 2:
-            assert time.monotonic() < deadline
-            time.sleep(0.05)
-        time.sleep(0.3)  # into the next trial
+        wait_trajectories(client, sid, 2, timeout=120)
+
+        def mid_trial() -> bool:
+            last = client.get("/api/rigs/pend2").json()["last_state"]
+            return bool(last and last["flags"] & p.FLAG_TRIAL_RUNNING)
+
+        poll_until(mid_trial, 30, "rig pend2 in the middle of a trial")  # the kill must cut one
         rig.send_signal(signal.SIGKILL)
         killed_at = time.monotonic()
         rig.wait()
@@ -142,77 +146,45 @@ def test_the_rig_killed_mid_trial_pauses_the_session_and_it_resumes(server: LabS
             rig.wait(10)
 
 
-PROBE_HEADER = """
-import json, sys, time, zenoh
-sys.path.insert(0, sys.argv[2])
-from backend.rigs import protocol as p
-conf = zenoh.Config()
-conf.insert_json5("mode", '"peer"')
-conf.insert_json5("connect/endpoints", json.dumps([sys.argv[1]]))
-conf.insert_json5("scouting/multicast/enabled", "false")
-s = zenoh.open(conf)
-"""
-"""A probe process's opening: a Zenoh peer connected to the lab (argv[1]), the repo on its path (argv[2])."""
-
-FAKE_RIG = """
-import json, sys, time, zenoh
-conf = zenoh.Config()
-conf.insert_json5("mode", '"peer"')
-conf.insert_json5("connect/endpoints", json.dumps([sys.argv[1]]))
-conf.insert_json5("scouting/multicast/enabled", "false")
-s = zenoh.open(conf)
-base = "erlab/rigs/fake1"
-s.declare_queryable(base + "/info", lambda q: q.reply(base + "/info", json.dumps({"protocol": 99, "plant": "pendulum", "state_dim": 2, "action_dim": 1, "spec": {}}).encode()))
-token = s.liveliness().declare_token(base + "/alive")
-print("ready", flush=True)
-time.sleep(60)
-"""
+def probe(server: LabServer, kind: str, rig_id: str, *args: str) -> Any:
+    """The JSON line a probe of tests/backend/fakes/probes.py printed last."""
+    out = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "tests.backend.fakes.probes",
+            kind,
+            f"tcp/127.0.0.1:{server.zenoh_port}",
+            rig_id,
+            *args,
+        ],
+        capture_output=True,
+        timeout=60,
+        text=True,
+        cwd=REPO,
+    )
+    assert out.returncode == 0, out.stderr
+    return json.loads(out.stdout.strip().splitlines()[-1])
 
 
 def test_a_rig_speaking_another_protocol_version_is_refused_clearly(server: LabServer) -> None:
-    fake = subprocess.Popen(
-        [sys.executable, "-c", FAKE_RIG, f"tcp/127.0.0.1:{server.zenoh_port}"], stdout=subprocess.PIPE
-    )
+    fake = start_fake(server, "protocol99", "fake1")
     try:
-        assert fake.stdout is not None and fake.stdout.readline().strip() == b"ready"
         with server.client() as client:
-            deadline = time.monotonic() + 20
-            while True:
-                r = client.post(
-                    "/api/sessions",
-                    json={"plant": "pendulum", "algorithm": "er-q-samples", "source": {"rig": "fake1"}},
-                )
-                if r.status_code == 201 or time.monotonic() > deadline:
-                    break
-                time.sleep(0.2)
-            assert r.status_code == 201, r.text
-            sid = r.json()["id"]
+            body = {"plant": "pendulum", "algorithm": "er-q-samples", "source": {"rig": "fake1"}}
+            created = poll_until(
+                lambda: (r := client.post("/api/sessions", json=body)).status_code == 201 and r,
+                20,
+                "the rig listed online",
+                0.2,
+            )
+            sid = created.json()["id"]
             client.post(f"/api/sessions/{sid}/start")
             failed = wait_status(client, sid, ("failed",), timeout=30)
             assert "protocol version 99" in failed["error"]
             assert client.get("/api/health").json()["status"] == "ok"  # nothing crashed
     finally:
-        fake.kill()
-        fake.wait()
-
-
-WATCHDOG_PROBE = (
-    PROBE_HEADER
-    + """
-keys = p.keys("wd1")
-flags = []
-sub = s.declare_subscriber(keys["state"], lambda smp: flags.append(p.decode_state(smp.payload.to_bytes(), 2).flags))
-time.sleep(1.0)
-list(s.get(keys["control"], payload=p.encode_json({"cmd": "prepare", "state": [0.0, 0.0]})))
-list(s.get(keys["control"], payload=p.encode_json({"cmd": "start"})))
-for k in range(5):  # answer a few states, then go quiet
-    s.put(keys["action"], p.encode_action(k, __import__("numpy").array([3.0])))
-    time.sleep(0.005)
-time.sleep(0.5)
-print(json.dumps(flags), flush=True)
-s.close()  # an open session keeps the process alive
-"""
-)
+        end(fake)
 
 
 def test_the_watchdog_drives_the_rig_safe_when_the_lab_stops_answering(server: LabServer) -> None:
@@ -220,13 +192,7 @@ def test_the_watchdog_drives_the_rig_safe_when_the_lab_stops_answering(server: L
     try:
         with server.client() as client:
             wait_online(client, "wd1")
-        out = subprocess.run(
-            [sys.executable, "-c", WATCHDOG_PROBE, f"tcp/127.0.0.1:{server.zenoh_port}", str(REPO)],
-            capture_output=True,
-            timeout=60,
-            text=True,
-        )
-        flags = json.loads(out.stdout.strip().splitlines()[-1])
+        flags = probe(server, "watchdog", "wd1")
         running = [f for f in flags if f & p.FLAG_TRIAL_RUNNING]
         safe_after = [f for f in flags if f & p.FLAG_WATCHDOG]
         assert running, "the rig never ran the trial"
@@ -240,30 +206,12 @@ def test_the_watchdog_drives_the_rig_safe_when_the_lab_stops_answering(server: L
 
 
 def test_goalkeeper_rig_streams_camera_frames_and_runs_a_session(server: LabServer, tmp_path: Path) -> None:
-    probe = (
-        PROBE_HEADER
-        + """
-frames = []
-sub = s.declare_subscriber(p.keys("keeper1")["camera"], lambda smp: frames.append(p.decode_camera(smp.payload.to_bytes())[2]))
-time.sleep(2.0)
-print(json.dumps([len(frames), frames[-1][:2].hex() if frames else ""]), flush=True)
-s.close()
-"""
-    )
     rig = start_rig(server, "goalkeeper", "keeper1")
     try:
         with server.client() as client:
             wait_online(client, "keeper1")
-            out = subprocess.run(
-                [sys.executable, "-c", probe, f"tcp/127.0.0.1:{server.zenoh_port}", str(REPO)],
-                capture_output=True,
-                timeout=60,
-                text=True,
-            )
-            count, magic = json.loads(out.stdout.strip().splitlines()[-1])
-            assert (
-                count >= 10 and magic == "ffd8"
-            )  # JPEG frames at up to 25 frames/s (routing takes a moment to set up)
+            count, magic = probe(server, "camera", "keeper1", "1.0")
+            assert count >= 10 and magic == "ffd8"  # JPEG frames at up to 25 frames/s
             body = {
                 "plant": "goalkeeper",
                 "algorithm": "er-sarsa-samples",
@@ -284,20 +232,6 @@ s.close()
         rig.wait(10)
 
 
-STATE_RECORDER = (
-    PROBE_HEADER
-    + """
-seen = []
-sub = s.declare_subscriber("erlab/rigs/stall1/state", lambda m: seen.append(
-    (p.decode_state(m.payload.to_bytes(), 2).k, time.monotonic(), p.decode_state(m.payload.to_bytes(), 2).flags)))
-print("ready", flush=True)
-time.sleep(float(sys.argv[3]))
-print(json.dumps(seen), flush=True)
-s.close()
-"""
-)
-
-
 def test_a_stalled_rig_pauses_emulated_time_instead_of_bursting(server: LabServer) -> None:
     """SIGSTOP freezes the rig as a host descheduling its vCPU does: after it, the rig flags the stall and
     resumes its schedule from there, with no back-to-back samples to catch up."""
@@ -306,9 +240,18 @@ def test_a_stalled_rig_pauses_emulated_time_instead_of_bursting(server: LabServe
         with server.client() as client:
             wait_online(client, "stall1")
         recorder = subprocess.Popen(
-            [sys.executable, "-c", STATE_RECORDER, f"tcp/127.0.0.1:{server.zenoh_port}", str(REPO), "2.0"],
+            [
+                sys.executable,
+                "-m",
+                "tests.backend.fakes.probes",
+                "states",
+                f"tcp/127.0.0.1:{server.zenoh_port}",
+                "stall1",
+                "2.0",
+            ],
             stdout=subprocess.PIPE,
             text=True,
+            cwd=REPO,
         )
         assert recorder.stdout is not None and recorder.stdout.readline().strip() == "ready"
         time.sleep(0.5)
@@ -339,28 +282,10 @@ def test_stop_puts_the_rig_in_safe_mode_at_once(server: LabServer) -> None:
             body = teleport_session("pend3", 50, eval_every=100)
             sid = client.post("/api/sessions", json=body).json()["id"]
             client.post(f"/api/sessions/{sid}/start")
-            deadline = time.monotonic() + 60
-            while client.get(f"/api/sessions/{sid}").json()["progress"]["trajectories"] < 1:
-                assert time.monotonic() < deadline
-                time.sleep(0.05)
+            wait_trajectories(client, sid, 1)
             assert client.post(f"/api/sessions/{sid}/stop").status_code == 200
             assert wait_status(client, sid, ("stopped",), timeout=30)["status"] == "stopped"
-        status_probe = f"""
-import json, sys, zenoh
-sys.path.insert(0, {str(REPO)!r})
-from backend.rigs import protocol as p
-conf = zenoh.Config()
-conf.insert_json5("mode", '"peer"')
-conf.insert_json5("connect/endpoints", json.dumps(["tcp/127.0.0.1:{server.zenoh_port}"]))
-conf.insert_json5("scouting/multicast/enabled", "false")
-s = zenoh.open(conf)
-import time; time.sleep(0.5)
-for r in s.get(p.keys("pend3")["control"], payload=p.encode_json({{"cmd": "status"}}), timeout=3):
-    print(r.ok.payload.to_bytes().decode())
-s.close()
-"""
-        out = subprocess.run([sys.executable, "-c", status_probe], capture_output=True, timeout=60, text=True)
-        assert json.loads(out.stdout.strip().splitlines()[-1])["mode"] == "safe"
+        assert probe(server, "status", "pend3")["mode"] == "safe"
     finally:
         rig.terminate()
         rig.wait(10)

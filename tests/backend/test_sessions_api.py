@@ -19,6 +19,7 @@ from websockets.sync.client import connect
 
 from storage import Repository
 from tests.conftest import LabServer, start_server, stop_server
+from tests.polling import wait_status, wait_trajectories
 
 SHORT = {"trajectories": 6, "params": {"eval_every": 2}}
 
@@ -28,18 +29,6 @@ def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LabServer]:
     srv = start_server(tmp_path_factory.mktemp("api"))
     yield srv
     stop_server(srv)
-
-
-def wait_status(
-    client: httpx.Client, sid: int, statuses: tuple[str, ...], timeout: float = 120
-) -> dict[str, Any]:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        body: dict[str, Any] = client.get(f"/api/sessions/{sid}").json()
-        if body["status"] in statuses:
-            return body
-        time.sleep(0.1)
-    raise AssertionError(f"session {sid} did not reach {statuses}: {body}")
 
 
 def create(client: httpx.Client, **kwargs: Any) -> dict[str, Any]:
@@ -102,10 +91,7 @@ def test_pause_and_resume(server: LabServer) -> None:
     with server.client() as client:
         sid = create(client, trajectories=60, params={"eval_every": 5})["id"]
         client.post(f"/api/sessions/{sid}/start")
-        deadline = time.monotonic() + 120
-        while client.get(f"/api/sessions/{sid}").json()["progress"]["trajectories"] < 3:
-            assert time.monotonic() < deadline
-            time.sleep(0.05)
+        wait_trajectories(client, sid, 3, timeout=120)
         assert client.post(f"/api/sessions/{sid}/pause").status_code == 200
         paused = wait_status(client, sid, ("paused",))
         n = paused["progress"]["trajectories"]
@@ -205,10 +191,7 @@ def test_a_killed_worker_marks_the_session_failed_and_keeps_its_data(server: Lab
     with server.client() as client:
         sid = create(client, trajectories=400, params={"eval_every": 50})["id"]
         client.post(f"/api/sessions/{sid}/start")
-        deadline = time.monotonic() + 120
-        while client.get(f"/api/sessions/{sid}").json()["progress"]["trajectories"] < 5:
-            assert time.monotonic() < deadline
-            time.sleep(0.05)
+        wait_trajectories(client, sid, 5, timeout=120)
         pid = worker_pid(client, sid)
         os.kill(pid, signal.SIGKILL)
         failed = wait_status(client, sid, ("failed",), timeout=30)
@@ -341,10 +324,7 @@ def test_server_killed_and_restarted_resumes_interrupted_sessions_to_the_same_th
             sid = create(client, seed=8, trajectories=30, params={"eval_every": 5})["id"]
             reference = create(client, seed=8, trajectories=30, params={"eval_every": 5})["id"]
             client.post(f"/api/sessions/{sid}/start")
-            deadline = time.monotonic() + 120
-            while client.get(f"/api/sessions/{sid}").json()["progress"]["trajectories"] < 4:
-                assert time.monotonic() < deadline
-                time.sleep(0.05)
+            wait_trajectories(client, sid, 4, timeout=120)
             pid = worker_pid(client, sid)
         # a machine crash: the server and its worker die at once, nothing is shut down cleanly
         srv.process.kill()

@@ -9,6 +9,7 @@ from pathlib import Path
 import pytest
 from playwright.sync_api import Browser, Page, expect, sync_playwright
 
+from tests.polling import poll_until, wait_status, wait_trajectories
 from tests.conftest import REPO, LabServer, start_server, stop_server
 
 CHROMIUM = "/usr/bin/chromium"
@@ -89,10 +90,7 @@ def test_the_policy_map_changes_as_learning_goes_on(page: Page, server: LabServe
     page.goto(f"{server.url}/#/session/{sid}")
     page.click("button[data-action=start]")
     # a whole run takes a few seconds now: pause it early, so an early map is surely drawn before the end
-    deadline = time.monotonic() + 60
-    while client.get(f"/api/sessions/{sid}").json()["progress"]["trajectories"] < 2:
-        assert time.monotonic() < deadline
-        time.sleep(0.02)
+    wait_trajectories(client, sid, 2)
     client.post(f"/api/sessions/{sid}/pause")
     expect(page.locator("#session-status")).to_have_text("paused", timeout=60_000)
     canvas = page.locator("#policy-map")
@@ -197,10 +195,7 @@ def test_the_3d_view_connects_and_replays(page: Page, server: LabServer) -> None
     expect(page.locator("#session-status")).to_have_text("finished", timeout=120_000)
     page.locator("#viewer").scroll_into_view_if_needed()  # Chromium loads an iframe once it is in view
     with server.client() as client:
-        deadline = time.monotonic() + 60
-        while client.get("/api/viewer").json()["clients"] < 1:  # the embedded viser page connected
-            assert time.monotonic() < deadline, "the 3D view did not connect"
-            time.sleep(0.25)
+        poll_until(lambda: client.get("/api/viewer").json()["clients"] >= 1, 60, "the embedded viser page connected", 0.25)
     page.click("#view-trajectory")
     expect(page.locator("#viewer-note")).to_have_attribute("data-playing", "trajectory", timeout=10_000)
     page.click("#view-rollout")
@@ -298,10 +293,7 @@ def test_twenty_sessions_keep_the_sessions_page_responsive(page: Page, server: L
             for sid in ids:
                 client.post(f"/api/sessions/{sid}/stop")
             for sid in ids:
-                deadline = time.monotonic() + 60
-                while client.get(f"/api/sessions/{sid}").json()["status"] not in ("stopped", "finished"):
-                    assert time.monotonic() < deadline
-                    time.sleep(0.1)
+                wait_status(client, sid, ("stopped", "finished"), timeout=60)
 
 
 def test_a_rig_in_the_form_timing_on_the_page_and_the_3d_view_following_it(page: Page, server: LabServer) -> None:
@@ -316,10 +308,7 @@ def test_a_rig_in_the_form_timing_on_the_page_and_the_3d_view_following_it(page:
     )
     try:
         with server.client() as client:
-            deadline = time.monotonic() + 30
-            while not any(p.get("rig") == "uirig" for p in client.get("/api/plants").json()):
-                assert time.monotonic() < deadline
-                time.sleep(0.2)
+            poll_until(lambda: any(p.get("rig") == "uirig" for p in client.get("/api/plants").json()), 30, "rig uirig listed", 0.2)
             page.goto(f"{server.url}/#/new")
             expect(page.locator("select[name=plant] option[value='rig:uirig:pendulum']")).to_have_count(1, timeout=10_000)
             body = {"plant": "pendulum", "algorithm": "er-q-samples", "trajectories": 6, "params": {"T": 200, "eval_every": 100}, "source": {"rig": "uirig", "teleport": True}}
@@ -330,10 +319,7 @@ def test_a_rig_in_the_form_timing_on_the_page_and_the_3d_view_following_it(page:
             expect(page.locator("#session-status")).to_have_text("running", timeout=60_000)
             page.click("#view-live")
             expect(page.locator("#missed-deadlines")).to_be_visible(timeout=60_000)
-            deadline = time.monotonic() + 30
-            while client.get("/api/viewer").json()["playing"].get("frames", 0) < 5:  # poses from the live feed
-                assert time.monotonic() < deadline, client.get("/api/viewer").json()
-                time.sleep(0.2)
+            poll_until(lambda: client.get("/api/viewer").json()["playing"].get("frames", 0) >= 5, 30, "poses from the live feed", 0.2)
             assert client.get("/api/viewer").json()["playing"]["what"] == "live"
             expect(page.locator("#session-status")).to_have_text("finished", timeout=120_000)
             # the timing of every trial, drawn: one point per trial of the six

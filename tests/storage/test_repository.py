@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import hashlib
+import json
 import sqlite3
 import subprocess
 import sys
@@ -242,7 +243,7 @@ def test_a_version_1_database_is_migrated_keeping_its_data(tmp_path: Path) -> No
     conn.commit()
     conn.close()
     with Repository(path) as repo:
-        assert repo.check()["schema_version"] == SCHEMA_VERSION == 2
+        assert repo.check()["schema_version"] == SCHEMA_VERSION == 3
         rec = repo.get_session(1)
         assert (rec.seed, rec.status, rec.error, rec.paused_by) == (3, "paused", "rig rig1 offline", None)
         repo.add_trajectory(1, block(1, 5))
@@ -250,3 +251,35 @@ def test_a_version_1_database_is_migrated_keeping_its_data(tmp_path: Path) -> No
         assert repo.set_status(1, "paused", error="rig rig1 offline", paused_by="rig_offline")
         assert [r.id for r in repo.paused_by(("rig_offline",))] == [1]
         assert not repo.set_status(1, "running", unless=("paused",))  # the guard leaves it as it is
+
+
+def test_a_version_2_database_keeps_its_snapshot_counters(tmp_path: Path) -> None:
+    """Schema 3 stores a snapshot's update count and exploration state in columns of their own; a file of
+    schema 2 had them only inside the snapshot's JSON, and its session list shows them after the upgrade."""
+    from storage.schema import MIGRATIONS
+
+    path = tmp_path / "v2.db"
+    conn = sqlite3.connect(path)
+    conn.executescript(MIGRATIONS[0] + MIGRATIONS[1])
+    conn.execute(
+        "INSERT INTO sessions (id, plant, source, algorithm, config, seed, status, created_at) "
+        "VALUES (1, 'pendulum', 'simulated', 'er-q-samples', '{}', 0, 'paused', 1.0)"
+    )
+    state = {"l": 4, "updates": 12_000, "exploration": {"epsilon": 0.95}, "rng": {}}
+    conn.execute(
+        "INSERT INTO snapshots VALUES (1, 4, 6.0, ?, '[1, 1]', ?, 1.0)",
+        (np.zeros(1).tobytes(), json.dumps(state)),
+    )
+    conn.execute("PRAGMA user_version = 2")
+    conn.commit()
+    conn.close()
+    with Repository(path) as repo:
+        assert repo.check()["schema_version"] == 3
+        rec = repo.get_session(1)
+        assert (rec.updates, rec.exploration) == (12_000, {"epsilon": 0.95})
+        snap = repo.latest_snapshot(1)
+        assert (
+            snap is not None
+            and snap.state == state
+            and (snap.updates, snap.exploration) == (12_000, {"epsilon": 0.95})
+        )

@@ -8,6 +8,7 @@
 - ``broken``: an emulated pendulum that ignores the protocol's safety obligations — it does not clip, has no
   watchdog, no stop latch, and counts no malformed action — for the conformance check to catch.
 - ``token``: only a liveliness token under the id (for ids the lab must list as invalid).
+- ``protocol99``: a token and an info answer for a protocol version the lab does not speak.
 """
 
 from __future__ import annotations
@@ -80,8 +81,14 @@ def _session(endpoint: str) -> zenoh.Session:
 def main() -> None:
     kind, rig_id, endpoint = sys.argv[1:4]
     session = _session(endpoint)
-    if kind == "token":
-        token = session.liveliness().declare_token(f"{p.DEFAULT_PREFIX}/{rig_id}/alive")
+    if kind in ("token", "protocol99"):
+        base = f"{p.DEFAULT_PREFIX}/{rig_id}"
+        if kind == "protocol99":
+            info = {"protocol": 99, "plant": "pendulum", "state_dim": 2, "action_dim": 1, "spec": {}}
+            session.declare_queryable(
+                base + "/info", lambda q: q.reply(base + "/info", json.dumps(info).encode())
+            )
+        token = session.liveliness().declare_token(base + "/alive")
         print("ready", flush=True)
         done = threading.Event()
         signal.signal(signal.SIGTERM, lambda *_: done.set())

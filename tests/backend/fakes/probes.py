@@ -1,0 +1,85 @@
+"""Probes that watch or drive a rig from a Zenoh peer of their own, as a separate process would:
+``python -m tests.backend.fakes.probes KIND ENDPOINT RIG [SECONDS]``; each prints one JSON line.
+
+- ``watchdog``: starts a trial, answers five states, then goes quiet; prints every state's flags.
+- ``camera``: counts the camera frames for SECONDS; prints [count, the first bytes of the last, in hex].
+- ``states``: prints "ready", records (k, arrival time, flags) of every state for SECONDS, prints them.
+- ``status``: prints the rig's ``status`` answer.
+
+Each waits for the rig's first state (routing between peers takes a moment to set up) instead of sleeping.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from typing import Any
+
+import numpy as np
+import zenoh
+
+from backend.rigs import protocol as p
+from tests.backend.fakes.rigs import _session
+from tests.polling import poll_until
+
+
+def _control(session: zenoh.Session, keys: dict[str, str], **cmd: Any) -> dict[str, Any]:
+    def answer() -> dict[str, Any] | None:
+        for reply in session.get(keys["control"], payload=p.encode_json(cmd), timeout=3):
+            if reply.ok is not None:
+                decoded: dict[str, Any] = json.loads(reply.ok.payload.to_bytes())
+                return decoded
+        return None
+
+    return poll_until(answer, 20, f"an answer to {cmd}", 0.1)
+
+
+def main() -> None:
+    kind, endpoint, rig_id = sys.argv[1:4]
+    seconds = float(sys.argv[4]) if len(sys.argv) > 4 else 2.0
+    session = _session(endpoint)
+    keys = p.keys(rig_id)
+    seen: list[Any] = []
+    try:
+        if kind == "camera":
+            session.declare_subscriber(
+                keys["camera"], lambda m: seen.append(p.decode_camera(m.payload.to_bytes())[2])
+            )
+            poll_until(lambda: seen, 20, "the first camera frame")
+            time.sleep(seconds)  # frames arrive at the rig's own rate: count them over a fixed time
+            print(json.dumps([len(seen), seen[-1][:2].hex()]), flush=True)
+            return
+        states: list[Any] = []
+
+        def on_state(m: zenoh.Sample) -> None:
+            msg = p.decode_state(m.payload.to_bytes(), 2)
+            states.append((msg.k, time.monotonic(), msg.flags))
+
+        session.declare_subscriber(keys["state"], on_state)
+        poll_until(lambda: states, 20, "the rig's first state")
+        if kind == "watchdog":
+            _control(session, keys, cmd="prepare", state=[0.0, 0.0])
+            _control(session, keys, cmd="start")
+            for k in range(5):  # answer a few states, then go quiet
+                session.put(keys["action"], p.encode_action(k, np.array([3.0])))
+                time.sleep(0.005)
+            poll_until(lambda: any(f & p.FLAG_WATCHDOG for _, _, f in states), 20, "the watchdog")
+            start = len(states)
+            poll_until(lambda: len(states) > start + 20, 20, "states after the watchdog")
+            print(json.dumps([f for _, _, f in states]), flush=True)
+        elif kind == "states":
+            states.clear()
+            print("ready", flush=True)
+            time.sleep(seconds)  # the test freezes the rig meanwhile
+            print(json.dumps(states), flush=True)
+        elif kind == "status":
+            print(json.dumps(_control(session, keys, cmd="status")), flush=True)
+        else:
+            raise SystemExit(f"unknown probe {kind!r}")
+    finally:
+        session.close()  # an open session keeps the process alive
+
+
+if __name__ == "__main__":
+    main()
