@@ -33,6 +33,23 @@ _PLACEHOLDER = """<!doctype html><html><head><meta charset="utf-8"><title>ER Lab
 <body><h1>ER Lab</h1><p>The dashboard has not been built: run <code>make run</code>.</p></body></html>"""
 
 
+def make_pool(settings: Settings, repo: Repository, hub: EventHub, link: RigLink) -> WorkerPool:
+    """The local worker pool, or with ``executor: ray`` the pool that runs simulated sessions on a Ray
+    cluster (imported only then: Ray is a large import)."""
+    if settings.executor == "ray":
+        from backend.services.ray_pool import RayPool
+
+        return RayPool(
+            settings.db_path,
+            repo,
+            hub,
+            address=settings.ray_address or None,
+            size=settings.workers,
+            link=link,
+        )
+    return WorkerPool(settings.db_path, repo, hub, size=settings.workers, link=link)
+
+
 def create_app(settings: Settings | None = None) -> FastAPI:
     settings = settings or get_settings()
     token = settings.token or secrets.token_urlsafe(24)
@@ -61,7 +78,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             priority=settings.rig_priority,
             missed_limit=settings.rig_missed_limit,
         )
-        pool = WorkerPool(settings.db_path, repo, hub, size=settings.workers, link=link)
+        pool = make_pool(settings, repo, hub, link)
         peer = ZenohPeer(
             connect=settings.zenoh_connect,
             listen=settings.zenoh_listen,

@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 from functools import lru_cache
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Literal
 
 from pydantic import Field, SecretStr, field_validator
 from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
@@ -76,6 +76,16 @@ class Settings(BaseSettings):
     )
     workers: int | None = Field(
         default=None, ge=1, le=256, description="Learner worker processes (default: CPU count)."
+    )
+    executor: Literal["local", "ray"] = Field(
+        default="local",
+        description="Where simulated sessions run: 'local' worker processes, or a 'ray' cluster (rig sessions "
+        "always run on the lab's local workers).",
+    )
+    ray_address: str = Field(
+        default="",
+        description="With executor 'ray': the cluster to join ('auto', 'host:6379', 'ray://host:10001'); "
+        "empty starts a local Ray instance on loopback.",
     )
     frontend_dist: Path = Field(
         default=Path(__file__).resolve().parent.parent / "frontend" / "dist",

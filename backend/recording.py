@@ -1,11 +1,15 @@
 """Where learners meet storage: a learning session whose every event lands in the database, and a resume
-that rebuilds the session from stored samples and its last snapshot."""
+that rebuilds the session from stored samples and its last snapshot.
+
+A resume is two steps, so that a session can be rebuilt where the database is not (a Ray node):
+``stored_job`` reads what it needs from the file into a ``SessionJob``, ``build_session`` makes the
+``LearningSession`` from that alone."""
 
 from __future__ import annotations
 
 import json
 from collections.abc import Callable
-from dataclasses import asdict
+from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
@@ -54,11 +58,25 @@ def _json_ready(state: dict[str, Any]) -> dict[str, Any]:
     return json.loads(json.dumps(out, default=lambda o: o.tolist() if isinstance(o, np.ndarray) else str(o)))
 
 
+def snapshot_record(session: LearningSession) -> Snapshot:
+    """What a bit-exact resume needs after the session's latest step, as storage takes it."""
+    snap = session.snapshot()
+    return Snapshot(
+        l=session.l,
+        interaction_time=session.interaction_time,
+        theta=snap["theta"],
+        state=_json_ready(snap),
+        updates=session.updates,
+        exploration=_json_ready({"e": session.explorer.state()})["e"],
+    )
+
+
 class Recorder:
     """Subscribes to a session's events and writes them: trajectories with samples and evaluations;
-    ``snapshot()`` after each whole step stores what a bit-exact resume needs."""
+    ``snapshot()`` after each whole step stores what a bit-exact resume needs (``store_snapshot`` one
+    made elsewhere: on a Ray node)."""
 
-    def __init__(self, repo: Repository, session_id: int, session: LearningSession) -> None:
+    def __init__(self, repo: Repository, session_id: int, session: LearningSession | None = None) -> None:
         self.repo = repo
         self.session_id = session_id
         self.session = session
@@ -92,18 +110,11 @@ class Recorder:
                 pass  # the snapshot after the step holds the stage's result; the fault is on the trajectory
 
     def snapshot(self) -> None:
-        snap = self.session.snapshot()
-        self.repo.add_snapshot(
-            self.session_id,
-            Snapshot(
-                l=self.session.l,
-                interaction_time=self.session.interaction_time,
-                theta=snap["theta"],
-                state=_json_ready(snap),
-                updates=self.session.updates,
-                exploration=_json_ready({"e": self.session.explorer.state()})["e"],
-            ),
-        )
+        assert self.session is not None, "a recorder of a session that runs elsewhere stores its snapshots"
+        self.store_snapshot(snapshot_record(self.session))
+
+    def store_snapshot(self, snapshot: Snapshot) -> None:
+        self.repo.add_snapshot(self.session_id, snapshot)
 
 
 def new_session(
@@ -121,6 +132,61 @@ def new_session(
     )
 
 
+@dataclass
+class SessionJob:
+    """Everything a session needs to run or resume, read from the database: what to run, and the last
+    snapshot with the trajectories up to it (later, unsnapshotted ones are collected again)."""
+
+    session_id: int
+    plant: str
+    algorithm: str
+    config: dict[str, Any]
+    seed: int
+    snapshot: Snapshot | None = None
+    trajectories: list[Trajectory] = field(default_factory=list)
+
+    @property
+    def resumes_at(self) -> int:
+        """The trajectory index it resumes after (0: from the start)."""
+        return 0 if self.snapshot is None else self.snapshot.l
+
+
+def stored_job(repo: Repository, session_id: int) -> SessionJob:
+    rec = repo.get_session(session_id)
+    config = {k: v for k, v in rec.config.items() if k != "rig"}
+    job = SessionJob(session_id, rec.plant, rec.algorithm, config, rec.seed)
+    job.snapshot = repo.latest_snapshot(session_id)
+    if job.snapshot is not None:
+        job.trajectories = [to_trajectory(b) for b in repo.blocks(session_id, to_l=job.snapshot.l)]
+    return job
+
+
+def build_session(
+    job: SessionJob,
+    plant: Plant | None = None,
+    *,
+    eval_states: np.ndarray | None = None,
+    observer: Observer | None = None,
+    progress: Callable[[float], None] | None = None,
+) -> LearningSession:
+    """The learning session of a job, restored to its snapshot. The keywords are ``LearningSession``'s
+    hooks."""
+    session = LearningSession(
+        plant if plant is not None else simulated(job.plant),
+        job.algorithm,
+        resolve(job.algorithm, job.plant, job.config),
+        seed=job.seed,
+        eval_states=eval_states,
+        observer=observer,
+        progress=progress,
+    )
+    if job.snapshot is not None:
+        state = dict(job.snapshot.state)
+        state["theta"] = job.snapshot.theta
+        session.restore(state, job.trajectories)
+    return session
+
+
 def load_session(
     repo: Repository,
     session_id: int,
@@ -131,27 +197,10 @@ def load_session(
     progress: Callable[[float], None] | None = None,
 ) -> LearningSession:
     """The learning session as stored: fresh if nothing ran yet, otherwise resumed from its last snapshot
-    with the samples of the trajectories up to it (later, unsnapshotted trajectories are collected again).
-    The keywords are ``LearningSession``'s hooks."""
-    rec = repo.get_session(session_id)
-    cfg = resolve(rec.algorithm, rec.plant, {k: v for k, v in rec.config.items() if k != "rig"})
-    session = LearningSession(
-        plant if plant is not None else simulated(rec.plant),
-        rec.algorithm,
-        cfg,
-        seed=rec.seed,
-        eval_states=eval_states,
-        observer=observer,
-        progress=progress,
+    with the samples of the trajectories up to it."""
+    return build_session(
+        stored_job(repo, session_id), plant, eval_states=eval_states, observer=observer, progress=progress
     )
-    snap = repo.latest_snapshot(session_id)
-    if snap is None:
-        return session
-    blocks = repo.blocks(session_id, to_l=snap.l)
-    state = dict(snap.state)
-    state["theta"] = snap.theta
-    session.restore(state, [to_trajectory(b) for b in blocks])
-    return session
 
 
 def run_recorded(

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from types import SimpleNamespace
 from typing import Any
 
@@ -141,16 +142,23 @@ class SessionOut(BaseModel):
     )
     progress: Progress
     actions: list[Action] = Field(description="what the session's status allows now (POST …/start, …)")
+    placement: dict[str, Any] | None = Field(
+        default=None,
+        description="where it runs now: executor (local or ray), host, and the Ray node or the local pid",
+    )
 
     @classmethod
-    def of(cls, rec: SessionRecord) -> SessionOut:
-        """The stored session with what follows from it: its progress and the actions allowed now."""
+    def of(cls, rec: SessionRecord, placement: dict[str, Any] | None = None) -> SessionOut:
+        """The stored session with what follows from it: its progress, the actions allowed now, and where
+        it runs (``WorkerPool.placement``)."""
         progress = SimpleNamespace(
             **vars(rec),
             total_trajectories=int(rec.config.get("trajectories", 0)),
             interaction_seconds=rec.samples * plants.spec(rec.plant).ts,
         )
-        view = SimpleNamespace(**vars(rec), progress=progress, actions=allowed_actions(rec.status))
+        view = SimpleNamespace(
+            **vars(rec), progress=progress, actions=allowed_actions(rec.status), placement=placement
+        )
         return cls.model_validate(view)
 
 
@@ -173,8 +181,14 @@ class ExperimentOut(BaseModel):
     sessions: list[SessionOut]
 
     @classmethod
-    def of(cls, exp: ExperimentRecord, sessions: list[SessionRecord]) -> ExperimentOut:
-        return cls.model_validate(SimpleNamespace(**vars(exp), sessions=[SessionOut.of(s) for s in sessions]))
+    def of(
+        cls,
+        exp: ExperimentRecord,
+        sessions: list[SessionRecord],
+        placement: Callable[[int], dict[str, Any] | None] = lambda _sid: None,
+    ) -> ExperimentOut:
+        runs = [SessionOut.of(s, placement(s.id)) for s in sessions]
+        return cls.model_validate(SimpleNamespace(**vars(exp), sessions=runs))
 
 
 class RigStateOut(BaseModel):

@@ -18,3 +18,25 @@ class SubParsers(Protocol):
 # takes 0.4 s); tests/backend/test_cli.py checks them against plants.names() and the reproduction suites.
 PLANT_NAMES = ("pendulum", "manipulator", "goalkeeper")
 SUITE_NAMES = ("goalkeeper", "manipulator", "pendulum", "realtime-pendulum")
+
+
+def add_executor_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--executor",
+        choices=("local", "ray"),
+        help="where simulated sessions run: local workers or a Ray cluster (ERLAB_EXECUTOR, default local)",
+    )
+    p.add_argument(
+        "--ray-address",
+        help="the Ray cluster to join: auto, host:6379 or ray://host:10001; empty starts a local Ray "
+        "(ERLAB_RAY_ADDRESS); implies --executor ray",
+    )
+
+
+def executor_overrides(args: argparse.Namespace) -> dict[str, object]:
+    out: dict[str, object] = {}
+    if args.ray_address is not None:
+        out["executor"], out["ray_address"] = "ray", args.ray_address
+    if args.executor is not None:
+        out["executor"] = args.executor
+    return out

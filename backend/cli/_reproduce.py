@@ -9,7 +9,13 @@ import shlex
 import sys
 from pathlib import Path
 
-from backend.cli._common import SUITE_NAMES, SubParsers, UsageError
+from backend.cli._common import (
+    SUITE_NAMES,
+    SubParsers,
+    UsageError,
+    add_executor_arguments,
+    executor_overrides,
+)
 
 
 def register(sub: SubParsers) -> None:
@@ -32,6 +38,7 @@ def register(sub: SubParsers) -> None:
     p.add_argument("--data-dir", type=Path, help="data directory of the lab started here (ERLAB_DATA_DIR)")
     p.add_argument("--rigs", type=int, default=1, help="emulated rigs for realtime-pendulum (default 1)")
     p.add_argument("--seed", type=int, default=0, help="seed of the first run")
+    add_executor_arguments(p)
     p.add_argument(
         "--experiments",
         type=int,
@@ -66,6 +73,7 @@ def run(args: argparse.Namespace) -> int:
     overrides: dict[str, object] = {
         k: v for k, v in {"port": args.port, "data_dir": args.data_dir}.items() if v is not None
     }
+    overrides.update(executor_overrides(args))
     if chosen.realtime:
         # real-time sessions wait on the rig's clock, not on a core: one worker per rig
         overrides["workers"] = max(os.cpu_count() or 1, args.rigs)

@@ -7,7 +7,7 @@ import os
 import sys
 from pathlib import Path
 
-from backend.cli._common import SubParsers, UsageError
+from backend.cli._common import SubParsers, UsageError, add_executor_arguments, executor_overrides
 
 
 def register(sub: SubParsers) -> None:
@@ -17,6 +17,7 @@ def register(sub: SubParsers) -> None:
     p.add_argument("--data-dir", type=Path, help="data directory (ERLAB_DATA_DIR, default ./var)")
     p.add_argument("--db", type=Path, help="SQLite file (ERLAB_DB, default <data dir>/erlab.db)")
     p.add_argument("--no-zenoh", action="store_true", help="do not open the in-process Zenoh peer")
+    add_executor_arguments(p)
     p.set_defaults(handler=run)
 
 
@@ -40,6 +41,7 @@ def run(args: argparse.Namespace) -> int:
     }
     if args.no_zenoh:
         overrides["zenoh_enabled"] = False
+    overrides.update(executor_overrides(args))
     try:
         settings = Settings(**overrides)
     except ValidationError as exc:

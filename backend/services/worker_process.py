@@ -100,7 +100,7 @@ def worker_main(
             session_id,
             plant,
             eval_states=eval_states,
-            observer=_StateFeed(session_id, events),
+            observer=StateFeed(session_id, events),
             progress=progress,
         )
         if remote is not None:
@@ -191,7 +191,7 @@ def _open_rig(rig_id: str, options: dict[str, Any], link: RigLink, stop: MpEvent
         raise RigError(f"rig {rig_id}: {exc}") from exc
 
 
-class _StateFeed:
+class StateFeed:
     """The live plant state (and camera frame) of the running trial, at most FEED_HZ messages a second."""
 
     FEED_HZ = 30.0

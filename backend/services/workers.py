@@ -1,7 +1,8 @@
 """Learner workers: one spawned process per running session, a pool sized to the CPU count, a queue for
 the rest. Workers write their own records (one writer per process, WAL lets them share the file) and send
 event summaries back over a multiprocessing queue; a monitor thread fans them out to the hub and notices
-workers that die."""
+workers that die. ``backend.services.ray_pool.RayPool`` runs simulated sessions on a Ray cluster instead,
+through the same queue and monitor (``_launch`` and ``_has_room`` are what it changes)."""
 
 from __future__ import annotations
 
@@ -10,14 +11,14 @@ import logging
 import multiprocessing as mp
 import os
 import queue as queue_mod
+import socket
 import threading
 import time
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
-from multiprocessing.synchronize import Event as MpEvent
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 from backend.lifecycle import lifecycle
 from backend.services.hub import EventHub
@@ -28,13 +29,41 @@ Message = tuple[str, int, dict[str, Any]]
 log = logging.getLogger(__name__)
 
 
+class Flag(Protocol):
+    """A pause or stop signal to one worker (a multiprocessing event, or a message to a Ray actor)."""
+
+    def set(self) -> None: ...
+
+    def is_set(self) -> bool: ...
+
+
+class Worker(Protocol):
+    """What runs one session: a local process, or a lab thread that drives a Ray actor."""
+
+    @property
+    def pid(self) -> int | None: ...
+
+    @property
+    def exitcode(self) -> int | None: ...
+
+    def is_alive(self) -> bool: ...
+
+    def join(self, timeout: float | None = None) -> None: ...
+
+    def terminate(self) -> None: ...
+
+
 @dataclass
 class _Running:
-    process: mp.process.BaseProcess
-    pause: MpEvent
-    stop: MpEvent
+    process: Worker
+    pause: Flag
+    stop: Flag
     experiment_id: int | None
     source: str = "simulated"
+    requeue: Callable[[], bool] = lambda: False
+    """After it ended: whether the session goes back in the queue (its Ray node was lost)."""
+    placement: dict[str, Any] | None = None
+    """Where it runs: executor, host, node."""
 
 
 class WorkerPool:
@@ -174,7 +203,7 @@ class WorkerPool:
     def _start_waiting(self) -> None:
         while True:
             with self._lock:
-                if self._closing or len(self._running) >= self.size or not self._waiting:
+                if self._closing or not self._waiting or not self._any_room():
                     return
                 busy_rigs = {r.source for r in self._running.values() if r.source.startswith("rig:")}
                 session_id, experiment_id, source = -1, None, ""
@@ -185,23 +214,42 @@ class WorkerPool:
                     except NotFoundError:
                         self._waiting.remove(candidate)
                         continue
-                    if rec.source in busy_rigs:
+                    if rec.source in busy_rigs or not self._has_room(rec.source):
                         continue
                     session_id, experiment_id, source = candidate, rec.experiment_id, rec.source
                     self._waiting.remove(candidate)
                     break
                 if session_id < 0:
                     return
-                pause, stop = self._ctx.Event(), self._ctx.Event()
-                process = self._ctx.Process(
-                    target=worker_main,
-                    args=(str(self.db_path), session_id, pause, stop, self._events, self.link),
-                    name=f"erlab-session-{session_id}",
-                    daemon=True,
-                )
-                # started under the lock, so the monitor never sees an entry whose process has not started
-                process.start()
-                self._running[session_id] = _Running(process, pause, stop, experiment_id, source)
+                # started under the lock, so the monitor never sees an entry whose worker has not started
+                self._running[session_id] = self._launch(session_id, experiment_id, source)
+
+    def _has_room(self, source: str) -> bool:
+        """Whether a session from ``source`` may start now (called under the lock)."""
+        return len(self._running) < self.size
+
+    def _any_room(self) -> bool:
+        """Whether any session may start now: the queue is not looked through when none can."""
+        return len(self._running) < self.size
+
+    def _launch(self, session_id: int, experiment_id: int | None, source: str) -> _Running:
+        """Start the worker of one session (called under the lock)."""
+        pause, stop = self._ctx.Event(), self._ctx.Event()
+        process = self._ctx.Process(
+            target=worker_main,
+            args=(str(self.db_path), session_id, pause, stop, self._events, self.link),
+            name=f"erlab-session-{session_id}",
+            daemon=True,
+        )
+        process.start()
+        placement = {"executor": "local", "host": socket.gethostname(), "pid": process.pid}
+        return _Running(process, pause, stop, experiment_id, source, placement=placement)
+
+    def placement(self, session_id: int) -> dict[str, Any] | None:
+        """Where a running session runs (executor, host, and the Ray node or the local pid), or None."""
+        with self._lock:
+            running = self._running.get(session_id)
+            return None if running is None or running.placement is None else dict(running.placement)
 
     def _publish(self, kind: str, session_id: int, data: dict[str, Any]) -> None:
         if kind == "status":
@@ -265,7 +313,7 @@ class WorkerPool:
             code = running.process.exitcode
             with self._lock:
                 self._running.pop(session_id, None)
-                if session_id in self._resubmit:
+                if session_id in self._resubmit or running.requeue():
                     self._resubmit.discard(session_id)
                     self._waiting.append(session_id)
                     resubmitted = True

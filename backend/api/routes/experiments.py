@@ -13,13 +13,15 @@ from backend.api.errors import invalid
 from backend.api.routes.sessions import resolve_config, source_of
 from backend.api.schemas import CSV, ExperimentCreate, ExperimentOut
 from backend.services.aggregate import aggregate
-from storage import ExperimentRecord, Repository
+from backend.state import LabState
+from storage import ExperimentRecord
 
 router = APIRouter(prefix="/experiments", tags=["experiments"])
 
 
-def _out(repo: Repository, exp: ExperimentRecord) -> ExperimentOut:
-    return ExperimentOut.of(exp, repo.list_sessions(experiment_id=exp.id, limit=10_000))
+def _out(lab: LabState, exp: ExperimentRecord) -> ExperimentOut:
+    sessions = lab.repo.list_sessions(experiment_id=exp.id, limit=10_000)
+    return ExperimentOut.of(exp, sessions, lab.pool.placement)
 
 
 @router.post("", status_code=201, response_model=ExperimentOut)
@@ -57,7 +59,7 @@ def create_experiment(body: ExperimentCreate, lab: LabDep) -> ExperimentOut:
     if body.start:
         for sid in ids:
             lab.pool.submit(sid)
-    return _out(repo, repo.get_experiment(eid))
+    return _out(lab, repo.get_experiment(eid))
 
 
 def _sources(lab: Any, body: ExperimentCreate) -> list[tuple[str, dict[str, Any]]]:
@@ -72,8 +74,8 @@ def _sources(lab: Any, body: ExperimentCreate) -> list[tuple[str, dict[str, Any]
 
 
 @router.get("/{experiment_id}", response_model=ExperimentOut)
-def get_experiment(exp: ExperimentDep, repo: RepoDep) -> ExperimentOut:
-    return _out(repo, exp)
+def get_experiment(exp: ExperimentDep, lab: LabDep) -> ExperimentOut:
+    return _out(lab, exp)
 
 
 @router.get("/{experiment_id}/curves")

@@ -115,6 +115,7 @@ def create_session(body: SessionCreate, lab: LabDep) -> SessionOut:
 @router.get("", response_model=SessionPage)
 def list_sessions(
     repo: RepoDep,
+    lab: LabDep,
     status: SessionStatus | None = None,
     plant: str | None = None,
     algorithm: str | None = None,
@@ -125,12 +126,14 @@ def list_sessions(
     items = repo.list_sessions(
         status=status, plant=plant, algorithm=algorithm, experiment_id=experiment, offset=offset, limit=limit
     )
-    return SessionPage(items=[SessionOut.of(r) for r in items], offset=offset, limit=limit)
+    return SessionPage(
+        items=[SessionOut.of(r, lab.pool.placement(r.id)) for r in items], offset=offset, limit=limit
+    )
 
 
 @router.get("/{session_id}", response_model=SessionOut)
-def get_session(session: SessionDep) -> SessionOut:
-    return SessionOut.of(session)
+def get_session(session: SessionDep, lab: LabDep) -> SessionOut:
+    return SessionOut.of(session, lab.pool.placement(session.id))
 
 
 @router.post("/{session_id}/start", response_model=SessionOut)
@@ -138,7 +141,7 @@ def start_session(session: SessionDep, lab: LabDep) -> SessionOut:
     allow("start", session)
     lab.pool.submit(session.id)
     lifecycle("session.started", session=session.id)
-    return SessionOut.of(lab.repo.get_session(session.id))
+    return SessionOut.of(lab.repo.get_session(session.id), lab.pool.placement(session.id))
 
 
 @router.post("/{session_id}/resume", response_model=SessionOut)
@@ -146,7 +149,7 @@ def resume_session(session: SessionDep, lab: LabDep) -> SessionOut:
     allow("resume", session)
     lab.pool.submit(session.id)
     lifecycle("session.resumed", session=session.id, by="user")
-    return SessionOut.of(lab.repo.get_session(session.id))
+    return SessionOut.of(lab.repo.get_session(session.id), lab.pool.placement(session.id))
 
 
 @router.post("/{session_id}/pause", response_model=SessionOut)
@@ -154,7 +157,7 @@ def pause_session(session: SessionDep, lab: LabDep) -> SessionOut:
     allow("pause", session)
     if not lab.pool.pause(session.id):
         conflict(f"session {session.id} has ended meanwhile; there is nothing to pause")
-    return SessionOut.of(lab.repo.get_session(session.id))
+    return SessionOut.of(lab.repo.get_session(session.id), lab.pool.placement(session.id))
 
 
 @router.post("/{session_id}/stop", response_model=SessionOut)
@@ -167,7 +170,7 @@ def stop_session(session: SessionDep, lab: LabDep) -> SessionOut:
     allow("stop", session)
     # the emergency stop: halt the worker, latch the rig safe, mark it stopped — in that order
     rig_control.stop_session(lab, session.id)
-    return SessionOut.of(lab.repo.get_session(session.id))
+    return SessionOut.of(lab.repo.get_session(session.id), lab.pool.placement(session.id))
 
 
 @router.delete("/{session_id}", status_code=204)

@@ -1,0 +1,198 @@
+"""The Ray executor on a real cluster: Ray's own multi-node harness (``ray.cluster_utils.Cluster``) with a
+head that runs nothing and two one-CPU nodes, all on loopback, and a lab server that joins it
+(``ERLAB_EXECUTOR=ray``). One cluster for the module."""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+# before Ray is imported: the harness's nodes on 127.0.0.1, not this machine's outward address
+os.environ.setdefault("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")
+
+from learners import LearningSession, resolve, simulated
+from storage import Repository
+from tests.conftest import LabServer, start_server, stop_server
+from tests.polling import poll_until, wait_status, wait_trajectories
+
+LOOPBACK = {"node_ip_address": "127.0.0.1"}
+
+
+@pytest.fixture(scope="module")
+def cluster() -> Iterator[Any]:
+    from ray.cluster_utils import Cluster
+
+    c = Cluster(initialize_head=True, head_node_args={"num_cpus": 0, "include_dashboard": False, **LOOPBACK})
+    for _ in range(2):
+        c.add_node(num_cpus=1, **LOOPBACK)
+    c.wait_for_nodes()
+    yield c
+    c.shutdown()
+
+
+@pytest.fixture(scope="module")
+def server(cluster: Any, tmp_path_factory: pytest.TempPathFactory) -> Iterator[LabServer]:
+    env = {
+        "ERLAB_EXECUTOR": "ray",
+        "ERLAB_RAY_ADDRESS": cluster.address,
+        "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0",
+    }
+    srv = start_server(tmp_path_factory.mktemp("ray"), extra_env=env)
+    yield srv
+    stop_server(srv)
+
+
+def placements(server: LabServer, sid: int) -> list[dict[str, Any]]:
+    """Where each run of a session went, from the session's event log in the lab's file."""
+    with Repository(server.data_dir / "erlab.db") as repo:
+        return [json.loads(e["message"]) for e in repo.events(sid) if e["kind"] == "placement"]
+
+
+def theta_of(server: LabServer, sid: int) -> np.ndarray:
+    with Repository(server.data_dir / "erlab.db") as repo:
+        snap = repo.latest_snapshot(sid)
+        assert snap is not None
+        return snap.theta
+
+
+def run_locally(algorithm: str, seed: int, overrides: dict[str, Any]) -> LearningSession:
+    session = LearningSession(
+        simulated("pendulum"), algorithm, resolve(algorithm, "pendulum", overrides), seed=seed
+    )
+    session.run()
+    return session
+
+
+def ray_nodes(cluster: Any) -> dict[str, Any]:
+    return {node.node_id: node for node in cluster.worker_nodes}
+
+
+def test_an_experiment_spreads_over_both_nodes_and_stores_what_local_workers_would(
+    server: LabServer, cluster: Any
+) -> None:
+    params = {"T": 100, "eval_every": 3}
+    with server.client() as client:
+        body = {
+            "name": "ray",
+            "plant": "pendulum",
+            "algorithms": ["er-q-samples", "er-sarsa-trajectories"],
+            "runs": 3,
+            "trajectories": 6,
+            "seed": 4,
+            "params": params,
+        }
+        created = client.post("/api/experiments", json=body)
+        assert created.status_code == 201, created.text
+        sessions = created.json()["sessions"]
+        assert len(sessions) == 6
+        done = [
+            wait_status(client, s["id"], ("finished", "failed", "interrupted"), timeout=240) for s in sessions
+        ]
+        assert [d["status"] for d in done] == ["finished"] * 6, [d.get("error") for d in done]
+        assert client.get("/api/health").json()["status"] == "ok"
+    used = {p["node"] for s in sessions for p in placements(server, s["id"])}
+    assert used == set(ray_nodes(cluster)), "the six sessions ran on both nodes"
+    assert all(p["executor"] == "ray" and p["host"] for s in sessions for p in placements(server, s["id"]))
+    # the lab's file holds exactly what local workers would have stored for the same seeds
+    for s in sessions:
+        local = run_locally(s["algorithm"], s["seed"], {**params, "trajectories": 6})
+        np.testing.assert_array_equal(theta_of(server, s["id"]), local.theta)
+        with server.client() as client:
+            curve = client.get(f"/api/sessions/{s['id']}/curve").json()
+        assert curve == local.curve
+        assert s["progress"]["total_trajectories"] == 6
+
+
+def test_a_lost_node_interrupts_the_session_which_resumes_on_another_bit_exact(
+    server: LabServer, cluster: Any
+) -> None:
+    overrides = {"trajectories": 120, "eval_every": 20}
+    with server.client() as client:
+        body = {"plant": "pendulum", "algorithm": "er-q-samples", "seed": 11, "params": overrides}
+        sid = client.post("/api/sessions", json=body).json()["id"]
+        client.post(f"/api/sessions/{sid}/start")
+        running = wait_trajectories(client, sid, 5, timeout=120)
+        node_id = running["placement"]["node"]
+        assert running["placement"]["executor"] == "ray" and node_id in ray_nodes(cluster)
+        cluster.remove_node(ray_nodes(cluster)[node_id], allow_graceful=False)
+        interrupted = poll_until(
+            lambda: any("interrupted" in e["message"] for e in events(server, sid)),
+            60,
+            "the session interrupted",
+        )
+        assert interrupted
+        try:
+            done = wait_status(client, sid, ("finished", "failed"), timeout=240)
+            assert done["status"] == "finished", done
+        finally:
+            cluster.add_node(num_cpus=1, **LOOPBACK)  # two nodes again for the tests after this one
+            cluster.wait_for_nodes()
+    runs = placements(server, sid)
+    assert len(runs) == 2 and runs[0]["node"] == node_id != runs[1]["node"]
+    # committed data kept: the resume went on from the stored samples and last snapshot, to the same θ
+    np.testing.assert_array_equal(theta_of(server, sid), run_locally("er-q-samples", 11, overrides).theta)
+
+
+def events(server: LabServer, sid: int) -> list[dict[str, Any]]:
+    with Repository(server.data_dir / "erlab.db") as repo:
+        return repo.events(sid)
+
+
+def test_pause_resume_and_stop_of_a_session_on_a_ray_node(server: LabServer) -> None:
+    with server.client() as client:
+        body = {
+            "plant": "pendulum",
+            "algorithm": "er-sarsa-samples",
+            "params": {"trajectories": 200, "eval_every": 50},
+        }
+        sid = client.post("/api/sessions", json=body).json()["id"]
+        client.post(f"/api/sessions/{sid}/start")
+        wait_trajectories(client, sid, 2, timeout=120)
+        assert client.post(f"/api/sessions/{sid}/pause").status_code == 200
+        paused = wait_status(client, sid, ("paused",), timeout=60)
+        assert paused["paused_by"] == "user"
+        poll_until(
+            lambda: client.get(f"/api/sessions/{sid}").json()["placement"] is None, 60, "its actor gone"
+        )
+        n = paused["progress"]["trajectories"]
+        assert client.post(f"/api/sessions/{sid}/resume").status_code == 200
+        resumed = wait_trajectories(client, sid, n + 2, timeout=120)
+        assert resumed["status"] == "running" and resumed["placement"]["executor"] == "ray"
+        stop = client.post(f"/api/sessions/{sid}/stop")
+        assert stop.status_code == 200 and stop.json()["status"] == "stopped"
+        poll_until(
+            lambda: client.get(f"/api/sessions/{sid}").json()["placement"] is None, 60, "the actor ended"
+        )
+        final = client.get(f"/api/sessions/{sid}").json()
+        assert final["status"] == "stopped" and final["actions"] == ["delete"]
+    assert len(placements(server, sid)) == 2  # the first run and the resumed one
+
+
+def test_a_lab_stopped_with_sessions_on_the_cluster_marks_them_interrupted(
+    cluster: Any, tmp_path: Path
+) -> None:
+    env = {
+        "ERLAB_EXECUTOR": "ray",
+        "ERLAB_RAY_ADDRESS": cluster.address,
+        "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0",
+    }
+    srv = start_server(tmp_path / "lab", extra_env=env)
+    try:
+        with srv.client() as client:
+            body = {"plant": "pendulum", "algorithm": "er-q-samples", "params": {"trajectories": 200}}
+            sid = client.post("/api/sessions", json=body).json()["id"]
+            client.post(f"/api/sessions/{sid}/start")
+            wait_trajectories(client, sid, 2, timeout=120)
+    finally:
+        stop_server(srv)  # SIGTERM: the server's own shutdown, not Ray's exit-at-once handler
+    log = srv.log.read_text()
+    assert "Application shutdown complete" in log and "Traceback" not in log, log[-2000:]
+    with Repository(srv.data_dir / "erlab.db") as repo:
+        rec = repo.get_session(sid)
+        assert rec.status == "interrupted" and rec.trajectories >= 2  # resumable, its samples kept
