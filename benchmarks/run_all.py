@@ -11,6 +11,7 @@ for script in (
     "api.py",
     "api_scale.py",
     "cli.py",
+    "cluster.py",
     "realtime.py",
     "paper_pendulum.py",
 ):

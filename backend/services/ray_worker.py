@@ -17,6 +17,8 @@ from typing import Any
 from backend.recording import SessionJob, build_session, snapshot_record
 from backend.services.worker_process import StateFeed
 
+DRAIN_GATHER = 0.25
+"""Seconds a drain collects items after the first: each call costs the session's node some CPU."""
 Item = tuple[str, Any]
 """('event', an ``learners.events`` event) | ('snapshot', a ``storage.Snapshot``) | (wire kind, message)."""
 
@@ -27,6 +29,7 @@ class SessionActor:
         self._ready = threading.Condition()
         self._pause = threading.Event()
         self._stop = threading.Event()
+        self._ended = False
 
     # --- what the lab calls ------------------------------------------------------------------------
     def where(self) -> dict[str, Any]:
@@ -46,11 +49,15 @@ class SessionActor:
     def stop(self) -> None:
         self._stop.set()
 
-    def drain(self, wait: float) -> list[Item]:
-        """Everything produced since the last drain, waiting up to ``wait`` seconds for the first item."""
+    def drain(self, wait: float, gather: float = DRAIN_GATHER) -> list[Item]:
+        """Everything produced since the last drain: waits up to ``wait`` seconds for the first item, then
+        ``gather`` seconds for more (or the end of the run), so that a session costs a few calls a second
+        however many events it makes."""
         with self._ready:
             if not self._items:
                 self._ready.wait(wait)
+            if self._items and not self._ended:
+                self._ready.wait_for(lambda: self._ended, gather)
             items, self._items = self._items, []
         return items
 
@@ -75,6 +82,10 @@ class SessionActor:
             return "finished", None
         except Exception as exc:  # a failing session says why, as a local worker does
             return "failed", f"{type(exc).__name__}: {exc}"
+        finally:
+            with self._ready:
+                self._ended = True
+                self._ready.notify_all()
 
     # --- the outbox --------------------------------------------------------------------------------
     def put(self, message: tuple[str, int, dict[str, Any]]) -> None:

@@ -88,6 +88,22 @@ export interface Session {
   paused_by: string | null;
   progress: Progress;
   actions: SessionAction[];
+  placement: Placement | null;
+}
+
+/** Where a running session runs: a local worker process, or a Ray actor on a cluster node. */
+export interface Placement {
+  executor: "local" | "ray";
+  host: string | null;
+  node?: string | null;
+  pid?: number | null;
+}
+
+/** "ray node 3bc3ca00 (host)", "local worker (host)", or "" when it does not run. */
+export function placementText(p: Placement | null): string {
+  if (!p) return "";
+  const where = p.executor === "ray" ? `ray node ${(p.node ?? "?").slice(0, 8)}` : "local worker";
+  return p.host ? `${where} (${p.host})` : where;
 }
 
 export interface SessionPage {

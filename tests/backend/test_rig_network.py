@@ -10,7 +10,6 @@ from __future__ import annotations
 import subprocess
 import time
 from collections.abc import Iterator
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -19,26 +18,9 @@ import numpy as np
 import pytest
 
 from tests.backend.rig_support import end, start_session, teleport_session, wait_online
-from tests.conftest import REPO, LabServer, free_port, start_server, stop_server
-from tests.polling import poll_until, wait_status, wait_trajectories
-
-TOXIPROXY = REPO / ".tools" / "go" / "bin" / "server"  # github.com/Shopify/toxiproxy/v2/cmd/server
-
-
-@dataclass
-class Proxy:
-    api: str
-    listen: int
-
-    def toxic(self, name: str, kind: str, stream: str, **attributes: Any) -> None:
-        r = httpx.post(
-            f"{self.api}/proxies/rig/toxics",
-            json={"name": name, "type": kind, "stream": stream, "toxicity": 1.0, "attributes": attributes},
-        )
-        assert r.status_code == 200, r.text
-
-    def remove(self, name: str) -> None:
-        assert httpx.delete(f"{self.api}/proxies/rig/toxics/{name}").status_code == 204
+from tests.conftest import REPO, LabServer, start_server, stop_server
+from tests.polling import wait_status, wait_trajectories
+from tests.toxiproxy import Proxy, toxiproxy
 
 
 @pytest.fixture(scope="module")
@@ -50,36 +32,8 @@ def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LabServer]:
 
 @pytest.fixture
 def proxy(server: LabServer) -> Iterator[Proxy]:
-    assert TOXIPROXY.exists(), f"{TOXIPROXY} is missing: `make test` builds it (go install)"
-    port, listen = free_port(), free_port()
-    proc = subprocess.Popen(
-        [str(TOXIPROXY), "-host", "127.0.0.1", "-port", str(port)],
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-    )
-    api = f"http://127.0.0.1:{port}"
-    try:
-        poll_until(lambda: _answers(api), 20, "toxiproxy's API")
-        r = httpx.post(
-            f"{api}/proxies",
-            json={
-                "name": "rig",
-                "listen": f"127.0.0.1:{listen}",
-                "upstream": f"127.0.0.1:{server.zenoh_port}",
-            },
-        )
-        assert r.status_code == 201, r.text
-        yield Proxy(api, listen)
-    finally:
-        proc.terminate()
-        proc.wait(10)
-
-
-def _answers(api: str) -> bool:
-    try:
-        return httpx.get(f"{api}/version", timeout=1).status_code == 200
-    except httpx.TransportError:
-        return False
+    with toxiproxy("rig", server.zenoh_port) as p:
+        yield p
 
 
 def rig_through(server: LabServer, proxy: Proxy, rig_id: str, record: Path) -> subprocess.Popen[bytes]:

@@ -125,6 +125,7 @@ def test_pause_and_resume_from_the_session_page(page: Page, server: LabServer) -
     page.goto(f"{server.url}/#/session/{sid}")
     page.click("button[data-action=start]")
     expect(page.locator("#session-status")).to_have_text("running", timeout=60_000)
+    expect(page.locator("#placement")).to_contain_text("runs on local worker")  # where it runs, while it runs
     page.click("button[data-action=pause]")
     expect(page.locator("#session-status")).to_have_text("paused", timeout=60_000)
     page.click("button[data-action=resume]")

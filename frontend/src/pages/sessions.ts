@@ -1,4 +1,4 @@
-import { api, SESSION_STATUSES, type Session } from "../api";
+import { api, placementText, SESSION_STATUSES, type Session } from "../api";
 import { SessionControls } from "../components/controls";
 import { el, fmt } from "../components/dom";
 
@@ -9,6 +9,7 @@ class SessionRow {
   private readonly progress = el("td");
   private readonly latest = el("td");
   private readonly experiment = el("td");
+  private readonly where = el("td", { class: "placement" });
   private readonly controls: SessionControls;
 
   constructor(session: Session, refresh: () => void) {
@@ -23,6 +24,7 @@ class SessionRow {
       this.status,
       this.progress,
       this.latest,
+      this.where,
       this.experiment,
       this.controls.element,
     );
@@ -36,6 +38,7 @@ class SessionRow {
     this.status.textContent = s.status;
     this.progress.textContent = `${p.trajectories}/${p.total_trajectories} · ${fmt(p.interaction_seconds)} s`;
     this.latest.textContent = fmt(p.latest_return, 1);
+    this.where.textContent = placementText(s.placement);
     if (s.experiment_id !== null && !this.experiment.firstChild) {
       this.experiment.append(el("a", { href: `#/experiment/${s.experiment_id}` }, `exp ${s.experiment_id}`));
     }
@@ -57,6 +60,7 @@ export async function sessionsPage(root: HTMLElement): Promise<() => void> {
     "status",
     "progress",
     "latest return",
+    "runs on",
     "experiment",
     "actions",
   ];

@@ -1,4 +1,4 @@
-import type { Session } from "../../api";
+import { placementText, type Session } from "../../api";
 import { SessionControls } from "../../components/controls";
 import { el, fmt } from "../../components/dom";
 
@@ -42,6 +42,7 @@ export class SessionHeader {
       el("span", {}, `updates ${p.updates.toLocaleString()}`),
       el("span", {}, `ε ${fmt(p.exploration.epsilon, 3)}`),
       el("span", { id: "latest-return" }, `latest return ${fmt(p.latest_return, 2)}`),
+      ...(session.placement ? [el("span", { id: "placement" }, `runs on ${placementText(session.placement)}`)] : []),
       ...(session.error ? [el("span", { class: "error" }, session.error)] : []),
     );
     this.controls.update(session);

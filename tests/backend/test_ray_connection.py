@@ -1,0 +1,92 @@
+"""The lab losing its connection to the Ray cluster, by a real fault proxy: the lab joins as a Ray Client
+(``ray://``) through Toxiproxy on loopback; the proxy is cut while a session runs on the cluster and
+restored. The session must be marked interrupted, the lab join the cluster again by itself, and the session
+resume there and end with the θ of a run never interrupted. A cluster of its own (Ray's harness)."""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+os.environ.setdefault("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")  # before Ray is imported: loopback nodes
+from learners import LearningSession, resolve, simulated
+from storage import Repository
+from tests.conftest import LabServer, free_port, start_server, stop_server
+from tests.polling import wait_status, wait_trajectories
+from tests.toxiproxy import toxiproxy
+
+GRACE = "3"
+"""Seconds a Ray Client connection may be down before either side gives up on it (default 30): the lab
+then marks its sessions interrupted, the cluster ends the lost client's actors."""
+
+
+@pytest.fixture(scope="module")
+def cluster() -> Iterator[tuple[Any, int]]:
+    from ray.cluster_utils import Cluster
+
+    port = free_port()
+    previous = os.environ.get("RAY_CLIENT_RECONNECT_GRACE_PERIOD")
+    os.environ["RAY_CLIENT_RECONNECT_GRACE_PERIOD"] = GRACE  # the nodes' processes inherit it
+    head = {
+        "num_cpus": 0,
+        "include_dashboard": False,
+        "node_ip_address": "127.0.0.1",
+        "ray_client_server_port": port,
+    }
+    c = Cluster(initialize_head=True, head_node_args=head)
+    c.add_node(num_cpus=2, node_ip_address="127.0.0.1")
+    c.wait_for_nodes()
+    try:
+        yield c, port
+    finally:
+        c.shutdown()
+        if previous is None:
+            os.environ.pop("RAY_CLIENT_RECONNECT_GRACE_PERIOD", None)
+        else:
+            os.environ["RAY_CLIENT_RECONNECT_GRACE_PERIOD"] = previous
+
+
+def test_a_lost_link_to_the_cluster_interrupts_and_the_session_resumes_when_it_is_back(
+    cluster: tuple[Any, int], tmp_path: Path
+) -> None:
+    _, client_port = cluster
+    overrides = {"trajectories": 150, "eval_every": 25}
+    with toxiproxy("ray-client", client_port) as proxy:
+        env = {
+            "ERLAB_EXECUTOR": "ray",
+            "ERLAB_RAY_ADDRESS": f"ray://127.0.0.1:{proxy.listen}",
+            "RAY_CLIENT_RECONNECT_GRACE_PERIOD": GRACE,
+            "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0",
+        }
+        srv: LabServer = start_server(tmp_path / "lab", extra_env=env)
+        try:
+            with srv.client() as client:
+                body = {"plant": "pendulum", "algorithm": "er-q-samples", "seed": 5, "params": overrides}
+                sid = client.post("/api/sessions", json=body).json()["id"]
+                client.post(f"/api/sessions/{sid}/start")
+                assert wait_trajectories(client, sid, 3, timeout=120)["placement"]["executor"] == "ray"
+                proxy.enabled(False)  # the lab's link to the cluster goes
+                interrupted = wait_status(client, sid, ("interrupted",), timeout=60)
+                assert "lost the Ray cluster" in interrupted["error"], interrupted["error"]
+                kept = interrupted["progress"]["trajectories"]
+                proxy.enabled(True)
+                done = wait_status(client, sid, ("finished", "failed"), timeout=300)
+                assert done["status"] == "finished", done
+                assert client.get("/api/health").json()["status"] == "ok"
+        finally:
+            stop_server(srv)
+    assert kept >= 3  # what was committed before the cut stayed
+    with Repository(srv.data_dir / "erlab.db") as repo:
+        placed = [e for e in repo.events(sid) if e["kind"] == "placement"]
+        snap = repo.latest_snapshot(sid)
+    assert len(placed) >= 2 and snap is not None  # ran again after the lab joined the cluster again
+    session = LearningSession(
+        simulated("pendulum"), "er-q-samples", resolve("er-q-samples", "pendulum", overrides), seed=5
+    )
+    session.run()
+    np.testing.assert_array_equal(snap.theta, session.theta)
