@@ -12,6 +12,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from websockets.sync.client import connect
 
 # before Ray is imported: the harness's nodes on 127.0.0.1, not this machine's outward address
 os.environ.setdefault("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")
@@ -152,7 +153,13 @@ def test_pause_resume_and_stop_of_a_session_on_a_ray_node(server: LabServer) -> 
             "params": {"trajectories": 200, "eval_every": 50},
         }
         sid = client.post("/api/sessions", json=body).json()["id"]
-        client.post(f"/api/sessions/{sid}/start")
+        with connect(f"{server.ws_url}/api/sessions/{sid}/stream?token={server.token}") as ws:
+            assert json.loads(ws.recv(timeout=10))["type"] == "hello"
+            client.post(f"/api/sessions/{sid}/start")
+            # the live stream of a session on a node is the one of a local session: the dashboard draws it
+            seen: set[str] = set()
+            while not {"trajectory", "stage", "snapshot", "state"} <= seen:
+                seen.add(json.loads(ws.recv(timeout=60))["type"])
         wait_trajectories(client, sid, 2, timeout=120)
         assert client.post(f"/api/sessions/{sid}/pause").status_code == 200
         paused = wait_status(client, sid, ("paused",), timeout=60)
