@@ -210,8 +210,10 @@ class RaySessionRun:
                 events.put((kind, self.session_id, payload))
 
     def _status(self, status: str, **data: Any) -> None:
-        self.pool.repo.set_status(self.session_id, status, unless=("stopped",))
-        self.pool.events.put(("status", self.session_id, {"status": status, **data}))
+        if self.pool.repo.set_status(self.session_id, status, unless=("stopped",)):
+            self.pool.events.put(("status", self.session_id, {"status": status, **data}))
+        else:  # stopped by the server before it ran: the actor ends at its first check
+            self.stop.set()
 
     def _finish(self, status: str, error: str | None) -> None:
         """As a local worker ends: the server's 'stopped' is final, a pause says whose."""

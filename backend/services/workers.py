@@ -89,6 +89,7 @@ class WorkerPool:
         self._running: dict[int, _Running] = {}
         self._waiting: deque[int] = deque()
         self._resubmit: set[int] = set()
+        self._origins: dict[int, tuple[str, int | None]] = {}
         self.on_state: Callable[[int, list[float]], None] | None = None
         self._lock = threading.Lock()
         self._closing = False
@@ -209,20 +210,31 @@ class WorkerPool:
                 session_id, experiment_id, source = -1, None, ""
                 # first in line whose rig (if any) is free: one controller per rig, ever
                 for candidate in list(self._waiting):
-                    try:
-                        rec = self.repo.get_session(candidate)
-                    except NotFoundError:
+                    origin = self._origin(candidate)
+                    if origin is None:
                         self._waiting.remove(candidate)
                         continue
-                    if rec.source in busy_rigs or not self._has_room(rec.source):
+                    if origin[0] in busy_rigs or not self._has_room(origin[0]):
                         continue
-                    session_id, experiment_id, source = candidate, rec.experiment_id, rec.source
+                    session_id, (source, experiment_id) = candidate, origin
                     self._waiting.remove(candidate)
+                    self._origins.pop(candidate, None)
                     break
                 if session_id < 0:
                     return
                 # started under the lock, so the monitor never sees an entry whose worker has not started
                 self._running[session_id] = self._launch(session_id, experiment_id, source)
+
+    def _origin(self, session_id: int) -> tuple[str, int | None] | None:
+        """A queued session's (source, experiment id), read once (a long queue is looked through often),
+        or None when it was deleted."""
+        if session_id not in self._origins:
+            try:
+                rec = self.repo.get_session(session_id)
+            except NotFoundError:
+                return None
+            self._origins[session_id] = (rec.source, rec.experiment_id)
+        return self._origins[session_id]
 
     def _has_room(self, source: str) -> bool:
         """Whether a session from ``source`` may start now (called under the lock)."""
