@@ -47,8 +47,14 @@ class LabServer:
 
 
 def start_server(
-    data_dir: Path, *, extra_env: dict[str, str] | None = None, port: int | None = None
+    data_dir: Path,
+    *,
+    extra_env: dict[str, str] | None = None,
+    port: int | None = None,
+    startup_timeout: float = 30,
 ) -> LabServer:
+    """A lab server on a free loopback port, once its health route answers (``startup_timeout`` seconds
+    at most: joining a Ray cluster as its client takes longer than the rest of a start)."""
     port = port or free_port()
     data_dir.mkdir(parents=True, exist_ok=True)
     log = data_dir / "server.log"
@@ -69,7 +75,7 @@ def start_server(
         stderr=subprocess.STDOUT,
     )
     url = f"http://127.0.0.1:{port}"
-    deadline = time.monotonic() + 30
+    deadline = time.monotonic() + startup_timeout
     while time.monotonic() < deadline:
         if process.poll() is not None:
             raise RuntimeError(f"server exited with {process.returncode}:\n{log.read_text()}")
@@ -80,7 +86,7 @@ def start_server(
             pass
         time.sleep(0.1)
     process.kill()
-    raise RuntimeError(f"server did not answer within 30 s:\n{log.read_text()}")
+    raise RuntimeError(f"server did not answer within {startup_timeout} s:\n{log.read_text()}")
 
 
 def stop_server(server: LabServer) -> None:

@@ -23,6 +23,7 @@ import logging
 import os
 import signal
 import threading
+import time
 from pathlib import Path
 from typing import Any
 
@@ -39,6 +40,9 @@ BLAS_ONE_THREAD = {var: "1" for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS
 """As the local workers: one CPU per session, so one BLAS thread."""
 RESOURCES_EVERY = 2.0
 """Seconds between reads of the cluster's CPU count (and checks that it answers)."""
+IDLE_ACTOR_SECONDS = 10.0
+"""How long an actor whose session ended waits for the next one (a fresh actor costs 1-2 s to start and
+import the learners) before it is ended and its CPU given back to the cluster."""
 
 
 def connect(address: str | None, *, num_cpus: int | None = None) -> None:
@@ -87,6 +91,15 @@ class _ActorFlag:
 
     def is_set(self) -> bool:
         return self._set.is_set()
+
+
+def _kill(actor: Any) -> None:
+    import ray
+
+    try:
+        ray.kill(actor)
+    except Exception:  # the actor or the cluster is gone already
+        log.debug("kill of an actor", exc_info=True)
 
 
 class RaySessionRun:
@@ -144,17 +157,13 @@ class RaySessionRun:
         import ray
         from ray.exceptions import RayActorError, RayError
 
-        from backend.services.ray_worker import SessionActor
-
         repo, sid = self.pool.repo, self.session_id
+        reusable = False
         try:
             job = stored_job(repo, sid)
             repo.discard_after(sid, job.resumes_at)  # what ran after the last snapshot runs again
-            remote = ray.remote(SessionActor).options(
-                num_cpus=1, max_concurrency=4, max_restarts=0, runtime_env={"env_vars": BLAS_ONE_THREAD}
-            )
             with self._actor_lock:
-                self._actor = remote.remote()
+                self._actor = self.pool.take_actor()
                 actor = self._actor
             if self.stop.is_set() or self.pause.is_set():
                 self.tell("stop" if self.stop.is_set() else "pause")
@@ -171,6 +180,7 @@ class RaySessionRun:
                     status, error = ray.get(result_ref)
                     self._commit(recorder, ray.get(actor.drain.remote(0.0)))
                     break
+            reusable = status != "failed"  # a session that raised leaves its actor in a state unknown
             self._finish(status, error)
         except RayActorError as exc:
             self._lost(f"its Ray worker was lost ({type(exc).__name__}); it resumes from its last snapshot")
@@ -185,10 +195,10 @@ class RaySessionRun:
             with self._actor_lock:
                 actor, self._actor = self._actor, None
             if actor is not None:
-                try:
-                    ray.kill(actor)
-                except Exception:  # the actor or the cluster is gone already
-                    log.debug("kill of session %s's actor", sid, exc_info=True)
+                if reusable:
+                    self.pool.give_back(actor)
+                else:
+                    _kill(actor)
             self._exitcode = 0
 
     def _commit(self, recorder: Recorder, items: list[tuple[str, Any]]) -> None:
@@ -257,6 +267,8 @@ class RayPool(WorkerPool):
         self.address = address
         self._cluster_cpus = 0
         self._wake = threading.Event()
+        self._idle: list[tuple[Any, float]] = []
+        self._idle_lock = threading.Lock()
         connect(address, num_cpus=size or os.cpu_count() or 1)
         self._refresh_cpus()
         super().__init__(db_path, repo, hub, size=size, link=link)
@@ -321,6 +333,41 @@ class RayPool(WorkerPool):
         out["cluster_cpus"] = self._cluster_cpus
         return out
 
+    # --- actors: started once, reused by the sessions after --------------------------------------------
+    def take_actor(self) -> Any:
+        """An idle actor, reset for a new session, or a new one."""
+        import ray
+
+        from backend.services.ray_worker import SessionActor
+
+        while True:
+            with self._idle_lock:
+                if not self._idle:
+                    break
+                actor, _ = self._idle.pop()
+            try:
+                ray.get(actor.reset.remote(), timeout=10)
+                return actor
+            except Exception:  # lost with its node meanwhile: try the next, or start one
+                _kill(actor)
+        remote = ray.remote(SessionActor).options(
+            num_cpus=1, max_concurrency=4, max_restarts=0, runtime_env={"env_vars": BLAS_ONE_THREAD}
+        )
+        return remote.remote()
+
+    def give_back(self, actor: Any) -> None:
+        with self._idle_lock:
+            self._idle.append((actor, time.monotonic()))
+        self._start_waiting()  # the next session in the queue may take it
+
+    def _end_idle(self, older_than: float) -> None:
+        now = time.monotonic()
+        with self._idle_lock:
+            ending = [a for a, since in self._idle if now - since >= older_than]
+            self._idle = [(a, since) for a, since in self._idle if now - since < older_than]
+        for actor in ending:
+            _kill(actor)
+
     # --- the cluster's health -----------------------------------------------------------------------
     def cluster_suspect(self) -> None:
         """A session lost its node or the cluster: read the resources again now."""
@@ -336,10 +383,13 @@ class RayPool(WorkerPool):
                 self._rejoin()
                 self._refresh_cpus()
             self._start_waiting()
+            self._end_idle(IDLE_ACTOR_SECONDS)
 
     def _rejoin(self) -> None:
         import ray
 
+        with self._idle_lock:
+            self._idle.clear()  # the actors of the old connection are gone with it
         try:
             ray.shutdown()
             connect(self.address)
@@ -350,6 +400,7 @@ class RayPool(WorkerPool):
     def shutdown(self, timeout: float = 30.0) -> None:
         super().shutdown(timeout)
         self._wake.set()
+        self._end_idle(0.0)
         import ray
 
         try:

@@ -43,6 +43,14 @@ class SessionActor:
             "pid": os.getpid(),
         }
 
+    def reset(self) -> None:
+        """Ready for the next session (an actor runs the sessions of the lab one after another)."""
+        with self._ready:
+            self._items = []
+            self._ended = False
+        self._pause.clear()
+        self._stop.clear()
+
     def pause(self) -> None:
         self._pause.set()
 

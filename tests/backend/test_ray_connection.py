@@ -17,7 +17,7 @@ os.environ.setdefault("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")  # before Ray is
 from learners import LearningSession, resolve, simulated
 from storage import Repository
 from tests.conftest import LabServer, free_port, start_server, stop_server
-from tests.polling import wait_status, wait_trajectories
+from tests.polling import poll_until, wait_status, wait_trajectories
 from tests.toxiproxy import toxiproxy
 
 GRACE = "3"
@@ -63,7 +63,7 @@ def test_a_lost_link_to_the_cluster_interrupts_and_the_session_resumes_when_it_i
             "RAY_CLIENT_RECONNECT_GRACE_PERIOD": GRACE,
             "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0",
         }
-        srv: LabServer = start_server(tmp_path / "lab", extra_env=env)
+        srv: LabServer = start_server(tmp_path / "lab", extra_env=env, startup_timeout=120)
         try:
             with srv.client() as client:
                 body = {"plant": "pendulum", "algorithm": "er-q-samples", "seed": 5, "params": overrides}
@@ -71,9 +71,15 @@ def test_a_lost_link_to_the_cluster_interrupts_and_the_session_resumes_when_it_i
                 client.post(f"/api/sessions/{sid}/start")
                 assert wait_trajectories(client, sid, 3, timeout=120)["placement"]["executor"] == "ray"
                 proxy.enabled(False)  # the lab's link to the cluster goes
-                interrupted = wait_status(client, sid, ("interrupted",), timeout=60)
-                assert "lost the Ray cluster" in interrupted["error"], interrupted["error"]
-                kept = interrupted["progress"]["trajectories"]
+
+                def interrupted() -> str | None:
+                    # from the session's log: it is queued again at once, a poll of the status can miss it
+                    with Repository(srv.data_dir / "erlab.db") as repo:
+                        said = [e["message"] for e in repo.events(sid) if e["kind"] == "status"]
+                    return next((m for m in said if m.startswith("interrupted")), None)
+
+                assert "lost the Ray cluster" in poll_until(interrupted, 60, "the session interrupted")
+                kept = client.get(f"/api/sessions/{sid}").json()["progress"]["trajectories"]
                 proxy.enabled(True)
                 done = wait_status(client, sid, ("finished", "failed"), timeout=300)
                 assert done["status"] == "finished", done

@@ -44,7 +44,7 @@ def server(cluster: Any, tmp_path_factory: pytest.TempPathFactory) -> Iterator[L
         "ERLAB_RAY_ADDRESS": cluster.address,
         "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0",
     }
-    srv = start_server(tmp_path_factory.mktemp("ray"), extra_env=env)
+    srv = start_server(tmp_path_factory.mktemp("ray"), extra_env=env, startup_timeout=120)
     yield srv
     stop_server(srv)
 
@@ -150,7 +150,7 @@ def test_pause_resume_and_stop_of_a_session_on_a_ray_node(server: LabServer) -> 
         body = {
             "plant": "pendulum",
             "algorithm": "er-sarsa-samples",
-            "params": {"trajectories": 200, "eval_every": 50},
+            "params": {"trajectories": 400, "eval_every": 50},
         }
         sid = client.post("/api/sessions", json=body).json()["id"]
         with connect(f"{server.ws_url}/api/sessions/{sid}/stream?token={server.token}") as ws:
@@ -189,7 +189,7 @@ def test_a_lab_stopped_with_sessions_on_the_cluster_marks_them_interrupted(
         "ERLAB_RAY_ADDRESS": cluster.address,
         "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0",
     }
-    srv = start_server(tmp_path / "lab", extra_env=env)
+    srv = start_server(tmp_path / "lab", extra_env=env, startup_timeout=120)
     try:
         with srv.client() as client:
             body = {"plant": "pendulum", "algorithm": "er-q-samples", "params": {"trajectories": 200}}
