@@ -35,7 +35,7 @@ export interface Hyperparameter {
   name: string;
   type: string;
   default: number | string | boolean | number[] | null;
-  range: [number, number] | null;
+  range: [number, number | null] | null; // null: no upper bound (JSON has no infinity)
   choices: string[] | null;
   doc: string;
 }

@@ -363,3 +363,37 @@ def test_the_rigs_page_lists_rigs_and_its_stop_button_stops_one(page: Page, serv
     finally:
         rig.terminate()
         rig.wait(10)
+
+
+AXE = REPO / "frontend" / "node_modules" / "axe-core" / "axe.min.js"
+
+
+def test_no_page_has_a_critical_or_serious_accessibility_violation(page: Page, server: LabServer) -> None:
+    """axe-core (from npm, run inside the page) on every page of the dashboard: labels for every input and
+    select, contrast, table headers, names for controls."""
+    with server.client() as client:
+        sid = client.post("/api/sessions", json={"plant": "pendulum", "algorithm": "er-q-samples", "trajectories": 4}).json()["id"]
+        client.post(f"/api/sessions/{sid}/start")
+        wait_status(client, sid, ("finished",), timeout=120)
+        body = {"name": "a11y", "plant": "pendulum", "algorithms": ["er-q-samples"], "runs": 1, "trajectories": 2}
+        eid = client.post("/api/experiments", json=body).json()["id"]
+    found = {}
+    for route, ready in (
+        ("#/sessions", f"#sessions tr[data-session='{sid}']"),
+        ("#/new", "input[name=alpha]"),
+        ("#/new-experiment", "select"),
+        (f"#/session/{sid}", "#policy-map[data-l]"),
+        (f"#/experiment/{eid}", "#experiment-status"),
+        ("#/rigs", "main"),
+    ):
+        page.goto(f"{server.url}/{route}")
+        expect(page.locator(ready).first).to_be_attached(timeout=20_000)
+        page.add_script_tag(path=str(AXE))
+        violations = page.evaluate(
+            "async () => (await axe.run(document, {resultTypes: ['violations']})).violations"
+            ".filter(v => v.impact === 'critical' || v.impact === 'serious')"
+            ".map(v => `${v.id}: ${v.nodes.map(n => n.target.join(' ')).slice(0, 3).join(', ')}`)"
+        )
+        if violations:
+            found[route] = violations
+    assert found == {}, found

@@ -3,13 +3,13 @@ import { el } from "../components/dom";
 
 function input(h: Hyperparameter): HTMLInputElement | HTMLSelectElement {
   if (h.choices) {
-    const select = el("select", { name: h.name });
+    const select = el("select", { name: h.name, id: `param-${h.name}` });
     for (const o of h.choices) select.append(el("option", { value: o }, o));
     select.value = String(h.default);
     return select;
   }
   const value = h.default === null ? "" : Array.isArray(h.default) ? h.default.join(",") : String(h.default);
-  return el("input", { name: h.name, value, type: "text", size: "10" });
+  return el("input", { name: h.name, id: `param-${h.name}`, value, type: "text", size: "10" });
 }
 
 /** The form's values that differ from the defaults, typed as the API expects them. */
@@ -75,7 +75,7 @@ export async function newSessionPage(root: HTMLElement): Promise<() => void> {
           el("th", {}, "value"),
           el("th", {}, "range"),
           el("th", {}, "meaning"),
-          el("th", {}, ""),
+          el("th", {}, "error"),
         ),
       ),
       params,
@@ -92,9 +92,9 @@ export async function newSessionPage(root: HTMLElement): Promise<() => void> {
         el(
           "tr",
           {},
-          el("td", {}, h.name),
+          el("td", {}, el("label", { for: `param-${h.name}` }, h.name)),
           el("td", {}, input(h)),
-          el("td", { class: "range" }, h.range ? `[${h.range[0]}, ${h.range[1]}]` : ""),
+          el("td", { class: "range" }, h.range ? `[${h.range[0]}, ${h.range[1] ?? "∞"}]` : ""),
           el("td", { class: "doc" }, h.doc),
           el("td", {}, el("span", { class: "field-error", "data-for": h.name })),
         ),

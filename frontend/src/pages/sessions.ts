@@ -47,9 +47,17 @@ class SessionRow {
 }
 
 export async function sessionsPage(root: HTMLElement): Promise<() => void> {
-  const status = el("select", { id: "filter-status" }, el("option", { value: "" }, "any status"));
+  const status = el(
+    "select",
+    { id: "filter-status", "aria-label": "filter by status" },
+    el("option", { value: "" }, "any status"),
+  );
   for (const s of SESSION_STATUSES) status.append(el("option", { value: s }, s));
-  const plant = el("select", { id: "filter-plant" }, el("option", { value: "" }, "any plant"));
+  const plant = el(
+    "select",
+    { id: "filter-plant", "aria-label": "filter by plant" },
+    el("option", { value: "" }, "any plant"),
+  );
   for (const p of await api.plants()) plant.append(el("option", { value: p.name }, p.name));
   const body = el("tbody");
   const headers = [
