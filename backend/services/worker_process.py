@@ -29,6 +29,7 @@ def summarize(event: Event) -> dict[str, Any]:
                 "interaction_time": event.interaction_time,
                 "samples": event.samples,
                 "ended_at": event.ended_at,
+                "exploration": event.exploration,
             }
         case Evaluated():
             return event.point

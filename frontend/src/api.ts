@@ -309,6 +309,8 @@ export type StreamMessage =
       outcome: string | null;
       samples: number;
       interaction_time: number;
+      /** The explorer's state while this trajectory ran (ε and the softmax temperature). */
+      exploration: Record<string, number>;
     }
   | { type: "snapshot"; session: number; l: number; interaction_time: number }
   | { type: "status"; session: number; status: SessionStatus; error?: string }

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 import os
@@ -167,19 +168,24 @@ def test_the_stream_delivers_every_evaluation_once_and_in_order(server: LabServe
             hello = json.loads(ws.recv(timeout=10))
             assert hello["type"] == "hello" and hello["status"] == "created"
             client.post(f"/api/sessions/{sid}/start")
-            points, statuses, trajectories = [], [], []
+            points, statuses, trajectories, epsilons = [], [], [], []
             while True:
                 msg = json.loads(ws.recv(timeout=120))
                 if msg["type"] == "evaluation":
                     points.append(msg["l"])
                 elif msg["type"] == "trajectory":
                     trajectories.append(msg["l"])
+                    epsilons.append(msg["exploration"]["epsilon"])
                 elif msg["type"] == "status":
                     statuses.append(msg["status"])
                     if msg["status"] in ("finished", "failed"):
                         break
         assert points == list(range(0, 13))
         assert trajectories == list(range(1, 13))
+        # the live ε of each trajectory (the dashboard shows it as it runs): decaying, one factor a trajectory
+        assert epsilons[0] == 1.0 and all(
+            b == pytest.approx(a * 0.9886) for a, b in itertools.pairwise(epsilons)
+        )
         assert statuses[-1] == "finished" and "running" in statuses
         # a client that reconnects with what it has gets only the rest
         with connect(f"{url}?since=9&token={server.token}") as ws:

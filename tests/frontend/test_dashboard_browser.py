@@ -184,6 +184,7 @@ def test_the_goalkeeper_camera_updates_during_shots(page: Page, server: LabServe
     camera = page.locator("#camera")
     page.wait_for_function("() => Number(document.querySelector('#camera').dataset.frames || 0) >= 3", timeout=120_000)
     assert (camera.get_attribute("src") or "").startswith("data:image/jpeg;base64,")
+    expect(page.locator("#exploration")).to_contain_text("temperature")  # a softmax session: its temperature
     shot(page, "goalkeeper")
     expect(page.locator("#session-status")).to_have_text("finished", timeout=120_000)
 

@@ -52,6 +52,7 @@ export async function sessionPage(root: HTMLElement, id: number): Promise<() => 
         session.progress.trajectories = msg.l;
         session.progress.samples = msg.samples;
         session.progress.interaction_seconds = msg.interaction_time;
+        session.progress.exploration = msg.exploration;
         void trajectory.show(msg.l);
         header.update(session);
         break;

@@ -2,6 +2,13 @@ import { placementText, type Session } from "../../api";
 import { SessionControls } from "../../components/controls";
 import { el, fmt } from "../../components/dom";
 
+/** The exploration in use while the latest trajectory ran: ε for ε-greedy, the temperature for softmax. */
+function explorationText(session: Session): string {
+  const softmax = session.config.exploration === "softmax";
+  const value = session.progress.exploration[softmax ? "temperature" : "epsilon"];
+  return softmax ? `temperature ${fmt(value, 3)}` : `ε ${fmt(value, 3)}`;
+}
+
 /** The head of a session page: title, status, link state, controls, the progress figures and the running
  * update stage. ``update`` redraws the figures; the controls change only with the allowed actions. */
 export class SessionHeader {
@@ -40,7 +47,7 @@ export class SessionHeader {
       el("span", {}, `samples ${p.samples}`),
       el("span", {}, `interaction ${fmt(p.interaction_seconds)} s`),
       el("span", {}, `updates ${p.updates.toLocaleString()}`),
-      el("span", {}, `ε ${fmt(p.exploration.epsilon, 3)}`),
+      el("span", { id: "exploration" }, explorationText(session)),
       el("span", { id: "latest-return" }, `latest return ${fmt(p.latest_return, 2)}`),
       ...(session.placement ? [el("span", { id: "placement" }, `runs on ${placementText(session.placement)}`)] : []),
       ...(session.error ? [el("span", { class: "error" }, session.error)] : []),
