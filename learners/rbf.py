@@ -221,15 +221,19 @@ class Approximator:
         self.spacing = grid.spacing()
         self.counts = grid.counts()
         self.kappas = grid.kappas()
+        self.kernel_grid: tuple[FloatArray, FloatArray, IntArray, FloatArray] = (
+            grid.low,
+            self.spacing,
+            self.counts,
+            self.kappas,
+        )
+        """(low, spacing, counts, κ): the grid as the compiled kernels take it."""
+        # asked once per plant step by the learner loop: the arguments of q_batch built once
+        self._q_args = (*self.kernel_grid, grid.factor_width)
 
     @property
     def n_features(self) -> int:
         return self.n_actions * self.grid.n_state_features
-
-    @property
-    def kernel_grid(self) -> tuple[FloatArray, FloatArray, IntArray, FloatArray]:
-        """(low, spacing, counts, κ): the grid as the compiled kernels take it."""
-        return self.grid.low, self.spacing, self.counts, self.kappas
 
     def zeros(self) -> FloatArray:
         return np.zeros((self.n_actions, self.grid.n_state_features))
@@ -248,9 +252,9 @@ class Approximator:
     def q_values(self, theta: FloatArray, X: FloatArray) -> FloatArray:
         """Q(x, u) for every action: (M,) for one state x, (n, M) for the rows of X."""
         X = np.asarray(X, dtype=np.float64)
-        rows = np.ascontiguousarray(X.reshape(-1, X.shape[-1]))
-        q = q_batch(theta, rows, *self.kernel_grid, self.grid.factor_width)
-        return q[0] if X.ndim == 1 else q
+        if X.ndim == 1:
+            return q_batch(theta, np.ascontiguousarray(X).reshape(1, -1), *self._q_args)[0]
+        return q_batch(theta, np.ascontiguousarray(X), *self._q_args)
 
     def greedy(self, theta: FloatArray, X: FloatArray) -> IntArray:
         """The greedy action index (first maximum, the toolbox's tie rule) of each row of X: (n,)."""
