@@ -17,6 +17,7 @@ import plants
 Exploration = Literal["epsilon", "softmax"]
 Budget = Literal["paper", "fixed"]
 Prune = Literal["none", "oldest", "prototypes"]
+Order = Literal["uniform", "backward", "prioritized"]
 
 
 @dataclass(frozen=True)
@@ -108,6 +109,10 @@ class Common:
         "Evaluate the greedy policy after every this many trajectories (and after the first and last).",
         Range(1, 100_000),
     )
+    circular_features: bool = hp(
+        False,
+        "RBF distances wrap around on the angles the plant marks as wrapping (−π and +π one angle).",
+    )
 
 
 @dataclass(kw_only=True)
@@ -131,6 +136,26 @@ class ERConfig(Common):
         choices=get_args(Prune),
     )
     prune_cap: int = hp(100_000, "Largest replay set (samples) before pruning applies.", Range(1, 10**9))
+    order: Order = hp(
+        "uniform",
+        "Replay order: 'uniform' (the paper's random samples or trajectories), 'backward' (every trajectory "
+        "last sample first, newest first; *-trajectories), 'prioritized' (by |δ|; *-samples).",
+        choices=get_args(Order),
+    )
+    priority_exponent: float = hp(
+        0.6,
+        "Prioritized replay: ω in P(s) ∝ (|δ_s| + 1e-4)^ω (0 = uniform).",
+        Range(0.0, 10.0),
+    )
+    priority_correction: float = hp(
+        0.4,
+        "Prioritized replay: β of the importance weight (p_min / p_s)^β (0 = none, 1 = full).",
+        Range(0.0, 1.0),
+    )
+    priority_sweep: bool = hp(
+        False,
+        "Prioritized replay: after each update, refresh the priority of the sample leading into its state.",
+    )
 
 
 @dataclass(kw_only=True)
@@ -139,6 +164,23 @@ class TraceConfig(Common):
 
     lam: float = hp(0.9, "Trace decay rate λ ∈ [0, 1).", Range(0.0, 1.0, high_inclusive=False))
     trace_gamma: bool = hp(False, "Decay traces by γλ (the common convention) instead of the paper's λ.")
+
+
+@dataclass(kw_only=True)
+class FQIConfig(Common):
+    """Fitted Q-iteration with extremely randomized trees (Ernst, Geurts & Wehenkel 2005), run after each
+    trajectory like LSPI: each iteration fits Q_k(x, u) to r + γ max_u′ Q_{k−1}(x′, u′) on all samples."""
+
+    fqi_iterations: int = hp(
+        1, "Q-iterations after each trajectory (each starts from the previous Q).", Range(1, 1000)
+    )
+    trees: int = hp(10, "Trees in the ensemble (scikit-learn's ExtraTreesRegressor).", Range(1, 500))
+    min_samples_leaf: int = hp(
+        5, "Fewest samples in a leaf (Ernst's n_min is a split threshold; this bounds it).", Range(1, 10_000)
+    )
+    max_leaves: int = hp(
+        1024, "Most leaves per tree (bounds the stored forest: about 64 kB a tree).", Range(2, 1_000_000)
+    )
 
 
 @dataclass(kw_only=True)
@@ -273,6 +315,14 @@ ALGORITHMS: dict[str, AlgorithmInfo] = {
     "lspi-online": AlgorithmInfo(
         "lspi-online", LSPIConfig, "LSPI, one LSTD-Q step after each collected trajectory"
     ),
+    "fqi-trees": AlgorithmInfo(
+        "fqi-trees", FQIConfig, "fitted Q-iteration with extra-trees after each trajectory (paper ref. [11])"
+    ),
+    "q-batch-end": AlgorithmInfo(
+        "q-batch-end",
+        TraceConfig,
+        "Q(λ) whose policy changes only at each trajectory's end (paper footnote 5)",
+    ),
 }
 
 
@@ -321,6 +371,13 @@ def resolve(
         values[key] = _coerce(cls, key, value, strict)
     cfg = cls(**values)
     validate(cfg)
+    if isinstance(cfg, ERConfig) and cfg.order != "uniform":
+        replays = "trajectories" if cfg.order == "backward" else "samples"
+        if not algorithm.endswith(replays):
+            raise ConfigError(
+                "order",
+                f"order = {cfg.order!r} replays {replays}: use er-q-{replays} or er-sarsa-{replays}",
+            )
     dims = plants.spec(plant).state_dim
     if cfg.rbf_points is not None and len(cfg.rbf_points) != dims:
         raise ConfigError(

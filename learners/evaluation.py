@@ -6,13 +6,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from learners.plant import Plant
-from learners.rbf import Approximator
+
+if TYPE_CHECKING:
+    from learners.qfunction import QFunction
 
 FloatArray = NDArray[np.float64]
 
@@ -34,7 +36,7 @@ class Evaluation:
 
 def evaluate(
     plant: Plant,
-    approx: Approximator,
+    approx: QFunction,
     theta: FloatArray,
     X0: FloatArray,
     *,

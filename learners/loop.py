@@ -17,20 +17,22 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from learners.config import ALGORITHMS, Common, ERConfig, LSPIConfig, TraceConfig, resolve
+from learners.config import ALGORITHMS, Common, ERConfig, FQIConfig, LSPIConfig, TraceConfig, resolve
 from learners.er import ERLearner
 from learners.evaluation import Evaluation, evaluate
 from learners.events import Evaluated, Event, StageDone, TrajectoryCollected, TrialFaulted
 from learners.exploration import Explorer
+from learners.fqi import ForestQ, FQILearner
 from learners.lspi import LSPILearner
 from learners.memory import SampleMemory, Trajectory
 from learners.plant import Plant
 from learners.pruning import prune
-from learners.rbf import Approximator, RBFGrid
+from learners.qfunction import QFunction, q_function
+from learners.rbf import Approximator
 from learners.traces import TraceLearner
 
 FloatArray = NDArray[np.float64]
-Learner = ERLearner | TraceLearner | LSPILearner
+Learner = ERLearner | TraceLearner | LSPILearner | FQILearner
 
 
 Observer = Callable[[int, int, FloatArray, FloatArray, float, dict[str, Any]], None]
@@ -41,11 +43,15 @@ live views."""
 def build_learner(
     algorithm: str,
     cfg: Common,
-    approx: Approximator,
+    approx: QFunction,
     gamma: float,
     *,
     progress: Callable[[float], None] | None = None,
 ) -> Learner:
+    if algorithm == "fqi-trees":
+        assert isinstance(cfg, FQIConfig) and isinstance(approx, ForestQ)
+        return FQILearner(cfg, approx, gamma)
+    assert isinstance(approx, Approximator), f"{algorithm} learns over RBFs"
     if algorithm.startswith("er-"):
         assert isinstance(cfg, ERConfig)
         return ERLearner(
@@ -56,9 +62,11 @@ def build_learner(
             trajectories=algorithm.endswith("trajectories"),
             progress=progress,
         )
-    if algorithm in ("q-lambda", "sarsa-lambda"):
+    if algorithm in ("q-lambda", "sarsa-lambda", "q-batch-end"):
         assert isinstance(cfg, TraceConfig)
-        return TraceLearner(cfg, approx, gamma, sarsa=algorithm == "sarsa-lambda")
+        return TraceLearner(
+            cfg, approx, gamma, sarsa=algorithm == "sarsa-lambda", deferred=algorithm == "q-batch-end"
+        )
     if algorithm == "lspi-online":
         assert isinstance(cfg, LSPIConfig)
         return LSPILearner(cfg, approx, gamma)
@@ -100,8 +108,7 @@ class LearningSession:
         self.seed = seed
         self.rng = np.random.default_rng(seed)
         self.actions = self.spec.validate_actions(self.spec.actions)
-        grid = RBFGrid.for_spec(self.spec, self.cfg.rbf_points)
-        self.approx = Approximator(grid, self.actions.shape[0])
+        self.approx = q_function(self.spec, algorithm, asdict(self.cfg))
         self.learner = build_learner(algorithm, self.cfg, self.approx, self.spec.gamma, progress=progress)
         self.explorer = Explorer(self.cfg)
         self.memory = SampleMemory(self.spec.state_dim, self.spec.action_dim)

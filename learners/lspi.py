@@ -34,6 +34,7 @@ def lstdq_system(
     spacing: np.ndarray,
     counts: np.ndarray,
     kappa: np.ndarray,
+    period: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
     m, p = theta.shape
     n = m * p
@@ -44,12 +45,12 @@ def lstdq_system(
     q = np.empty(m)
     f = np.zeros((counts.shape[0], vector_padded(counts.max())))
     for s in range(r.shape[0]):
-        factors_into(x[s], low, spacing, counts, kappa, f)
+        factors_into(x[s], low, spacing, counts, kappa, period, f)
         expand_into(f, counts, phi)
         u = u_index[s]
         un = -1
         if not terminal[s]:
-            factors_into(x_next[s], low, spacing, counts, kappa, f)
+            factors_into(x_next[s], low, spacing, counts, kappa, period, f)
             expand_into(f, counts, phi_next)
             for a in range(m):
                 acc = 0.0
@@ -74,7 +75,12 @@ def lstdq_system(
 
 @numba.njit(cache=True)
 def dense_features(
-    x: np.ndarray, low: np.ndarray, spacing: np.ndarray, counts: np.ndarray, kappa: np.ndarray
+    x: np.ndarray,
+    low: np.ndarray,
+    spacing: np.ndarray,
+    counts: np.ndarray,
+    kappa: np.ndarray,
+    period: np.ndarray,
 ) -> np.ndarray:
     """φ̄ of every row of x: (n, Π P_d)."""
     p = 1
@@ -83,7 +89,7 @@ def dense_features(
     out = np.empty((x.shape[0], p))
     f = np.zeros((counts.shape[0], vector_padded(counts.max())))
     for s in range(x.shape[0]):
-        factors_into(x[s], low, spacing, counts, kappa, f)
+        factors_into(x[s], low, spacing, counts, kappa, period, f)
         expand_into(f, counts, out[s])
     return out
 

@@ -45,20 +45,32 @@ def theta_stride(points: tuple[int, ...]) -> int:
 
 @dataclass(frozen=True)
 class RBFGrid:
-    """Centres and spacing of the grid; ``points[d]`` centres from ``low[d]`` to ``high[d]`` inclusive."""
+    """Centres and spacing of the grid; ``points[d]`` centres from ``low[d]`` to ``high[d]`` inclusive — or,
+    on a circular axis, ``points[d]`` centres a step apart around the period [low, high), with distances
+    measured around the circle (−π and +π are one angle)."""
 
     low: FloatArray
     high: FloatArray
     points: tuple[int, ...]
     kappa: float = 1.0
     """Sharpness: exp(−κ ((x − c)/step)²); 1 is the paper's radius = grid step."""
+    circular: tuple[bool, ...] = ()
+    """Per axis: True where the distance to a centre wraps around [low, high) (empty: no axis wraps)."""
 
     @classmethod
-    def for_spec(cls, spec: PlantSpec, points: tuple[int, ...] | None = None) -> RBFGrid:
+    def for_spec(
+        cls, spec: PlantSpec, points: tuple[int, ...] | None = None, *, circular: bool = False
+    ) -> RBFGrid:
+        """The paper's grid for the plant (or ``points``); ``circular``: the axes the spec marks as wrapping
+        angles get circular distances."""
         points = tuple(points if points is not None else spec.rbf_points)
         if len(points) != spec.state_dim or any(p < 2 for p in points):
             raise ValueError(f"rbf_points: need {spec.state_dim} values ≥ 2, got {list(points)}")
-        return cls(spec.state_low.copy(), spec.state_high.copy(), points)
+        wraps = tuple(bool(w) for w in spec.wraps) if circular else ()
+        return cls(spec.state_low.copy(), spec.state_high.copy(), points, circular=wraps)
+
+    def wraps(self, d: int) -> bool:
+        return bool(self.circular) and self.circular[d]
 
     @property
     def n_state_features(self) -> int:
@@ -76,13 +88,27 @@ class RBFGrid:
     def centers(self) -> FloatArray:
         """(D, max_points) centres; unused slots are NaN."""
         out = np.full((len(self.points), self.max_points), np.nan)
+        step = self.spacing()
         for d, p in enumerate(self.points):
-            out[d, :p] = np.linspace(self.low[d], self.high[d], p)
+            if self.wraps(d):
+                out[d, :p] = self.low[d] + step[d] * np.arange(p)
+            else:
+                out[d, :p] = np.linspace(self.low[d], self.high[d], p)
         return out
 
     def spacing(self) -> FloatArray:
-        """Grid step per axis (the paper's RBF radius when κ = 1)."""
-        return np.array([(self.high[d] - self.low[d]) / (p - 1) for d, p in enumerate(self.points)])
+        """Grid step per axis (the paper's RBF radius when κ = 1): the range over P − 1 steps, or the
+        period over P on a circular axis."""
+        return np.array(
+            [
+                (self.high[d] - self.low[d]) / (p if self.wraps(d) else p - 1)
+                for d, p in enumerate(self.points)
+            ]
+        )
+
+    def periods(self) -> FloatArray:
+        """Per axis, the period in grid steps (P on a circular axis), 0 where the axis does not wrap."""
+        return np.array([float(p) if self.wraps(d) else 0.0 for d, p in enumerate(self.points)])
 
     def kappas(self) -> FloatArray:
         return np.full(len(self.points), float(self.kappa))
@@ -92,11 +118,32 @@ class RBFGrid:
 
 
 @numba.njit(cache=True, fastmath=True, inline="always")
-def axis_factors(xd: float, low: float, spacing: float, p: int, kappa: float, out: np.ndarray) -> None:
+def _circular_factors(z: float, p: int, kappa: float, period: float, out: np.ndarray) -> None:
+    """Normalised exp(−κ m_i²), m_i = z − i taken around the circle into [−period/2, period/2)."""
+    total = 0.0
+    for i in range(p):
+        m = z - i
+        m -= period * math.floor(m / period + 0.5)
+        g = math.exp(-kappa * m * m)
+        out[i] = g
+        total += g
+    inv = 1.0 / total
+    for i in range(p):
+        out[i] *= inv
+
+
+@numba.njit(cache=True, fastmath=True, inline="always")
+def axis_factors(
+    xd: float, low: float, spacing: float, p: int, kappa: float, period: float, out: np.ndarray
+) -> None:
     """Normalised Gaussians exp(−κ (z − i)²) of one axis at xd (z = (xd − low) / spacing), by the ratio
     recurrence g_{i+1}/g_i = exp(κ (2(z − i) − 1)) from the nearest centre: one exponential per axis,
-    relative error ~1e-15. κ = 1 is the paper's radius (= grid step); a large κ makes the grid tabular."""
+    relative error ~1e-15. κ = 1 is the paper's radius (= grid step); a large κ makes the grid tabular.
+    ``period`` > 0 (grid steps): a circular axis, one exponential per centre of its wrapped distance."""
     z = (xd - low) / spacing
+    if period > 0.0:
+        _circular_factors(z, p, kappa, period, out)
+        return
     i0 = min(max(math.floor(z + 0.5), 0), p - 1)
     # exp(−2κ): a constant the compiler folds for κ = 1 when inlined; computed once per call otherwise
     step = _E2 if kappa == 1.0 else math.exp(-2.0 * kappa)
@@ -129,11 +176,12 @@ def factors_into(
     spacing: np.ndarray,
     counts: np.ndarray,
     kappa: np.ndarray,
+    period: np.ndarray,
     out: np.ndarray,
 ) -> None:
     """Per-axis normalised Gaussians of x into ``out`` (D, factor_width); unused slots stay zero."""
     for d in range(counts.shape[0]):
-        axis_factors(x[d], low[d], spacing[d], counts[d], kappa[d], out[d])
+        axis_factors(x[d], low[d], spacing[d], counts[d], kappa[d], period[d], out[d])
 
 
 @numba.njit(cache=True, fastmath=True, inline="always")
@@ -173,6 +221,7 @@ def q_batch(
     spacing: np.ndarray,
     counts: np.ndarray,
     kappa: np.ndarray,
+    period: np.ndarray,
     f_width: int,
 ) -> np.ndarray:
     """Q(x, u) = θ_uᵀ φ̄(x) for every row of X and every discrete action: shape (n, M)."""
@@ -180,7 +229,7 @@ def q_batch(
     f = np.zeros((counts.shape[0], f_width))
     phi = np.empty(theta.shape[1])
     for s in range(X.shape[0]):
-        factors_into(X[s], low, spacing, counts, kappa, f)
+        factors_into(X[s], low, spacing, counts, kappa, period, f)
         expand_into(f, counts, phi)
         for a in range(theta.shape[0]):
             acc = 0.0
@@ -221,13 +270,15 @@ class Approximator:
         self.spacing = grid.spacing()
         self.counts = grid.counts()
         self.kappas = grid.kappas()
-        self.kernel_grid: tuple[FloatArray, FloatArray, IntArray, FloatArray] = (
+        self.periods = grid.periods()
+        self.kernel_grid: tuple[FloatArray, FloatArray, IntArray, FloatArray, FloatArray] = (
             grid.low,
             self.spacing,
             self.counts,
             self.kappas,
+            self.periods,
         )
-        """(low, spacing, counts, κ): the grid as the compiled kernels take it."""
+        """(low, spacing, counts, κ, period): the grid as the compiled kernels take it."""
         # asked once per plant step by the learner loop: the arguments of q_batch built once
         self._q_args = (*self.kernel_grid, grid.factor_width)
 

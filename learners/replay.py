@@ -2,7 +2,8 @@
 
 ``kernel_for(points, n_actions)`` returns a ``ReplayKernel``: the C kernel built for this approximator's
 shape (``learners.native``) when a compiler works, else the numba kernel (``learners._replay``), which takes
-any shape. Both read one ``ReplayData`` bundle — D's arrays, the step sizes, the temporal difference and
+any shape (and the only one with circular features). Each runs the paper's two orders (random samples,
+trajectories in causal order) and the two of its Section V: trajectories backward, and prioritized by |δ|. Both read one ``ReplayData`` bundle — D's arrays, the step sizes, the temporal difference and
 the grid — and update θ in place in one layout (``to_layout``: the last grid axis padded to
 ``theta_stride``), so the caller never knows which one runs. They give the same θ to rounding
 (tests/learners check both against the numpy reference).
@@ -58,6 +59,8 @@ class ReplayData:
     """Centres per axis."""
     kappa: FloatArray
     """Sharpness per axis."""
+    period: FloatArray
+    """Per axis, the period in grid steps of a circular axis, 0 where it does not wrap."""
 
     @classmethod
     def of(
@@ -94,6 +97,36 @@ def from_layout(th: FloatArray, points: tuple[int, ...]) -> FloatArray:
     return np.ascontiguousarray(th[:, :, : points[-1]]).reshape(m, -1)
 
 
+@dataclass(frozen=True)
+class PriorityRule:
+    """How prioritized replay draws and weighs (Schaul et al. 2016, proportional variant)."""
+
+    exponent: float
+    """ω: a sample is drawn with probability ∝ (|δ| + floor)^ω (0 = uniform)."""
+    correction: float
+    """β: importance weight (p_min / p_s)^β on each update (0 = none, 1 = full correction)."""
+    sweep: bool
+    """After an update, refresh the priority of the sample that led into its state (prioritized sweeping)."""
+
+
+@dataclass
+class PriorityTrees:
+    """Sum and min trees over the samples' priorities (leaves from ``len // 2``, root at 1), updated in place
+    by a prioritized stage; built afresh from the current θ at each stage's start."""
+
+    sums: FloatArray
+    mins: FloatArray
+
+    @classmethod
+    def of(cls, priorities: FloatArray) -> PriorityTrees:
+        return cls(*_replay.priority_trees(np.ascontiguousarray(priorities, np.float64)))
+
+    def probabilities(self, n: int) -> FloatArray:
+        """P(s) of the first n samples (for tests and displays)."""
+        cap = self.sums.shape[0] // 2
+        return np.asarray(self.sums[cap : cap + n] / self.sums[1])
+
+
 class ReplayKernel(Protocol):
     """A replay stage on θ in ``to_layout``, updated in place; each returns the mean |δ| of its updates."""
 
@@ -101,8 +134,21 @@ class ReplayKernel(Protocol):
         """Algorithm 2: one update per entry of ``order`` (sample indices)."""
         ...
 
-    def replay_trajectories(self, th: FloatArray, traj_order: IntArray, data: ReplayData) -> float:
-        """Algorithm 3: each trajectory of ``traj_order`` replayed from its first sample to its last."""
+    def replay_trajectories(
+        self, th: FloatArray, traj_order: IntArray, data: ReplayData, *, backward: bool = False
+    ) -> float:
+        """Algorithm 3: each trajectory of ``traj_order`` replayed from its first sample to its last — or,
+        ``backward``, from its last to its first."""
+        ...
+
+    def priorities(self, th: FloatArray, data: ReplayData, exponent: float) -> FloatArray:
+        """(|δ_s| + floor)^ω of every stored sample under θ."""
+        ...
+
+    def replay_prioritized(
+        self, th: FloatArray, draws: FloatArray, trees: PriorityTrees, data: ReplayData, rule: PriorityRule
+    ) -> float:
+        """One prioritized update per uniform draw in [0, 1) of ``draws``; ``trees`` updated in place."""
         ...
 
 
@@ -112,9 +158,51 @@ class NumbaReplay:
     def replay_samples(self, th: FloatArray, order: IntArray, data: ReplayData) -> float:
         return float(_replay.replay_samples(th, order, *_arguments(data)))
 
-    def replay_trajectories(self, th: FloatArray, traj_order: IntArray, data: ReplayData) -> float:
+    def replay_trajectories(
+        self, th: FloatArray, traj_order: IntArray, data: ReplayData, *, backward: bool = False
+    ) -> float:
         return float(
-            _replay.replay_trajectories(th, traj_order, data.traj_start, data.traj_len, *_arguments(data))
+            _replay.replay_trajectories(
+                th, traj_order, data.traj_start, data.traj_len, *_arguments(data), backward
+            )
+        )
+
+    def priorities(self, th: FloatArray, data: ReplayData, exponent: float) -> FloatArray:
+        d = data
+        return np.asarray(
+            _replay.initial_priorities(
+                th,
+                d.x,
+                d.x_next,
+                d.u_index,
+                d.u_next_index,
+                d.r,
+                d.terminal,
+                d.gamma,
+                d.sarsa,
+                d.low,
+                d.spacing,
+                d.counts,
+                d.kappa,
+                d.period,
+                exponent,
+            )
+        )
+
+    def replay_prioritized(
+        self, th: FloatArray, draws: FloatArray, trees: PriorityTrees, data: ReplayData, rule: PriorityRule
+    ) -> float:
+        return float(
+            _replay.replay_prioritized(
+                th,
+                draws,
+                trees.sums,
+                trees.mins,
+                *_arguments(data),
+                rule.exponent,
+                rule.correction,
+                rule.sweep,
+            )
         )
 
 
@@ -134,10 +222,12 @@ def _arguments(d: ReplayData) -> tuple[Any, ...]:
         d.spacing,
         d.counts,
         d.kappa,
+        d.period,
     )
 
 
-def kernel_for(points: tuple[int, ...], n_actions: int) -> ReplayKernel:
-    """The fastest kernel for this shape: C where it builds (``learners.native``), numba otherwise."""
-    compiled = native.kernel_for(points, n_actions)
+def kernel_for(points: tuple[int, ...], n_actions: int, *, circular: bool = False) -> ReplayKernel:
+    """The fastest kernel for this shape: C where it builds (``learners.native``), numba otherwise — and
+    for circular features, which only the numba kernels form."""
+    compiled = None if circular else native.kernel_for(points, n_actions)
     return compiled if compiled is not None else NumbaReplay()

@@ -1,6 +1,10 @@
 """Classic gradient Q(λ) and SARSA(λ) with replacing eligibility traces (paper eq. 9–11), the baselines of
 Section IV-A2. Updates happen online after every sample; the policy changes with every update.
 
+``q-batch-end`` (the paper's footnote 5) is Q(λ) whose policy changes only at the end of each trajectory,
+as ER's does: the same online updates run on a working copy of θ during the trial, the policy acts on the
+θ of the trial's start, and the working copy becomes θ when the trial ends.
+
 Traces follow the paper's eq. (10), e_k = min(λ e_{k−1} + φ(x_k, u_k), 1), unless ``trace_gamma`` asks for the
 common γλ decay. Q(λ) resets the trace after an exploratory action (Watkins); both reset at a trial start.
 """
@@ -46,12 +50,17 @@ def trace_step(
 class TraceLearner:
     online = True
 
-    def __init__(self, cfg: TraceConfig, approx: Approximator, gamma: float, *, sarsa: bool) -> None:
+    def __init__(
+        self, cfg: TraceConfig, approx: Approximator, gamma: float, *, sarsa: bool, deferred: bool = False
+    ) -> None:
         self.cfg = cfg
         self.approx = approx
         self.gamma = gamma
         self.sarsa = sarsa
+        self.deferred = deferred
+        """Learn on a working copy during the trial; θ (the policy's) takes it at the trial's end."""
         self.theta = approx.zeros()
+        self._learning = self.theta
         self.trace = approx.zeros()
         self.decay = cfg.lam * (gamma if cfg.trace_gamma else 1.0)
         self._phi = np.zeros(approx.grid.n_state_features)
@@ -61,6 +70,8 @@ class TraceLearner:
 
     def begin_trajectory(self) -> None:
         self.trace[:] = 0.0
+        # θ may have been replaced (a restore, a faulted trial undone): learn from the current one
+        self._learning = self.theta.copy() if self.deferred else self.theta
 
     def _features(self, x: np.ndarray, out: np.ndarray) -> None:
         factors_into(x, *self.approx.kernel_grid, self._f)
@@ -81,15 +92,25 @@ class TraceLearner:
         target_next = 0.0
         if not terminal:
             self._features(x_next, self._phi_next)
-            q_next = self.theta @ self._phi_next
+            q_next = self._learning @ self._phi_next
             target_next = self.gamma * (q_next[u_next] if self.sarsa else q_next.max())
         trace_step(
-            self.theta, self.trace, self._phi, self._phi_next, u, target_next, r, self.cfg.alpha, self.decay
+            self._learning,
+            self.trace,
+            self._phi,
+            self._phi_next,
+            u,
+            target_next,
+            r,
+            self.cfg.alpha,
+            self.decay,
         )
         self.updates += 1
         if not self.sarsa and explored_next:
             self.trace[:] = 0.0  # Watkins: the exploratory action breaks the greedy chain
 
     def end_trajectory(self, memory: SampleMemory, rng: np.random.Generator) -> dict[str, float]:
+        if self.deferred:
+            self.theta = self._learning
         updates, self.updates = self.updates, 0
         return {"updates": updates}

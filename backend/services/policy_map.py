@@ -7,14 +7,14 @@ from typing import Any
 import numpy as np
 
 import plants
-from learners.rbf import Approximator, RBFGrid
+from learners.qfunction import QFunction
 
 
 def policy_map(
     plant: str,
     theta: np.ndarray,
     *,
-    rbf_points: tuple[int, ...] | None,
+    q: QFunction,
     dims: tuple[int, int],
     resolution: int,
     fixed: list[float] | None,
@@ -29,16 +29,14 @@ def policy_map(
     base = np.zeros(spec.state_dim) if fixed is None else np.asarray(fixed, dtype=np.float64)
     if base.shape != (spec.state_dim,) or not np.all(np.isfinite(base)):
         raise ValueError(f"fixed: {spec.state_dim} finite values, got {fixed}")
-    grid = RBFGrid.for_spec(spec, rbf_points)
-    approx = Approximator(grid, spec.n_actions)
     axes = [np.linspace(spec.state_low[d], spec.state_high[d], resolution) for d in dims]
     X = np.repeat(base[None], resolution * resolution, axis=0)
     a0, a1 = np.meshgrid(axes[0], axes[1], indexing="ij")
     X[:, dims[0]] = a0.ravel()
     X[:, dims[1]] = a1.ravel()
-    q = approx.q_values(theta, X)
-    idx = np.argmax(q, axis=1)  # the first maximum: approx.greedy's tie rule, without a second pass
-    q_max = q.max(axis=1)
+    values = q.q_values(theta, X)
+    idx = np.argmax(values, axis=1)  # the first maximum: approx.greedy's tie rule, without a second pass
+    q_max = values.max(axis=1)
     actions = spec.actions[idx]
     return {
         "dims": list(dims),

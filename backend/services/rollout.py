@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 import plants
-from learners.rbf import Approximator, RBFGrid
+from learners.qfunction import QFunction
 
 
 @dataclass(frozen=True)
@@ -28,17 +28,16 @@ class Rollout:
 
 
 def greedy_rollout(
-    plant: str, theta: np.ndarray, start: list[float], seconds: float, rbf_points: tuple[int, ...] | None
+    plant: str, theta: np.ndarray, start: list[float], seconds: float, q: QFunction
 ) -> Rollout:
-    """The greedy policy in θ from ``start`` on the simulated plant, for ``seconds`` or until it ends."""
+    """The greedy policy in θ (read by ``q``) from ``start`` on the simulated plant, for ``seconds`` or until
+    it ends."""
     spec = plants.spec(plant)
     env = plants.make(plant)
-    grid = RBFGrid.for_spec(spec, rbf_points)
-    approx = Approximator(grid, spec.n_actions)
     obs, _ = env.reset(seed=0, options={"state": start})
     states, actions, rewards = [obs], [], []
     for _ in range(max(1, round(seconds / spec.ts))):
-        a = int(approx.greedy(theta, obs)[0])
+        a = int(q.greedy(theta, obs)[0])
         obs, reward, terminated, _, _ = env.step(spec.actions[a])
         states.append(obs)
         actions.append(spec.actions[a])

@@ -27,10 +27,11 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from learners._replay import PRIORITY_FLOOR
 from learners.rbf import theta_stride, vector_padded
 
 if TYPE_CHECKING:
-    from learners.replay import ReplayData
+    from learners.replay import PriorityRule, PriorityTrees, ReplayData
 
 log = logging.getLogger(__name__)
 
@@ -86,7 +87,7 @@ def _ptr(a: np.ndarray, kind: type) -> object:
 
 
 class NativeReplay:
-    """The two replay stages for one shape (a ``learners.replay.ReplayKernel``), on θ in
+    """The replay stages for one shape (a ``learners.replay.ReplayKernel``), on θ in
     ``learners.replay.to_layout``."""
 
     def __init__(self, lib: ctypes.CDLL, points: tuple[int, ...], n_actions: int) -> None:
@@ -108,6 +109,37 @@ class NativeReplay:
             data,
             ctypes.c_void_p,
             ctypes.c_void_p,
+            ctypes.c_int,
+        ]
+        self._prioritized = lib.erlab_replay_prioritized
+        self._prioritized.restype = ctypes.c_double
+        self._prioritized.argtypes = [
+            _F64,
+            _F64,
+            ctypes.c_int64,
+            _F64,
+            _F64,
+            ctypes.c_int64,
+            ctypes.c_int64,
+            data,
+            ctypes.c_void_p,
+            ctypes.c_void_p,
+            ctypes.c_double,
+            ctypes.c_double,
+            ctypes.c_double,
+            ctypes.c_int,
+        ]
+        self._priorities = lib.erlab_priorities
+        self._priorities.restype = None
+        self._priorities.argtypes = [
+            _F64,
+            ctypes.c_int64,
+            data,
+            ctypes.c_void_p,
+            ctypes.c_void_p,
+            ctypes.c_double,
+            ctypes.c_double,
+            _F64,
         ]
         self._build_cache = lib.erlab_build_cache
         self._build_cache.restype = None
@@ -161,7 +193,9 @@ class NativeReplay:
         )
         return float(total) / max(order.shape[0], 1)
 
-    def replay_trajectories(self, th: np.ndarray, traj_order: np.ndarray, data: ReplayData) -> float:
+    def replay_trajectories(
+        self, th: np.ndarray, traj_order: np.ndarray, data: ReplayData, *, backward: bool = False
+    ) -> float:
         self._check_theta(th)
         traj_order = np.ascontiguousarray(traj_order, np.int64)
         start = np.ascontiguousarray(data.traj_start, np.int64)
@@ -177,9 +211,54 @@ class NativeReplay:
             ctypes.byref(packed),
             cache,
             successor,
+            int(backward),
         )
         updates = int(length[traj_order].sum())
         return float(total) / max(updates, 1)
+
+    def priorities(self, th: np.ndarray, data: ReplayData, exponent: float) -> np.ndarray:
+        self._check_theta(th)
+        packed, _keep = self._pack(data)
+        n = _keep[0].shape[0]
+        cache, successor, _keep_cache = self._cache(packed, n)
+        out = np.empty(n)
+        self._priorities(
+            _ptr(th, _F64),
+            n,
+            ctypes.byref(packed),
+            cache,
+            successor,
+            exponent,
+            PRIORITY_FLOOR,
+            _ptr(out, _F64),
+        )
+        return out
+
+    def replay_prioritized(
+        self, th: np.ndarray, draws: np.ndarray, trees: PriorityTrees, data: ReplayData, rule: PriorityRule
+    ) -> float:
+        self._check_theta(th)
+        draws = np.ascontiguousarray(draws, np.float64)
+        packed, _keep = self._pack(data)
+        n = _keep[0].shape[0]
+        cache, successor, _keep_cache = self._cache(packed, n)
+        total = self._prioritized(
+            _ptr(th, _F64),
+            _ptr(draws, _F64),
+            draws.shape[0],
+            _ptr(trees.sums, _F64),
+            _ptr(trees.mins, _F64),
+            trees.sums.shape[0] // 2,
+            n,
+            ctypes.byref(packed),
+            cache,
+            successor,
+            rule.exponent,
+            rule.correction,
+            PRIORITY_FLOOR,
+            int(rule.sweep),
+        )
+        return float(total) / max(draws.shape[0], 1)
 
 
 def cache_dir() -> Path:

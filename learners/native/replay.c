@@ -200,9 +200,9 @@ static inline void add_scaled(double *restrict th, double step, const fvec *rest
 }
 #endif
 
-/* One update of eq. (9) on sample s, given phi(x_s) and phi(x'_s) (NULL when s is terminal). */
-static inline double update(double *restrict theta, int64_t s, const replay_data *d, const fvec *restrict phi_next,
-                            const fvec *restrict phi_now) {
+/* The temporal difference of eq. (9) on sample s, given phi(x_s) and phi(x'_s) (NULL when s is terminal). */
+static inline double temporal_difference(const double *restrict theta, int64_t s, const replay_data *d,
+                                         const fvec *restrict phi_next, const fvec *restrict phi_now) {
     double target = d->r[s];
     if (phi_next != NULL) {
         if (d->sarsa) {
@@ -216,10 +216,20 @@ static inline double update(double *restrict theta, int64_t s, const replay_data
             target += d->gamma * best;
         }
     }
-    double *restrict row = theta + d->u_index[s] * NFS;
-    double delta = target - q_value(row, phi_now);
-    add_scaled(row, d->alpha * delta, phi_now);
+    return target - q_value(theta + d->u_index[s] * NFS, phi_now);
+}
+
+/* One update of eq. (9) on sample s with step size alpha; returns delta. */
+static inline double update_step(double *restrict theta, int64_t s, const replay_data *d,
+                                 const fvec *restrict phi_next, const fvec *restrict phi_now, double alpha) {
+    double delta = temporal_difference(theta, s, d, phi_next, phi_now);
+    add_scaled(theta + d->u_index[s] * NFS, alpha * delta, phi_now);
     return delta;
+}
+
+static inline double update(double *restrict theta, int64_t s, const replay_data *d, const fvec *restrict phi_next,
+                            const fvec *restrict phi_now) {
+    return update_step(theta, s, d, phi_next, phi_now, d->alpha);
 }
 
 /* Along a trajectory x_{s+1} is x'_s (the same stored bits): then phi(x'_s) is phi(x_{s+1}). */
@@ -287,18 +297,21 @@ double erlab_replay_samples(double *theta, const int64_t *order, int64_t n, repl
     return total;
 }
 
-/* Algorithm 3: each trajectory of traj_order in causal order. Returns the sum of |delta|. Without a cache,
- * phi(x'_s), formed for the target of update s, serves as phi(x_{s+1}) of update s + 1: one feature vector
- * per update instead of two, with the same result. */
+/* Algorithm 3: each trajectory of traj_order in causal order, or from its last sample to its first
+ * (backward). Returns the sum of |delta|. Without a cache, phi(x'_s), formed for the target of update s,
+ * serves as phi(x_{s+1}) of update s + 1 (backward: phi(x_s) of update s serves as phi(x'_{s-1}) of update
+ * s - 1): one feature vector per update instead of two, with the same result. */
 double erlab_replay_trajectories(double *theta, const int64_t *traj_order, int64_t n, const int64_t *start,
-                                 const int64_t *length, replay_data *d, const fvec *cache, const int64_t *next) {
+                                 const int64_t *length, replay_data *d, const fvec *cache, const int64_t *next,
+                                 int backward) {
     fill_table(d);
     fvec buf_a, buf_b;
     double total = 0.0;
     for (int64_t j = 0; j < n; j++) {
-        int64_t t = traj_order[j], end = start[t] + length[t];
+        int64_t t = traj_order[j], first = start[t], end = start[t] + length[t];
         if (cache != NULL) {
-            for (int64_t s = start[t]; s < end; s++) {
+            for (int64_t i = first; i < end; i++) {
+                int64_t s = backward ? first + end - 1 - i : i;
                 const fvec *after = NULL;
                 if (!d->terminal[s]) {
                     if (next[s] >= 0) {
@@ -312,9 +325,28 @@ double erlab_replay_trajectories(double *theta, const int64_t *traj_order, int64
             }
             continue;
         }
+        if (backward) {
+            /* phi(x_s) of this update is phi(x'_{s-1}) of the next one when the samples chain */
+            fvec *now = &buf_a, *spare = &buf_b;
+            int have_next = 0;
+            for (int64_t s = end - 1; s >= first; s--) {
+                const fvec *after = NULL;
+                if (!d->terminal[s]) {
+                    if (!have_next) features(d, d->x_next + s * ND, spare);
+                    after = spare;
+                }
+                features(d, d->x + s * ND, now);
+                total += fabs(update(theta, s, d, after, now));
+                have_next = s - 1 >= first && successor(d, s - 1, end) == s;
+                fvec *swap = spare;
+                spare = now;
+                now = swap;
+            }
+            continue;
+        }
         fvec *now = &buf_a, *spare = &buf_b;
-        if (start[t] < end) features(d, d->x + start[t] * ND, now);
-        for (int64_t s = start[t]; s < end; s++) {
+        if (first < end) features(d, d->x + first * ND, now);
+        for (int64_t s = first; s < end; s++) {
             fvec *after = NULL;
             if (!d->terminal[s]) {
                 features(d, d->x_next + s * ND, spare);
@@ -332,4 +364,84 @@ double erlab_replay_trajectories(double *theta, const int64_t *traj_order, int64
         }
     }
     return total;
+}
+
+/* Prioritized replay: the sum and min trees of learners._replay (leaves from cap, root at 1). */
+static inline void set_priority(double *sums, double *mins, int64_t cap, int64_t s, double value) {
+    int64_t i = cap + s;
+    sums[i] = mins[i] = value;
+    for (i /= 2; i >= 1; i /= 2) {
+        sums[i] = sums[2 * i] + sums[2 * i + 1];
+        mins[i] = mins[2 * i] < mins[2 * i + 1] ? mins[2 * i] : mins[2 * i + 1];
+    }
+}
+
+static inline int64_t draw(const double *sums, int64_t cap, double u) {
+    double target = u * sums[1];
+    int64_t i = 1;
+    while (i < cap) {
+        int64_t left = 2 * i;
+        if (target < sums[left] || sums[left + 1] <= 0.0) {
+            i = left;
+        } else {
+            target -= sums[left];
+            i = left + 1;
+        }
+    }
+    return i - cap;
+}
+
+static inline const fvec *features_of(const replay_data *d, const double *x, const fvec *cache, int64_t s,
+                                      fvec *own) {
+    if (cache != NULL) return &cache[s];
+    features(d, x, own);
+    return own;
+}
+
+/* The features of x'_s: the cached successor's, or formed. NULL when s is terminal. */
+static inline const fvec *next_features(const replay_data *d, int64_t s, const fvec *cache, const int64_t *next,
+                                        fvec *own) {
+    if (d->terminal[s]) return NULL;
+    if (cache != NULL && next[s] >= 0) return &cache[next[s]];
+    features(d, d->x_next + s * ND, own);
+    return own;
+}
+
+/* Prioritized replay with importance correction and, with sweep, the predecessor update: the same as
+ * learners._replay.replay_prioritized (its docstring has the rule). Returns the sum of |delta|. */
+double erlab_replay_prioritized(double *theta, const double *draws, int64_t n, double *sums, double *mins,
+                                int64_t cap, int64_t n_samples, replay_data *d, const fvec *cache,
+                                const int64_t *next, double exponent, double correction, double floor_,
+                                int sweep) {
+    fill_table(d);
+    fvec own_now, own_next;
+    double total = 0.0;
+    for (int64_t j = 0; j < n; j++) {
+        int64_t s = draw(sums, cap, draws[j]);
+        double weight = pow(mins[1] / sums[cap + s], correction);
+        const fvec *now = features_of(d, d->x + s * ND, cache, s, &own_now);
+        const fvec *after = next_features(d, s, cache, next, &own_next);
+        double delta = update_step(theta, s, d, after, now, d->alpha * weight);
+        total += fabs(delta);
+        set_priority(sums, mins, cap, s, pow(fabs(delta) + floor_, exponent));
+        if (sweep && s > 0 && successor(d, s - 1, n_samples) == s) {
+            /* x'_{s-1} is x_s: its features are still in now */
+            const fvec *before = features_of(d, d->x + (s - 1) * ND, cache, s - 1, &own_next);
+            double back = temporal_difference(theta, s - 1, d, now, before);
+            set_priority(sums, mins, cap, s - 1, pow(fabs(back) + floor_, exponent));
+        }
+    }
+    return total;
+}
+
+/* (|delta_s| + floor)^exponent of every stored sample under theta into out: a prioritized stage's start. */
+void erlab_priorities(const double *theta, int64_t n, replay_data *d, const fvec *cache, const int64_t *next,
+                      double exponent, double floor_, double *out) {
+    fill_table(d);
+    fvec own_now, own_next;
+    for (int64_t s = 0; s < n; s++) {
+        const fvec *now = features_of(d, d->x + s * ND, cache, s, &own_now);
+        const fvec *after = next_features(d, s, cache, next, &own_next);
+        out[s] = pow(fabs(temporal_difference(theta, s, d, after, now)) + floor_, exponent);
+    }
 }

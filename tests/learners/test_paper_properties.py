@@ -11,8 +11,8 @@ KAPPA = np.array([400.0])  # so sharp that the RBFs are one-hot: the same kernel
 
 
 def tabular(n: int) -> tuple[np.ndarray, ...]:
-    """(low, spacing, counts, kappa) of a 1-D grid with a centre at each integer state 0 … n−1."""
-    return np.array([0.0]), np.array([1.0]), np.array([n]), KAPPA
+    """(low, spacing, counts, kappa, period) of a 1-D grid with a centre at each integer state 0 … n−1."""
+    return np.array([0.0]), np.array([1.0]), np.array([n]), KAPPA, np.array([0.0])
 
 
 def states_of(s: np.ndarray) -> np.ndarray:

@@ -11,6 +11,7 @@ import plants
 from backend.api.deps import OptionalIndex, RepoDep, SessionDep, snapshot_or_404
 from backend.api.errors import invalid_query
 from backend.services.rollout import greedy_rollout
+from learners.qfunction import q_function
 
 router = APIRouter(prefix="/sessions", tags=["sessions"])
 
@@ -48,9 +49,10 @@ def rollout(
         invalid_query(f"start: {spec.state_dim} comma-separated numbers, got {start!r}")
     if len(state) != spec.state_dim or not all(abs(v) < float("inf") for v in state):
         invalid_query(f"start: {spec.state_dim} finite numbers for {rec.plant}, got {start!r}")
-    points = rec.config.get("rbf_points")
     try:
-        out = greedy_rollout(rec.plant, snap.theta, state, seconds, None if points is None else tuple(points))
+        out = greedy_rollout(
+            rec.plant, snap.theta, state, seconds, q_function(spec, rec.algorithm, rec.config)
+        )
     except ValueError as exc:
         invalid_query(f"start: {exc}")
     return {

@@ -33,6 +33,7 @@ from backend.services.session_status import FINAL, Action, refusal
 from backend.state import LabState
 from learners import resolve
 from learners.config import ConfigError
+from learners.qfunction import q_function
 from storage import SessionRecord
 from storage.export import csv_chunks
 from storage.records import SessionStatus
@@ -208,11 +209,10 @@ def get_policy(
             raise ValueError(f"dims: two comma-separated state dimensions, got {dims!r}")
         dim_pair = (parts[0], parts[1])
         fixed_values = None if fixed is None else [float(v) for v in fixed.split(",")]
-        points = rec.config.get("rbf_points")
         out = policy_map(
             rec.plant,
             snap.theta,
-            rbf_points=None if points is None else tuple(points),
+            q=q_function(plants.spec(rec.plant), rec.algorithm, rec.config),
             dims=dim_pair,
             resolution=resolution,
             fixed=fixed_values,

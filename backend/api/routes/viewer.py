@@ -13,6 +13,7 @@ import plants
 from backend.api.deps import LabDep, SessionDep, snapshot_or_404
 from backend.api.errors import invalid, not_found
 from backend.services.rollout import greedy_rollout
+from learners.qfunction import q_function
 
 router = APIRouter(tags=["viewer"])
 
@@ -53,10 +54,9 @@ def view_session(rec: SessionDep, body: ViewRequest, lab: LabDep) -> dict[str, A
     start = body.state if body.state is not None else spec.x0_eval[0].tolist()
     if len(start) != spec.state_dim:
         invalid(("state",), f"state: {spec.state_dim} values for {rec.plant}, got {len(start)}")
-    points = rec.config.get("rbf_points")
     try:
         rollout = greedy_rollout(
-            rec.plant, snap.theta, start, body.seconds, None if points is None else tuple(points)
+            rec.plant, snap.theta, start, body.seconds, q_function(spec, rec.algorithm, rec.config)
         )
     except ValueError as exc:
         invalid(("state",), str(exc))

@@ -1,0 +1,48 @@
+"""What θ stands for: the one question every consumer of a learned policy asks — Q(x, u) for each action, and
+the greedy action — answered by the representation the session's algorithm learns (RBFs for all but
+``fqi-trees``, whose θ is a packed tree ensemble). The learner loop, evaluations, policy maps and rollouts
+build theirs with ``q_function`` from the session's algorithm and configuration."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any, Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from learners.fqi import ForestQ
+from learners.rbf import Approximator, RBFGrid
+from plants.spec import PlantSpec
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+
+class QFunction(Protocol):
+    n_actions: int
+
+    def zeros(self) -> FloatArray:
+        """θ of Q = 0."""
+        ...
+
+    def q_values(self, theta: FloatArray, X: FloatArray) -> FloatArray:
+        """Q(x, u) for every action: (M,) for one state x, (n, M) for the rows of X."""
+        ...
+
+    def greedy(self, theta: FloatArray, X: FloatArray) -> IntArray:
+        """The greedy action index (first maximum) of each row of X: (n,)."""
+        ...
+
+
+def q_function(spec: PlantSpec, algorithm: str, config: Mapping[str, Any]) -> Approximator | ForestQ:
+    """The representation a session of ``algorithm`` with this (resolved or stored) configuration learns."""
+    if algorithm == "fqi-trees":
+        return ForestQ(spec)
+    points = config.get("rbf_points")
+    grid = RBFGrid.for_spec(
+        spec,
+        None if points is None else tuple(points),
+        circular=bool(config.get("circular_features", False)),
+    )
+    return Approximator(grid, spec.n_actions)
