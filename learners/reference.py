@@ -124,7 +124,9 @@ def replay_prioritized(
         s = min(int(np.searchsorted(cumulative, d * cumulative[-1], side="right")), r.shape[0] - 1)
         weight = (p.min() / p[s]) ** correction
         nxt = None if terminal[s] else phi_next[s]
-        delta = update(theta, phi[s], int(u[s]), float(r[s]), nxt, int(u_next[s]), alpha * weight, gamma, sarsa)
+        delta = update(
+            theta, phi[s], int(u[s]), float(r[s]), nxt, int(u_next[s]), alpha * weight, gamma, sarsa
+        )
         p[s] = (abs(delta) + PRIORITY_FLOOR) ** exponent
         if sweep and s > 0 and chained[s - 1]:
             p[s - 1] = (abs(td(s - 1)) + PRIORITY_FLOOR) ** exponent

@@ -163,7 +163,7 @@ class NumbaReplay:
     ) -> float:
         return float(
             _replay.replay_trajectories(
-                th, traj_order, data.traj_start, data.traj_len, *_arguments(data), backward
+                th, traj_order, data.traj_start, data.traj_len, *_arguments(data, backward)
             )
         )
 
@@ -198,16 +198,14 @@ class NumbaReplay:
                 draws,
                 trees.sums,
                 trees.mins,
-                *_arguments(data),
-                rule.exponent,
-                rule.correction,
-                rule.sweep,
+                *_arguments(data, rule.exponent, rule.correction, rule.sweep),
             )
         )
 
 
-def _arguments(d: ReplayData) -> tuple[Any, ...]:
-    """The bundle in the numba kernels' argument order (numba takes arrays and scalars, not objects)."""
+def _arguments(d: ReplayData, *after: Any) -> tuple[Any, ...]:
+    """The bundle in the numba kernels' argument order (numba takes arrays and scalars, not objects), then
+    ``after``."""
     return (
         d.x,
         d.x_next,
@@ -223,6 +221,7 @@ def _arguments(d: ReplayData) -> tuple[Any, ...]:
         d.counts,
         d.kappa,
         d.period,
+        *after,
     )
 
 

@@ -19,7 +19,14 @@ from storage.errors import (
     ReadOnlyError,
     StorageError,
 )
-from storage.records import SESSION_STATUSES, ExperimentRecord, SampleBlock, SessionRecord, Snapshot
+from storage.records import (
+    SESSION_STATUSES,
+    ExperimentRecord,
+    SampleBlock,
+    SessionRecord,
+    Snapshot,
+    SweepRecord,
+)
 from storage.repository import Repository
 from storage.schema import SCHEMA_VERSION
 
@@ -37,4 +44,5 @@ __all__ = [
     "SessionRecord",
     "Snapshot",
     "StorageError",
+    "SweepRecord",
 ]

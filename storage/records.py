@@ -104,3 +104,16 @@ class ExperimentRecord:
     runs: int
     params: dict[str, Any]
     created_at: float
+
+
+@dataclass
+class SweepRecord:
+    """A hyperparameter search: its specification and, per point, the settings and the experiment."""
+
+    id: int
+    name: str
+    plant: str
+    algorithm: str
+    spec: dict[str, Any]
+    points: list[dict[str, Any]]
+    created_at: float

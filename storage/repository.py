@@ -25,6 +25,7 @@ from storage.records import (
     SampleBlock,
     SessionRecord,
     Snapshot,
+    SweepRecord,
 )
 from storage.writer import Writer
 
@@ -58,6 +59,14 @@ def _snapshot(row: tuple[Any, ...]) -> Snapshot:
         int(updates),
         json.loads(exploration),
     )
+
+
+_SWEEP_COLUMNS = "id, name, plant, algorithm, spec, points, created_at"
+
+
+def _sweep(row: tuple[Any, ...]) -> SweepRecord:
+    i, name, plant, algorithm, spec, points, created = row
+    return SweepRecord(i, name, plant, algorithm, json.loads(spec), json.loads(points), created)
 
 
 def _next_id(c: sqlite3.Connection, table: str) -> int:
@@ -133,6 +142,31 @@ class Repository:
             raise NotFoundError(f"experiment {experiment_id} does not exist")
         i, name, plant, algs, runs, params, created = rows[0]
         return ExperimentRecord(i, name, plant, json.loads(algs), runs, json.loads(params), created)
+
+    def create_sweep(
+        self, *, name: str, plant: str, algorithm: str, spec: dict[str, Any], points: list[dict[str, Any]]
+    ) -> int:
+        def job(c: sqlite3.Connection) -> int:
+            sweep_id = _next_id(c, "sweeps")
+            c.execute(
+                "INSERT INTO sweeps (id, name, plant, algorithm, spec, points, created_at) VALUES (?, ?, ?, ?, ?, ?, ?)",
+                (sweep_id, name, plant, algorithm, json.dumps(spec), json.dumps(points), time.time()),
+            )
+            return sweep_id
+
+        return self._writer.run(job)
+
+    def get_sweep(self, sweep_id: int) -> SweepRecord:
+        rows = self._read(f"SELECT {_SWEEP_COLUMNS} FROM sweeps WHERE id = ?", (sweep_id,))
+        if not rows:
+            raise NotFoundError(f"sweep {sweep_id} does not exist")
+        return _sweep(rows[0])
+
+    def list_sweeps(self, *, offset: int = 0, limit: int = 100) -> list[SweepRecord]:
+        rows = self._read(
+            f"SELECT {_SWEEP_COLUMNS} FROM sweeps ORDER BY id DESC LIMIT ? OFFSET ?", (limit, offset)
+        )
+        return [_sweep(r) for r in rows]
 
     def create_session(
         self,
@@ -496,6 +530,7 @@ class Repository:
             table: int(self._read(f"SELECT COUNT(*) FROM {table}")[0][0])
             for table in (
                 "experiments",
+                "sweeps",
                 "sessions",
                 "trajectories",
                 "samples",

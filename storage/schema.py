@@ -21,7 +21,7 @@ tuple (Algorithm 1, line 8).
 
 from __future__ import annotations
 
-SCHEMA_VERSION = 3
+SCHEMA_VERSION = 4
 
 # MIGRATIONS[i] upgrades a database at user_version i to i + 1.
 MIGRATIONS: list[str] = [
@@ -129,6 +129,19 @@ MIGRATIONS: list[str] = [
     ALTER TABLE snapshots ADD COLUMN exploration TEXT NOT NULL DEFAULT '{}';
     UPDATE snapshots SET updates = CAST(COALESCE(json_extract(state, '$.updates'), 0) AS INTEGER),
                          exploration = COALESCE(json_extract(state, '$.exploration'), '{}');
+    """,
+    # 4: sweeps — a search over hyperparameters, each point of it an ordinary experiment of R runs
+    """
+    CREATE TABLE sweeps (
+        id          INTEGER PRIMARY KEY,
+        name        TEXT NOT NULL,
+        plant       TEXT NOT NULL,
+        algorithm   TEXT NOT NULL,
+        spec        TEXT NOT NULL,          -- JSON: method, space, runs, metric, fixed params, seed
+        points      TEXT NOT NULL,          -- JSON list: {"params": {...}, "experiment": id}
+        created_at  REAL NOT NULL
+    );
+    INSERT INTO id_sequence VALUES ('sweeps', 0);
     """,
 ]
 assert len(MIGRATIONS) == SCHEMA_VERSION

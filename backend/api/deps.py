@@ -9,7 +9,7 @@ from fastapi import Depends, Path, Query, Request
 from backend.api.errors import not_found
 from backend.config import Settings
 from backend.state import LabState
-from storage import ExperimentRecord, NotFoundError, Repository, SessionRecord, Snapshot
+from storage import ExperimentRecord, NotFoundError, Repository, SessionRecord, Snapshot, SweepRecord
 
 
 def get_lab_state(request: Request) -> LabState:
@@ -37,6 +37,7 @@ MAX_INT = 2**63 - 1
 
 SessionId = Annotated[int, Path(ge=1, le=MAX_INT, description="session id")]
 ExperimentId = Annotated[int, Path(ge=1, le=MAX_INT, description="experiment id")]
+SweepId = Annotated[int, Path(ge=1, le=MAX_INT, description="sweep id")]
 TrajectoryIndex = Annotated[int, Path(ge=0, le=MAX_INT, description="trajectory index l")]
 Offset = Annotated[int, Query(ge=0, le=MAX_INT)]
 Since = Annotated[int, Query(ge=-1, le=MAX_INT, description="only points after this trajectory index")]
@@ -64,6 +65,17 @@ def experiment_or_404(experiment_id: ExperimentId, repo: RepoDep) -> ExperimentR
 
 ExperimentDep = Annotated[ExperimentRecord, Depends(experiment_or_404)]
 """The experiment named by the path's ``experiment_id``, or 404."""
+
+
+def sweep_or_404(sweep_id: SweepId, repo: RepoDep) -> SweepRecord:
+    try:
+        return repo.get_sweep(sweep_id)
+    except NotFoundError as exc:
+        not_found(str(exc))
+
+
+SweepDep = Annotated[SweepRecord, Depends(sweep_or_404)]
+"""The sweep named by the path's ``sweep_id``, or 404."""
 
 
 def snapshot_or_404(repo: Repository, session: SessionRecord, l: int | None = None) -> Snapshot:

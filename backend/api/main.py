@@ -17,6 +17,7 @@ from backend.api.routes import (
     rigs,
     sessions,
     stream,
+    sweeps,
     viewer,
     viewer_proxy,
 )
@@ -32,7 +33,18 @@ ERRORS: dict[int | str, dict[str, Any]] = {
 
 api_router = APIRouter(prefix="/api")
 api_router.include_router(health.router)
-for module in (plants, rigs, algorithms, sessions, results, experiments, stream, viewer, viewer_proxy):
+for module in (
+    plants,
+    rigs,
+    algorithms,
+    sessions,
+    results,
+    experiments,
+    sweeps,
+    stream,
+    viewer,
+    viewer_proxy,
+):
     api_router.include_router(module.router, responses=ERRORS)
 
 _METHODS = ["GET", "POST", "PUT", "PATCH", "DELETE", "HEAD", "OPTIONS"]

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from types import SimpleNamespace
-from typing import Any
+from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, JsonValue
 
@@ -250,3 +250,62 @@ class SamplePage(BaseModel):
     total: int = Field(description="samples the session has")
     offset: int
     samples: Samples = Field(description="the page, column by column: (k, l, τ, x, u, x′, r)")
+
+
+class SweepCreate(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    name: str = Field(min_length=1, max_length=200)
+    plant: str = Field(json_schema_extra={"enum": PLANTS})
+    algorithm: str = Field(description="one of GET /api/algorithms", json_schema_extra={"enum": ALGORITHMS})
+    method: Literal["grid", "random"] = Field(
+        default="grid", description="'grid': every combination; 'random': `samples` draws"
+    )
+    space: dict[str, Any] = Field(
+        description="per hyperparameter: a list of values, or (random) {'low', 'high', 'log', 'integer'}",
+        json_schema_extra={"minProperties": 1, "maxProperties": 10},
+    )
+    samples: int = Field(default=10, ge=1, le=200, description="points of a random search")
+    runs: int = Field(default=5, ge=1, le=100, description="runs (seeds) per point")
+    metric: Literal["final", "auc", "time_to_5"] = Field(
+        default="final",
+        description="what ranks the points: final mean return, area under the curve per second, or time to "
+        "within 5% of near-optimal",
+    )
+    params: dict[str, Any] = Field(default_factory=dict, description="settings every point shares")
+    trajectories: int | None = Field(default=None, ge=1, le=100_000)
+    seed: int = Field(
+        default=0, ge=0, le=2**31 - 1, description="seed of the first run and of a random search"
+    )
+
+
+class SweepScoreOut(BaseModel):
+    value: float | None
+    ci_low: float | None
+    ci_high: float | None
+    runs: int = Field(description="finished runs the score is made from")
+
+
+class SweepPointOut(BaseModel):
+    index: int
+    params: dict[str, Any]
+    experiment: int
+    sessions: int
+    finished: int
+    failed: int
+    score: SweepScoreOut
+
+
+class SweepOut(BaseModel):
+    id: int
+    name: str
+    plant: str
+    algorithm: str
+    created_at: float
+    spec: dict[str, Any]
+    metric: str
+    reference: float | None = Field(description="the near-optimal return time_to_5 is measured against")
+    sessions: int
+    finished: int
+    points: list[SweepPointOut]
+    ranking: list[int] = Field(description="point indices, best first (unmeasured points last)")

@@ -26,6 +26,12 @@ def _out(lab: LabState, exp: ExperimentRecord) -> ExperimentOut:
 
 @router.post("", status_code=201, response_model=ExperimentOut)
 def create_experiment(body: ExperimentCreate, lab: LabDep) -> ExperimentOut:
+    return _out(lab, lab.repo.get_experiment(start_experiment(lab, body)))
+
+
+def start_experiment(lab: LabState, body: ExperimentCreate) -> int:
+    """Store the experiment and its sessions (queued unless ``start`` is false); 422 before anything is
+    stored when a setting or the source is wrong. Returns its id."""
     if len(set(body.algorithms)) != len(body.algorithms):
         invalid(("algorithms",), "each algorithm once")
     configs = {
@@ -59,7 +65,7 @@ def create_experiment(body: ExperimentCreate, lab: LabDep) -> ExperimentOut:
     if body.start:
         for sid in ids:
             lab.pool.submit(sid)
-    return _out(lab, repo.get_experiment(eid))
+    return eid
 
 
 def _sources(lab: Any, body: ExperimentCreate) -> list[tuple[str, dict[str, Any]]]:

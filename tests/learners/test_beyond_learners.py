@@ -1,0 +1,98 @@
+"""The learners the paper's future work names: fitted Q-iteration with extra-trees (``fqi-trees``) and Q(λ)
+updating its policy at the end of each trajectory (``q-batch-end``, footnote 5)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from sklearn.ensemble import ExtraTreesRegressor
+
+import plants
+from learners import LearningSession, TrajectoryCollected, resolve, simulated
+from learners.fqi import ForestQ, forest_q, pack
+
+
+def test_the_packed_forest_predicts_what_scikit_learn_predicts() -> None:
+    spec = plants.spec("manipulator")  # two action dimensions, four state dimensions
+    rng = np.random.default_rng(0)
+    X = rng.uniform(spec.state_low, spec.state_high, (400, 4))
+    U = spec.actions[rng.integers(0, spec.n_actions, 400)]
+    y = np.sin(X[:, 0]) + X[:, 1] * U[:, 0] - U[:, 1] ** 2
+    model = ExtraTreesRegressor(n_estimators=7, min_samples_leaf=2, random_state=3).fit(np.hstack([X, U]), y)
+    theta = pack(model)
+    assert theta.shape[1] == 4 and int(theta[0, 0]) == 7
+    probe = rng.uniform(spec.state_low, spec.state_high, (50, 4))
+    got = forest_q(theta, probe, spec.actions)
+    for a, action in enumerate(spec.actions):
+        inputs = np.hstack([probe, np.repeat(action[None], 50, axis=0)])
+        np.testing.assert_allclose(got[:, a], model.predict(inputs), rtol=1e-12, atol=1e-12)
+    q = ForestQ(spec)
+    np.testing.assert_array_equal(q.greedy(theta, probe), np.argmax(got, axis=1))
+    np.testing.assert_array_equal(q.q_values(q.zeros(), probe), 0.0)  # no trees yet: Q = 0
+
+
+def test_fqi_learns_the_pendulum_and_resumes_exactly() -> None:
+    cfg = resolve("fqi-trees", "pendulum", {"trajectories": 8, "eval_every": 4, "trees": 5})
+    session = LearningSession(simulated("pendulum"), "fqi-trees", cfg, seed=1)
+    kept = []
+    for _ in range(4):
+        kept += [e.trajectory for e in session.step() if isinstance(e, TrajectoryCollected)]
+    snap = session.snapshot()
+    session.run()
+    first, last = session.curve[0]["return"], session.curve[-1]["return"]
+    assert last > first  # 8 trajectories of fitted Q-iteration already beat the zero Q-function
+    assert session.updates == 8  # one Q-iteration per trajectory
+    resumed = LearningSession(simulated("pendulum"), "fqi-trees", cfg, seed=1)
+    resumed.restore(snap, kept)
+    resumed.run()
+    np.testing.assert_array_equal(resumed.theta, session.theta)
+    assert resumed.curve == session.curve
+
+
+def test_fqi_targets_stop_at_terminal_samples() -> None:
+    """On the goalkeeper (episodic) a terminal sample's target is its reward alone: after one iteration from
+    Q = 0 every target is r, so the fit predicts within the rewards' range."""
+    cfg = resolve("fqi-trees", "goalkeeper", {"trajectories": 3, "trees": 3})
+    session = LearningSession(simulated("goalkeeper"), "fqi-trees", cfg, seed=0)
+    session.step()
+    v = session.memory.view()
+    q = session.approx.q_values(session.theta, v["x"])
+    assert q.min() >= v["r"].min() - 1e-9 and q.max() <= v["r"].max() + 1e-9
+
+
+def test_q_batch_end_holds_its_policy_along_a_trajectory() -> None:
+    cfg = resolve("q-batch-end", "pendulum", {"trajectories": 3, "T": 50})
+    session = LearningSession(simulated("pendulum"), "q-batch-end", cfg, seed=2)
+    session.step()
+    seen: list[np.ndarray] = []
+    session.observer = lambda *_: seen.append(session.theta.copy())
+    before = session.theta.copy()
+    session.step()
+    assert len(seen) == 50
+    for theta in seen:  # the policy's θ did not move during the trial
+        np.testing.assert_array_equal(theta, before)
+    assert not np.array_equal(session.theta, before)  # it took the trial's updates at its end
+
+
+def test_q_batch_end_makes_the_same_updates_as_q_lambda_on_one_trajectory() -> None:
+    """Along the first trajectory both act the same way (ε = 1: every action random) and make the same online
+    updates; only when the policy sees them differs. (λ = 0: with traces, Watkins' reset follows the greedy
+    action of the policy's θ, which is what differs.)"""
+    algorithms = ("q-lambda", "q-batch-end")
+    thetas = []
+    for algorithm in algorithms:
+        cfg = resolve(algorithm, "pendulum", {"trajectories": 1, "T": 80, "epsilon0": 1.0, "lam": 0.0})
+        session = LearningSession(simulated("pendulum"), algorithm, cfg, seed=5)
+        session.step()
+        thetas.append(session.theta)
+    np.testing.assert_allclose(thetas[0], thetas[1], rtol=1e-12, atol=1e-15)
+
+
+@pytest.mark.parametrize("algorithm", ["fqi-trees", "q-batch-end"])
+def test_new_algorithms_describe_their_settings(algorithm: str) -> None:
+    from learners import describe
+
+    names = {field["name"] for field in describe(algorithm, "pendulum")}
+    assert {"T", "alpha", "trajectories"} <= names
+    assert ("trees" in names) == (algorithm == "fqi-trees")
+    assert ("lam" in names) == (algorithm == "q-batch-end")
