@@ -63,7 +63,9 @@ def test_a_grid_sweep_runs_every_point_and_ranks_them(server: LabServer) -> None
         # the score is the mean of the runs' final returns, with the t-interval of that mean
         for point in done["points"]:
             finals = []
-            experiment = client.get(f"/api/experiments/{point['experiment']}/curves", params={"per_run": True})
+            experiment = client.get(
+                f"/api/experiments/{point['experiment']}/curves", params={"per_run": True}
+            )
             for run in experiment.json()["algorithms"]["er-sarsa-samples"]["per_run"]:
                 finals.append(run["curve"][-1]["return"])
             score = point["score"]
@@ -87,7 +89,10 @@ def test_a_random_sweep_draws_reproducible_points_in_its_ranges(server: LabServe
         "algorithm": "er-q-samples",
         "method": "random",
         "samples": 3,
-        "space": {"alpha": {"low": 0.01, "high": 0.5, "log": True}, "N": {"low": 1, "high": 3, "integer": True}},
+        "space": {
+            "alpha": {"low": 0.01, "high": 0.5, "log": True},
+            "N": {"low": 1, "high": 3, "integer": True},
+        },
         "runs": 1,
         "trajectories": 2,
         "params": {"T": 50},
