@@ -11,6 +11,8 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+from sklearn.cluster import KMeans
+from threadpoolctl import threadpool_limits
 
 from learners.memory import SampleMemory
 from plants.spec import PlantSpec
@@ -33,9 +35,21 @@ def prune(memory: SampleMemory, policy: str, cap: int, spec: PlantSpec) -> int:
     raise ValueError(f"prune: unknown policy {policy!r}; allowed: {list(POLICIES)}")
 
 
+def _kmeans(points: np.ndarray, centers: np.ndarray) -> np.ndarray:
+    """Labels after at most 10 Lloyd iterations from ``centers`` (scikit-learn's, on one thread: a worker
+    has one core; its distance computations are chunked, so 20 000 samples do not need a 20 000² matrix)."""
+    if centers.shape[0] == 1:
+        return np.zeros(points.shape[0], np.int64)
+    with threadpool_limits(limits=1):
+        model = KMeans(centers.shape[0], init=centers, n_init=1, max_iter=10, tol=0.0, algorithm="lloyd")
+        return np.asarray(model.fit(points).labels_, dtype=np.int64)
+
+
 def _cluster_oldest(memory: SampleMemory, cap: int, spec: PlantSpec) -> int:
-    """Cluster the oldest samples (all but the newest cap/2) into cap/2 prototypes: per action, k-means on
-    (x, x′) scaled to the state box, deterministic initialisation, 10 Lloyd iterations."""
+    """Cluster the oldest samples (all but the newest cap/2) into cap/4 prototypes: per action, k-means on
+    (x, x′) scaled to the state box, deterministic initialisation (evenly spaced samples), 10 Lloyd
+    iterations. D then holds about 3/4 of the cap, so the next clustering comes cap/4 samples later (not
+    after every trajectory, each time re-clustering almost as many prototypes as it has points)."""
     newest = cap // 2
     ends = np.cumsum(memory.traj_len[: memory.n_traj])
     old_end = (
@@ -47,20 +61,14 @@ def _cluster_oldest(memory: SampleMemory, cap: int, spec: PlantSpec) -> int:
     v = memory.view()
     scale = np.concatenate([spec.state_high - spec.state_low] * 2)
     points = np.concatenate([v["x"][:old_end], v["x_next"][:old_end]], axis=1) / scale
-    budget = max(1, cap - (memory.size - old_end))
+    budget = max(1, min(cap // 4, cap - (memory.size - old_end)))
     actions = v["u_index"][:old_end]
     out: dict[str, list[Any]] = {name: [] for name in SampleMemory.FIELDS}
     for a in np.unique(actions):
         idx = np.flatnonzero(actions == a)
         k = max(1, min(len(idx), round(budget * len(idx) / old_end)))
         centers = points[idx[np.linspace(0, len(idx) - 1, k).astype(int)]]
-        for _ in range(10):
-            labels = np.argmin(((points[idx, None, :] - centers[None]) ** 2).sum(-1), axis=1)
-            for c in range(k):
-                members = labels == c
-                if members.any():
-                    centers[c] = points[idx[members]].mean(axis=0)
-        labels = np.argmin(((points[idx, None, :] - centers[None]) ** 2).sum(-1), axis=1)
+        labels = _kmeans(points[idx], centers)
         for c in range(k):
             members = idx[labels == c]
             if members.size == 0:

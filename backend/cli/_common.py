@@ -17,7 +17,7 @@ class SubParsers(Protocol):
 # Names the parsers offer, written here so that building the parser imports no numerical code (numba alone
 # takes 0.4 s); tests/backend/test_cli.py checks them against plants.names() and the reproduction suites.
 PLANT_NAMES = ("pendulum", "manipulator", "goalkeeper")
-SUITE_NAMES = ("goalkeeper", "manipulator", "pendulum", "realtime-pendulum")
+SUITE_NAMES = ("beyond", "goalkeeper", "manipulator", "pendulum", "realtime-pendulum")
 
 
 def add_executor_arguments(p: argparse.ArgumentParser) -> None:

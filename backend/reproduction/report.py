@@ -135,6 +135,10 @@ def _claims_table(claims: list[Claim]) -> list[str]:
 def write(suite: Suite, results: dict[str, Any], *, out_dir: Path, command: str) -> Path:
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / f"{suite.name}.json").write_text(json.dumps(results))  # first: the raw results are the work
+    if suite.name == "beyond":
+        from backend.reproduction.beyond import write_beyond
+
+        return write_beyond(suite, results, out_dir=out_dir, command=command)
     spec = plants.spec(suite.plant)
     reference = results["reference"].get("mean_return")
     claims = CHECKS[suite.name](results)

@@ -10,7 +10,7 @@ from collections.abc import Callable
 from typing import Any
 
 from backend.reproduction.lab import LabClient, LabError
-from backend.reproduction.suites import Suite
+from backend.reproduction.suites import Plan, Suite
 from backend.services.session_status import FINAL
 
 
@@ -102,83 +102,16 @@ def run_suite(
         else client.get(f"/api/plants/{suite.plant}/reference"),
     }
     for index, plan in enumerate(suite.plans):
-        trajectories = plan.quick_trajectories if quick else plan.trajectories
-        body: dict[str, Any] = {
-            "name": f"reproduce {suite.name}: {plan.label}" + (" (quick)" if quick else ""),
-            "plant": suite.plant,
-            "algorithms": list(plan.algorithms),
-            "runs": runs,
-            "params": plan.params,
-            "trajectories": trajectories,
-            "seed": seed,
-        }
-        if rigs:
-            body["source"] = {"rig": rigs}
-        if existing is None:
-            exp = client.post("/api/experiments", body)
-        else:
-            exp = client.get(f"/api/experiments/{existing[index]}")
-            if exp["plant"] != suite.plant or exp["algorithms"] != list(plan.algorithms):
-                raise LabError(
-                    f"experiment {exp['id']} is {exp['plant']} {exp['algorithms']}, not {plan.label}: "
-                    f"{suite.plant} {list(plan.algorithms)}"
-                )
-            trajectories = int(exp["params"].get("trajectories") or trajectories)
-            runs = exp["runs"]
-            results["runs"] = runs
-        show(f"experiment {exp['id']} ({plan.label}): {len(exp['sessions'])} sessions on {client.base_url}\n")
-        exp = wait_for(client, exp["id"], plan.label, show=show)
-        curves = client.get(f"/api/experiments/{exp['id']}/curves", per_run="true")
-        failed = [
-            {"session": s["id"], "algorithm": s["algorithm"], "error": s["error"]}
-            for s in exp["sessions"]
-            if s["status"] != "finished"
-        ]
-        entry: dict[str, Any] = {
-            "experiment": exp["id"],
-            "algorithms": list(plan.algorithms),
-            "trajectories": trajectories,
-            "params": plan.params,
-            "wall_seconds": _span(exp["sessions"]),
-            "curves": curves["algorithms"],
-            "failed": failed,
-            "sessions": [
-                {
-                    k: s[k]
-                    for k in ("id", "algorithm", "seed", "status", "source", "started_at", "finished_at")
-                }
-                for s in exp["sessions"]
-            ],
-        }
-        if suite.plant == "goalkeeper" or suite.realtime:
-            entry["trials"] = {
-                str(s["id"]): client.get(f"/api/sessions/{s['id']}/trajectories") for s in exp["sessions"]
-            }
-        learned = [
-            s
-            for s in exp["sessions"]
-            if s["algorithm"] == suite.rollout_algorithm and s["status"] == "finished"
-        ]
-        if learned and suite.rollout_start is not None:
-            # the figure shows the first run's policy; the claim looks at every run's
-            entry["rollouts"] = []
-            for s in learned:
-                rollout = client.get(
-                    f"/api/sessions/{s['id']}/rollout",
-                    start=",".join(repr(v) for v in suite.rollout_start),
-                    seconds=suite.rollout_seconds,
-                )
-                entry["rollouts"].append({"session": s["id"], **rollout})
-            entry["rollout"] = entry["rollouts"][0]
-        if suite.plant == "goalkeeper":
-            entry["evaluations"] = {
-                str(s["id"]): client.get(f"/api/sessions/{s['id']}/evaluations") for s in exp["sessions"]
-            }
-            sid = exp["sessions"][0]["id"]
-            entry["policy"] = client.get(f"/api/sessions/{sid}/policy", resolution=80)
-            entry["policy"]["session"] = sid
-            entry["samples"] = client.get(f"/api/sessions/{sid}/samples", limit=100_000)["samples"]["x"]
-        results["experiments"][plan.label] = entry
+        stored = None if existing is None else existing[index]
+        if plan.sweep is not None:
+            results["experiments"][plan.label] = _run_sweep(client, suite, plan, quick, seed, stored, show)
+            continue
+        results["experiments"][plan.label] = _run_plan(
+            client, suite, plan, runs=runs, quick=quick, rigs=rigs, seed=seed, stored=stored, show=show,
+            results=results,
+        )  # fmt: skip
+        if existing is not None:
+            results["runs"] = results["experiments"][plan.label]["runs"]
     spans = [e["wall_seconds"] for e in results["experiments"].values()]
     results["wall_seconds"] = time.monotonic() - suite_started if existing is None else sum(spans)
     return results
@@ -189,3 +122,155 @@ def _span(sessions: list[dict[str, Any]]) -> float:
     starts = [s["started_at"] for s in sessions if s.get("started_at")]
     ends = [s["finished_at"] for s in sessions if s.get("finished_at")]
     return max(ends) - min(starts) if starts and ends else 0.0
+
+
+def _params(plan: Plan, results: dict[str, Any]) -> dict[str, Any]:
+    """The plan's settings; a ``best_of`` plan adds the best point of the sweep it names."""
+    if plan.best_of is None:
+        return dict(plan.params)
+    sweep = results["experiments"][plan.best_of]["sweep"]
+    best = sweep["points"][sweep["ranking"][0]]
+    return {**plan.params, **best["params"]}
+
+
+def _run_plan(
+    client: LabClient,
+    suite: Suite,
+    plan: Plan,
+    *,
+    runs: int,
+    quick: bool,
+    rigs: list[str] | None,
+    seed: int,
+    stored: int | None,
+    show: Callable[[str], None],
+    results: dict[str, Any],
+) -> dict[str, Any]:
+    plant = plan.plant or suite.plant
+    trajectories = plan.quick_trajectories if quick else plan.trajectories
+    params = _params(plan, results)
+    body: dict[str, Any] = {
+        "name": f"reproduce {suite.name}: {plan.label}" + (" (quick)" if quick else ""),
+        "plant": plant,
+        "algorithms": list(plan.algorithms),
+        "runs": runs,
+        "params": params,
+        "trajectories": trajectories,
+        "seed": seed,
+    }
+    if rigs:
+        body["source"] = {"rig": rigs}
+    if stored is None:
+        exp = client.post("/api/experiments", body)
+    else:
+        exp = client.get(f"/api/experiments/{stored}")
+        if exp["plant"] != plant or exp["algorithms"] != list(plan.algorithms):
+            raise LabError(
+                f"experiment {exp['id']} is {exp['plant']} {exp['algorithms']}, not {plan.label}: "
+                f"{plant} {list(plan.algorithms)}"
+            )
+        trajectories = int(exp["params"].get("trajectories") or trajectories)
+        params = {k: v for k, v in exp["params"].items() if k not in ("trajectories", "seed")}
+    show(f"experiment {exp['id']} ({plan.label}): {len(exp['sessions'])} sessions on {client.base_url}\n")
+    exp = wait_for(client, exp["id"], plan.label, show=show)
+    curves = client.get(f"/api/experiments/{exp['id']}/curves", per_run="true")
+    failed = [
+        {"session": s["id"], "algorithm": s["algorithm"], "error": s["error"]}
+        for s in exp["sessions"]
+        if s["status"] != "finished"
+    ]
+    entry: dict[str, Any] = {
+        "experiment": exp["id"],
+        "plant": plant,
+        "runs": exp["runs"],
+        "algorithms": list(plan.algorithms),
+        "trajectories": trajectories,
+        "params": params,
+        "wall_seconds": _span(exp["sessions"]),
+        "curves": curves["algorithms"],
+        "failed": failed,
+        "sessions": [
+            {k: s[k] for k in ("id", "algorithm", "seed", "status", "source", "started_at", "finished_at")}
+            for s in exp["sessions"]
+        ],
+    }
+    if plant == "goalkeeper" or suite.realtime:
+        entry["trials"] = {
+            str(s["id"]): client.get(f"/api/sessions/{s['id']}/trajectories") for s in exp["sessions"]
+        }
+    learned = [
+        s for s in exp["sessions"] if s["algorithm"] == suite.rollout_algorithm and s["status"] == "finished"
+    ]
+    if learned and suite.rollout_start is not None and plant == suite.plant:
+        # the figure shows the first run's policy; the claim looks at every run's
+        entry["rollouts"] = []
+        for s in learned:
+            rollout = client.get(
+                f"/api/sessions/{s['id']}/rollout",
+                start=",".join(repr(v) for v in suite.rollout_start),
+                seconds=suite.rollout_seconds,
+            )
+            entry["rollouts"].append({"session": s["id"], **rollout})
+        entry["rollout"] = entry["rollouts"][0]
+    if plant == "goalkeeper":
+        entry["evaluations"] = {
+            str(s["id"]): client.get(f"/api/sessions/{s['id']}/evaluations") for s in exp["sessions"]
+        }
+        sid = exp["sessions"][0]["id"]
+        entry["policy"] = client.get(f"/api/sessions/{sid}/policy", resolution=80)
+        entry["policy"]["session"] = sid
+        entry["samples"] = client.get(f"/api/sessions/{sid}/samples", limit=100_000)["samples"]["x"]
+    if suite.keep_evaluations:
+        entry["evaluations"] = {
+            str(s["id"]): client.get(f"/api/sessions/{s['id']}/evaluations")
+            for s in exp["sessions"]
+            if s["status"] == "finished"
+        }
+    return entry
+
+
+def _run_sweep(
+    client: LabClient,
+    suite: Suite,
+    plan: Plan,
+    quick: bool,
+    seed: int,
+    stored: int | None,
+    show: Callable[[str], None],
+) -> dict[str, Any]:
+    """A sweep plan: created (or the stored sweep collected), each point's experiment waited for."""
+    assert plan.sweep is not None
+    if stored is None:
+        sweep = client.post(
+            "/api/sweeps",
+            {
+                "name": f"reproduce {suite.name}: {plan.label}" + (" (quick)" if quick else ""),
+                "plant": plan.plant or suite.plant,
+                "algorithm": plan.algorithms[0],
+                "trajectories": plan.quick_trajectories if quick else plan.trajectories,
+                "params": plan.params,
+                "seed": seed,
+                **plan.sweep,
+                **({"runs": 1} if quick else {}),
+            },
+        )
+    else:
+        sweep = client.get(f"/api/sweeps/{stored}")
+    show(f"sweep {sweep['id']} ({plan.label}): {len(sweep['points'])} points, {sweep['sessions']} sessions\n")
+    started = time.monotonic()
+    for point in sweep["points"]:
+        wait_for(
+            client,
+            point["experiment"],
+            f"{plan.label} {point['index'] + 1}/{len(sweep['points'])}",
+            show=show,
+        )
+    final = client.get(f"/api/sweeps/{sweep['id']}")
+    return {
+        "sweep": final,
+        "experiment": sweep["id"],
+        "algorithms": list(plan.algorithms),
+        "wall_seconds": time.monotonic() - started if stored is None else 0.0,
+        "curves": {},
+        "failed": [],
+    }

@@ -23,6 +23,13 @@ class Plan:
     trajectories: int
     params: dict[str, Any] = field(default_factory=dict)
     quick_trajectories: int = 10
+    plant: str | None = None
+    """The plant of this experiment where it is not the suite's."""
+    sweep: dict[str, Any] | None = None
+    """A sweep instead of one experiment: POST /api/sweeps with this body (its ``space``, ``runs``,
+    ``metric``) and the plan's algorithm, plant, trajectories and params."""
+    best_of: str | None = None
+    """Run the best point (by its ``metric``) of the sweep plan with this label, with the suite's runs."""
 
 
 @dataclass(frozen=True)
@@ -40,6 +47,8 @@ class Suite:
     rollout_seconds: float = 2.0
     realtime: bool = False
     """Runs against emulated rigs over Zenoh in real time instead of the simulator."""
+    keep_evaluations: bool = False
+    """Collect every run's evaluations (the return from each X0 state), not only the curves."""
 
 
 PI = 3.141592653589793
@@ -102,6 +111,76 @@ SUITES: dict[str, Suite] = {
         realtime=True,
     ),
 }
+
+_PROTO = {"prune": "prototypes"}
+_OLDEST = {"prune": "oldest"}
+_LAMBDA = {"alpha": 0.1, "lam": 0.9}
+
+SUITES["beyond"] = Suite(
+    name="beyond",
+    plant="pendulum",
+    title="Beyond the paper: the questions of its Section V, measured",
+    section="V (future work), footnote 5",
+    plans=(
+        # the paper's settings, the line every variant is compared with
+        Plan("uniform", ("er-q-samples", "er-q-trajectories", "er-sarsa-samples"), 200, quick_trajectories=3),
+        Plan("backward", ("er-q-trajectories",), 200, {"order": "backward"}, quick_trajectories=3),
+        Plan("prioritized", ("er-q-samples",), 200, {"order": "prioritized"}, quick_trajectories=3),
+        Plan(
+            "sweeping",
+            ("er-q-samples",),
+            200,
+            {"order": "prioritized", "priority_sweep": True},
+            quick_trajectories=3,
+        ),
+        # pruning at 5k and 20k samples (D reaches 60 000 after 200 trajectories: a 60k cap never prunes)
+        Plan("oldest-5k", ("er-q-samples",), 200, {**_OLDEST, "prune_cap": 5000}, quick_trajectories=3),
+        Plan("oldest-20k", ("er-q-samples",), 200, {**_OLDEST, "prune_cap": 20000}, quick_trajectories=3),
+        Plan("prototypes-5k", ("er-q-samples",), 200, {**_PROTO, "prune_cap": 5000}, quick_trajectories=3),
+        Plan("prototypes-20k", ("er-q-samples",), 200, {**_PROTO, "prune_cap": 20000}, quick_trajectories=3),
+        Plan("circular", ("er-q-samples",), 200, {"circular_features": True}, quick_trajectories=3),
+        Plan("fqi", ("fqi-trees",), 200, quick_trajectories=3),
+        Plan("batch-end", ("q-lambda", "q-batch-end"), 200, _LAMBDA, quick_trajectories=3),
+        # the manipulator, where pruning bites (D reaches 20 000: the 20k and 60k caps never prune)
+        Plan("manipulator", ("er-q-samples",), 200, plant="manipulator", quick_trajectories=2),
+        Plan(
+            "manipulator-oldest-5k",
+            ("er-q-samples",),
+            200,
+            {**_OLDEST, "prune_cap": 5000},
+            plant="manipulator",
+            quick_trajectories=2,
+        ),
+        Plan(
+            "manipulator-prototypes-5k",
+            ("er-q-samples",),
+            200,
+            {**_PROTO, "prune_cap": 5000},
+            plant="manipulator",
+            quick_trajectories=2,
+        ),
+        # can any setting of ER-SARSA get within 5% of near-optimal at 300 s? A screen of 12 settings with
+        # 3 runs each, then the best of them with the suite's 20 runs
+        Plan(
+            "sarsa-sweep",
+            ("er-sarsa-samples",),
+            200,
+            sweep={
+                "space": {"alpha": [0.05, 0.1, 0.2], "N": [10, 20], "epsilon_decay": [0.9886, 0.977]},
+                "runs": 3,
+                "metric": "final",
+            },
+            quick_trajectories=2,
+        ),
+        Plan("sarsa-best", ("er-sarsa-samples",), 200, best_of="sarsa-sweep", quick_trajectories=2),
+    ),
+    default_runs=20,
+    quick_runs=1,
+    rollout_start=(-PI, 0.0),
+    rollout_algorithm="er-q-samples",
+    rollout_seconds=4.0,
+    keep_evaluations=True,
+)
 
 RIG_REALISM = ("--friction", "0.0005", "--stiction", "0.0008", "--noise", "0.002")
 """What the emulated rig adds to the model (the paper's real pendulum had Coulomb friction, stiction and
