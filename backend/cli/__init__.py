@@ -12,10 +12,10 @@ import sys
 from collections.abc import Sequence
 
 from backend import __version__
-from backend.cli import _db, _plants, _reproduce, _rig, _run, _serve
+from backend.cli import _db, _plants, _reproduce, _rig, _run, _serve, _sweep
 from backend.cli._common import UsageError
 
-_COMMANDS = (_serve, _plants, _run, _reproduce, _db, _rig)
+_COMMANDS = (_serve, _plants, _run, _sweep, _reproduce, _db, _rig)
 
 
 def build_parser() -> argparse.ArgumentParser:

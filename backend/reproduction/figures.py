@@ -133,3 +133,32 @@ def policy_map(policy: dict[str, Any], samples: list[list[float]], *, title: str
     ax.set_ylabel(policy["names"][1])
     ax.set_title(title)
     return _save(fig, path)
+
+
+def overlaid(
+    curves: dict[str, Curve], *, reference: float | None, title: str, path: Path, ylabel: str = ""
+) -> Path:
+    """Several variants in one panel: each mean with its 95% CI band, the near-optimal return dashed."""
+    fig, ax = plt.subplots(figsize=(7.5, 4.2))
+    colours = plt.get_cmap("tab10")
+    for i, (name, curve) in enumerate(curves.items()):
+        t = np.asarray(curve["time"], dtype=float)
+        low = np.asarray(curve["ci_low"], dtype=float)
+        high = np.asarray(curve["ci_high"], dtype=float)
+        ax.fill_between(t, low, high, color=colours(i), alpha=0.2, lw=0)
+        ax.plot(
+            t,
+            np.asarray(curve["mean"], dtype=float),
+            color=colours(i),
+            lw=1.8,
+            label=f"{name} ({curve['runs']})",
+        )
+    if reference is not None:
+        ax.axhline(reference, color="k", ls="--", lw=1, label="near-optimal")
+        ax.axhline(reference - 0.05 * abs(reference), color="k", ls=":", lw=0.8, label="within 5%")
+    ax.set_xlabel("interaction time [s]")
+    ax.set_ylabel(ylabel or "average return over X0")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="lower right", fontsize=8)
+    ax.set_title(title)
+    return _save(fig, path)

@@ -173,6 +173,37 @@ export interface Reference {
   note: string;
 }
 
+export type SweepMetric = "final" | "auc" | "time_to_5";
+export interface SweepScore {
+  value: number | null;
+  ci_low: number | null;
+  ci_high: number | null;
+  runs: number;
+}
+export interface SweepPoint {
+  index: number;
+  params: Record<string, number | string | boolean>;
+  experiment: number;
+  sessions: number;
+  finished: number;
+  failed: number;
+  score: SweepScore;
+}
+export interface Sweep {
+  id: number;
+  name: string;
+  plant: string;
+  algorithm: string;
+  created_at: number;
+  spec: Record<string, unknown>;
+  metric: SweepMetric;
+  reference: number | null;
+  sessions: number;
+  finished: number;
+  points: SweepPoint[];
+  ranking: number[];
+}
+
 export interface RigState {
   k: number;
   rig_time: number;
@@ -293,6 +324,9 @@ export const api = {
     id: number,
     body: { what: "trajectory" | "rollout" | "live"; l?: number; state?: number[]; seconds?: number },
   ) => request<Record<string, unknown>>("POST", `/api/sessions/${id}/view`, body),
+  sweeps: () => request<Sweep[]>("GET", "/api/sweeps?limit=100"),
+  sweep: (id: number, metric?: SweepMetric) =>
+    request<Sweep>("GET", `/api/sweeps/${id}` + (metric ? `?metric=${metric}` : "")),
   experimentCurves: (id: number, perRun = false) =>
     request<ExperimentCurves>("GET", `/api/experiments/${id}/curves?per_run=${perRun}`),
 };

@@ -5,6 +5,7 @@ import { newSessionPage } from "./pages/newSession";
 import { rigsPage } from "./pages/rigs";
 import { sessionPage } from "./pages/session/index";
 import { sessionsPage } from "./pages/sessions";
+import { sweepPage, sweepsPage } from "./pages/sweeps";
 import "./style.css";
 
 let cleanup: () => void = () => undefined;
@@ -16,6 +17,8 @@ async function render(view: HTMLElement, page: string | undefined, arg: string |
   if (page === "new") return newSessionPage(view);
   if (page === "new-experiment") return newExperimentPage(view);
   if (page === "rigs") return rigsPage(view);
+  if (page === "sweeps") return sweepsPage(view);
+  if (page === "sweep" && arg) return sweepPage(view, Number(arg));
   return sessionsPage(view);
 }
 
@@ -59,6 +62,7 @@ async function start(): Promise<void> {
         el("a", { href: "#/sessions" }, "Sessions"),
         el("a", { href: "#/new" }, "New session"),
         el("a", { href: "#/new-experiment" }, "New experiment"),
+        el("a", { href: "#/sweeps" }, "Sweeps"),
         el("a", { href: "#/rigs" }, "Rigs"),
       ),
       status,

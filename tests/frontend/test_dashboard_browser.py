@@ -378,6 +378,8 @@ def test_no_page_has_a_critical_or_serious_accessibility_violation(page: Page, s
         wait_status(client, sid, ("finished",), timeout=120)
         body = {"name": "a11y", "plant": "pendulum", "algorithms": ["er-q-samples"], "runs": 1, "trajectories": 2}
         eid = client.post("/api/experiments", json=body).json()["id"]
+        sweep = {"name": "a11y", "plant": "pendulum", "algorithm": "er-q-samples", "space": {"alpha": [0.1, 0.2], "N": [1, 2]}, "runs": 1, "trajectories": 1, "params": {"T": 20}}
+        swid = client.post("/api/sweeps", json=sweep).json()["id"]
     found = {}
     for route, ready in (
         ("#/sessions", f"#sessions tr[data-session='{sid}']"),
@@ -386,6 +388,8 @@ def test_no_page_has_a_critical_or_serious_accessibility_violation(page: Page, s
         (f"#/session/{sid}", "#policy-map[data-l]"),
         (f"#/experiment/{eid}", "#experiment-status"),
         ("#/rigs", "main"),
+        ("#/sweeps", f"#sweeps-table tr[data-sweep='{swid}']"),
+        (f"#/sweep/{swid}", "#sweep-ranking tr[data-point]"),
     ):
         page.goto(f"{server.url}/{route}")
         expect(page.locator(ready).first).to_be_attached(timeout=20_000)
@@ -398,3 +402,39 @@ def test_no_page_has_a_critical_or_serious_accessibility_violation(page: Page, s
         if violations:
             found[route] = violations
     assert found == {}, found
+
+
+def test_a_sweep_page_ranks_its_points_and_maps_them(page: Page, server: LabServer) -> None:
+    """A 2 × 2 grid from the API: the ranking table best first, a heat-map cell per pair of values, the
+    metric picker re-ranking, and the sweeps list in the navigation linking to it."""
+    body = {
+        "name": "ui sweep",
+        "plant": "pendulum",
+        "algorithm": "er-q-samples",
+        "space": {"alpha": [0.05, 0.4], "N": [1, 3]},
+        "runs": 2,
+        "trajectories": 3,
+        "params": {"T": 60, "eval_every": 1},
+    }
+    with server.client() as client:
+        sweep = client.post("/api/sweeps", json=body).json()
+    page.click("nav a[href='#/sweeps']")
+    page.click(f"#sweeps-table tr[data-sweep='{sweep['id']}'] a")
+    expect(page.locator("#sweep-status")).to_contain_text("8/8 runs finished", timeout=120_000)
+    rows = page.locator("#sweep-ranking tbody tr")
+    expect(rows).to_have_count(4)
+    values = [float(v) for v in rows.evaluate_all("rs => rs.map(r => r.dataset.value)")]
+    assert values == sorted(values, reverse=True)  # final return, best first
+    cells = page.locator("#sweep-heatmap rect.sweep-cell")
+    expect(cells).to_have_count(4)
+    mapped = sorted(float(v) for v in cells.evaluate_all("cs => cs.map(c => c.dataset.value)"))
+    assert mapped == sorted(values)  # each point in its cell (two settings, nothing projected away)
+    page.select_option("#sweep-metric", "auc")
+    expect(page.locator("#sweep-ranking")).to_have_attribute("data-metric", "auc")
+    auc = [float(v) for v in rows.evaluate_all("rs => rs.map(r => r.dataset.value)")]
+    assert auc == sorted(auc, reverse=True) and auc != values
+    shot(page, "sweep")
+    page.select_option("#sweep-y", "alpha")  # x = y: the metric against one setting instead
+    expect(page.locator("#sweep-scatter circle.sweep-dot")).to_have_count(4)
+    rows.first.locator("a").click()
+    expect(page.locator("h2")).to_contain_text("ui sweep")  # the point's experiment page
