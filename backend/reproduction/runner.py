@@ -229,6 +229,11 @@ def _run_plan(
     return entry
 
 
+def _quick_space(space: dict[str, list[Any]]) -> dict[str, list[Any]]:
+    """A --quick sweep's grid: two values of the first setting, the first value of the others."""
+    return {name: values[: 2 if i == 0 else 1] for i, (name, values) in enumerate(space.items())}
+
+
 def _run_sweep(
     client: LabClient,
     suite: Suite,
@@ -251,7 +256,7 @@ def _run_sweep(
                 "params": plan.params,
                 "seed": seed,
                 **plan.sweep,
-                **({"runs": 1} if quick else {}),
+                **({"runs": 1, "space": _quick_space(plan.sweep["space"])} if quick else {}),
             },
         )
     else:

@@ -135,3 +135,35 @@ def test_help_imports_no_numerical_code() -> None:
     code = "import sys; from backend.cli import build_parser; build_parser(); print(sorted(m for m in ('numba', 'numpy', 'matplotlib', 'zenoh', 'plants') if m in sys.modules))"
     out = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, timeout=60)
     assert out.stdout.strip() == "[]", out.stdout + out.stderr
+
+
+def test_sweep_runs_a_grid_through_a_lab_and_prints_the_ranking(tmp_path: Path) -> None:
+    from tests.conftest import free_port
+
+    args = ("sweep", "--plant", "pendulum", "--algorithm", "er-q-samples", "--runs", "1")
+    out = erlab(
+        *args,
+        "--grid",
+        "alpha=0.05,0.3",
+        "--trajectories",
+        "2",
+        "--set",
+        "T=40",
+        "--port",
+        str(free_port()),
+        "--data-dir",
+        str(tmp_path),
+        "--json",
+    )
+    assert out.returncode == 0, out.stderr
+    sweep = json.loads(out.stdout)
+    assert [p["params"] for p in sweep["points"]] == [{"alpha": 0.05}, {"alpha": 0.3}]
+    assert sweep["finished"] == sweep["sessions"] == 2 and sorted(sweep["ranking"]) == [0, 1]
+    assert all(p["score"]["runs"] == 1 for p in sweep["points"])
+    # mistakes are one line each, before a lab starts
+    both = erlab(*args, "--grid", "alpha=0.1", "--range", "N=1:3")
+    assert both.returncode == 2 and "not both" in both.stderr
+    neither = erlab(*args)
+    assert neither.returncode == 2 and "--grid" in neither.stderr
+    bad_range = erlab(*args, "--range", "alpha=0.1")
+    assert bad_range.returncode == 2 and "LOW:HIGH" in bad_range.stderr

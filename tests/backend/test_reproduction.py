@@ -132,6 +132,39 @@ def test_quick_realtime_pendulum_shares_rigs_one_session_at_a_time(tmp_path: Pat
     assert np.abs(starts).max() > 0.5
 
 
+@pytest.mark.slow
+@pytest.mark.timeout(600)
+def test_quick_beyond_answers_every_question_through_the_lab(tmp_path: Path) -> None:
+    results, report = reproduce(tmp_path, "beyond")
+    experiments = results["experiments"]
+    for heading in (
+        "Replay order",
+        "Database pruning",
+        "Circular features",
+        "Fitted Q-iteration",
+        "end of each trajectory",
+        "ER-SARSA within 5%",
+    ):
+        assert heading in report, heading
+    assert report.count("- **Measured**") >= 10  # a measured verdict under every comparison
+    assert "µs per update" in report and "| prioritized + sweep |" in report
+    assert experiments["manipulator"]["plant"] == "manipulator"
+    assert experiments["backward"]["params"] == {"order": "backward"}
+    sweep = experiments["sarsa-sweep"]["sweep"]
+    assert len(sweep["points"]) == 2 and sweep["finished"] == sweep["sessions"] == 2
+    best = sweep["points"][sweep["ranking"][0]]["params"]
+    assert {k: experiments["sarsa-best"]["params"][k] for k in best} == best  # the best point, run again
+    stored = stored_sessions(tmp_path)
+    assert {s[1] for s in stored} == {"finished"}
+    algorithms = {s[0] for s in stored}
+    assert {"fqi-trees", "q-batch-end", "q-lambda", "er-q-trajectories", "er-sarsa-samples"} <= algorithms
+    with sqlite3.connect(tmp_path / "var" / "erlab.db") as db:
+        configs = [json.loads(c) for (c,) in db.execute("SELECT config FROM sessions")]
+    assert {c.get("order") for c in configs} >= {"uniform", "backward", "prioritized"}
+    assert any(c.get("circular_features") for c in configs)
+    assert {c.get("prune_cap") for c in configs if c.get("prune") == "prototypes"} == {5000, 20000}
+
+
 def _curve(times: list[float], mean: list[float]) -> dict[str, Any]:
     return {"time": times, "mean": mean, "min": mean, "max": mean, "ci_low": mean, "ci_high": mean, "runs": 1}
 
