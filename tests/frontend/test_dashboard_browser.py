@@ -275,7 +275,32 @@ def test_per_run_lines_and_the_experiment_csv(page: Page, server: LabServer) -> 
     expect(page.locator("#experiment-chart")).to_have_attribute("data-runs", "3", timeout=20_000)
     with server.client() as client:
         lines = client.get(f"/api/experiments/{exp['id']}/export").text.strip().splitlines()
-    assert lines[0] == "algorithm,session,seed,l,interaction_time,return" and len(lines) == 1 + 3 * 3
+    import csv
+
+    rows = list(csv.DictReader(lines))
+    assert len(rows) == 3 * 3 and list(rows[0])[:4] == ["algorithm", "session", "seed", "source"]
+    assert list(rows[0])[-3:] == ["l", "interaction_time", "return"]
+    # every run's settings beside its curve (issue 19, point 2): rbf_points as JSON, the rest as they are
+    assert {r["alpha"] for r in rows} == {"0.1"} and {r["eval_every"] for r in rows} == {"2"}
+    assert {r["seed"] for r in rows} == {"0", "1", "2"} and {r["source"] for r in rows} == {"simulated"}
+
+
+def test_a_session_page_shows_what_it_runs_with(page: Page, server: LabServer) -> None:
+    """Seed, source and every resolved setting beside the paper's default, the changed ones marked; the
+    sessions list has the seed (issue 19, point 2)."""
+    with server.client() as client:
+        body = {"plant": "pendulum", "algorithm": "er-q-samples", "seed": 7, "trajectories": 2, "params": {"alpha": 0.3, "N": 4}}
+        sid = client.post("/api/sessions", json=body).json()["id"]
+    page.goto(f"{server.url}/#/session/{sid}")
+    expect(page.locator("h2")).to_contain_text("(simulated), seed 7")
+    config = page.locator("#session-config")
+    expect(config.locator("summary")).to_contain_text("seed 7, simulated, 3 setting(s) not the paper's")
+    expect(config.locator("tr.differs")).to_have_count(3)  # alpha, N and trajectories
+    expect(config.locator("tr[data-field=alpha].differs td").first).to_have_text("0.3")
+    expect(config.locator("tr[data-field=alpha] td").nth(1)).to_have_text("0.1")
+    expect(config.locator("tr[data-field=T]:not(.differs) td").first).to_have_text("300")
+    page.goto(f"{server.url}/#/sessions")
+    expect(page.locator(f"#sessions tr[data-session='{sid}'] td").nth(4)).to_have_text("7")
 
 
 def test_twenty_sessions_keep_the_sessions_page_responsive(page: Page, server: LabServer) -> None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from collections.abc import Iterator
 from typing import Annotated, Any
 
@@ -104,14 +105,27 @@ def experiment_curves(
 
 @router.get("/{experiment_id}/export", response_class=StreamingResponse, responses=CSV)
 def export_experiment(exp: ExperimentDep, repo: RepoDep) -> StreamingResponse:
-    """Every run's curve as CSV: algorithm, session, seed, l, interaction_time, return."""
+    """Every run's curve as CSV: algorithm, session, seed, source, then every hyperparameter of the runs (one
+    column each, empty where an algorithm has no such setting), l, interaction_time, return."""
     sessions = repo.list_sessions(experiment_id=exp.id, limit=10_000)
+    settings = sorted({k for s in sessions for k in s.config if k != "rig"})
+
+    def cell(value: object) -> str:
+        text = "" if value is None else json.dumps(value) if isinstance(value, list | dict) else str(value)
+        return '"' + text.replace('"', '""') + '"' if any(c in text for c in ',"\n') else text
 
     def rows() -> Iterator[str]:
-        yield "algorithm,session,seed,l,interaction_time,return\n"
+        yield (
+            ",".join(["algorithm", "session", "seed", "source", *settings, "l", "interaction_time", "return"])
+            + "\n"
+        )
         for s in sessions:
+            config = ",".join(cell(s.config.get(k)) for k in settings)
             for point in repo.curve(s.id):
-                yield f"{s.algorithm},{s.id},{s.seed},{point['l']},{point['interaction_time']!r},{point['return']!r}\n"
+                yield (
+                    f"{s.algorithm},{s.id},{s.seed},{s.source},{config},"
+                    f"{point['l']},{point['interaction_time']!r},{point['return']!r}\n"
+                )
 
     return StreamingResponse(
         rows(),

@@ -3,6 +3,7 @@ import { CurveChart } from "../../components/charts";
 import { el } from "../../components/dom";
 import { LiveStream } from "../../components/stream";
 import { CameraPanel } from "./camera";
+import { ConfigPanel } from "./config";
 import { PolicyMaps } from "./maps";
 import { SessionHeader } from "./stats";
 import { TrajectoryPanel } from "./trajectory";
@@ -21,7 +22,9 @@ export async function sessionPage(root: HTMLElement, id: number): Promise<() => 
   const trajectory = new TrajectoryPanel(id, session.plant);
   const viewer = new ViewerPanel(id);
   const camera = new CameraPanel();
-  root.append(header.element, curveBox, maps.element, trajectory.element, viewer.element);
+  const config = new ConfigPanel(session);
+  void config.load();
+  root.append(header.element, config.element, curveBox, maps.element, trajectory.element, viewer.element);
   if (session.plant === "goalkeeper") root.append(camera.element);
   header.update(session);
 

@@ -28,7 +28,13 @@ export class SessionHeader {
       el(
         "div",
         { class: "session-head" },
-        el("h2", {}, `Session #${session.id}: ${session.algorithm} on ${session.plant}`),
+        el(
+          "h2",
+          {},
+          `Session #${session.id}: ${session.algorithm} on ${session.plant}` +
+            (session.source.startsWith("rig:") ? ` (rig ${session.source.slice(4)})` : " (simulated)") +
+            `, seed ${session.seed}`,
+        ),
         this.status,
         this.link,
       ),
