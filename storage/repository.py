@@ -143,6 +143,26 @@ class Repository:
         i, name, plant, algs, runs, params, created = rows[0]
         return ExperimentRecord(i, name, plant, json.loads(algs), runs, json.loads(params), created)
 
+    def list_experiments(
+        self, *, offset: int = 0, limit: int = 100
+    ) -> list[tuple[ExperimentRecord, dict[str, int]]]:
+        """Experiments newest first, each with its sessions counted by status."""
+        rows = self._read(
+            "SELECT id, name, plant, algorithms, runs, params, created_at FROM experiments ORDER BY id DESC "
+            "LIMIT ? OFFSET ?",
+            (limit, offset),
+        )
+        out = []
+        for i, name, plant, algs, runs, params, created in rows:
+            counts = dict(
+                self._read(
+                    "SELECT status, COUNT(*) FROM sessions WHERE experiment_id = ? GROUP BY status", (i,)
+                )
+            )
+            record = ExperimentRecord(i, name, plant, json.loads(algs), runs, json.loads(params), created)
+            out.append((record, {str(k): int(v) for k, v in counts.items()}))
+        return out
+
     def create_sweep(
         self, *, name: str, plant: str, algorithm: str, spec: dict[str, Any], points: list[dict[str, Any]]
     ) -> int:

@@ -191,6 +191,17 @@ class ExperimentOut(BaseModel):
         return cls.model_validate(SimpleNamespace(**vars(exp), sessions=runs))
 
 
+class ExperimentSummaryOut(BaseModel):
+    id: int
+    name: str
+    plant: str
+    algorithms: list[str]
+    runs: int
+    created_at: float
+    sessions: int = Field(description="sessions of the experiment")
+    statuses: dict[str, int] = Field(description="how many sessions are in each status")
+
+
 class RigStateOut(BaseModel):
     k: int
     rig_time: float

@@ -152,6 +152,16 @@ export interface Experiment {
   created_at: number;
   sessions: Session[];
 }
+export interface ExperimentSummary {
+  id: number;
+  name: string;
+  plant: string;
+  algorithms: string[];
+  runs: number;
+  created_at: number;
+  sessions: number;
+  statuses: Record<string, number>;
+}
 export interface Band {
   time: number[];
   mean: number[];
@@ -317,6 +327,7 @@ export const api = {
     params: Record<string, unknown>;
   }) => request<Experiment>("POST", "/api/experiments", body),
   experiment: (id: number) => request<Experiment>("GET", `/api/experiments/${id}`),
+  experiments: () => request<ExperimentSummary[]>("GET", "/api/experiments?limit=500"),
   viewer: () => request<ViewerInfo>("GET", "/api/viewer"),
   rigs: () => request<Rig[]>("GET", "/api/rigs"),
   rigSafe: (id: string) => request<RigSafe>("POST", `/api/rigs/${encodeURIComponent(id)}/safe`),

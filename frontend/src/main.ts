@@ -1,6 +1,6 @@
 import { api } from "./api";
 import { el } from "./components/dom";
-import { experimentPage, newExperimentPage } from "./pages/experiment";
+import { experimentPage, experimentsPage, newExperimentPage } from "./pages/experiment";
 import { newSessionPage } from "./pages/newSession";
 import { rigsPage } from "./pages/rigs";
 import { sessionPage } from "./pages/session/index";
@@ -14,6 +14,7 @@ let generation = 0;
 async function render(view: HTMLElement, page: string | undefined, arg: string | undefined): Promise<() => void> {
   if (page === "session" && arg) return sessionPage(view, Number(arg));
   if (page === "experiment" && arg) return experimentPage(view, Number(arg));
+  if (page === "experiments") return experimentsPage(view);
   if (page === "new") return newSessionPage(view);
   if (page === "new-experiment") return newExperimentPage(view);
   if (page === "rigs") return rigsPage(view);
@@ -61,6 +62,7 @@ async function start(): Promise<void> {
         {},
         el("a", { href: "#/sessions" }, "Sessions"),
         el("a", { href: "#/new" }, "New session"),
+        el("a", { href: "#/experiments" }, "Experiments"),
         el("a", { href: "#/new-experiment" }, "New experiment"),
         el("a", { href: "#/sweeps" }, "Sweeps"),
         el("a", { href: "#/rigs" }, "Rigs"),

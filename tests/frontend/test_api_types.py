@@ -43,6 +43,10 @@ def test_session_types_match_the_schema() -> None:
     assert ts_fields("Rig") == schema_fields("RigOut")
     assert ts_fields("RigState") == schema_fields("RigStateOut")
     assert ts_fields("RigSafe") == schema_fields("RigSafeOut")
+    assert ts_fields("ExperimentSummary") == schema_fields("ExperimentSummaryOut")
+    assert ts_fields("Sweep") == schema_fields("SweepOut")
+    assert ts_fields("SweepPoint") == schema_fields("SweepPointOut")
+    assert ts_fields("SweepScore") == schema_fields("SweepScoreOut")
 
 
 def test_every_route_the_client_calls_exists() -> None:

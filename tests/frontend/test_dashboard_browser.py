@@ -410,6 +410,7 @@ def test_no_page_has_a_critical_or_serious_accessibility_violation(page: Page, s
         ("#/sessions", f"#sessions tr[data-session='{sid}']"),
         ("#/new", "input[name=alpha]"),
         ("#/new-experiment", "select"),
+        ("#/experiments", f"#experiments-table tr[data-experiment='{eid}']"),
         (f"#/session/{sid}", "#policy-map[data-l]"),
         (f"#/experiment/{eid}", "#experiment-status"),
         ("#/rigs", "main"),
@@ -463,3 +464,22 @@ def test_a_sweep_page_ranks_its_points_and_maps_them(page: Page, server: LabServ
     expect(page.locator("#sweep-scatter circle.sweep-dot")).to_have_count(4)
     rows.first.locator("a").click()
     expect(page.locator("h2")).to_contain_text("ui sweep")  # the point's experiment page
+
+
+def test_experiments_are_listed_and_link_each_run(page: Page, server: LabServer) -> None:
+    """Issue 19, point 3: an experiments list in the navigation; an experiment page links to its runs."""
+    with server.client() as client:
+        body = {"name": "listed", "plant": "pendulum", "algorithms": ["er-q-samples", "er-sarsa-samples"], "runs": 2, "trajectories": 2}
+        exp = client.post("/api/experiments", json=body).json()
+        listed = client.get("/api/experiments").json()
+        assert listed[0]["id"] == exp["id"] and listed[0]["sessions"] == 4
+    page.click("nav a[href='#/experiments']")
+    row = page.locator(f"#experiments-table tr[data-experiment='{exp['id']}']")
+    expect(row).to_contain_text("listed")
+    row.locator("a").click()
+    expect(page.locator("#experiment-status")).to_have_text("4/4 sessions done", timeout=120_000)
+    runs = page.locator("#experiment-runs tbody tr")
+    expect(runs).to_have_count(4)
+    first = exp["sessions"][0]["id"]
+    page.click(f"#experiment-runs tr[data-session='{first}'] a")
+    expect(page.locator("h2")).to_contain_text(f"Session #{first}")

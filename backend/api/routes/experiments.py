@@ -12,7 +12,7 @@ from fastapi.responses import StreamingResponse
 from backend.api.deps import ExperimentDep, LabDep, RepoDep
 from backend.api.errors import invalid
 from backend.api.routes.sessions import resolve_config, source_of
-from backend.api.schemas import CSV, ExperimentCreate, ExperimentOut
+from backend.api.schemas import CSV, ExperimentCreate, ExperimentOut, ExperimentSummaryOut
 from backend.services.aggregate import aggregate
 from backend.state import LabState
 from storage import ExperimentRecord
@@ -78,6 +78,22 @@ def _sources(lab: Any, body: ExperimentCreate) -> list[tuple[str, dict[str, Any]
             invalid(("source", "rig"), "a non-empty list of different rig ids")
         return [source_of(lab, body.plant, {**source, "rig": rig}) for rig in rigs]
     return [source_of(lab, body.plant, source)]
+
+
+@router.get("", response_model=list[ExperimentSummaryOut])
+def list_experiments(
+    repo: RepoDep,
+    offset: Annotated[int, Query(ge=0, le=10**9)] = 0,
+    limit: Annotated[int, Query(ge=1, le=500)] = 100,
+) -> list[ExperimentSummaryOut]:
+    """Experiments newest first, with their sessions counted by status (the sessions themselves:
+    GET /api/experiments/{id})."""
+    return [
+        ExperimentSummaryOut.model_validate(
+            {**vars(exp), "sessions": sum(counts.values()), "statuses": counts}
+        )
+        for exp, counts in repo.list_experiments(offset=offset, limit=limit)
+    ]
 
 
 @router.get("/{experiment_id}", response_model=ExperimentOut)

@@ -1,4 +1,4 @@
-import { api, type Experiment, type ExperimentCurves } from "../api";
+import { api, type Experiment, type ExperimentCurves, type Session } from "../api";
 import { bandChart } from "../components/charts";
 import { el, fmt } from "../components/dom";
 import { LiveStream } from "../components/stream";
@@ -9,6 +9,79 @@ function timeToThreshold(time: number[], mean: number[], threshold: number): num
   return null;
 }
 
+/** Every experiment, newest first: what it compares, how far its runs are, a link to each. */
+export async function experimentsPage(root: HTMLElement): Promise<() => void> {
+  const experiments = await api.experiments();
+  const body = el("tbody");
+  root.append(
+    el("h1", {}, "Experiments"),
+    el(
+      "table",
+      { id: "experiments-table" },
+      el(
+        "thead",
+        {},
+        el(
+          "tr",
+          {},
+          ...["experiment", "name", "plant", "algorithms", "runs each", "finished", "created"].map((h) =>
+            el("th", {}, h),
+          ),
+        ),
+      ),
+      body,
+    ),
+  );
+  if (experiments.length === 0)
+    body.append(el("tr", {}, el("td", { colspan: "7" }, "No experiments yet: create one under New experiment.")));
+  for (const e of experiments) {
+    body.append(
+      el(
+        "tr",
+        { "data-experiment": String(e.id) },
+        el("td", {}, el("a", { href: `#/experiment/${e.id}` }, `#${e.id}`)),
+        el("td", {}, e.name),
+        el("td", {}, e.plant),
+        el("td", {}, e.algorithms.join(", ")),
+        el("td", {}, String(e.runs)),
+        el("td", {}, `${e.statuses.finished ?? 0}/${e.sessions}`),
+        el("td", {}, new Date(e.created_at * 1000).toLocaleString()),
+      ),
+    );
+  }
+  return () => undefined;
+}
+
+/** The runs of an experiment, each linking to its session page. */
+function runsTable(sessions: Session[], finals: Map<number, number>): HTMLTableElement {
+  return el(
+    "table",
+    { id: "experiment-runs" },
+    el("caption", {}, "Runs"),
+    el(
+      "thead",
+      {},
+      el("tr", {}, ...["session", "algorithm", "seed", "source", "status", "final return"].map((h) => el("th", {}, h))),
+    ),
+    el(
+      "tbody",
+      {},
+      ...sessions.map((s) =>
+        el(
+          "tr",
+          { "data-session": String(s.id) },
+          el("td", {}, el("a", { href: `#/session/${s.id}` }, `#${s.id}`)),
+          el("td", {}, s.algorithm),
+          el("td", {}, String(s.seed)),
+          el("td", {}, s.source),
+          el("td", { class: `status ${s.status}` }, s.status),
+          el("td", {}, fmt(finals.get(s.id) ?? s.progress.latest_return, 1)),
+        ),
+      ),
+    ),
+  );
+}
+
 export async function experimentPage(root: HTMLElement, id: number): Promise<() => void> {
   const exp: Experiment = await api.experiment(id);
   const chartBox = el("div", { id: "experiment-chart" });
@@ -17,6 +90,7 @@ export async function experimentPage(root: HTMLElement, id: number): Promise<() 
   const perRun = el("input", { type: "checkbox", id: "per-run" });
   const csv = el("a", { href: `/api/experiments/${id}/export`, id: "experiment-csv" }, "all runs as CSV");
   const reference = await api.reference(exp.plant).catch(() => null);
+  const runs = el("div", { id: "experiment-runs-box" });
   root.append(
     el("h2", {}, `Experiment #${id}: ${exp.name}`),
     el("p", {}, `${exp.plant} · ${exp.algorithms.join(", ")} · ${exp.runs} runs each`),
@@ -45,6 +119,7 @@ export async function experimentPage(root: HTMLElement, id: number): Promise<() 
       ),
       table,
     ),
+    runs,
   );
   let pending = false;
   let again = false;
@@ -99,6 +174,11 @@ export async function experimentPage(root: HTMLElement, id: number): Promise<() 
           );
         }),
       );
+      const finals = new Map<number, number>();
+      for (const band of Object.values(curves.algorithms))
+        for (const run of band.per_run ?? [])
+          if (run.curve.length) finals.set(run.session, run.curve[run.curve.length - 1].return);
+      runs.replaceChildren(runsTable(sessions, finals));
       const done = sessions.filter((s) => ["finished", "stopped", "failed"].includes(s.status)).length;
       statusLine.textContent = `${done}/${sessions.length} sessions done`;
     } finally {
