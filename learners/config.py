@@ -207,6 +207,23 @@ class ConfigError(ValueError):
         super().__init__(message)
         self.field = field
 
+    @property
+    def errors(self) -> list[ConfigError]:
+        """Every problem found (one here; ``MultipleConfigError`` holds several)."""
+        return [self]
+
+
+class MultipleConfigError(ConfigError):
+    """Several hyperparameters that cannot be used: a form gets every mistake at once, not one per try."""
+
+    def __init__(self, errors: list[ConfigError]) -> None:
+        super().__init__(errors[0].field, "; ".join(str(e) for e in errors))
+        self._errors = errors
+
+    @property
+    def errors(self) -> list[ConfigError]:
+        return list(self._errors)
+
 
 def _shown(value: Any) -> str:
     text = repr(value)
@@ -261,11 +278,32 @@ def _check_field(f: dataclasses.Field[Any], value: Any) -> None:
         raise ConfigError(f.name, f"{f.name}: expected {allowed}, got {_shown(value)}")
 
 
-def validate(cfg: Common) -> None:
-    """Raise ConfigError naming the first field of the wrong type, outside its range or its choices."""
+def problems(cfg: Common) -> list[ConfigError]:
+    """Every field of the wrong type, outside its range or its choices."""
+    found = []
     for f in dataclasses.fields(cfg):
-        _check_field(f, getattr(cfg, f.name))
-    _check_rbf_points(cfg.rbf_points)
+        try:
+            _check_field(f, getattr(cfg, f.name))
+        except ConfigError as exc:
+            found.append(exc)
+    try:
+        _check_rbf_points(cfg.rbf_points)
+    except ConfigError as exc:
+        found.append(exc)
+    return found
+
+
+def _raise(found: list[ConfigError]) -> None:
+    if len(found) == 1:
+        raise found[0]
+    if found:
+        raise MultipleConfigError(found)
+
+
+def validate(cfg: Common) -> None:
+    """Raise ConfigError naming the field of the wrong type, outside its range or its choices (MultipleConfigError
+    when there are several)."""
+    _raise(problems(cfg))
 
 
 # The paper's settings per plant (Section IV); fields not named keep the dataclass defaults.
@@ -367,10 +405,14 @@ def resolve(
     cls = ALGORITHMS[algorithm].config
     names = {f.name for f in dataclasses.fields(cls)}
     values = {k: v for k, v in PLANT_DEFAULTS.get(plant, {}).items() if k in names}
+    found: list[ConfigError] = []
     for key, value in (overrides or {}).items():
-        values[key] = _coerce(cls, key, value, strict)
+        try:
+            values[key] = _coerce(cls, key, value, strict)
+        except ConfigError as exc:
+            found.append(exc)
     cfg = cls(**values)
-    validate(cfg)
+    _raise(found + problems(cfg))
     if isinstance(cfg, ERConfig) and cfg.order != "uniform":
         replays = "trajectories" if cfg.order == "backward" else "samples"
         if not algorithm.endswith(replays):

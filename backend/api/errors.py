@@ -14,6 +14,16 @@ def invalid(field: tuple[str, ...], message: str) -> NoReturn:
     )
 
 
+def invalid_all(problems: list[tuple[tuple[str, ...], str]]) -> NoReturn:
+    """422 listing every field that is wrong (a form marks them all at once)."""
+    raise HTTPException(
+        status_code=422,
+        detail=[
+            {"loc": ["body", *field], "msg": message, "type": "value_error"} for field, message in problems
+        ],
+    )
+
+
 def invalid_query(message: str) -> NoReturn:
     """422 for a query parameter whose value its type allows but the resource does not."""
     raise HTTPException(status_code=422, detail=[{"loc": ["query"], "msg": message, "type": "value_error"}])

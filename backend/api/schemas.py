@@ -21,6 +21,8 @@ ALGORITHMS: list[JsonValue] = [
     "q-lambda",
     "sarsa-lambda",
     "lspi-online",
+    "fqi-trees",
+    "q-batch-end",
 ]
 """What the schema advertises (tests/backend/test_hardening.py checks them against the registries); the
 routes validate with their own messages."""

@@ -62,6 +62,29 @@ async def _reply(
     await send({"type": "http.response.body", "body": payload})
 
 
+_PAGE = """<!doctype html><html lang="en"><head><meta charset="utf-8"><title>ER Lab: {title}</title>
+<style>body{{font-family:system-ui,sans-serif;max-width:40rem;margin:4rem auto;padding:0 1rem;color:#1c2230}}
+code{{background:#eef1f6;padding:0 .3rem}}</style></head><body><h1>ER Lab: {title}</h1><p>{text}</p>
+<p>The login URL is printed by <code>erlab serve</code> (or <code>make run</code>) when it starts, and kept in
+<code>&lt;data dir&gt;/login-url</code> when it runs without a terminal.</p></body></html>"""
+
+
+async def _reply_page(send: Send, status: int, title: str, text: str) -> None:
+    """The same refusal as a page, for a browser (a person opening a link, not a script)."""
+    payload = _PAGE.format(title=title, text=text).encode()
+    await send(
+        {
+            "type": "http.response.start",
+            "status": status,
+            "headers": [
+                (b"content-type", b"text/html; charset=utf-8"),
+                (b"content-length", str(len(payload)).encode()),
+            ],
+        }
+    )
+    await send({"type": "http.response.body", "body": payload})
+
+
 def safe_location(path: str) -> str | None:
     """Where the login redirect may send the browser: a path on this server, or None when the path is not
     one (``//host`` and ``/\\host`` are other servers to a browser; a control character could split the
@@ -123,9 +146,18 @@ class TokenMiddleware:
             await self.app(scope, receive, send)
             return
         query = {k: v[0] for k, v in parse_qs(scope.get("query_string", b"").decode("latin-1")).items()}
+        browser = "text/html" in headers.get("accept", "")
         if not path.startswith("/api") and "token" in query:
             if not token_ok(query["token"], self.token):
-                await _reply(send, 401, {"detail": "wrong token"})
+                if browser:
+                    await _reply_page(
+                        send,
+                        401,
+                        "wrong token",
+                        "This link's token is not the lab's: it may be from an earlier start.",
+                    )
+                else:
+                    await _reply(send, 401, {"detail": "wrong token"})
                 return
             location = safe_location(path)
             if location is None:
@@ -146,7 +178,9 @@ class TokenMiddleware:
             await send({"type": "http.response.body", "body": b""})
             return
         if not token_ok(presented_token(headers, _cookies(headers), {}), self.token):
-            if not path.startswith("/api"):
+            if not path.startswith("/api") and browser:
+                await _reply_page(send, 401, "log in", "Open the login URL printed at start (/?token=…).")
+            elif not path.startswith("/api"):
                 await _reply(send, 401, {"detail": "open the login URL printed at start (/?token=…)"})
             else:
                 await _reply(

@@ -28,6 +28,14 @@ def test_root_serves_the_dashboard_after_login(lab_server: LabServer) -> None:
         assert "<title>ER Lab</title>" in response.text
         assert client.get(f"{lab_server.url}/api/plants").status_code == 200  # the cookie now opens the API
     assert httpx.get(f"{lab_server.url}/?token=wrong").status_code == 401
+    # a person's browser gets a page saying what to do, not raw JSON (issue 19, point 10)
+    html = {"Accept": "text/html,application/xhtml+xml"}
+    wrong = httpx.get(f"{lab_server.url}/?token=wrong", headers=html)
+    assert wrong.status_code == 401 and wrong.headers["content-type"].startswith("text/html")
+    assert "wrong token" in wrong.text and "login URL" in wrong.text and lab_server.token not in wrong.text
+    missing = httpx.get(f"{lab_server.url}/", headers=html)
+    assert missing.status_code == 401 and "<h1>ER Lab: log in</h1>" in missing.text
+    assert httpx.get(f"{lab_server.url}/api/plants", headers=html).json()["detail"] == "missing or wrong token"
 
 
 def test_plants_route_lists_specs(lab_server: LabServer) -> None:

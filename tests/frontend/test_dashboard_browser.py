@@ -117,6 +117,13 @@ def test_a_validation_error_shows_at_its_field(page: Page, server: LabServer) ->
     page.click("#create")
     expect(page.locator(".field-error[data-for=N]")).to_contain_text("N = 0", timeout=10_000)
     expect(page.locator(".field-error[data-for=alpha]")).to_have_text("")
+    # every mistake at once (issue 19, point 10): three fields wrong, three marked by one submit
+    page.fill("input[name=alpha]", "5")
+    page.fill("input[name=T]", "abc")
+    page.click("#create")
+    expect(page.locator(".field-error[data-for=alpha]")).to_contain_text("alpha = 5", timeout=10_000)
+    expect(page.locator(".field-error[data-for=T]")).to_contain_text("T", timeout=10_000)
+    expect(page.locator(".field-error[data-for=N]")).to_contain_text("N = 0")
 
 
 def test_pause_and_resume_from_the_session_page(page: Page, server: LabServer) -> None:

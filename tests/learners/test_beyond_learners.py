@@ -96,3 +96,14 @@ def test_new_algorithms_describe_their_settings(algorithm: str) -> None:
     assert {"T", "alpha", "trajectories"} <= names
     assert ("trees" in names) == (algorithm == "fqi-trees")
     assert ("lam" in names) == (algorithm == "q-batch-end")
+
+
+def test_every_wrong_setting_is_reported_at_once() -> None:
+    from learners.config import ConfigError
+
+    with pytest.raises(ConfigError) as caught:
+        resolve("er-q-samples", "pendulum", {"alpha": 5.0, "N": 0, "T": "abc", "no_such": 1}, strict=True)
+    assert sorted(e.field for e in caught.value.errors) == ["N", "T", "alpha", "no_such"]
+    with pytest.raises(ConfigError) as one:
+        resolve("er-q-samples", "pendulum", {"N": 0})
+    assert [e.field for e in one.value.errors] == ["N"] and one.value.field == "N"

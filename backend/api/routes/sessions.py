@@ -23,7 +23,7 @@ from backend.api.deps import (
     TrajectoryIndex,
     snapshot_or_404,
 )
-from backend.api.errors import conflict, invalid, invalid_query, not_found
+from backend.api.errors import conflict, invalid, invalid_all, invalid_query, not_found
 from backend.api.schemas import CSV, SamplePage, SessionCreate, SessionOut, SessionPage
 from backend.lifecycle import lifecycle
 from backend.rigs.protocol import valid_id
@@ -58,7 +58,12 @@ def resolve_config(
     try:
         cfg = resolve(algorithm, plant, overrides, strict=True)
     except ConfigError as exc:
-        invalid((exc.field,) if exc.field in ("plant", "algorithm") else ("params", exc.field), str(exc))
+        invalid_all(
+            [
+                ((e.field,) if e.field in ("plant", "algorithm") else ("params", e.field), str(e))
+                for e in exc.errors
+            ]
+        )
     return dataclasses.asdict(cfg)
 
 
