@@ -35,7 +35,9 @@ def test_root_serves_the_dashboard_after_login(lab_server: LabServer) -> None:
     assert "wrong token" in wrong.text and "login URL" in wrong.text and lab_server.token not in wrong.text
     missing = httpx.get(f"{lab_server.url}/", headers=html)
     assert missing.status_code == 401 and "<h1>ER Lab: log in</h1>" in missing.text
-    assert httpx.get(f"{lab_server.url}/api/plants", headers=html).json()["detail"] == "missing or wrong token"
+    assert (
+        httpx.get(f"{lab_server.url}/api/plants", headers=html).json()["detail"] == "missing or wrong token"
+    )
 
 
 def test_plants_route_lists_specs(lab_server: LabServer) -> None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -133,12 +134,21 @@ def test_pause_and_resume_from_the_session_page(page: Page, server: LabServer) -
     page.click("button[data-action=start]")
     expect(page.locator("#session-status")).to_have_text("running", timeout=60_000)
     expect(page.locator("#placement")).to_contain_text("runs on local worker")  # where it runs, while it runs
+    status = page.locator("#session-status")
     page.click("button[data-action=pause]")
-    expect(page.locator("#session-status")).to_have_text("paused", timeout=60_000)
+    # at once, not after the running step (issue 19, point 1): "pausing…" until the server says paused,
+    # and the page says paused within a second of the server
+    expect(status).to_have_text(re.compile(r"^(pausing…|paused)$"), timeout=400)
+    with server.client() as client:
+        wait_status(client, sid, ("paused",), timeout=60)
+    expect(status).to_have_text("paused", timeout=1_500)
+    expect(status).to_have_attribute("data-pending", "")
     page.click("button[data-action=resume]")
-    expect(page.locator("#session-status")).to_have_text("running", timeout=60_000)
+    expect(status).to_have_text(re.compile(r"^(resuming…|running|queued)$"), timeout=400)
+    expect(status).to_have_text("running", timeout=60_000)
     page.click("button[data-action=stop]")
-    expect(page.locator("#session-status")).to_have_text("stopped", timeout=60_000)
+    expect(status).to_have_text(re.compile(r"^(stopping…|stopped)$"), timeout=400)
+    expect(status).to_have_text("stopped", timeout=60_000)
 
 
 def test_the_sessions_table_lists_filters_and_controls(page: Page, server: LabServer) -> None:

@@ -20,6 +20,8 @@ export class SessionControls {
     private readonly onDone: (session: Session | null) => void,
     private readonly only: readonly SessionAction[] = ["start", "resume", "pause", "stop", "delete"],
     tag: "div" | "td" = "div",
+    /** Told of an action the moment its button is pressed, before the server answers (for "pausing…"). */
+    private readonly onPress: (action: SessionAction) => void = () => undefined,
   ) {
     this.element = el(tag, { class: "controls" });
   }
@@ -42,6 +44,7 @@ export class SessionControls {
           await api.deleteSession(id);
           this.onDone(null);
         } else {
+          this.onPress(action);
           this.onDone(await api.control(id, action));
         }
       } catch (error) {

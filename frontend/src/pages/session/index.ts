@@ -84,5 +84,6 @@ export async function sessionPage(root: HTMLElement, id: number): Promise<() => 
   return () => {
     stream.close();
     maps.close();
+    header.close();
   };
 }

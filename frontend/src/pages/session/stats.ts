@@ -1,4 +1,4 @@
-import { placementText, type Session } from "../../api";
+import { api, placementText, type Session, type SessionAction, type SessionStatus } from "../../api";
 import { SessionControls } from "../../components/controls";
 import { el, fmt } from "../../components/dom";
 
@@ -9,6 +9,13 @@ function explorationText(session: Session): string {
   return softmax ? `temperature ${fmt(value, 3)}` : `ε ${fmt(value, 3)}`;
 }
 
+const PENDING: Partial<Record<SessionAction, { shown: string; until: SessionStatus[] }>> = {
+  start: { shown: "starting…", until: ["queued", "running", "finished", "failed"] },
+  resume: { shown: "resuming…", until: ["queued", "running", "finished", "failed"] },
+  pause: { shown: "pausing…", until: ["paused", "finished", "stopped", "failed"] },
+  stop: { shown: "stopping…", until: ["stopped", "finished", "failed"] },
+};
+
 /** The head of a session page: title, status, link state, controls, the progress figures and the running
  * update stage. ``update`` redraws the figures; the controls change only with the allowed actions. */
 export class SessionHeader {
@@ -18,9 +25,19 @@ export class SessionHeader {
   private readonly stats = el("div", { id: "stats", class: "stats" });
   private readonly stage = el("progress", { id: "stage-progress", max: "1", value: "0" });
   private readonly controls: SessionControls;
+  private pending: SessionAction | null = null;
+  private poll = 0;
 
-  constructor(session: Session, onControl: (session: Session) => void) {
-    this.controls = new SessionControls((s) => s && onControl(s), ["start", "resume", "pause", "stop"]);
+  constructor(
+    private session: Session,
+    onControl: (session: Session) => void,
+  ) {
+    this.controls = new SessionControls(
+      (s) => s && onControl(s),
+      ["start", "resume", "pause", "stop"],
+      "div",
+      (action) => this.press(action),
+    );
     this.controls.element.id = "session-controls";
     this.element = el(
       "div",
@@ -44,10 +61,38 @@ export class SessionHeader {
     );
   }
 
+  /** An action was pressed: say so at once ("pausing…"), and ask the server every half second until its
+   * status shows the outcome (a pause waits for the running step; the stream may be reconnecting). */
+  private press(action: SessionAction): void {
+    if (PENDING[action] === undefined) return;
+    this.pending = action;
+    this.show();
+    window.clearInterval(this.poll);
+    this.poll = window.setInterval(() => {
+      void api.session(this.session.id).then((s) => this.update(s));
+    }, 500);
+  }
+
+  private show(): void {
+    const pending = this.pending === null ? undefined : PENDING[this.pending];
+    this.status.textContent = pending ? pending.shown : this.session.status;
+    this.status.className = `status ${this.session.status}` + (pending ? " pending" : "");
+    this.status.dataset.pending = this.pending ?? "";
+  }
+
+  close(): void {
+    window.clearInterval(this.poll);
+  }
+
   update(session: Session): void {
     const p = session.progress;
-    this.status.textContent = session.status;
-    this.status.className = `status ${session.status}`;
+    this.session = session;
+    const pending = this.pending === null ? undefined : PENDING[this.pending];
+    if (pending && pending.until.includes(session.status)) {
+      this.pending = null;
+      window.clearInterval(this.poll);
+    }
+    this.show();
     this.stats.replaceChildren(
       el("span", {}, `trajectories ${p.trajectories}/${p.total_trajectories}`),
       el("span", {}, `samples ${p.samples}`),
