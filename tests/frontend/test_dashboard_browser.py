@@ -369,6 +369,9 @@ def test_a_rig_in_the_form_timing_on_the_page_and_the_3d_view_following_it(page:
             # the timing of every trial, drawn: one point per trial of the six
             expect(page.locator("#timing-history")).to_have_attribute("data-trials", "6", timeout=30_000)
             expect(page.locator("#timing-history canvas")).to_have_count(1)
+            # no simulator near-optimal line over a rig's curve, and a word on why (issue 19, point 8)
+            expect(page.locator("#reference-note")).to_contain_text("its own start states")
+            assert "near-optimal" not in page.locator("#curve .u-legend").inner_text()
             shot(page, "rig-session")
     finally:
         rig.terminate()
@@ -500,3 +503,21 @@ def test_experiments_are_listed_and_link_each_run(page: Page, server: LabServer)
     first = exp["sessions"][0]["id"]
     page.click(f"#experiment-runs tr[data-session='{first}'] a")
     expect(page.locator("h2")).to_contain_text(f"Session #{first}")
+
+
+def test_the_learning_curve_takes_the_width_of_the_screen(browser: Browser, server: LabServer) -> None:
+    """Issue 19, point 7: no fixed 640 px chart; the near-optimal line names what it is measured from."""
+    with server.client() as client:
+        sid = client.post("/api/sessions", json={"plant": "pendulum", "algorithm": "er-q-samples", "trajectories": 1}).json()["id"]
+    sizes = {}
+    for width in (1024, 1920):
+        context = browser.new_context(viewport={"width": width, "height": 1000})
+        page = context.new_page()
+        page.goto(f"{server.url}/?token={server.token}")
+        page.goto(f"{server.url}/#/session/{sid}")
+        canvas = page.locator("#curve canvas").first
+        expect(canvas).to_be_visible(timeout=15_000)
+        sizes[width] = canvas.bounding_box()["width"]  # type: ignore[index]
+        expect(page.locator("#curve .u-legend")).to_contain_text("near-optimal (simulator, the paper's X0)")
+        context.close()
+    assert sizes[1920] > 1.5 * sizes[1024] and sizes[1920] > 1200, sizes

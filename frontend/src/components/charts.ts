@@ -14,23 +14,42 @@ export class CurveChart {
   private ys: number[] = [];
   private reference: number | null = null;
 
-  constructor(target: HTMLElement, title: string, width = 640) {
+  private readonly resize: ResizeObserver;
+
+  /** ``referenceLabel`` names what the near-optimal line is measured from (issue 19, point 8). The chart
+   * takes its box's width and follows it (point 7). */
+  constructor(
+    target: HTMLElement,
+    title: string,
+    private readonly referenceLabel: string | null = "near-optimal",
+  ) {
     this.plot = new uPlot(
       {
         title,
-        width,
+        width: Math.max(320, target.clientWidth || 640),
         height: 300,
         scales: { x: { time: false } },
         axes: [{ label: "interaction time [s]" }, { label: "average return", size: 70 }],
         series: [
-          {},
-          { label: "return", stroke: color(0), width: 2, points: { show: true, size: 4 } },
-          { label: "near-optimal", stroke: "#888", dash: [6, 4], width: 1, points: { show: false } },
+          { label: "interaction time [s]" },
+          { label: "average return", stroke: color(0), width: 2, points: { show: true, size: 4 } },
+          ...(referenceLabel === null
+            ? []
+            : [{ label: referenceLabel, stroke: "#888", dash: [6, 4], width: 1, points: { show: false } }]),
         ],
       },
-      [[], [], []],
+      referenceLabel === null ? [[], []] : [[], [], []],
       target,
     );
+    this.resize = new ResizeObserver(() => {
+      const width = Math.max(320, target.clientWidth);
+      if (Math.abs(width - this.plot.width) > 2) this.plot.setSize({ width, height: 300 });
+    });
+    this.resize.observe(target);
+  }
+
+  close(): void {
+    this.resize.disconnect();
   }
 
   setReference(value: number | null): void {
@@ -51,6 +70,10 @@ export class CurveChart {
   }
 
   private redraw(): void {
+    if (this.referenceLabel === null) {
+      this.plot.setData([this.xs, this.ys]);
+      return;
+    }
     const ref = this.xs.map(() => this.reference ?? null);
     this.plot.setData([this.xs, this.ys, ref] as uPlot.AlignedData);
   }

@@ -28,11 +28,28 @@ export async function sessionPage(root: HTMLElement, id: number): Promise<() => 
   if (session.plant === "goalkeeper") root.append(camera.element);
   header.update(session);
 
-  const chart = new CurveChart(curveBox, "average return over X0");
-  api
-    .reference(session.plant)
-    .then((ref) => chart.setReference(ref.mean_return))
-    .catch(() => undefined);
+  const onRig = session.source.startsWith("rig:");
+  const chart = new CurveChart(
+    curveBox,
+    "average return over X0",
+    onRig ? null : "near-optimal (simulator, the paper's X0)",
+  );
+  if (onRig) {
+    // a rig evaluates from its own start states (the paper's real-system X0, reached by driving the rig):
+    // the simulator's near-optimal line is not its scale
+    curveBox.append(
+      el(
+        "p",
+        { class: "note", id: "reference-note" },
+        "No near-optimal line: this rig is evaluated from its own start states, not the simulator's X0.",
+      ),
+    );
+  } else {
+    api
+      .reference(session.plant)
+      .then((ref) => chart.setReference(ref.mean_return))
+      .catch(() => undefined);
+  }
   // the curve so far in one request; the stream then sends only what comes after it
   const history = await api.curve(id);
   chart.add(history);
@@ -85,5 +102,6 @@ export async function sessionPage(root: HTMLElement, id: number): Promise<() => 
     stream.close();
     maps.close();
     header.close();
+    chart.close();
   };
 }
