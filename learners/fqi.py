@@ -18,17 +18,19 @@ split sends an input left when float32(input) ≤ threshold, scikit-learn's rule
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numba
 import numpy as np
 from numpy.typing import NDArray
-from sklearn.ensemble import ExtraTreesRegressor
 
 from learners.config import FQIConfig
 from learners.memory import SampleMemory
 from learners.rbf import _greedy_rows
 from plants.spec import PlantSpec
+
+if TYPE_CHECKING:
+    from sklearn.ensemble import ExtraTreesRegressor
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -122,6 +124,9 @@ class FQILearner:
         pass
 
     def end_trajectory(self, memory: SampleMemory, rng: np.random.Generator) -> dict[str, float]:
+        # imported here: scikit-learn takes a second to import, which no other algorithm should pay
+        from sklearn.ensemble import ExtraTreesRegressor
+
         v = memory.view()
         inputs = np.concatenate([v["x"], self.q.actions[v["u_index"]]], axis=1)
         bootstrap = self.gamma * ~v["terminal"]

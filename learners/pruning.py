@@ -11,8 +11,6 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from sklearn.cluster import KMeans
-from threadpoolctl import threadpool_limits
 
 from learners.memory import SampleMemory
 from plants.spec import PlantSpec
@@ -40,6 +38,10 @@ def _kmeans(points: np.ndarray, centers: np.ndarray) -> np.ndarray:
     has one core; its distance computations are chunked, so 20 000 samples do not need a 20 000² matrix)."""
     if centers.shape[0] == 1:
         return np.zeros(points.shape[0], np.int64)
+    # imported here: scikit-learn takes a second to import, which sessions that never cluster should not pay
+    from sklearn.cluster import KMeans
+    from threadpoolctl import threadpool_limits
+
     with threadpool_limits(limits=1):
         model = KMeans(centers.shape[0], init=centers, n_init=1, max_iter=10, tol=0.0, algorithm="lloyd")
         return np.asarray(model.fit(points).labels_, dtype=np.int64)
