@@ -212,6 +212,7 @@ def test_the_3d_view_connects_and_replays(page: Page, server: LabServer) -> None
         client.post(f"/api/sessions/{sid}/start")
     page.goto(f"{server.url}/#/session/{sid}")
     expect(page.locator("#session-status")).to_have_text("finished", timeout=120_000)
+    expect(page.locator("#view-live")).to_be_disabled()  # nothing runs: nothing to follow (issue 19, point 9)
     page.locator("#viewer").scroll_into_view_if_needed()  # Chromium loads an iframe once it is in view
     with server.client() as client:
         poll_until(lambda: client.get("/api/viewer").json()["clients"] >= 1, 60, "the embedded viser page connected", 0.25)

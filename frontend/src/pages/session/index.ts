@@ -13,10 +13,12 @@ import { ViewerPanel } from "./viewer";
  * each with its own update, driven by the session's live stream. */
 export async function sessionPage(root: HTMLElement, id: number): Promise<() => void> {
   let session: Session = await api.session(id);
-  const header = new SessionHeader(session, (s) => {
+  const update = (s: Session): void => {
     session = s;
     header.update(session);
-  });
+    viewer.update(session.status);
+  };
+  const header = new SessionHeader(session, update);
   const curveBox = el("div", { id: "curve" });
   const maps = new PolicyMaps(id);
   const trajectory = new TrajectoryPanel(id, session.plant);
@@ -26,7 +28,7 @@ export async function sessionPage(root: HTMLElement, id: number): Promise<() => 
   void config.load();
   root.append(header.element, config.element, curveBox, maps.element, trajectory.element, viewer.element);
   if (session.plant === "goalkeeper") root.append(camera.element);
-  header.update(session);
+  update(session);
 
   const onRig = session.source.startsWith("rig:");
   const chart = new CurveChart(
@@ -87,10 +89,7 @@ export async function sessionPage(root: HTMLElement, id: number): Promise<() => 
         session.progress.updates = msg.total_updates;
         break;
       case "status":
-        void api.session(id).then((s) => {
-          session = s;
-          header.update(session);
-        });
+        void api.session(id).then(update);
         break;
       case "state":
         if (msg.frame_jpeg) camera.frame(msg.frame_jpeg, msg.x[0], msg.ball_visible ?? true);

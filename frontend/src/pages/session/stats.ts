@@ -30,10 +30,10 @@ export class SessionHeader {
 
   constructor(
     private session: Session,
-    onControl: (session: Session) => void,
+    private readonly onControl: (session: Session) => void,
   ) {
     this.controls = new SessionControls(
-      (s) => s && onControl(s),
+      (s) => s && this.onControl(s),
       ["start", "resume", "pause", "stop"],
       "div",
       (action) => this.press(action),
@@ -69,7 +69,7 @@ export class SessionHeader {
     this.show();
     window.clearInterval(this.poll);
     this.poll = window.setInterval(() => {
-      void api.session(this.session.id).then((s) => this.update(s));
+      void api.session(this.session.id).then((s) => this.onControl(s));
     }, 500);
   }
 

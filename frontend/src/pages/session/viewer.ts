@@ -1,4 +1,4 @@
-import { api } from "../../api";
+import { api, type SessionStatus } from "../../api";
 import { el } from "../../components/dom";
 
 type Playable = "trajectory" | "rollout" | "live";
@@ -9,11 +9,12 @@ export class ViewerPanel {
   readonly element: HTMLElement;
   private readonly frame = el("iframe", { id: "viewer", width: "900", height: "460", title: "3D view" });
   private readonly note = el("span", { id: "viewer-note", class: "caption" });
+  private readonly live = el("button", { id: "view-live" }, "follow the running trial");
 
   constructor(private readonly sessionId: number) {
     const replay = el("button", { id: "view-trajectory" }, "replay latest trajectory");
     const rollout = el("button", { id: "view-rollout" }, "greedy rollout from the first X0 state");
-    const live = el("button", { id: "view-live" }, "follow the running trial");
+    const live = this.live;
     replay.onclick = () => void this.play("trajectory");
     rollout.onclick = () => void this.play("rollout");
     live.onclick = () => void this.play("live");
@@ -28,6 +29,13 @@ export class ViewerPanel {
       .viewer()
       .then((info) => (this.frame.src = info.url))
       .catch(() => (this.note.textContent = "3D view unavailable"));
+  }
+
+  /** "Follow" only while a trial can run (issue 19, point 9: on a finished session it played 0 frames). */
+  update(status: SessionStatus): void {
+    const running = status === "running";
+    this.live.disabled = !running;
+    this.live.title = running ? "" : "nothing runs now: start or resume the session to follow it";
   }
 
   private async play(what: Playable): Promise<void> {
