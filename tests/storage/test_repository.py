@@ -243,7 +243,8 @@ def test_a_version_1_database_is_migrated_keeping_its_data(tmp_path: Path) -> No
     conn.commit()
     conn.close()
     with Repository(path) as repo:
-        assert repo.check()["schema_version"] == SCHEMA_VERSION == 3
+        assert repo.check()["schema_version"] == SCHEMA_VERSION == 4
+        assert repo.list_sweeps() == []  # schema 4's sweeps table, empty
         rec = repo.get_session(1)
         assert (rec.seed, rec.status, rec.error, rec.paused_by) == (3, "paused", "rig rig1 offline", None)
         repo.add_trajectory(1, block(1, 5))
@@ -274,7 +275,7 @@ def test_a_version_2_database_keeps_its_snapshot_counters(tmp_path: Path) -> Non
     conn.commit()
     conn.close()
     with Repository(path) as repo:
-        assert repo.check()["schema_version"] == 3
+        assert repo.check()["schema_version"] == SCHEMA_VERSION == 4
         rec = repo.get_session(1)
         assert (rec.updates, rec.exploration) == (12_000, {"epsilon": 0.95})
         snap = repo.latest_snapshot(1)
@@ -283,3 +284,20 @@ def test_a_version_2_database_keeps_its_snapshot_counters(tmp_path: Path) -> Non
             and snap.state == state
             and (snap.updates, snap.exploration) == (12_000, {"epsilon": 0.95})
         )
+
+
+def test_sweeps_are_stored_with_their_points(tmp_path: Path) -> None:
+    with Repository(tmp_path / "s.db") as repo:
+        eid = repo.create_experiment(name="p0", plant="pendulum", algorithms=["er-q-samples"], runs=1, params={})
+        spec = {"method": "grid", "space": {"alpha": [0.1]}, "runs": 1, "metric": "final"}
+        points = [{"params": {"alpha": 0.1}, "experiment": eid}]
+        sid = repo.create_sweep(name="s", plant="pendulum", algorithm="er-q-samples", spec=spec, points=points)
+        again = repo.create_sweep(name="t", plant="pendulum", algorithm="er-q-samples", spec=spec, points=[])
+        got = repo.get_sweep(sid)
+        assert (got.name, got.spec, got.points) == ("s", spec, points)
+        assert [s.id for s in repo.list_sweeps()] == [again, sid]  # newest first
+        assert repo.check()["rows"]["sweeps"] == 2
+        with pytest.raises(NotFoundError):
+            repo.get_sweep(999)
+        (listed, counts), *_ = repo.list_experiments()
+        assert listed.id == eid and counts == {}
