@@ -75,6 +75,8 @@ class SessionRecord:
     samples: int = 0
     latest_return: float | None = None
     """The latest evaluation's average return."""
+    best_return: float | None = None
+    """The best average return of any evaluation so far."""
     updates: int = 0
     """Updates done, as of the latest snapshot."""
     exploration: dict[str, Any] = field(default_factory=dict)

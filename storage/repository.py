@@ -36,7 +36,8 @@ _SESSION_SUMMARY = (
     "(SELECT COUNT(*) FROM trajectories t WHERE t.session_id = s.id), "
     "(SELECT SUM(length) FROM trajectories t WHERE t.session_id = s.id), "
     "(SELECT average_return FROM evaluations e WHERE e.session_id = s.id ORDER BY l DESC LIMIT 1), "
-    "(SELECT updates || ' ' || exploration FROM snapshots p WHERE p.session_id = s.id ORDER BY l DESC LIMIT 1)"
+    "(SELECT updates || ' ' || exploration FROM snapshots p WHERE p.session_id = s.id ORDER BY l DESC LIMIT 1), "
+    "(SELECT MAX(average_return) FROM evaluations e WHERE e.session_id = s.id)"
 )
 _SNAPSHOT_COLUMNS = "l, interaction_time, theta, theta_shape, state, updates, exploration"
 
@@ -265,6 +266,7 @@ class Repository:
             updates, _, exploration = str(row[16]).partition(" ")
             rec.updates = int(float(updates or 0))
             rec.exploration = json.loads(exploration or "{}")
+        rec.best_return = None if row[17] is None else float(row[17])
         return rec
 
     def get_session(self, session_id: int) -> SessionRecord:

@@ -120,6 +120,7 @@ class Progress(BaseModel):
     updates: int
     exploration: dict[str, float]
     latest_return: float | None
+    best_return: float | None = Field(description="the best evaluation's average return so far")
 
 
 class SessionOut(BaseModel):

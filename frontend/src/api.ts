@@ -53,6 +53,7 @@ export interface Progress {
   updates: number;
   exploration: Record<string, number>;
   latest_return: number | null;
+  best_return: number | null;
 }
 
 /** A session's status, as the server's status machine names them (backend/services/session_status.py). */

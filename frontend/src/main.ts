@@ -1,5 +1,6 @@
 import { api } from "./api";
 import { el } from "./components/dom";
+import { comparePage } from "./pages/compare";
 import { experimentPage, experimentsPage, newExperimentPage } from "./pages/experiment";
 import { newSessionPage } from "./pages/newSession";
 import { rigsPage } from "./pages/rigs";
@@ -11,7 +12,12 @@ import "./style.css";
 let cleanup: () => void = () => undefined;
 let generation = 0;
 
-async function render(view: HTMLElement, page: string | undefined, arg: string | undefined): Promise<() => void> {
+async function render(
+  view: HTMLElement,
+  page: string | undefined,
+  arg: string | undefined,
+  query: URLSearchParams,
+): Promise<() => void> {
   if (page === "session" && arg) return sessionPage(view, Number(arg));
   if (page === "experiment" && arg) return experimentPage(view, Number(arg));
   if (page === "experiments") return experimentsPage(view);
@@ -20,7 +26,8 @@ async function render(view: HTMLElement, page: string | undefined, arg: string |
   if (page === "rigs") return rigsPage(view);
   if (page === "sweeps") return sweepsPage(view);
   if (page === "sweep" && arg) return sweepPage(view, Number(arg));
-  return sessionsPage(view);
+  if (page === "compare") return comparePage(view, query);
+  return sessionsPage(view, query);
 }
 
 async function route(): Promise<void> {
@@ -34,9 +41,11 @@ async function route(): Promise<void> {
   const view = el("div", { class: "view" });
   main.replaceChildren(view);
   const hash = location.hash || "#/sessions";
-  const [, page, arg] = hash.split("/");
+  // "#/sessions?status=running": the page and its argument, then the query the page keeps its state in
+  const [path, search = ""] = hash.split("?");
+  const [, page, arg] = path.split("/");
   try {
-    const done = await render(view, page, arg);
+    const done = await render(view, page, arg, new URLSearchParams(search));
     if (mine !== generation) {
       done();
       view.remove();

@@ -318,7 +318,7 @@ def test_a_session_page_shows_what_it_runs_with(page: Page, server: LabServer) -
     expect(config.locator("tr[data-field=alpha] td").nth(1)).to_have_text("0.1")
     expect(config.locator("tr[data-field=T]:not(.differs) td").first).to_have_text("300")
     page.goto(f"{server.url}/#/sessions")
-    expect(page.locator(f"#sessions tr[data-session='{sid}'] td").nth(4)).to_have_text("7")
+    expect(page.locator(f"#sessions tr[data-session='{sid}'] td").nth(5)).to_have_text("7")
 
 
 def test_twenty_sessions_keep_the_sessions_page_responsive(page: Page, server: LabServer) -> None:
@@ -435,6 +435,7 @@ def test_no_page_has_a_critical_or_serious_accessibility_violation(page: Page, s
         (f"#/session/{sid}", "#policy-map[data-l]"),
         (f"#/experiment/{eid}", "#experiment-status"),
         ("#/rigs", "main"),
+        (f"#/compare?ids={sid},{sid}", "#compare-diff"),
         ("#/sweeps", f"#sweeps-table tr[data-sweep='{swid}']"),
         (f"#/sweep/{swid}", "#sweep-ranking tr[data-point]"),
     ):
@@ -522,3 +523,44 @@ def test_the_learning_curve_takes_the_width_of_the_screen(browser: Browser, serv
         expect(page.locator("#curve .u-legend")).to_contain_text("near-optimal (simulator, the paper's X0)")
         context.close()
     assert sizes[1920] > 1.5 * sizes[1024] and sizes[1920] > 1200, sizes
+
+
+def test_the_run_table_sorts_searches_keeps_its_state_in_the_url_and_compares(page: Page, server: LabServer) -> None:
+    """Issue 19: the run table (sortable, searchable, setting columns, filters in the URL) and the compare view
+    (curves overlaid, what differs)."""
+    with server.client() as client:
+        ids = []
+        for alpha in (0.05, 0.3, 0.6):
+            body = {"plant": "pendulum", "algorithm": "er-q-samples", "trajectories": 3, "params": {"alpha": alpha, "T": 80, "eval_every": 1}}
+            sid = client.post("/api/sessions", json=body).json()["id"]
+            client.post(f"/api/sessions/{sid}/start")
+            ids.append(sid)
+        done = [wait_status(client, sid, ("finished",), timeout=120) for sid in ids]
+    best = {s["id"]: s["progress"]["best_return"] for s in done}
+    assert all(b is not None and b >= s["progress"]["latest_return"] for b, s in zip(best.values(), done, strict=True))
+    page.goto(f"{server.url}/#/sessions?algorithm=er-q-samples&cols=alpha")
+    rows = page.locator("#sessions tbody tr[data-session]")
+    expect(page.locator(f"#sessions tr[data-session='{ids[1]}'] td.settings")).to_have_text("alpha=0.3", timeout=10_000)
+    page.click("button.sort[data-sort=best]")  # best return, highest first
+    expect(page.locator("#sessions")).to_have_attribute("data-sort", "best desc")
+    order = [int(i) for i in rows.evaluate_all("rs => rs.map(r => r.dataset.session)")]
+    mine = [i for i in order if i in ids]
+    assert mine == sorted(ids, key=lambda i: -best[i])
+    assert "sort=best" in page.evaluate("location.hash")
+    page.fill("#search", "alpha=0.3")
+    expect(rows).to_have_count(1)
+    expect(rows.first).to_have_attribute("data-session", str(ids[1]))
+    page.reload()  # the state lives in the URL: the same table after a reload
+    expect(page.locator("#search")).to_have_value("alpha=0.3")
+    expect(page.locator("#filter-algorithm")).to_have_value("er-q-samples")
+    expect(rows).to_have_count(1)
+    page.fill("#search", "")
+    for sid in ids[:2]:
+        page.check(f"input.select-run[data-session='{sid}']")
+    page.click("#compare-selected")
+    expect(page.locator("#compare-chart")).to_have_attribute("data-series", "2")
+    diff = page.locator("#compare-diff")
+    expect(diff.locator("tr[data-field=alpha] td")).to_have_text(["0.05", "0.3"])
+    expect(diff.locator("tr[data-field=T]")).to_have_count(0)  # the same in both: not listed
+    expect(diff.locator("caption")).to_contain_text("What differs")
+    shot(page, "compare")

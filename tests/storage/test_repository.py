@@ -288,10 +288,14 @@ def test_a_version_2_database_keeps_its_snapshot_counters(tmp_path: Path) -> Non
 
 def test_sweeps_are_stored_with_their_points(tmp_path: Path) -> None:
     with Repository(tmp_path / "s.db") as repo:
-        eid = repo.create_experiment(name="p0", plant="pendulum", algorithms=["er-q-samples"], runs=1, params={})
+        eid = repo.create_experiment(
+            name="p0", plant="pendulum", algorithms=["er-q-samples"], runs=1, params={}
+        )
         spec = {"method": "grid", "space": {"alpha": [0.1]}, "runs": 1, "metric": "final"}
         points = [{"params": {"alpha": 0.1}, "experiment": eid}]
-        sid = repo.create_sweep(name="s", plant="pendulum", algorithm="er-q-samples", spec=spec, points=points)
+        sid = repo.create_sweep(
+            name="s", plant="pendulum", algorithm="er-q-samples", spec=spec, points=points
+        )
         again = repo.create_sweep(name="t", plant="pendulum", algorithm="er-q-samples", spec=spec, points=[])
         got = repo.get_sweep(sid)
         assert (got.name, got.spec, got.points) == ("s", spec, points)

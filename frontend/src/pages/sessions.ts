@@ -2,21 +2,61 @@ import { api, placementText, SESSION_STATUSES, type Session } from "../api";
 import { SessionControls } from "../components/controls";
 import { el, fmt } from "../components/dom";
 
+/** The run table's sortable columns: what each shows and how it orders. */
+const COLUMNS: { key: string; label: string; value: (s: Session) => number | string | null }[] = [
+  { key: "id", label: "id", value: (s) => s.id },
+  { key: "plant", label: "plant", value: (s) => s.plant },
+  { key: "algorithm", label: "algorithm", value: (s) => s.algorithm },
+  { key: "source", label: "source", value: (s) => s.source },
+  { key: "seed", label: "seed", value: (s) => s.seed },
+  { key: "status", label: "status", value: (s) => s.status },
+  {
+    key: "progress",
+    label: "progress",
+    value: (s) => s.progress.trajectories / Math.max(1, s.progress.total_trajectories),
+  },
+  { key: "latest", label: "latest return", value: (s) => s.progress.latest_return },
+  { key: "best", label: "best return", value: (s) => s.progress.best_return },
+  { key: "duration", label: "duration [s]", value: (s) => duration(s) },
+  { key: "created", label: "created", value: (s) => s.created_at },
+];
+
+function duration(s: Session): number | null {
+  if (s.started_at === null) return null;
+  return (s.finished_at ?? Date.now() / 1000) - s.started_at;
+}
+
+function settingText(value: unknown): string {
+  if (value === undefined || value === null) return "";
+  if (Array.isArray(value)) return value.join("×");
+  if (typeof value === "number" || typeof value === "boolean" || typeof value === "string") return String(value);
+  return JSON.stringify(value);
+}
+
 /** One session's row; ``update`` changes its cells in place (the row and its buttons stay the same nodes). */
 class SessionRow {
   readonly element: HTMLTableRowElement;
+  readonly select = el("input", { type: "checkbox", class: "select-run" });
   private readonly status = el("td");
   private readonly progress = el("td");
   private readonly latest = el("td");
+  private readonly best = el("td");
+  private readonly duration = el("td");
   private readonly experiment = el("td");
   private readonly where = el("td", { class: "placement" });
+  private readonly settings = el("td", { class: "settings" });
   private readonly controls: SessionControls;
+  session: Session;
 
   constructor(session: Session, refresh: () => void) {
+    this.session = session;
+    this.select.setAttribute("aria-label", `select session ${session.id}`);
+    this.select.dataset.session = String(session.id);
     this.controls = new SessionControls(() => refresh(), undefined, "td");
     this.element = el(
       "tr",
       { "data-session": String(session.id) },
+      el("td", {}, this.select),
       el("td", {}, el("a", { href: `#/session/${session.id}` }, `#${session.id}`)),
       el("td", {}, session.plant),
       el("td", {}, session.algorithm),
@@ -25,96 +65,237 @@ class SessionRow {
       this.status,
       this.progress,
       this.latest,
+      this.best,
+      this.duration,
+      el("td", {}, new Date(session.created_at * 1000).toLocaleString()),
       this.where,
       this.experiment,
+      this.settings,
       this.controls.element,
     );
-    this.update(session);
+    this.update(session, []);
   }
 
-  update(s: Session): void {
+  update(s: Session, shownSettings: string[]): void {
+    this.session = s;
     const p = s.progress;
     this.element.dataset.status = s.status;
     this.status.className = `status ${s.status}`;
     this.status.textContent = s.status;
     this.progress.textContent = `${p.trajectories}/${p.total_trajectories} · ${fmt(p.interaction_seconds)} s`;
     this.latest.textContent = fmt(p.latest_return, 1);
+    this.best.textContent = fmt(p.best_return, 1);
+    this.duration.textContent = fmt(duration(s), 0);
     this.where.textContent = placementText(s.placement);
     if (s.experiment_id !== null && !this.experiment.firstChild) {
       this.experiment.append(el("a", { href: `#/experiment/${s.experiment_id}` }, `exp ${s.experiment_id}`));
     }
+    const text = shownSettings.map((k) => `${k}=${settingText(s.config[k])}`).join(" · ");
+    if (this.settings.textContent !== text) this.settings.textContent = text;
     this.controls.update(s);
+  }
+
+  /** The words a search matches: id, plant, algorithm, source, status, experiment and every setting. */
+  matches(words: string[]): boolean {
+    const s = this.session;
+    const haystack = [
+      `#${s.id}`,
+      s.plant,
+      s.algorithm,
+      s.source,
+      s.status,
+      s.experiment_id === null ? "" : `exp ${s.experiment_id}`,
+      ...Object.entries(s.config).map(([k, v]) => `${k}=${settingText(v)}`),
+    ]
+      .join(" ")
+      .toLowerCase();
+    return words.every((w) => haystack.includes(w));
   }
 }
 
-export async function sessionsPage(root: HTMLElement): Promise<() => void> {
-  const status = el(
-    "select",
-    { id: "filter-status", "aria-label": "filter by status" },
-    el("option", { value: "" }, "any status"),
+function compare(a: number | string | null, b: number | string | null): number {
+  if (a === null && b === null) return 0;
+  if (a === null) return 1; // no value: last, whichever the direction
+  if (b === null) return -1;
+  return typeof a === "number" && typeof b === "number" ? a - b : String(a).localeCompare(String(b));
+}
+
+/** The run table (issue 19): sortable, searchable, filters (status, plant, algorithm, experiment) and the
+ * optional setting columns kept in the URL; several runs selected → the compare view. */
+export async function sessionsPage(root: HTMLElement, query = new URLSearchParams()): Promise<() => void> {
+  const [plants, algorithms] = await Promise.all([api.plants(), api.algorithms()]);
+  const select = (id: string, label: string, any: string, values: string[]): HTMLSelectElement => {
+    const node = el("select", { id, "aria-label": label }, el("option", { value: "" }, any));
+    for (const v of values) node.append(el("option", { value: v }, v));
+    return node;
+  };
+  const status = select("filter-status", "filter by status", "any status", [...SESSION_STATUSES]);
+  const plant = select("filter-plant", "filter by plant", "any plant", [...new Set(plants.map((p) => p.name))]);
+  const algorithm = select(
+    "filter-algorithm",
+    "filter by algorithm",
+    "any algorithm",
+    algorithms.map((a) => a.name),
   );
-  for (const s of SESSION_STATUSES) status.append(el("option", { value: s }, s));
-  const plant = el(
-    "select",
-    { id: "filter-plant", "aria-label": "filter by plant" },
-    el("option", { value: "" }, "any plant"),
-  );
-  for (const p of await api.plants()) plant.append(el("option", { value: p.name }, p.name));
+  const experiment = el("input", {
+    id: "filter-experiment",
+    "aria-label": "filter by experiment id",
+    placeholder: "experiment id",
+    size: "10",
+    inputmode: "numeric",
+  });
+  const search = el("input", {
+    id: "search",
+    type: "search",
+    "aria-label": "search runs",
+    placeholder: "search: alpha=0.1, rig, failed…",
+  });
+  const columns = el("input", {
+    id: "setting-columns",
+    "aria-label": "settings shown as a column (comma-separated)",
+    placeholder: "setting columns: alpha,N",
+    size: "18",
+  });
+  const compareButton = el("button", { id: "compare-selected", disabled: "" }, "compare selected");
+  status.value = query.get("status") ?? "";
+  plant.value = query.get("plant") ?? "";
+  algorithm.value = query.get("algorithm") ?? "";
+  experiment.value = query.get("experiment") ?? "";
+  search.value = query.get("q") ?? "";
+  columns.value = query.get("cols") ?? "";
+  let sortKey = query.get("sort") ?? "id";
+  let descending = (query.get("dir") ?? "desc") === "desc";
+
   const body = el("tbody");
-  const headers = [
-    "id",
-    "plant",
-    "algorithm",
-    "source",
-    "seed",
-    "status",
-    "progress",
-    "latest return",
-    "runs on",
-    "experiment",
-    "actions",
-  ];
+  const empty = el("tr", { class: "empty" }, el("td", { colspan: String(COLUMNS.length + 5) }, ""));
+  const heads = COLUMNS.map((c) => {
+    const button = el("button", { class: "sort", "data-sort": c.key }, c.label);
+    button.onclick = () => {
+      descending = sortKey === c.key ? !descending : c.key !== "plant" && c.key !== "algorithm";
+      sortKey = c.key;
+      remember();
+      place();
+    };
+    return el("th", { "aria-sort": "none" }, button);
+  });
   const table = el(
     "table",
     { id: "sessions" },
-    el("thead", {}, el("tr", {}, ...headers.map((h) => el("th", {}, h)))),
+    el(
+      "thead",
+      {},
+      el(
+        "tr",
+        {},
+        el("th", {}, "select"),
+        ...heads,
+        el("th", {}, "runs on"),
+        el("th", {}, "experiment"),
+        el("th", {}, "settings"),
+        el("th", {}, "actions"),
+      ),
+    ),
     body,
   );
   root.append(
+    el("h1", {}, "Runs"),
     el(
       "div",
-      { class: "toolbar" },
+      { class: "toolbar wrap" },
       el("a", { href: "#/new", class: "button" }, "New session"),
       el("a", { href: "#/new-experiment", class: "button" }, "New experiment"),
+      search,
       status,
       plant,
+      algorithm,
+      experiment,
+      columns,
+      compareButton,
     ),
     table,
   );
+
   const rows = new Map<number, SessionRow>();
-  const refresh = async () => {
-    const query: Record<string, string> = {};
-    if (status.value) query.status = status.value;
-    if (plant.value) query.plant = plant.value;
-    const page = await api.sessions(query);
-    const shown = page.items.slice().reverse();
-    const ids = new Set(shown.map((s) => s.id));
+  const settingNames = (): string[] =>
+    columns.value
+      .split(",")
+      .map((c) => c.trim())
+      .filter(Boolean);
+  const selected = (): number[] =>
+    [...rows.values()].filter((r) => r.select.checked && r.element.isConnected).map((r) => r.session.id);
+  const remember = (): void => {
+    const params = new URLSearchParams();
+    const keep: [string, string][] = [
+      ["status", status.value],
+      ["plant", plant.value],
+      ["algorithm", algorithm.value],
+      ["experiment", experiment.value.trim()],
+      ["q", search.value.trim()],
+      ["cols", columns.value.trim()],
+      ["sort", sortKey === "id" ? "" : sortKey],
+      ["dir", descending ? "" : "asc"],
+    ];
+    for (const [k, v] of keep) if (v) params.set(k, v);
+    const text = params.toString();
+    history.replaceState(null, "", `#/sessions${text ? `?${text}` : ""}`);
+  };
+  /** Order and show the rows: search and sort on the client, moving only rows that are out of place. */
+  const place = (): void => {
+    const column = COLUMNS.find((c) => c.key === sortKey) ?? COLUMNS[0];
+    heads.forEach((h, i) =>
+      h.setAttribute("aria-sort", COLUMNS[i].key === sortKey ? (descending ? "descending" : "ascending") : "none"),
+    );
+    const words = search.value.toLowerCase().split(/\s+/).filter(Boolean);
+    const shown = [...rows.values()]
+      .filter((r) => r.matches(words))
+      .sort((a, b) => {
+        const order = compare(column.value(a.session), column.value(b.session));
+        return (descending ? -order : order) || b.session.id - a.session.id;
+      });
+    for (const r of rows.values()) if (!shown.includes(r)) r.element.remove();
+    shown.forEach((r, i) => {
+      if (body.children[i] !== r.element) body.insertBefore(r.element, body.children[i] ?? null);
+    });
+    if (shown.length === 0) {
+      (empty.firstChild as HTMLElement).textContent =
+        rows.size === 0 ? "No runs yet: start one under New session or New experiment." : "No run matches.";
+      body.append(empty);
+    } else empty.remove();
+    table.dataset.sort = `${sortKey} ${descending ? "desc" : "asc"}`;
+    compareButton.disabled = selected().length < 2;
+  };
+  const refresh = async (): Promise<void> => {
+    const filters: Record<string, string> = {};
+    if (status.value) filters.status = status.value;
+    if (plant.value) filters.plant = plant.value;
+    if (algorithm.value) filters.algorithm = algorithm.value;
+    if (/^\d+$/.test(experiment.value.trim())) filters.experiment = experiment.value.trim();
+    const page = await api.sessions(filters);
+    const ids = new Set(page.items.map((s) => s.id));
     for (const [id, row] of rows) {
       if (!ids.has(id)) {
         row.element.remove();
         rows.delete(id);
       }
     }
-    shown.forEach((s, i) => {
-      let row = rows.get(s.id);
-      if (row) row.update(s);
-      else rows.set(s.id, (row = new SessionRow(s, () => void refresh())));
-      // keep the order (newest first) without moving rows that are in place already
-      if (body.children[i] !== row.element) body.insertBefore(row.element, body.children[i] ?? null);
-    });
+    const names = settingNames();
+    for (const s of page.items) {
+      const row = rows.get(s.id);
+      if (row) row.update(s, names);
+      else {
+        const made = new SessionRow(s, () => void refresh());
+        made.update(s, names);
+        made.select.onchange = () => (compareButton.disabled = selected().length < 2);
+        rows.set(s.id, made);
+      }
+    }
+    place();
   };
-  status.onchange = () => void refresh();
-  plant.onchange = () => void refresh();
+  for (const input of [status, plant, algorithm]) input.onchange = () => (remember(), void refresh());
+  experiment.onchange = () => (remember(), void refresh());
+  search.oninput = () => (remember(), place());
+  columns.onchange = () => (remember(), void refresh());
+  compareButton.onclick = () => (location.hash = `#/compare?ids=${selected().join(",")}`);
   await refresh();
   const timer = setInterval(() => void refresh(), 1500);
   return () => clearInterval(timer);
