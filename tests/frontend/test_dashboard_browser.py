@@ -547,11 +547,11 @@ def test_the_run_table_sorts_searches_keeps_its_state_in_the_url_and_compares(pa
     mine = [i for i in order if i in ids]
     assert mine == sorted(ids, key=lambda i: -best[i])
     assert "sort=best" in page.evaluate("location.hash")
-    page.fill("#search", "alpha=0.3")
+    page.fill("#search", "alpha=0.3 T=80")
     expect(rows).to_have_count(1)
     expect(rows.first).to_have_attribute("data-session", str(ids[1]))
     page.reload()  # the state lives in the URL: the same table after a reload
-    expect(page.locator("#search")).to_have_value("alpha=0.3")
+    expect(page.locator("#search")).to_have_value("alpha=0.3 T=80")
     expect(page.locator("#filter-algorithm")).to_have_value("er-q-samples")
     expect(rows).to_have_count(1)
     page.fill("#search", "")
