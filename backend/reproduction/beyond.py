@@ -30,6 +30,7 @@ REPLAY: list[Variant] = [
     ("backward", "er-q-trajectories", "backward trajectories"),
     ("prioritized", "er-q-samples", "prioritized (ω 0.6, β 0.4)"),
     ("sweeping", "er-q-samples", "prioritized + predecessor sweep"),
+    ("prioritized-uncorrected", "er-q-samples", "prioritized, no importance correction (β 0)"),
 ]
 PRUNING: list[Variant] = [
     ("uniform", "er-q-samples", "no pruning (D reaches 60 000)"),

@@ -133,6 +133,15 @@ SUITES["beyond"] = Suite(
             {"order": "prioritized", "priority_sweep": True},
             quick_trajectories=3,
         ),
+        # the importance weights are normalised by the largest (the least likely sample's): with β > 0 they
+        # shrink every step, so the same prioritized draw without the correction tells the two apart
+        Plan(
+            "prioritized-uncorrected",
+            ("er-q-samples",),
+            200,
+            {"order": "prioritized", "priority_correction": 0.0},
+            quick_trajectories=3,
+        ),
         # pruning at 5k and 20k samples (D reaches 60 000 after 200 trajectories: a 60k cap never prunes)
         Plan("oldest-5k", ("er-q-samples",), 200, {**_OLDEST, "prune_cap": 5000}, quick_trajectories=3),
         Plan("oldest-20k", ("er-q-samples",), 200, {**_OLDEST, "prune_cap": 20000}, quick_trajectories=3),
