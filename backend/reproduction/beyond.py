@@ -62,6 +62,27 @@ SARSA: list[Variant] = [
 ]
 
 
+NOTES = {
+    "order": (
+        "Why: Schaul et al.'s importance weights (p_min / p_s)^β are normalised by the largest, that of the "
+        "sample whose |δ| is smallest, so with β = 0.4 a typical update takes a fraction of the step α that "
+        "uniform replay takes: prioritized replay with the correction learns later. Without the correction "
+        "(β = 0) it learns as uniform replay does — drawing by |δ| neither helps nor hurts on this task — "
+        "and the predecessor sweep changes nothing measurable. Backward replay reorders the same updates "
+        "within a stage; after the first stages a trajectory's values are already consistent, so the order "
+        "makes no measurable difference either."
+    ),
+    "pruning": (
+        "Why: a cap keeps the newest samples raw, and those come from the recent, greedier policies (ε is "
+        "about 0.1 by the end), which visit little of the state space; the regions the evaluation starts from "
+        "lose their samples (dropped) or keep only averages of them (prototypes), and the policy there "
+        "degrades the more, the smaller the cap. Before D reaches the cap the runs equal the unpruned ones "
+        "(same seeds), which is why the 20k curves start on the baseline."
+    ),
+}
+"""What the measurements suggest, by section (under its verdicts; a hypothesis, labelled as one)."""
+
+
 @dataclass(frozen=True)
 class Row:
     """One variant's measurements."""
