@@ -303,7 +303,7 @@ def write_beyond(suite: Suite, results: dict[str, Any], *, out_dir: Path, comman
     lines = [
         f"# {suite.title}",
         "",
-        f"Written by `{command}` ({results['runs']} runs per variant, "
+        f"Written by `{command}` (the runs per variant are in each table's `runs` column, "
         f"{results['wall_seconds'] / 60:.1f} min on {os.cpu_count()} cores, {platform.machine()}"
         + (", **quick: too few runs and trajectories to read anything from**" if results["quick"] else "")
         + "). Every variant ran through the lab's REST API as an experiment of the same seeds; the raw "
