@@ -510,7 +510,7 @@ class Repository:
     def paused_by(self, causes: tuple[str, ...]) -> list[SessionRecord]:
         """Paused sessions whose pause has one of these causes (indexed)."""
         rows = self._read(
-            f"SELECT {_SESSION_COLUMNS}, 0, 0, NULL, NULL FROM sessions WHERE status = 'paused' AND paused_by IN "
+            f"SELECT {_SESSION_COLUMNS}, 0, 0, NULL, NULL, NULL FROM sessions WHERE status = 'paused' AND paused_by IN "
             f"({', '.join('?' * len(causes))}) ORDER BY id",
             causes,
         )
