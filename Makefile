@@ -15,13 +15,14 @@ PYTEST_ARGS ?=
 TOXIPROXY_VERSION := v2.11.0
 TOXIPROXY := $(TOOLS)/go/bin/server
 
-.PHONY: help install frontend browser toxiproxy lint typecheck test run bench clean
+.PHONY: help install frontend browser toxiproxy lint typecheck test screenshots run bench clean
 
 help:
 	@echo "make run      set up and start the lab on http://127.0.0.1:8000"
 	@echo "make test     set up and run lint, type check and the whole test suite"
 	@echo "make install  the Python environment alone (.venv from uv.lock)"
 	@echo "make bench    run the benchmarks"
+	@echo "make screenshots  the README's screenshots (docs/screenshots) from the browser tests at 1440 px"
 
 $(UV):
 	python3 -m venv $(TOOLS)
@@ -65,6 +66,10 @@ typecheck: install frontend
 
 test: install frontend browser toxiproxy lint typecheck
 	$(VENV)/bin/pytest $(PYTEST_ARGS)
+
+# the README's screenshots (docs/screenshots), taken by the browser tests at 1440 px
+screenshots: install frontend browser toxiproxy
+	ERLAB_SCREENSHOTS=docs/screenshots $(VENV)/bin/pytest -m browser tests/frontend
 
 run: install frontend
 	$(VENV)/bin/erlab serve

@@ -16,5 +16,7 @@ def jpeg_bytes(frame: np.ndarray, quality: int = 80) -> bytes:
     return buf.getvalue()
 
 
-def jpeg_base64(frame: np.ndarray) -> str:
-    return base64.b64encode(jpeg_bytes(frame)).decode("ascii")
+def jpeg_base64(frame: np.ndarray | bytes) -> str:
+    """A frame as base64 JPEG text: a rendered frame is encoded, a rig's JPEG is passed on as it came."""
+    jpeg = frame if isinstance(frame, bytes) else jpeg_bytes(frame)
+    return base64.b64encode(jpeg).decode("ascii")

@@ -113,9 +113,12 @@ def _centroid(frame: np.ndarray, threshold: float) -> tuple[float, float, float]
     return su / total, sv / total, total
 
 
-def detect_ball(frame: np.ndarray, camera: Camera, threshold: float = 30.0) -> tuple[float, float] | None:
-    """Ball bearing θ_b (rad, positive to the right) and pixel column from a frame, or None if not seen."""
-    u, _v, mass = _centroid(frame, threshold)
+def detect_ball(
+    frame: np.ndarray, camera: Camera, threshold: float = 30.0
+) -> tuple[float, float, float] | None:
+    """Ball bearing θ_b (rad, positive to the right) and the detected centroid's pixel column and row in the
+    frame, or None if not seen."""
+    u, v, mass = _centroid(frame, threshold)
     if mass <= 0.0:
         return None
-    return math.atan((u - camera.width / 2) / camera.focal_px), u
+    return math.atan((u - camera.width / 2) / camera.focal_px), u, v

@@ -26,7 +26,8 @@ robot-soccer scale; all of it is a constructor parameter:
 | camera           | 160×120, 90°   |        | pinhole, 7 cm above the field, 10 ms exposure blur   |
 
 Ball angle θ_b is **measured from the rendered frame** (``plants._camera.detect_ball``); where the ball is
-not in view the last measurement is held and ``info["ball_visible"]`` is False.
+not in view the last measurement is held and ``info["ball_visible"]`` is False; ``info["ball_pixel"]`` is
+where in the frame the detector found it (fractions of width and height), None when not seen.
 
 ## Observation (reduced state)
 | index | name    | unit | range        | bound     |
@@ -217,6 +218,7 @@ class GoalkeeperEnv(PlantEnv):
         self._ball = np.zeros(4)
         self._theta_b = 0.0
         self._visible = True
+        self._ball_pixel: tuple[float, float] | None = None
         self._frame = np.zeros((self.camera.height, self.camera.width, 3), dtype=np.uint8)
         self._outcome: str | None = None
 
@@ -261,6 +263,7 @@ class GoalkeeperEnv(PlantEnv):
         obs, info = super().reset(seed=seed, options=options)
         info["frame"] = self._frame
         info["ball_visible"] = self._visible
+        info["ball_pixel"] = self._ball_pixel
         return obs, info
 
     def _initial_state(self, state: FloatArray | None) -> FloatArray:
@@ -315,6 +318,10 @@ class GoalkeeperEnv(PlantEnv):
         self._frame = self._render_frame()
         seen = detect_ball(self._frame, self.camera)
         self._visible = seen is not None
+        # where in the frame the detector found the ball, as fractions of its width and height
+        self._ball_pixel = (
+            None if seen is None else (seen[1] / self.camera.width, seen[2] / self.camera.height)
+        )
         if seen is not None:
             self._theta_b = seen[0]
         return np.array([self._theta_b, self._arm[0]])
@@ -341,6 +348,7 @@ class GoalkeeperEnv(PlantEnv):
             "outcome": self._outcome,
             "frame": self._frame,
             "ball_visible": self._visible,
+            "ball_pixel": self._ball_pixel,
             "true_theta_b": self.true_ball_angle(),
         }
 

@@ -153,6 +153,11 @@ class RemotePlant(Plant):
         self._received_at = 0.0
         self._error: RigError | None = None
         self._sub = session.declare_subscriber(self.keys["state"], self._on_state)
+        # the rig's camera (a goalkeeper's): the newest JPEG, shown by the dashboard; not a control input
+        self._frame: bytes | None = None
+        self._camera = (
+            session.declare_subscriber(self.keys["camera"], self._on_camera) if self.spec.has_camera else None
+        )
         self._pub = session.declare_publisher(self.keys["action"])
         # A client's publisher drops its puts until the router has told it of a matching subscriber: wait for
         # the rig's, or the first actions of a trial would be lost and its watchdog fire.
@@ -193,6 +198,11 @@ class RemotePlant(Plant):
                 raise RigError(f"rig {self.rig_id}: malformed reply {answer!r}")
             return answer
         raise RigOffline(f"rig {self.rig_id} offline (no reply to {payload.get('cmd')})")
+
+    def _on_camera(self, sample: zenoh.Sample) -> None:
+        with contextlib.suppress(p.ProtocolError):  # a malformed frame is dropped: the camera only informs
+            _k, _t, jpeg = p.decode_camera(sample.payload.to_bytes())
+            self._frame = jpeg
 
     def _on_state(self, sample: zenoh.Sample) -> None:
         now = time.monotonic()
@@ -337,6 +347,10 @@ class RemotePlant(Plant):
         reward = float(self.spec.reward(x, applied))
         terminated = bool(msg.flags & p.FLAG_TRIAL_ENDED)
         info: dict[str, Any] = {"outcome": msg.outcome, "flags": msg.flags, "k": msg.k}
+        frame, self._frame = self._frame, None
+        if frame is not None:
+            info["frame_jpeg"] = frame
+            info["ball_visible"] = bool(msg.flags & p.FLAG_BALL_VISIBLE)
         if msg.applied is not None:
             info["applied"] = msg.applied.copy()
         fault = self._safe_reason(msg)
@@ -400,6 +414,8 @@ class RemotePlant(Plant):
     def close(self) -> None:
         self._sub.undeclare()
         self._pub.undeclare()
+        if self._camera is not None:
+            self._camera.undeclare()
 
 
 def _delta(now: Any, then: Any) -> int | None:

@@ -41,9 +41,16 @@ def policy_map(
     return {
         "dims": list(dims),
         "names": [spec.state_names[d] for d in dims],
+        "units": [spec.state_units[d] for d in dims],
+        "fixed": base.tolist(),
         "x": axes[0].tolist(),
         "y": axes[1].tolist(),
         "action": actions[:, 0].reshape(resolution, resolution).tolist(),
+        # every action component (the manipulator has two torques), with the discrete set they come from
+        "actions": [actions[:, c].reshape(resolution, resolution).tolist() for c in range(spec.action_dim)],
+        "action_names": list(spec.action_names),
+        "action_units": list(spec.action_units),
+        "action_set": spec.actions.tolist(),
         "action_index": idx.reshape(resolution, resolution).tolist(),
         "q_max": q_max.reshape(resolution, resolution).tolist(),
     }

@@ -215,8 +215,11 @@ class StateFeed:
             "r": r,
             "t": time.time(),
         }
-        frame = info.get("frame")
+        # a simulator's rendered frame, or a rig's JPEG as it sent it
+        frame = info.get("frame_jpeg", info.get("frame"))
         if frame is not None:
             message["frame_jpeg"] = jpeg_base64(frame)
             message["ball_visible"] = bool(info.get("ball_visible", False))
+            if info.get("ball_pixel") is not None:
+                message["ball_pixel"] = list(info["ball_pixel"])
         self.events.put(("state", self.session_id, message))

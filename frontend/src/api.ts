@@ -121,9 +121,18 @@ export interface PolicyMap {
   l: number;
   dims: number[];
   names: string[];
+  units: string[];
+  /** The state the other dimensions are held at. */
+  fixed: number[];
   x: number[];
   y: number[];
   action: number[][];
+  /** Every action component's grid (the manipulator has two torques). */
+  actions: number[][][];
+  action_names: string[];
+  action_units: string[];
+  /** The discrete action set, one row per action. */
+  action_set: number[][];
   action_index: number[][];
   q_max: number[][];
 }
@@ -310,8 +319,12 @@ export const api = {
   control: (id: number, action: ControlAction) => request<Session>("POST", `/api/sessions/${id}/${action}`),
   deleteSession: (id: number) => request<void>("DELETE", `/api/sessions/${id}`),
   curve: (id: number, since = -1) => request<CurvePoint[]>("GET", `/api/sessions/${id}/curve?since=${since}`),
-  policy: (id: number, resolution = 60) =>
-    request<PolicyMap>("GET", `/api/sessions/${id}/policy?resolution=${resolution}`),
+  policy: (id: number, resolution = 60, dims: [number, number] = [0, 1], fixed: number[] | null = null) =>
+    request<PolicyMap>(
+      "GET",
+      `/api/sessions/${id}/policy?resolution=${resolution}&dims=${dims.join(",")}` +
+        (fixed ? `&fixed=${fixed.join(",")}` : ""),
+    ),
   trajectory: (id: number, l: number) => request<TrajectoryData>("GET", `/api/sessions/${id}/trajectories/${l}`),
   trajectoryList: (id: number) => request<TrajectorySummary[]>("GET", `/api/sessions/${id}/trajectories`),
   samples: (id: number, offset: number, limit: number) =>
@@ -334,7 +347,7 @@ export const api = {
   rigSafe: (id: string) => request<RigSafe>("POST", `/api/rigs/${encodeURIComponent(id)}/safe`),
   view: (
     id: number,
-    body: { what: "trajectory" | "rollout" | "live"; l?: number; state?: number[]; seconds?: number },
+    body: { what: "trajectory" | "rollout" | "live" | "scene"; l?: number; state?: number[]; seconds?: number },
   ) => request<Record<string, unknown>>("POST", `/api/sessions/${id}/view`, body),
   sweeps: () => request<Sweep[]>("GET", "/api/sweeps?limit=100"),
   sweep: (id: number, metric?: SweepMetric) =>
@@ -371,4 +384,7 @@ export type StreamMessage =
       u: number[];
       frame_jpeg?: string;
       ball_visible?: boolean;
+      /** Where the detector found the ball, as fractions of the frame's width and height (simulator only:
+       * a rig reports the bearing θ_b, not the pixel). */
+      ball_pixel?: [number, number];
     };

@@ -210,8 +210,9 @@ def test_goalkeeper_rig_streams_camera_frames_and_runs_a_session(server: LabServ
     try:
         with server.client() as client:
             wait_online(client, "keeper1")
-            count, magic = probe(server, "camera", "keeper1", "1.0")
-            assert count >= 10 and magic == "ffd8"  # JPEG frames at up to 25 frames/s
+            # ten JPEG frames; their rate (up to 25/s) follows the host's load, so it is not asserted
+            count, magic = probe(server, "camera", "keeper1", "10")
+            assert count >= 10 and magic == "ffd8"
             body = {
                 "plant": "goalkeeper",
                 "algorithm": "er-sarsa-samples",

@@ -53,7 +53,11 @@ def test_every_route_the_client_calls_exists() -> None:
     schema = create_app(Settings(zenoh_enabled=False)).openapi()
     paths = set(schema["paths"])
     templates = [p.replace("${action}", "start") for p in re.findall(r"`(/api/[^`?]*)", API_TS)]
-    called = set(re.findall(r'"(/api/[^"?`$]*)', API_TS)) | {re.sub(r"\$\{[^}]+\}", "{x}", p) for p in templates}
+    called = set(re.findall(r'"(/api/[^"?`$]*)', API_TS)) | {
+        re.sub(r"\$\{[^}]+\}", "{x}", p) for p in templates
+    }
     normalized = {re.sub(r"\{[^}]+\}", "{x}", p) for p in paths}
     for path in called:
-        assert re.sub(r"\{[^}]+\}", "{x}", path) in normalized, f"api.ts calls {path}, which the service does not serve"
+        assert re.sub(r"\{[^}]+\}", "{x}", path) in normalized, (
+            f"api.ts calls {path}, which the service does not serve"
+        )

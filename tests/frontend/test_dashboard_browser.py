@@ -4,66 +4,16 @@ from __future__ import annotations
 
 import re
 import time
-from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-from playwright.sync_api import Browser, Page, expect, sync_playwright
+from playwright.sync_api import Browser, Page, expect
 
-from tests.polling import poll_until, wait_status, wait_trajectories
 from tests.conftest import REPO, LabServer, start_server, stop_server
+from tests.frontend.browser_support import shot
+from tests.polling import poll_until, wait_status, wait_trajectories
 
-CHROMIUM = "/usr/bin/chromium"
-FLAGS = [
-    "--headless",
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-    "--disable-quic",
-    "--no-first-run",
-]
-ARTIFACTS = REPO / "test-artifacts"
 pytestmark = pytest.mark.browser
-
-
-@pytest.fixture(scope="module")
-def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LabServer]:
-    srv = start_server(tmp_path_factory.mktemp("ui"))
-    yield srv
-    stop_server(srv)
-
-
-@pytest.fixture(scope="module")
-def browser() -> Iterator[Browser]:
-    assert Path(CHROMIUM).exists(), "run `make test`: it installs Debian's chromium"
-    with sync_playwright() as p:
-        b = p.chromium.launch(executable_path=CHROMIUM, args=FLAGS)
-        yield b
-        b.close()
-
-
-@pytest.fixture
-def page(browser: Browser, server: LabServer) -> Iterator[Page]:
-    context = browser.new_context(viewport={"width": 1280, "height": 1000})
-    pg = context.new_page()
-    errors: list[str] = []
-    pg.on("console", lambda msg: errors.append(msg.text) if msg.type == "error" else None)
-    pg.on("pageerror", lambda exc: errors.append(str(exc)))
-    pg.goto(f"{server.url}/?token={server.token}")  # the login URL sets the cookie
-    expect(pg.locator("#status[data-state='ok']")).to_be_visible(timeout=15_000)
-    yield pg
-    # a test that provokes an error answer on purpose lists its status in ALLOWED_STATUS
-    allowed = getattr(pg, "allowed_status", set())
-    unexpected = [e for e in errors if not any(f"status of {code}" in e for code in allowed)]
-    assert unexpected == [], unexpected
-    context.close()
-
-
-def shot(page: Page, name: str) -> None:
-    ARTIFACTS.mkdir(exist_ok=True)
-    page.screenshot(path=str(ARTIFACTS / f"{name}.png"), full_page=True)
 
 
 def test_create_a_session_from_the_form_and_watch_it_learn(page: Page, server: LabServer) -> None:
@@ -86,7 +36,12 @@ def test_create_a_session_from_the_form_and_watch_it_learn(page: Page, server: L
 
 def test_the_policy_map_changes_as_learning_goes_on(page: Page, server: LabServer) -> None:
     client = server.client()
-    body = {"plant": "pendulum", "algorithm": "er-q-trajectories", "trajectories": 100, "params": {"eval_every": 10}}
+    body = {
+        "plant": "pendulum",
+        "algorithm": "er-q-trajectories",
+        "trajectories": 100,
+        "params": {"eval_every": 10},
+    }
     sid = client.post("/api/sessions", json=body).json()["id"]
     page.goto(f"{server.url}/#/session/{sid}")
     page.click("button[data-action=start]")
@@ -95,7 +50,9 @@ def test_the_policy_map_changes_as_learning_goes_on(page: Page, server: LabServe
     client.post(f"/api/sessions/{sid}/pause")
     expect(page.locator("#session-status")).to_have_text("paused", timeout=60_000)
     canvas = page.locator("#policy-map")
-    page.wait_for_function("() => document.querySelector('#policy-map').dataset.l !== undefined", timeout=60_000)
+    page.wait_for_function(
+        "() => document.querySelector('#policy-map')?.dataset.l !== undefined", timeout=60_000
+    )
     early_l = int(canvas.get_attribute("data-l") or 0)
     early = canvas.get_attribute("data-signature")
     assert early_l < 100
@@ -129,7 +86,15 @@ def test_a_validation_error_shows_at_its_field(page: Page, server: LabServer) ->
 
 def test_pause_and_resume_from_the_session_page(page: Page, server: LabServer) -> None:
     with server.client() as client:
-        sid = client.post("/api/sessions", json={"plant": "pendulum", "algorithm": "er-q-samples", "trajectories": 80, "params": {"eval_every": 5}}).json()["id"]
+        sid = client.post(
+            "/api/sessions",
+            json={
+                "plant": "pendulum",
+                "algorithm": "er-q-samples",
+                "trajectories": 80,
+                "params": {"eval_every": 5},
+            },
+        ).json()["id"]
     page.goto(f"{server.url}/#/session/{sid}")
     page.click("button[data-action=start]")
     expect(page.locator("#session-status")).to_have_text("running", timeout=60_000)
@@ -153,8 +118,13 @@ def test_pause_and_resume_from_the_session_page(page: Page, server: LabServer) -
 
 def test_the_sessions_table_lists_filters_and_controls(page: Page, server: LabServer) -> None:
     with server.client() as client:
-        a = client.post("/api/sessions", json={"plant": "manipulator", "algorithm": "er-sarsa-trajectories", "trajectories": 3}).json()["id"]
-        b = client.post("/api/sessions", json={"plant": "goalkeeper", "algorithm": "er-sarsa-samples", "trajectories": 3}).json()["id"]
+        a = client.post(
+            "/api/sessions",
+            json={"plant": "manipulator", "algorithm": "er-sarsa-trajectories", "trajectories": 3},
+        ).json()["id"]
+        b = client.post(
+            "/api/sessions", json={"plant": "goalkeeper", "algorithm": "er-sarsa-samples", "trajectories": 3}
+        ).json()["id"]
         client.post(f"/api/sessions/{b}/stop")
     page.goto(f"{server.url}/#/sessions")
     expect(page.locator(f"#sessions tr[data-session='{a}']")).to_contain_text("manipulator", timeout=10_000)
@@ -166,7 +136,11 @@ def test_the_sessions_table_lists_filters_and_controls(page: Page, server: LabSe
     row = page.locator(f"#sessions tr[data-session='{a}']")
     # the buttons are the server's list of what the status allows (the same list drives the session page)
     expect(row.locator("button")).to_have_count(3, timeout=10_000)
-    assert [row.locator("button").nth(i).get_attribute("data-action") for i in range(3)] == ["start", "stop", "delete"]
+    assert [row.locator("button").nth(i).get_attribute("data-action") for i in range(3)] == [
+        "start",
+        "stop",
+        "delete",
+    ]
     row.evaluate("tr => { tr.dataset.marked = 'yes'; }")  # a node rebuilt by a refresh would lose this
     row.locator("button[data-action=start]").click()
     expect(row).to_have_attribute("data-status", "finished", timeout=120_000)
@@ -176,14 +150,23 @@ def test_the_sessions_table_lists_filters_and_controls(page: Page, server: LabSe
     shot(page, "sessions")
     page.goto(f"{server.url}/#/session/{a}")
     expect(page.locator("#session-status")).to_have_text("finished", timeout=10_000)
-    expect(page.locator("#session-controls button")).to_have_count(0)  # nothing to start, pause or stop any more
+    expect(page.locator("#session-controls button")).to_have_count(
+        0
+    )  # nothing to start, pause or stop any more
 
 
 def test_an_experiment_page_shows_a_band_per_algorithm(page: Page, server: LabServer) -> None:
     with server.client() as client:
         exp = client.post(
             "/api/experiments",
-            json={"name": "ui", "plant": "pendulum", "algorithms": ["er-q-samples", "er-sarsa-samples"], "runs": 2, "trajectories": 6, "params": {"eval_every": 2}},
+            json={
+                "name": "ui",
+                "plant": "pendulum",
+                "algorithms": ["er-q-samples", "er-sarsa-samples"],
+                "runs": 2,
+                "trajectories": 6,
+                "params": {"eval_every": 2},
+            },
         ).json()
     page.goto(f"{server.url}/#/experiment/{exp['id']}")
     expect(page.locator("#experiment-status")).to_have_text("4/4 sessions done", timeout=180_000)
@@ -195,11 +178,15 @@ def test_an_experiment_page_shows_a_band_per_algorithm(page: Page, server: LabSe
 
 def test_the_goalkeeper_camera_updates_during_shots(page: Page, server: LabServer) -> None:
     with server.client() as client:
-        sid = client.post("/api/sessions", json={"plant": "goalkeeper", "algorithm": "er-sarsa-samples", "trajectories": 40}).json()["id"]
+        sid = client.post(
+            "/api/sessions", json={"plant": "goalkeeper", "algorithm": "er-sarsa-samples", "trajectories": 40}
+        ).json()["id"]
     page.goto(f"{server.url}/#/session/{sid}")
     page.click("button[data-action=start]")
     camera = page.locator("#camera")
-    page.wait_for_function("() => Number(document.querySelector('#camera').dataset.frames || 0) >= 3", timeout=120_000)
+    page.wait_for_function(
+        "() => Number(document.querySelector('#camera').dataset.frames || 0) >= 3", timeout=120_000
+    )
     assert (camera.get_attribute("src") or "").startswith("data:image/jpeg;base64,")
     expect(page.locator("#exploration")).to_contain_text("temperature")  # a softmax session: its temperature
     shot(page, "goalkeeper")
@@ -208,21 +195,32 @@ def test_the_goalkeeper_camera_updates_during_shots(page: Page, server: LabServe
 
 def test_the_3d_view_connects_and_replays(page: Page, server: LabServer) -> None:
     with server.client() as client:
-        sid = client.post("/api/sessions", json={"plant": "pendulum", "algorithm": "er-q-samples", "trajectories": 4}).json()["id"]
+        sid = client.post(
+            "/api/sessions", json={"plant": "pendulum", "algorithm": "er-q-samples", "trajectories": 4}
+        ).json()["id"]
         client.post(f"/api/sessions/{sid}/start")
     page.goto(f"{server.url}/#/session/{sid}")
     expect(page.locator("#session-status")).to_have_text("finished", timeout=120_000)
     expect(page.locator("#view-live")).to_be_disabled()  # nothing runs: nothing to follow (issue 19, point 9)
     page.locator("#viewer").scroll_into_view_if_needed()  # Chromium loads an iframe once it is in view
     with server.client() as client:
-        poll_until(lambda: client.get("/api/viewer").json()["clients"] >= 1, 60, "the embedded viser page connected", 0.25)
+        poll_until(
+            lambda: client.get("/api/viewer").json()["clients"] >= 1,
+            60,
+            "the embedded viser page connected",
+            0.25,
+        )
     page.click("#view-trajectory")
     expect(page.locator("#viewer-note")).to_have_attribute("data-playing", "trajectory", timeout=10_000)
     page.click("#view-rollout")
     expect(page.locator("#viewer-note")).to_have_attribute("data-playing", "rollout", timeout=10_000)
     with server.client() as client:
         info = client.get("/api/viewer").json()
-    assert info["plant"] == "pendulum" and info["playing"]["what"] == "rollout" and info["playing"]["frames"] > 10
+    assert (
+        info["plant"] == "pendulum"
+        and info["playing"]["what"] == "rollout"
+        and info["playing"]["frames"] > 10
+    )
     page.wait_for_timeout(1500)
     shot(page, "viewer")
 
@@ -232,9 +230,13 @@ def test_a_curve_of_ten_thousand_points_loads_quickly(browser: Browser, tmp_path
 
     # a stored session with 10 000 evaluation points, written before its server starts
     with Repository(tmp_path / "erlab.db") as repo:
-        sid = repo.create_session(plant="pendulum", algorithm="er-q-samples", config={"trajectories": 10_000}, seed=0)
+        sid = repo.create_session(
+            plant="pendulum", algorithm="er-q-samples", config={"trajectories": 10_000}, seed=0
+        )
         for l in range(0, 10_000):
-            repo.add_evaluation(sid, l=l, interaction_time=1.5 * l, average_return=-3000 + 0.15 * l, returns=[0.0])
+            repo.add_evaluation(
+                sid, l=l, interaction_time=1.5 * l, average_return=-3000 + 0.15 * l, returns=[0.0]
+            )
         repo.set_status(sid, "paused")
     srv = start_server(tmp_path)
     context = browser.new_context()
@@ -264,7 +266,15 @@ def test_the_page_reconnects_after_a_server_restart(browser: Browser, tmp_path: 
     pg = context.new_page()
     try:
         with srv.client() as client:
-            sid = client.post("/api/sessions", json={"plant": "pendulum", "algorithm": "er-q-samples", "trajectories": 40, "params": {"eval_every": 2}}).json()["id"]
+            sid = client.post(
+                "/api/sessions",
+                json={
+                    "plant": "pendulum",
+                    "algorithm": "er-q-samples",
+                    "trajectories": 40,
+                    "params": {"eval_every": 2},
+                },
+            ).json()["id"]
         pg.goto(f"{srv.url}/?token={srv.token}")
         pg.goto(f"{srv.url}/#/session/{sid}")
         expect(pg.locator("#link-state")).to_have_text("live", timeout=15_000)
@@ -275,7 +285,9 @@ def test_the_page_reconnects_after_a_server_restart(browser: Browser, tmp_path: 
         with srv.client() as client:
             client.post(f"/api/sessions/{sid}/start")
         expect(pg.locator("#session-status")).to_have_text("finished", timeout=120_000)
-        expect(pg.locator("#curve")).to_have_attribute("data-points", "21", timeout=20_000)  # no reload, no duplicates
+        expect(pg.locator("#curve")).to_have_attribute(
+            "data-points", "21", timeout=20_000
+        )  # no reload, no duplicates
     finally:
         context.close()
         stop_server(srv)
@@ -285,7 +297,14 @@ def test_per_run_lines_and_the_experiment_csv(page: Page, server: LabServer) -> 
     with server.client() as client:
         exp = client.post(
             "/api/experiments",
-            json={"name": "runs", "plant": "pendulum", "algorithms": ["er-q-samples"], "runs": 3, "trajectories": 4, "params": {"eval_every": 2}},
+            json={
+                "name": "runs",
+                "plant": "pendulum",
+                "algorithms": ["er-q-samples"],
+                "runs": 3,
+                "trajectories": 4,
+                "params": {"eval_every": 2},
+            },
         ).json()
     page.goto(f"{server.url}/#/experiment/{exp['id']}")
     expect(page.locator("#experiment-status")).to_have_text("3/3 sessions done", timeout=180_000)
@@ -307,7 +326,13 @@ def test_a_session_page_shows_what_it_runs_with(page: Page, server: LabServer) -
     """Seed, source and every resolved setting beside the paper's default, the changed ones marked; the
     sessions list has the seed (issue 19, point 2)."""
     with server.client() as client:
-        body = {"plant": "pendulum", "algorithm": "er-q-samples", "seed": 7, "trajectories": 2, "params": {"alpha": 0.3, "N": 4}}
+        body = {
+            "plant": "pendulum",
+            "algorithm": "er-q-samples",
+            "seed": 7,
+            "trajectories": 2,
+            "params": {"alpha": 0.3, "N": 4},
+        }
         sid = client.post("/api/sessions", json=body).json()["id"]
     page.goto(f"{server.url}/#/session/{sid}")
     expect(page.locator("h2")).to_contain_text("(simulated), seed 7")
@@ -323,7 +348,13 @@ def test_a_session_page_shows_what_it_runs_with(page: Page, server: LabServer) -
 
 def test_twenty_sessions_keep_the_sessions_page_responsive(page: Page, server: LabServer) -> None:
     with server.client() as client:
-        ids = [client.post("/api/sessions", json={"plant": "pendulum", "algorithm": "er-q-samples", "trajectories": 400, "seed": s}).json()["id"] for s in range(20)]
+        ids = [
+            client.post(
+                "/api/sessions",
+                json={"plant": "pendulum", "algorithm": "er-q-samples", "trajectories": 400, "seed": s},
+            ).json()["id"]
+            for s in range(20)
+        ]
         for sid in ids:
             client.post(f"/api/sessions/{sid}/start")
     try:
@@ -341,22 +372,49 @@ def test_twenty_sessions_keep_the_sessions_page_responsive(page: Page, server: L
                 wait_status(client, sid, ("stopped", "finished"), timeout=60)
 
 
-def test_a_rig_in_the_form_timing_on_the_page_and_the_3d_view_following_it(page: Page, server: LabServer) -> None:
+def test_a_rig_in_the_form_timing_on_the_page_and_the_3d_view_following_it(
+    page: Page, server: LabServer
+) -> None:
     import subprocess
     import sys
 
     rig = subprocess.Popen(
-        [sys.executable, "-m", "backend.cli", "rig", "serve", "--plant", "pendulum", "--id", "uirig", "--connect", f"tcp/127.0.0.1:{server.zenoh_port}"],
+        [
+            sys.executable,
+            "-m",
+            "backend.cli",
+            "rig",
+            "serve",
+            "--plant",
+            "pendulum",
+            "--id",
+            "uirig",
+            "--connect",
+            f"tcp/127.0.0.1:{server.zenoh_port}",
+        ],
         cwd=REPO,
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
     )
     try:
         with server.client() as client:
-            poll_until(lambda: any(p.get("rig") == "uirig" for p in client.get("/api/plants").json()), 30, "rig uirig listed", 0.2)
+            poll_until(
+                lambda: any(p.get("rig") == "uirig" for p in client.get("/api/plants").json()),
+                30,
+                "rig uirig listed",
+                0.2,
+            )
             page.goto(f"{server.url}/#/new")
-            expect(page.locator("select[name=plant] option[value='rig:uirig:pendulum']")).to_have_count(1, timeout=10_000)
-            body = {"plant": "pendulum", "algorithm": "er-q-samples", "trajectories": 6, "params": {"T": 200, "eval_every": 100}, "source": {"rig": "uirig", "teleport": True}}
+            expect(page.locator("select[name=plant] option[value='rig:uirig:pendulum']")).to_have_count(
+                1, timeout=10_000
+            )
+            body = {
+                "plant": "pendulum",
+                "algorithm": "er-q-samples",
+                "trajectories": 6,
+                "params": {"T": 200, "eval_every": 100},
+                "source": {"rig": "uirig", "teleport": True},
+            }
             sid = client.post("/api/sessions", json=body).json()["id"]
             page.goto(f"{server.url}/#/session/{sid}")
             page.locator("#viewer").scroll_into_view_if_needed()
@@ -364,12 +422,19 @@ def test_a_rig_in_the_form_timing_on_the_page_and_the_3d_view_following_it(page:
             expect(page.locator("#session-status")).to_have_text("running", timeout=60_000)
             page.click("#view-live")
             expect(page.locator("#missed-deadlines")).to_be_visible(timeout=60_000)
-            poll_until(lambda: client.get("/api/viewer").json()["playing"].get("frames", 0) >= 5, 30, "poses from the live feed", 0.2)
+            poll_until(
+                lambda: client.get("/api/viewer").json()["playing"].get("frames", 0) >= 5,
+                30,
+                "poses from the live feed",
+                0.2,
+            )
             assert client.get("/api/viewer").json()["playing"]["what"] == "live"
             expect(page.locator("#session-status")).to_have_text("finished", timeout=120_000)
             # the timing of every trial, drawn: one point per trial of the six
             expect(page.locator("#timing-history")).to_have_attribute("data-trials", "6", timeout=30_000)
-            expect(page.locator("#timing-history canvas")).to_have_count(1)
+            # milliseconds and counts in panels of their own, each axis in its unit (issue 19, point 8)
+            expect(page.locator("#timing-latency")).to_have_attribute("data-axes", "ms")
+            expect(page.locator("#timing-counts")).to_have_attribute("data-axes", "samples")
             # no simulator near-optimal line over a rig's curve, and a word on why (issue 19, point 8)
             expect(page.locator("#reference-note")).to_contain_text("its own start states")
             assert "near-optimal" not in page.locator("#curve .u-legend").inner_text()
@@ -384,7 +449,20 @@ def test_the_rigs_page_lists_rigs_and_its_stop_button_stops_one(page: Page, serv
     import sys
 
     rig = subprocess.Popen(
-        [sys.executable, "-m", "backend.cli", "rig", "serve", "--plant", "pendulum", "--id", "uirig2", "--no-teleport", "--connect", f"tcp/127.0.0.1:{server.zenoh_port}"],
+        [
+            sys.executable,
+            "-m",
+            "backend.cli",
+            "rig",
+            "serve",
+            "--plant",
+            "pendulum",
+            "--id",
+            "uirig2",
+            "--no-teleport",
+            "--connect",
+            f"tcp/127.0.0.1:{server.zenoh_port}",
+        ],
         cwd=REPO,
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
@@ -397,7 +475,13 @@ def test_the_rigs_page_lists_rigs_and_its_stop_button_stops_one(page: Page, serv
         expect(row.locator("td.teleport")).to_have_text("no")
         expect(row.locator("td.flags")).to_contain_text("safe", timeout=10_000)
         with server.client() as client:
-            body = {"plant": "pendulum", "algorithm": "er-q-samples", "trajectories": 30, "params": {"T": 300, "eval_every": 100}, "source": {"rig": "uirig2"}}
+            body = {
+                "plant": "pendulum",
+                "algorithm": "er-q-samples",
+                "trajectories": 30,
+                "params": {"T": 300, "eval_every": 100},
+                "source": {"rig": "uirig2"},
+            }
             sid = client.post("/api/sessions", json=body).json()["id"]
             client.post(f"/api/sessions/{sid}/start")
             expect(row.locator("td.session")).to_have_text(f"#{sid}", timeout=60_000)
@@ -419,12 +503,28 @@ def test_no_page_has_a_critical_or_serious_accessibility_violation(page: Page, s
     """axe-core (from npm, run inside the page) on every page of the dashboard: labels for every input and
     select, contrast, table headers, names for controls."""
     with server.client() as client:
-        sid = client.post("/api/sessions", json={"plant": "pendulum", "algorithm": "er-q-samples", "trajectories": 4}).json()["id"]
+        sid = client.post(
+            "/api/sessions", json={"plant": "pendulum", "algorithm": "er-q-samples", "trajectories": 4}
+        ).json()["id"]
         client.post(f"/api/sessions/{sid}/start")
         wait_status(client, sid, ("finished",), timeout=120)
-        body = {"name": "a11y", "plant": "pendulum", "algorithms": ["er-q-samples"], "runs": 1, "trajectories": 2}
+        body = {
+            "name": "a11y",
+            "plant": "pendulum",
+            "algorithms": ["er-q-samples"],
+            "runs": 1,
+            "trajectories": 2,
+        }
         eid = client.post("/api/experiments", json=body).json()["id"]
-        sweep = {"name": "a11y", "plant": "pendulum", "algorithm": "er-q-samples", "space": {"alpha": [0.1, 0.2], "N": [1, 2]}, "runs": 1, "trajectories": 1, "params": {"T": 20}}
+        sweep = {
+            "name": "a11y",
+            "plant": "pendulum",
+            "algorithm": "er-q-samples",
+            "space": {"alpha": [0.1, 0.2], "N": [1, 2]},
+            "runs": 1,
+            "trajectories": 1,
+            "params": {"T": 20},
+        }
         swid = client.post("/api/sweeps", json=sweep).json()["id"]
     found = {}
     for route, ready in (
@@ -491,7 +591,13 @@ def test_a_sweep_page_ranks_its_points_and_maps_them(page: Page, server: LabServ
 def test_experiments_are_listed_and_link_each_run(page: Page, server: LabServer) -> None:
     """Issue 19, point 3: an experiments list in the navigation; an experiment page links to its runs."""
     with server.client() as client:
-        body = {"name": "listed", "plant": "pendulum", "algorithms": ["er-q-samples", "er-sarsa-samples"], "runs": 2, "trajectories": 2}
+        body = {
+            "name": "listed",
+            "plant": "pendulum",
+            "algorithms": ["er-q-samples", "er-sarsa-samples"],
+            "runs": 2,
+            "trajectories": 2,
+        }
         exp = client.post("/api/experiments", json=body).json()
         listed = client.get("/api/experiments").json()
         assert listed[0]["id"] == exp["id"] and listed[0]["sessions"] == 4
@@ -510,7 +616,9 @@ def test_experiments_are_listed_and_link_each_run(page: Page, server: LabServer)
 def test_the_learning_curve_takes_the_width_of_the_screen(browser: Browser, server: LabServer) -> None:
     """Issue 19, point 7: no fixed 640 px chart; the near-optimal line names what it is measured from."""
     with server.client() as client:
-        sid = client.post("/api/sessions", json={"plant": "pendulum", "algorithm": "er-q-samples", "trajectories": 1}).json()["id"]
+        sid = client.post(
+            "/api/sessions", json={"plant": "pendulum", "algorithm": "er-q-samples", "trajectories": 1}
+        ).json()["id"]
     sizes = {}
     for width in (1024, 1920):
         context = browser.new_context(viewport={"width": width, "height": 1000})
@@ -525,22 +633,34 @@ def test_the_learning_curve_takes_the_width_of_the_screen(browser: Browser, serv
     assert sizes[1920] > 1.5 * sizes[1024] and sizes[1920] > 1200, sizes
 
 
-def test_the_run_table_sorts_searches_keeps_its_state_in_the_url_and_compares(page: Page, server: LabServer) -> None:
+def test_the_run_table_sorts_searches_keeps_its_state_in_the_url_and_compares(
+    page: Page, server: LabServer
+) -> None:
     """Issue 19: the run table (sortable, searchable, setting columns, filters in the URL) and the compare view
     (curves overlaid, what differs)."""
     with server.client() as client:
         ids = []
         for alpha in (0.05, 0.3, 0.6):
-            body = {"plant": "pendulum", "algorithm": "er-q-samples", "trajectories": 3, "params": {"alpha": alpha, "T": 80, "eval_every": 1}}
+            body = {
+                "plant": "pendulum",
+                "algorithm": "er-q-samples",
+                "trajectories": 3,
+                "params": {"alpha": alpha, "T": 80, "eval_every": 1},
+            }
             sid = client.post("/api/sessions", json=body).json()["id"]
             client.post(f"/api/sessions/{sid}/start")
             ids.append(sid)
         done = [wait_status(client, sid, ("finished",), timeout=120) for sid in ids]
     best = {s["id"]: s["progress"]["best_return"] for s in done}
-    assert all(b is not None and b >= s["progress"]["latest_return"] for b, s in zip(best.values(), done, strict=True))
+    assert all(
+        b is not None and b >= s["progress"]["latest_return"]
+        for b, s in zip(best.values(), done, strict=True)
+    )
     page.goto(f"{server.url}/#/sessions?algorithm=er-q-samples&cols=alpha")
     rows = page.locator("#sessions tbody tr[data-session]")
-    expect(page.locator(f"#sessions tr[data-session='{ids[1]}'] td.settings")).to_have_text("alpha=0.3", timeout=10_000)
+    expect(page.locator(f"#sessions tr[data-session='{ids[1]}'] td.settings")).to_have_text(
+        "alpha=0.3", timeout=10_000
+    )
     page.click("button.sort[data-sort=best]")  # best return, highest first
     expect(page.locator("#sessions")).to_have_attribute("data-sort", "best desc")
     order = [int(i) for i in rows.evaluate_all("rs => rs.map(r => r.dataset.session)")]

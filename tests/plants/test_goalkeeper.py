@@ -49,6 +49,23 @@ def test_frame_is_rgb_and_shows_the_ball() -> None:
     assert np.array_equal(env.render(), frame)
 
 
+def test_the_detected_ball_pixel_lies_on_the_ball_below_the_horizon() -> None:
+    # the dashboard's marker goes where the detector found the ball (issue 19, point 5: it sat at the horizon)
+    env = plants.make("goalkeeper")
+    for seed, start in enumerate(([0.0, 1.0], [0.3, 1.5], [-0.4, 2.0])):
+        _, info = env.reset(seed=seed, options={"shot": {"start": start}})
+        assert info["ball_visible"]
+        fu, fv = info["ball_pixel"]
+        frame = info["frame"].astype(int)
+        u, v = int(fu * frame.shape[1]), int(fv * frame.shape[0])
+        assert v > frame.shape[0] / 2  # the ball rolls on the field: below the horizon
+        patch = frame[max(v - 1, 0) : v + 2, max(u - 1, 0) : u + 2]
+        assert ((patch[..., 0] - patch[..., 1]) > 30).any(), (seed, u, v)
+    # a ball out of view: not seen, and no pixel
+    _, info = env.reset(seed=9, options={"shot": {"start": [3.0, 0.5]}})
+    assert not info["ball_visible"] and info["ball_pixel"] is None
+
+
 def test_measured_ball_angle_agrees_with_truth_within_stated_noise() -> None:
     # Stated noise: with the ball in view and beyond 0.5 m, |θ_b measured − true| ≤ 0.03 rad (2.4 px) and
     # RMS ≤ 0.01 rad; closer in, motion blur and the ball's size in the frame make it larger.

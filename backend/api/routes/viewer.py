@@ -21,7 +21,11 @@ router = APIRouter(tags=["viewer"])
 class ViewRequest(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
-    what: Literal["trajectory", "rollout", "live"] = "trajectory"
+    what: Literal["trajectory", "rollout", "live", "scene"] = Field(
+        default="trajectory",
+        description="replay a trajectory, play a greedy rollout, follow the running trial, or only set up "
+        "the session's plant and hold it at its first evaluation start (scene)",
+    )
     l: int | None = Field(default=None, ge=1, description="trajectory to replay (default: the latest)")
     state: list[float] | None = Field(
         default=None, description="rollout start state (default: the plant's first X0 state)"
@@ -41,6 +45,9 @@ def view_session(rec: SessionDep, body: ViewRequest, lab: LabDep) -> dict[str, A
     session_id = rec.id
     if body.what == "live":
         return lab.viewer.follow(rec.plant, session_id)
+    if body.what == "scene":
+        start = plants.spec(rec.plant).x0_eval[0]
+        return lab.viewer.pose(rec.plant, start, {"session": session_id, "what": "scene"})
     if body.what == "trajectory":
         l = body.l if body.l is not None else rec.trajectories
         blocks = lab.repo.blocks(session_id, from_l=l, to_l=l)

@@ -33,6 +33,9 @@ class PlantViewer:
             import viser  # heavy: only when someone asks for the 3D view
 
             self._server = viser.ViserServer(host=self._host, port=self._port, label="ER Lab")
+            # the panel holds nothing the lab uses; open it covers a third of the embedded frame (issue 19,
+            # point 9): start minimized, replayed to every browser that connects later
+            self._server.gui.main_panel.minimize()
         return self._server
 
     def info(self) -> dict[str, Any]:
@@ -59,6 +62,16 @@ class PlantViewer:
                 client.camera.look_at = look_at
             self._plant = plant
         return self._pose
+
+    def pose(self, plant: str, state: np.ndarray, label: dict[str, Any]) -> dict[str, Any]:
+        """Set up the plant's scene and hold it at ``state``: a session page shows its own plant from the
+        start, before anything is played."""
+        with self._lock:
+            self._player.stop()
+            self._following = None
+            self._scene_for(plant)(np.asarray(state, dtype=np.float64))
+            self._player.now_playing = {"plant": plant, **label, "frames": 1, "seconds": 0.0}
+            return dict(self._player.now_playing)
 
     def show(self, plant: str, states: np.ndarray, label: dict[str, Any]) -> dict[str, Any]:
         """Set up the plant's scene and play ``states`` at the plant's real speed."""

@@ -124,7 +124,8 @@ SCENES: dict[str, Callable[[viser.SceneApi], Pose]] = {
     "goalkeeper": goalkeeper,
 }
 CAMERAS: dict[str, tuple[tuple[float, float, float], tuple[float, float, float]]] = {
-    "pendulum": ((0.0, -0.35, 0.05), (0.0, 0.0, 0.0)),
-    "manipulator": ((0.0, -1.4, 1.2), (0.0, 0.0, 0.0)),
+    # framed so the plant fills most of the embedded view's height (issue 19, point 9: it looked small)
+    "pendulum": ((0.0, -0.24, 0.03), (0.0, 0.0, -0.01)),
+    "manipulator": ((0.0, -1.15, 1.05), (0.0, 0.0, 0.0)),
     "goalkeeper": ((0.0, -0.6, 0.5), (0.0, 0.4, 0.0)),
 }

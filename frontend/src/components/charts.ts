@@ -1,5 +1,7 @@
 import uPlot from "uplot";
 import "uplot/dist/uPlot.min.css";
+import { ChartToolbar, ema, returnScale, type ViewOptions } from "./chartView";
+import { el } from "./dom";
 
 const PALETTE = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#17becf", "#8c564b"];
 
@@ -7,45 +9,69 @@ export function color(i: number): string {
   return PALETTE[i % PALETTE.length];
 }
 
-/** A live learning curve: average return over X0 against interaction seconds, with the reference line. */
+/** A live learning curve: average return over X0 against interaction seconds, with the reference line,
+ * smoothing and a log-scale toggle above it (issue 19, point 7). */
 export class CurveChart {
-  private readonly plot: uPlot;
+  private plot: uPlot;
   private xs: number[] = [];
   private ys: number[] = [];
   private reference: number | null = null;
-
+  private readonly box = el("div", { class: "chart-box" });
+  private readonly toolbar: ChartToolbar;
   private readonly resize: ResizeObserver;
 
   /** ``referenceLabel`` names what the near-optimal line is measured from (issue 19, point 8). The chart
    * takes its box's width and follows it (point 7). */
   constructor(
-    target: HTMLElement,
-    title: string,
+    private readonly target: HTMLElement,
+    private readonly title: string,
     private readonly referenceLabel: string | null = "near-optimal",
   ) {
-    this.plot = new uPlot(
-      {
-        title,
-        width: Math.max(320, target.clientWidth || 640),
-        height: 300,
-        scales: { x: { time: false } },
-        axes: [{ label: "interaction time [s]" }, { label: "average return", size: 70 }],
-        series: [
-          { label: "interaction time [s]" },
-          { label: "average return", stroke: color(0), width: 2, points: { show: true, size: 4 } },
-          ...(referenceLabel === null
-            ? []
-            : [{ label: referenceLabel, stroke: "#888", dash: [6, 4], width: 1, points: { show: false } }]),
-        ],
-      },
-      referenceLabel === null ? [[], []] : [[], [], []],
-      target,
-    );
+    this.toolbar = new ChartToolbar("curve", () => {
+      this.plot.destroy();
+      this.plot = this.build();
+      this.redraw();
+    });
+    target.append(this.toolbar.element, this.box);
+    this.plot = this.build();
     this.resize = new ResizeObserver(() => {
       const width = Math.max(320, target.clientWidth);
       if (Math.abs(width - this.plot.width) > 2) this.plot.setSize({ width, height: 300 });
     });
     this.resize.observe(target);
+  }
+
+  private build(): uPlot {
+    const { smoothing, log } = this.toolbar.options;
+    const smooth = smoothing > 0;
+    this.box.dataset.yScale = log ? "symlog" : "linear"; // uPlot draws axis labels on its canvas
+    const series: uPlot.Series[] = [
+      { label: "interaction time [s]" },
+      {
+        label: smooth ? "average return (raw)" : "average return",
+        stroke: smooth ? `${color(0)}55` : color(0),
+        width: smooth ? 1 : 2,
+        points: { show: true, size: smooth ? 3 : 4 },
+      },
+    ];
+    if (smooth) series.push({ label: `smoothed (EMA ${String(smoothing)})`, stroke: color(0), width: 2.5 });
+    if (this.referenceLabel !== null)
+      series.push({ label: this.referenceLabel, stroke: "#888", dash: [6, 4], width: 1, points: { show: false } });
+    return new uPlot(
+      {
+        title: this.title,
+        width: Math.max(320, this.target.clientWidth || 640),
+        height: 300,
+        scales: { x: { time: false }, y: returnScale(this.toolbar.options) },
+        axes: [
+          { label: "interaction time [s]" },
+          { label: log ? "average return (symlog)" : "average return", size: 70 },
+        ],
+        series,
+      },
+      series.map(() => []) as unknown as uPlot.AlignedData, // no points yet: redraw() gives them
+      this.box,
+    );
   }
 
   close(): void {
@@ -70,34 +96,69 @@ export class CurveChart {
   }
 
   private redraw(): void {
-    if (this.referenceLabel === null) {
-      this.plot.setData([this.xs, this.ys]);
-      return;
-    }
-    const ref = this.xs.map(() => this.reference ?? null);
-    this.plot.setData([this.xs, this.ys, ref] as uPlot.AlignedData);
+    const { smoothing } = this.toolbar.options;
+    const data: (number | null)[][] = [this.xs, this.ys];
+    if (smoothing > 0) data.push(ema(this.ys, smoothing));
+    if (this.referenceLabel !== null) data.push(this.xs.map(() => this.reference ?? null));
+    this.plot.setData(data as uPlot.AlignedData);
   }
 }
 
-/** Series over time, one line each (a trajectory's states, actions, rewards). */
+/** A line of a panel: its values and unit; lines of one unit share an axis. */
+export interface PanelLine {
+  label: string;
+  values: number[];
+  unit: string;
+}
+
+/** Series over time in one panel (a trajectory's states, or its actions, or its rewards), an axis per unit:
+ * the first unit's on the left, a second one's on the right (issue 19, point 8: θ, θ̇, u and r on one axis
+ * flattened the states). The panel takes its box's width. */
 export function lineChart(
   target: HTMLElement,
   title: string,
   t: number[],
-  series: { label: string; values: number[] }[],
-  { width = 640, xLabel = "t [s]" }: { width?: number; xLabel?: string } = {},
+  lines: PanelLine[],
+  {
+    xLabel = "t [s]",
+    height = 170,
+    colourOffset = 0,
+  }: { xLabel?: string; height?: number; colourOffset?: number } = {},
 ): uPlot {
   target.replaceChildren();
+  const units = Array.from(new Set(lines.map((l) => l.unit)));
+  const scaleOf = (unit: string) => `unit-${String(units.indexOf(unit))}`;
+  const axes: uPlot.Axis[] = [{ label: xLabel }];
+  units.slice(0, 2).forEach((unit, i) =>
+    axes.push({
+      scale: scaleOf(unit),
+      label: unit,
+      size: 60,
+      side: i === 0 ? 3 : 1,
+      grid: { show: i === 0 },
+    }),
+  );
+  target.dataset.axes = units.slice(0, 2).join(","); // uPlot draws axis labels on its canvas
+  const scales: uPlot.Scales = { x: { time: false } };
+  for (const unit of units) scales[scaleOf(unit)] = {};
   return new uPlot(
     {
       title,
-      width,
-      height: 180,
-      scales: { x: { time: false } },
-      axes: [{ label: xLabel }, { size: 60 }],
-      series: [{}, ...series.map((s, i) => ({ label: s.label, stroke: color(i), width: 1.5 }))],
+      width: Math.max(320, target.clientWidth || 640),
+      height,
+      scales,
+      axes,
+      series: [
+        { label: xLabel },
+        ...lines.map((l, i) => ({
+          label: l.unit ? `${l.label} [${l.unit}]` : l.label,
+          stroke: color(i + colourOffset),
+          width: 1.5,
+          scale: scaleOf(l.unit),
+        })),
+      ],
     },
-    [t, ...series.map((s) => s.values)] as uPlot.AlignedData,
+    [t, ...lines.map((l) => l.values)] as uPlot.AlignedData,
     target,
   );
 }
@@ -113,52 +174,139 @@ export interface BandSeries {
   ciHigh: number[];
 }
 
-/** The paper's Fig. 4 form: mean (thick), min/max (thin) and a shaded 95% CI band per algorithm. */
-export function bandChart(target: HTMLElement, bands: BandSeries[], reference: number | null, width = 760): uPlot {
+/** The series of one algorithm in a band chart, by role; indices into the plot's series. */
+interface BandGroup {
+  label: string;
+  colour: string;
+  mean: number[]; // the mean, and its faint raw line when smoothed
+  ci: number[];
+  minMax: number[];
+  runs: number[];
+}
+
+/** The paper's Fig. 4 form: mean (thick), min/max (thin) and a shaded 95% CI band per algorithm, each run
+ * faint if asked for; smoothing and a symmetric-log axis from ``options``. The legend is the lab's own
+ * (issue 19, point 7): one entry per algorithm with its CI band, min/max and runs grouped under it, each a
+ * toggle; a hover line reads the means and CIs at the cursor. The chart takes its box's width. */
+export function bandChart(
+  target: HTMLElement,
+  bands: BandSeries[],
+  reference: number | null,
+  options: ViewOptions = { smoothing: 0, log: false },
+): uPlot {
   target.replaceChildren();
+  const smooth = (values: (number | null)[]) => ema(values, options.smoothing);
   const xs = Array.from(new Set(bands.flatMap((b) => b.time))).sort((a, b) => a - b);
-  const at = (b: BandSeries, values: number[]) =>
+  const align = (time: number[], values: number[]) =>
     xs.map((x) => {
-      const i = b.time.indexOf(x);
+      const i = time.indexOf(x);
       return i >= 0 ? values[i] : null;
     });
-  const series: uPlot.Series[] = [{}];
+  const series: uPlot.Series[] = [{ label: "interaction time [s]" }];
   const data: (number | null)[][] = [xs];
   const uBands: uPlot.Band[] = [];
+  const groups: BandGroup[] = [];
+  const add = (s: uPlot.Series, values: (number | null)[]): number => {
+    series.push(s);
+    data.push(values);
+    return series.length - 1;
+  };
   bands.forEach((b, i) => {
     const c = color(i);
-    const base = series.length;
-    series.push({ label: `${b.label} mean`, stroke: c, width: 2.5 });
-    series.push({ label: `${b.label} min`, stroke: c, width: 0.8, dash: [2, 3] });
-    series.push({ label: `${b.label} max`, stroke: c, width: 0.8, dash: [2, 3] });
-    series.push({ label: `${b.label} CI high`, stroke: "transparent", width: 0 });
-    series.push({ label: `${b.label} CI low`, stroke: "transparent", width: 0 });
-    data.push(at(b, b.mean), at(b, b.min), at(b, b.max), at(b, b.ciHigh), at(b, b.ciLow));
-    uBands.push({ series: [base + 3, base + 4], fill: `${c}33` });
-    for (const [r, run] of (b.runs ?? []).entries()) {
-      series.push({ label: `${b.label} run ${r + 1}`, stroke: `${c}88`, width: 0.6 });
-      data.push(
-        xs.map((x) => {
-          const i = run.time.indexOf(x);
-          return i >= 0 ? run.values[i] : null;
-        }),
+    const group: BandGroup = { label: b.label, colour: c, mean: [], ci: [], minMax: [], runs: [] };
+    group.mean.push(add({ label: `${b.label} mean`, stroke: c, width: 2.5 }, smooth(align(b.time, b.mean))));
+    if (options.smoothing > 0)
+      group.mean.push(add({ label: `${b.label} mean (raw)`, stroke: `${c}55`, width: 1 }, align(b.time, b.mean)));
+    group.minMax.push(
+      add({ label: `${b.label} min`, stroke: c, width: 0.8, dash: [2, 3] }, smooth(align(b.time, b.min))),
+      add({ label: `${b.label} max`, stroke: c, width: 0.8, dash: [2, 3] }, smooth(align(b.time, b.max))),
+    );
+    const high = add({ label: `${b.label} CI high`, stroke: "transparent", width: 0 }, smooth(align(b.time, b.ciHigh)));
+    const low = add({ label: `${b.label} CI low`, stroke: "transparent", width: 0 }, smooth(align(b.time, b.ciLow)));
+    group.ci.push(high, low);
+    uBands.push({ series: [high, low], fill: `${c}33` });
+    for (const [r, run] of (b.runs ?? []).entries())
+      group.runs.push(
+        add(
+          { label: `${b.label} run ${String(r + 1)}`, stroke: `${c}88`, width: 0.6 },
+          smooth(align(run.time, run.values)),
+        ),
       );
-    }
+    groups.push(group);
   });
-  if (reference !== null) {
-    series.push({ label: "near-optimal", stroke: "#888", dash: [6, 4], width: 1 });
-    data.push(xs.map(() => reference));
-  }
-  return new uPlot(
+  const referenceIndex =
+    reference === null
+      ? null
+      : add(
+          { label: "near-optimal (simulator, the paper's X0)", stroke: "#888", dash: [6, 4], width: 1 },
+          xs.map(() => reference),
+        );
+  const readout = el("p", { class: "caption hover-readout", id: "band-readout" }, "hover the chart to read the means");
+  const legend = el("ul", { class: "chart-legend", id: "band-legend" });
+  const box = el("div", {});
+  target.append(legend, box, readout);
+  const plot = new uPlot(
     {
-      width,
+      width: Math.max(360, target.clientWidth || 760),
       height: 360,
-      scales: { x: { time: false } },
-      axes: [{ label: "interaction time [s]" }, { label: "average return", size: 70 }],
+      legend: { show: false },
+      scales: { x: { time: false }, y: returnScale(options) },
+      axes: [
+        { label: "interaction time [s]" },
+        { label: options.log ? "average return (symlog)" : "average return", size: 70 },
+      ],
       series,
       bands: uBands,
+      hooks: {
+        setCursor: [
+          (u) => {
+            const idx = u.cursor.idx;
+            if (idx === null || idx === undefined) return;
+            const parts = groups.map((g) => {
+              const mean = data[g.mean[0]][idx];
+              const [hi, lo] = [data[g.ci[0]][idx], data[g.ci[1]][idx]];
+              return mean === null
+                ? `${g.label} –`
+                : `${g.label} ${mean.toFixed(1)} [${lo?.toFixed(1) ?? "–"}, ${hi?.toFixed(1) ?? "–"}]`;
+            });
+            readout.textContent = `at ${String(xs[idx])} s: ${parts.join(" · ")}`;
+          },
+        ],
+      },
     },
     data as uPlot.AlignedData,
-    target,
+    box,
+  );
+  legend.replaceChildren(...groups.map((g) => legendEntry(plot, g)));
+  if (referenceIndex !== null)
+    legend.append(el("li", {}, el("span", { class: "swatch dashed" }), "near-optimal (simulator, the paper's X0)"));
+  return plot;
+}
+
+/** One algorithm's legend entry: its mean as a toggle, with the CI band, min/max and runs as toggles under it. */
+function legendEntry(plot: uPlot, group: BandGroup): HTMLElement {
+  const toggle = (text: string, indices: number[], id: string): HTMLElement => {
+    const box = el("input", { type: "checkbox", checked: "", id });
+    box.onchange = () => {
+      for (const i of indices) plot.setSeries(i, { show: box.checked });
+    };
+    return el("label", {}, box, ` ${text}`);
+  };
+  const slug = group.label.replace(/[^a-z0-9]+/gi, "-");
+  const parts = el("ul", {});
+  parts.append(
+    el("li", {}, toggle("95% CI", group.ci, `legend-${slug}-ci`)),
+    el("li", {}, toggle("min / max", group.minMax, `legend-${slug}-minmax`)),
+  );
+  if (group.runs.length > 0)
+    parts.append(el("li", {}, toggle(`runs (${String(group.runs.length)})`, group.runs, `legend-${slug}-runs`)));
+  const swatch = el("span", { class: "swatch" });
+  swatch.style.background = group.colour;
+  return el(
+    "li",
+    { "data-algorithm": group.label },
+    swatch,
+    toggle(`${group.label} mean`, group.mean, `legend-${slug}-mean`),
+    parts,
   );
 }

@@ -1,5 +1,6 @@
 import { api, type Experiment, type ExperimentCurves, type Session } from "../api";
 import { bandChart } from "../components/charts";
+import { ChartToolbar } from "../components/chartView";
 import { el, fmt } from "../components/dom";
 import { LiveStream } from "../components/stream";
 import { showErrors } from "./newSession";
@@ -7,6 +8,19 @@ import { showErrors } from "./newSession";
 function timeToThreshold(time: number[], mean: number[], threshold: number): number | null {
   for (let i = 0; i < mean.length; i++) if (mean[i] >= threshold) return time[i];
   return null;
+}
+
+/** How far below near-optimal a final mean return lies, in % of |near-optimal|, with its 95% CI. */
+function gapText(
+  ref: number | null,
+  mean: number | undefined,
+  low: number | undefined,
+  high: number | undefined,
+): string {
+  if (ref === null || mean === undefined) return "–";
+  const gap = (v: number | undefined) => (v === undefined ? "–" : `${((100 * (ref - v)) / Math.abs(ref)).toFixed(1)}%`);
+  // the CI of the gap runs the other way: the return's upper bound is the gap's lower one
+  return `${gap(mean)} [${gap(high)}, ${gap(low)}]`;
 }
 
 /** Every experiment, newest first: what it compares, how far its runs are, a link to each. */
@@ -91,11 +105,12 @@ export async function experimentPage(root: HTMLElement, id: number): Promise<() 
   const csv = el("a", { href: `/api/experiments/${id}/export`, id: "experiment-csv" }, "all runs as CSV");
   const reference = await api.reference(exp.plant).catch(() => null);
   const runs = el("div", { id: "experiment-runs-box" });
+  const toolbar = new ChartToolbar("experiment", () => void redraw());
   root.append(
     el("h2", {}, `Experiment #${id}: ${exp.name}`),
     el("p", {}, `${exp.plant} · ${exp.algorithms.join(", ")} · ${exp.runs} runs each`),
     statusLine,
-    el("div", { class: "toolbar" }, el("label", {}, perRun, " per-run lines"), csv),
+    el("div", { class: "toolbar" }, el("label", {}, perRun, " per-run lines"), toolbar.element, csv),
     chartBox,
     el(
       "table",
@@ -112,6 +127,7 @@ export async function experimentPage(root: HTMLElement, id: number): Promise<() 
             "final mean return",
             "final min",
             "final max",
+            "final gap to near-optimal [95% CI]",
             "time to within 5% of near-optimal [s]",
             "CSV",
           ].map((h) => el("th", {}, h)),
@@ -147,7 +163,11 @@ export async function experimentPage(root: HTMLElement, id: number): Promise<() 
             values: r.curve.map((p) => p.return),
           })),
         }));
-      if (bands.length > 0) bandChart(chartBox, bands, ref);
+      if (bands.length > 0) bandChart(chartBox, bands, ref, toolbar.options);
+      else
+        chartBox.replaceChildren(
+          el("p", { class: "empty" }, "No evaluations yet: the curves appear as the runs evaluate."),
+        );
       chartBox.dataset.bands = String(bands.length);
       chartBox.dataset.runs = String(bands.reduce((n, b) => n + (b.runs?.length ?? 0), 0));
       const sessions = (await api.experiment(id)).sessions;
@@ -165,6 +185,7 @@ export async function experimentPage(root: HTMLElement, id: number): Promise<() 
             el("td", {}, fmt(b.mean[last], 1)),
             el("td", {}, fmt(b.min[last], 1)),
             el("td", {}, fmt(b.max[last], 1)),
+            el("td", { class: "gap" }, gapText(ref, b.mean[last], b.ci_low[last], b.ci_high[last])),
             el("td", {}, ttt === null ? "not reached" : fmt(ttt, 1)),
             el(
               "td",

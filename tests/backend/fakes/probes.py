@@ -1,8 +1,9 @@
 """Probes that watch or drive a rig from a Zenoh peer of their own, as a separate process would:
-``python -m tests.backend.fakes.probes KIND ENDPOINT RIG [SECONDS]``; each prints one JSON line.
+``python -m tests.backend.fakes.probes KIND ENDPOINT RIG [SECONDS or COUNT]``; each prints one JSON line.
 
 - ``watchdog``: starts a trial, answers five states, then goes quiet; prints every state's flags.
-- ``camera``: counts the camera frames for SECONDS; prints [count, the first bytes of the last, in hex].
+- ``camera``: prepares a shot, waits for COUNT camera frames (the fourth argument); prints [count, the first
+  bytes of the last, in hex].
 - ``states``: prints "ready", records (k, arrival time, flags) of every state for SECONDS, prints them.
 - ``status``: prints the rig's ``status`` answer.
 
@@ -37,7 +38,7 @@ def _control(session: zenoh.Session, keys: dict[str, str], **cmd: Any) -> dict[s
 
 def main() -> None:
     kind, endpoint, rig_id = sys.argv[1:4]
-    seconds = float(sys.argv[4]) if len(sys.argv) > 4 else 2.0
+    seconds = float(sys.argv[4]) if len(sys.argv) > 4 else 2.0  # a count of frames for ``camera``
     session = _session(endpoint)
     keys = p.keys(rig_id)
     seen: list[Any] = []
@@ -46,8 +47,10 @@ def main() -> None:
             session.declare_subscriber(
                 keys["camera"], lambda m: seen.append(p.decode_camera(m.payload.to_bytes())[2])
             )
-            poll_until(lambda: seen, 20, "the first camera frame")
-            time.sleep(seconds)  # frames arrive at the rig's own rate: count them over a fixed time
+            # the rig films while a shot is under way (about a second): prepare a fresh one, then wait for
+            # a count of frames, not a time (a loaded host slows the rig's rate)
+            _control(session, keys, cmd="prepare")
+            poll_until(lambda: len(seen) >= int(seconds), 30, f"{int(seconds)} camera frames")
             print(json.dumps([len(seen), seen[-1][:2].hex()]), flush=True)
             return
         states: list[Any] = []

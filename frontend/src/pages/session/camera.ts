@@ -1,47 +1,149 @@
 import { el } from "../../components/dom";
 
-/** The goalkeeper's camera: the latest frame with the detected ball's bearing drawn over it. */
+/** One camera frame as the live stream sent it. */
+interface Frame {
+  l: number;
+  tau: number;
+  jpeg: string;
+  thetaB: number;
+  visible: boolean;
+  pixel: [number, number] | undefined;
+}
+
+/** Frames of a trial kept for the scrub bar: the stream sends at most 30 a second, a goalkeeper shot lasts
+ * about a second, so this holds a whole trial with room to spare. */
+const KEPT = 400;
+
+/** The goalkeeper's camera (simulated or a rig's `camera` messages): the latest frame with the detection
+ * drawn over it (a ring on the detected ball and its bearing θ_b, or "not seen"), and a scrub bar over the
+ * frames of the latest trajectory. */
 export class CameraPanel {
   readonly element: HTMLElement;
-  private readonly image = el("img", { id: "camera", alt: "goalkeeper camera", width: "320", height: "240" });
-  private readonly overlay = el("canvas", { id: "camera-overlay", width: "320", height: "240" });
+  private readonly image = el("img", {
+    id: "camera",
+    alt: "goalkeeper camera: no frame yet",
+    width: "320",
+    height: "240",
+  });
+  private readonly overlay = el("canvas", {
+    id: "camera-overlay",
+    width: "320",
+    height: "240",
+    role: "img",
+    "aria-label": "ball detection",
+  });
+  private readonly waiting = el(
+    "p",
+    { class: "empty", id: "camera-waiting" },
+    "No frame yet: frames arrive while a trial runs.",
+  );
+  private readonly scrub = el("input", {
+    type: "range",
+    id: "camera-scrub",
+    min: "0",
+    max: "0",
+    value: "0",
+    disabled: "",
+    "aria-label": "frame of the latest trajectory",
+  });
+  private readonly live = el("button", { id: "camera-live", disabled: "" }, "live");
+  private readonly caption = el("span", { class: "caption", id: "camera-caption" }, "");
+  /** The frames of the trajectory being run, and of the one before it once a new one starts. */
+  private current: Frame[] = [];
+  private latest: Frame[] = [];
+  private scrubbing = false;
 
   constructor() {
+    this.image.hidden = true;
+    this.scrub.oninput = () => {
+      this.scrubbing = true;
+      this.live.disabled = false;
+      const frame = this.latest[Number(this.scrub.value)];
+      if (frame) this.show(frame);
+    };
+    this.live.onclick = () => {
+      this.scrubbing = false;
+      this.live.disabled = true;
+      const last = this.current.at(-1) ?? this.latest.at(-1);
+      if (last) this.show(last);
+    };
     this.element = el(
       "div",
       { class: "camera" },
-      el("h3", {}, "Camera (detected ball and θ_b)"),
+      el("h3", {}, "Camera"),
+      this.waiting,
       el("div", { class: "camera-stack" }, this.image, this.overlay),
+      el("div", { class: "controls" }, el("label", {}, "latest trajectory ", this.scrub), this.live, this.caption),
     );
   }
 
-  frame(jpegBase64: string, thetaB: number, visible: boolean): void {
-    this.image.src = `data:image/jpeg;base64,${jpegBase64}`;
+  frame(l: number, tau: number, jpegBase64: string, thetaB: number, visible: boolean, pixel?: [number, number]): void {
+    const frame: Frame = { l, tau, jpeg: jpegBase64, thetaB, visible, pixel };
+    if (this.current.length > 0 && this.current[0].l !== l) {
+      // a new trajectory began: the one before it is now the latest complete one, for the scrub bar
+      this.latest = this.current;
+      this.current = [];
+      if (!this.scrubbing) this.resetScrub();
+    }
+    if (this.current.length < KEPT) this.current.push(frame);
     this.image.dataset.frames = String(Number(this.image.dataset.frames ?? "0") + 1);
-    drawBallMarker(this.overlay, thetaB, visible);
+    if (!this.scrubbing) this.show(frame);
+  }
+
+  private resetScrub(): void {
+    this.scrub.max = String(Math.max(0, this.latest.length - 1));
+    this.scrub.value = this.scrub.max;
+    this.scrub.disabled = this.latest.length === 0;
+    this.scrub.dataset.frames = String(this.latest.length);
+    this.scrub.dataset.trajectory = String(this.latest[0]?.l ?? "");
+  }
+
+  private show(frame: Frame): void {
+    this.waiting.hidden = true;
+    this.image.hidden = false;
+    this.image.src = `data:image/jpeg;base64,${frame.jpeg}`;
+    this.image.alt = `goalkeeper camera, trajectory ${String(frame.l)}, sample ${String(frame.tau)}`;
+    this.overlay.dataset.visible = String(frame.visible);
+    drawDetection(this.overlay, frame);
+    this.caption.textContent = `trajectory ${String(frame.l)}, τ = ${String(frame.tau)}${this.scrubbing ? " (scrubbing)" : ""}`;
   }
 }
 
-/** The detected ball's bearing on the frame: the column the detector found, and θ_b in degrees. The camera
- * is the simulator's (plants/_camera.py): 90° horizontal field of view. */
-function drawBallMarker(canvas: HTMLCanvasElement, thetaB: number, visible: boolean): void {
+/** The detection over the frame: a ring where the detector found the ball and a line at its bearing θ_b, or
+ * a red "not seen" (the bearing shown is then the held last measurement). A rig reports only θ_b: its ring
+ * sits on the bearing line at the frame's middle row. The camera is the simulator's (plants/_camera.py):
+ * 90° horizontal field of view. */
+function drawDetection(canvas: HTMLCanvasElement, frame: Frame): void {
   const ctx = canvas.getContext("2d");
   if (!ctx) return;
   const w = canvas.width;
   const h = canvas.height;
   ctx.clearRect(0, 0, w, h);
   const focal = w / 2 / Math.tan(Math.PI / 4);
-  const u = w / 2 + focal * Math.tan(thetaB);
-  ctx.strokeStyle = visible ? "#ffd400" : "#ff4040";
+  const bearing = w / 2 + focal * Math.tan(frame.thetaB);
+  const degrees = `θ_b = ${((frame.thetaB * 180) / Math.PI).toFixed(1)}°`;
+  ctx.font = "14px system-ui";
+  if (!frame.visible) {
+    ctx.fillStyle = "#ff4040";
+    ctx.fillText(`not seen (held ${degrees})`, 8, 18);
+    canvas.setAttribute("aria-label", `ball not seen; held bearing ${degrees}`);
+    return;
+  }
+  const [u, v] = frame.pixel ? [frame.pixel[0] * w, frame.pixel[1] * h] : [bearing, h / 2];
+  ctx.strokeStyle = "#ffd400";
+  ctx.lineWidth = 1;
+  ctx.setLineDash([4, 4]);
+  ctx.beginPath();
+  ctx.moveTo(bearing, 0);
+  ctx.lineTo(bearing, h);
+  ctx.stroke();
+  ctx.setLineDash([]);
   ctx.lineWidth = 2;
   ctx.beginPath();
-  ctx.moveTo(u, 0);
-  ctx.lineTo(u, h);
-  ctx.stroke();
-  ctx.beginPath();
-  ctx.arc(u, h / 2 + 4, 9, 0, 2 * Math.PI);
+  ctx.arc(u, v, 9, 0, 2 * Math.PI);
   ctx.stroke();
   ctx.fillStyle = "#ffffff";
-  ctx.font = "14px system-ui";
-  ctx.fillText(`θ_b = ${((thetaB * 180) / Math.PI).toFixed(1)}°${visible ? "" : " (not seen)"}`, 8, 18);
+  ctx.fillText(`seen, ${degrees}`, 8, 18);
+  canvas.dataset.marker = `${u.toFixed(1)},${v.toFixed(1)}`;
+  canvas.setAttribute("aria-label", `ball seen at bearing ${degrees}`);
 }

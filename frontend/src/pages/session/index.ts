@@ -20,14 +20,21 @@ export async function sessionPage(root: HTMLElement, id: number): Promise<() => 
   };
   const header = new SessionHeader(session, update);
   const curveBox = el("div", { id: "curve" });
-  const maps = new PolicyMaps(id);
+  const maps = new PolicyMaps(id, session.plant);
   const trajectory = new TrajectoryPanel(id, session.plant);
   const viewer = new ViewerPanel(id);
   const camera = new CameraPanel();
   const config = new ConfigPanel(session);
   void config.load();
-  root.append(header.element, config.element, curveBox, maps.element, trajectory.element, viewer.element);
-  if (session.plant === "goalkeeper") root.append(camera.element);
+  // the camera sits beside the curve (point 5); the panels share the screen's width (point 7)
+  const curveRow = el("div", { class: "curve-row wide" }, curveBox);
+  if (session.plant === "goalkeeper") curveRow.append(camera.element);
+  viewer.element.classList.add("wide");
+  root.append(
+    header.element,
+    config.element,
+    el("div", { class: "session-grid" }, curveRow, maps.element, trajectory.element, viewer.element),
+  );
   update(session);
 
   const onRig = session.source.startsWith("rig:");
@@ -92,7 +99,8 @@ export async function sessionPage(root: HTMLElement, id: number): Promise<() => 
         void api.session(id).then(update);
         break;
       case "state":
-        if (msg.frame_jpeg) camera.frame(msg.frame_jpeg, msg.x[0], msg.ball_visible ?? true);
+        if (msg.frame_jpeg)
+          camera.frame(msg.l, msg.tau, msg.frame_jpeg, msg.x[0], msg.ball_visible ?? false, msg.ball_pixel);
         break;
     }
   };

@@ -1,43 +1,194 @@
-import { api } from "../../api";
+import { api, type PlantSummary, type PolicyMap } from "../../api";
 import { el } from "../../components/dom";
-import { drawPolicy } from "../../components/heatmap";
+import { drawMap } from "../../components/mapPlot";
 
-/** The greedy policy and max-Q maps of the latest snapshot (paper Fig. 13), redrawn at most twice a second. */
+/** At most this many visited states are marked on the policy map: the paper shows 10% of ~6 000, and more
+ * hide the policy under them (issue 19, point 4). */
+const MAX_MARKS = 600;
+
+const label = (name: string, unit: string) => (unit ? `${name} [${unit}]` : name);
+
+/** The greedy policy (one map per action component) and max-Q of the latest snapshot (paper Fig. 13) over
+ * two chosen state dimensions, the others held at values one sets, with the visited states thinned and
+ * toggleable. Redrawn at most twice a second. */
 export class PolicyMaps {
   readonly element: HTMLElement;
-  private readonly action = el("canvas", { id: "policy-map", width: "300", height: "300" });
-  private readonly q = el("canvas", { id: "q-map", width: "300", height: "300" });
-  private readonly label = el("p", { class: "caption" }, "");
+  private readonly maps = el("div", { class: "maps" });
+  private readonly pickers = el("div", { class: "controls map-pickers" });
+  private readonly label = el("p", { class: "caption", id: "map-caption" }, "");
+  private readonly showVisited = el("input", { type: "checkbox", id: "map-visited", checked: "" });
+  private readonly held = el("span", { class: "map-held" });
+  private plant: PlantSummary | undefined;
+  private dims: [number, number] = [0, 1];
+  private fixed: number[] = [];
   private timer: number | undefined;
   private dirty = false;
 
-  constructor(private readonly sessionId: number) {
+  constructor(
+    private readonly sessionId: number,
+    private readonly plantName: string,
+  ) {
+    this.showVisited.onchange = () => void this.refresh();
     this.element = el(
       "div",
-      {},
-      el(
-        "div",
-        { class: "maps" },
-        el("div", {}, el("h3", {}, "Greedy policy"), this.action),
-        el("div", {}, el("h3", {}, "max Q"), this.q),
-      ),
+      { class: "policy-maps" },
+      el("h3", {}, "Policy and value"),
+      this.pickers,
+      this.maps,
       this.label,
     );
   }
 
+  /** The dimension pickers, built once the plant's state is known: two axes, and a value for each other. */
+  private async controls(): Promise<PlantSummary | undefined> {
+    if (this.plant) return this.plant;
+    const plant = (await api.plants()).find((p) => p.name === this.plantName);
+    if (!plant) return undefined;
+    this.plant = plant;
+    this.fixed = plant.state.map(() => 0);
+    const visited = el("label", { class: "check" }, this.showVisited, " visited states");
+    if (plant.state.length <= 2) {
+      this.pickers.replaceChildren(visited);
+      return plant;
+    }
+    const selects: HTMLSelectElement[] = [];
+    const axis = (name: string, which: 0 | 1) => {
+      const select = el("select", { id: `map-${name}`, name: `map-${name}` });
+      plant.state.forEach((s, d) => select.append(el("option", { value: String(d) }, label(s.name, s.unit))));
+      select.value = String(this.dims[which]);
+      select.onchange = () => {
+        const chosen = Number(select.value);
+        const previous = this.dims[which];
+        const other = this.dims[1 - which];
+        // picking the other axis' dimension swaps the two
+        const next: [number, number] = [...this.dims];
+        next[which] = chosen;
+        next[1 - which] = chosen === other ? previous : other;
+        this.dims = next;
+        selects.forEach((s, i) => (s.value = String(this.dims[i])));
+        this.buildHeld();
+        void this.refresh();
+      };
+      selects.push(select);
+      return el("label", {}, `${name} `, select);
+    };
+    this.pickers.replaceChildren(axis("horizontal", 0), axis("vertical", 1), this.held, visited);
+    this.buildHeld();
+    return plant;
+  }
+
+  /** A number field for each dimension not on an axis: the value it is held at in the maps. */
+  private buildHeld(): void {
+    const plant = this.plant;
+    if (!plant) return;
+    this.held.replaceChildren();
+    plant.state.forEach((s, d) => {
+      if (this.dims.includes(d)) return;
+      const input = el("input", {
+        type: "number",
+        id: `map-fixed-${String(d)}`,
+        step: "any",
+        min: String(s.low),
+        max: String(s.high),
+        value: String(this.fixed[d]),
+      });
+      input.onchange = () => {
+        const value = Number(input.value);
+        if (!Number.isFinite(value) || value < s.low || value > s.high) {
+          input.setCustomValidity(`between ${String(s.low)} and ${String(s.high)}`);
+          input.reportValidity();
+          return;
+        }
+        input.setCustomValidity("");
+        this.fixed[d] = value;
+        void this.refresh();
+      };
+      this.held.append(el("label", {}, `${label(s.name, s.unit)} held at `, input));
+    });
+  }
+
   async refresh(): Promise<void> {
+    const plant = await this.controls().catch(() => undefined);
+    let map: PolicyMap;
     try {
-      const [map, samples] = await Promise.all([
-        api.policy(this.sessionId, 60),
-        api.samples(this.sessionId, 0, 100_000),
-      ]);
-      // the paper shows 10% of the samples
-      const visited = samples.samples.x.filter((_, i) => i % 10 === 0);
-      drawPolicy(this.action, map, "action", visited);
-      drawPolicy(this.q, map, "q");
-      this.label.textContent = `after trajectory ${map.l}: ${map.names[0]} → , ${map.names[1]} ↑; black = most negative action, white = most positive`;
+      map = await api.policy(this.sessionId, 60, this.dims, this.fixed.length > 0 ? this.fixed : null);
     } catch {
-      this.label.textContent = "no policy yet";
+      this.maps.replaceChildren(
+        el("p", { class: "empty" }, "No policy yet: the first snapshot comes after the first trajectory."),
+      );
+      return;
+    }
+    const visited = this.showVisited.checked ? await this.visited(map) : { points: undefined, note: "" };
+    if (!this.showVisited.checked) delete this.maps.dataset.marks;
+    const xLabel = label(map.names[0], map.units[0]);
+    const yLabel = label(map.names[1], map.units[1]);
+    const boxes: HTMLElement[] = [];
+    map.actions.forEach((grid, c) => {
+      const box = el(
+        "div",
+        { class: "map-box" },
+        el("h4", {}, `greedy ${label(map.action_names[c], map.action_units[c])}`),
+      );
+      const values = Array.from(new Set(map.action_set.map((a) => a[c])));
+      const target = el("div", {});
+      box.append(target);
+      const canvas = drawMap(
+        target,
+        {
+          x: map.x,
+          y: map.y,
+          values: grid,
+          xLabel,
+          yLabel,
+          key: { kind: "discrete", values, unit: map.action_units[c] },
+          points: visited.points,
+        },
+        {
+          id: c === 0 ? "policy-map" : `policy-map-${String(c)}`,
+          alt: `Greedy ${map.action_names[c]} after trajectory ${String(map.l)} over ${xLabel} and ${yLabel}: actions ${values.join(", ")} ${map.action_units[c]}`,
+        },
+      );
+      canvas.dataset.l = String(map.l);
+      canvas.dataset.signature = String(grid.flat().reduce((a, b, k) => a + b * ((k % 7) + 1), 0));
+      boxes.push(box);
+    });
+    const qBox = el("div", { class: "map-box" }, el("h4", {}, "max Q"));
+    const qTarget = el("div", {});
+    qBox.append(qTarget);
+    const flat = map.q_max.flat();
+    const qCanvas = drawMap(
+      qTarget,
+      { x: map.x, y: map.y, values: map.q_max, xLabel, yLabel, key: { kind: "continuous", label: "max Q" } },
+      {
+        id: "q-map",
+        alt: `max Q after trajectory ${String(map.l)} over ${xLabel} and ${yLabel}: from ${Math.min(...flat).toFixed(1)} to ${Math.max(...flat).toFixed(1)}`,
+      },
+    );
+    qCanvas.dataset.l = String(map.l);
+    this.maps.replaceChildren(...boxes, qBox);
+    const held =
+      plant && plant.state.length > 2
+        ? `; ${plant.state
+            .map((s, d) => (map.dims.includes(d) ? "" : `${s.name} = ${String(map.fixed[d])}`))
+            .filter(Boolean)
+            .join(", ")}`
+        : "";
+    this.label.textContent = `after trajectory ${String(map.l)}${held}${visited.note}`;
+  }
+
+  /** Visited states on the map's two axes, thinned to at most MAX_MARKS (every k-th sample). */
+  private async visited(map: PolicyMap): Promise<{ points: [number, number][] | undefined; note: string }> {
+    try {
+      const page = await api.samples(this.sessionId, 0, 100_000);
+      const all = page.samples.x;
+      const stride = Math.max(1, Math.ceil(all.length / MAX_MARKS));
+      const points = all
+        .filter((_, i) => i % stride === 0)
+        .map((x): [number, number] => [x[map.dims[0]], x[map.dims[1]]]);
+      this.maps.dataset.marks = String(points.length);
+      return { points, note: `; dots: 1 in ${String(stride)} of ${String(all.length)} visited states` };
+    } catch {
+      return { points: undefined, note: "" };
     }
   }
 

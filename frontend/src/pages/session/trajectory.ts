@@ -6,8 +6,13 @@ import { el } from "../../components/dom";
 export class TrajectoryPanel {
   readonly element: HTMLElement;
   private readonly timing = el("div", { id: "rig-timing", class: "stats" });
-  private readonly history = el("div", { id: "timing-history" });
-  private readonly chart = el("div", { id: "trajectory" });
+  private readonly states = el("div", { class: "panel", id: "trajectory-states" });
+  private readonly actions = el("div", { class: "panel", id: "trajectory-actions" });
+  private readonly rewards = el("div", { class: "panel", id: "trajectory-rewards" });
+  private readonly chart = el("div", { id: "trajectory" }, this.states, this.actions, this.rewards);
+  private readonly latency = el("div", { class: "panel", id: "timing-latency" });
+  private readonly counts = el("div", { class: "panel", id: "timing-counts" });
+  private readonly history = el("div", { id: "timing-history" }, this.latency, this.counts);
   private shown = 0;
 
   constructor(
@@ -15,6 +20,7 @@ export class TrajectoryPanel {
     private readonly plant: string,
   ) {
     this.element = el("div", {}, this.history, el("h3", {}, "Latest trajectory"), this.timing, this.chart);
+    this.history.hidden = true;
   }
 
   async show(l: number): Promise<void> {
@@ -39,12 +45,30 @@ export class TrajectoryPanel {
         ),
       );
     }
-    const names = (await api.plants()).find((p) => p.name === this.plant)?.state.map((s) => s.name) ?? [];
-    lineChart(this.chart, `trajectory ${l}${t.outcome ? ` (${t.outcome})` : ""}`, t.t.slice(0, -1), [
-      ...names.map((n, d) => ({ label: n, values: t.states.slice(0, -1).map((s) => s[d]) })),
-      { label: "u", values: t.actions.map((a) => a[0]) },
-      { label: "r", values: t.rewards },
-    ]);
+    const plant = (await api.plants()).find((p) => p.name === this.plant);
+    const t0 = t.t.slice(0, -1);
+    const title = `trajectory ${String(l)}${t.outcome ? ` (${t.outcome})` : ""}`;
+    // one panel per quantity, each axis in its unit (issue 19, point 8)
+    lineChart(
+      this.states,
+      `${title}: states`,
+      t0,
+      (plant?.state ?? []).map((s, d) => ({
+        label: s.name,
+        unit: s.unit,
+        values: t.states.slice(0, -1).map((x) => x[d]),
+      })),
+    );
+    const actions = plant?.action ?? [{ name: "u", unit: "" }];
+    lineChart(
+      this.actions,
+      "actions",
+      t0,
+      actions.map((a, c) => ({ label: a.name, unit: a.unit, values: t.actions.map((u) => u[c]) })),
+      { colourOffset: 3 },
+    );
+    lineChart(this.rewards, "reward", t0, [{ label: "r", unit: "reward", values: t.rewards }], { colourOffset: 5 });
+    this.chart.dataset.l = String(l);
   }
 
   /** The rig's timing over the whole session: one point per trial. */
@@ -52,17 +76,29 @@ export class TrajectoryPanel {
     const timed = (await api.trajectoryList(this.sessionId)).filter((t) => t.timing !== null);
     if (timed.length < 2) return;
     const value = (t: TrajectorySummary, key: string) => Number(t.timing?.[key] ?? 0);
+    const trials = timed.map((t) => t.l);
+    // milliseconds and counts in panels of their own, each axis labelled (issue 19, point 8)
     lineChart(
-      this.history,
-      "rig timing per trial",
-      timed.map((t) => t.l),
+      this.latency,
+      "rig latency per trial",
+      trials,
       [
-        { label: "latency p99 [ms]", values: timed.map((t) => value(t, "latency_ms_p99")) },
-        { label: "missed deadlines", values: timed.map((t) => value(t, "missed_deadlines")) },
-        { label: "rig overruns", values: timed.map((t) => value(t, "rig_overruns")) },
+        { label: "latency p50", unit: "ms", values: timed.map((t) => value(t, "latency_ms_p50")) },
+        { label: "latency p99", unit: "ms", values: timed.map((t) => value(t, "latency_ms_p99")) },
       ],
       { xLabel: "trial" },
     );
+    lineChart(
+      this.counts,
+      "missed deadlines and rig overruns per trial",
+      trials,
+      [
+        { label: "missed deadlines", unit: "samples", values: timed.map((t) => value(t, "missed_deadlines")) },
+        { label: "rig overruns", unit: "samples", values: timed.map((t) => value(t, "rig_overruns")) },
+      ],
+      { xLabel: "trial", colourOffset: 2 },
+    );
+    this.history.hidden = false;
     this.history.dataset.trials = String(timed.length);
   }
 }

@@ -7,7 +7,7 @@ type Playable = "trajectory" | "rollout" | "live";
  * the running trial. */
 export class ViewerPanel {
   readonly element: HTMLElement;
-  private readonly frame = el("iframe", { id: "viewer", width: "900", height: "460", title: "3D view" });
+  private readonly frame = el("iframe", { id: "viewer", height: "460", title: "3D view of the plant" });
   private readonly note = el("span", { id: "viewer-note", class: "caption" });
   private readonly live = el("button", { id: "view-live" }, "follow the running trial");
 
@@ -25,9 +25,14 @@ export class ViewerPanel {
       el("div", { class: "controls" }, replay, rollout, live, this.note),
       this.frame,
     );
+    // the scene shows this session's plant from the start, not whichever plant played last (point 9)
     api
-      .viewer()
-      .then((info) => (this.frame.src = info.url))
+      .view(sessionId, { what: "scene" })
+      .then(() => api.viewer())
+      .then((info) => {
+        this.frame.src = info.url;
+        this.frame.dataset.plant = String(info.plant);
+      })
       .catch(() => (this.note.textContent = "3D view unavailable"));
   }
 
