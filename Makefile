@@ -10,18 +10,20 @@ PY := $(VENV)/bin/python
 FRONTEND_SOURCES := $(shell find frontend/src frontend/public -type f 2>/dev/null) frontend/index.html frontend/package.json \
 	frontend/package-lock.json frontend/tsconfig.json frontend/vite.config.ts
 FRONTEND_DIST := frontend/dist/index.html
-PYTEST_ARGS ?=
+# `long` tests (the other reproduction commands end to end, ~3 min) run with `make test-long`
+PYTEST_ARGS ?= -m "not long"
 
 TOXIPROXY_VERSION := v2.11.0
 TOXIPROXY := $(TOOLS)/go/bin/server
 
-.PHONY: help install frontend browser toxiproxy lint typecheck test screenshots run bench clean
+.PHONY: help install frontend browser toxiproxy lint typecheck test test-long screenshots run bench clean
 
 help:
 	@echo "make run      set up and start the lab on http://127.0.0.1:8000"
 	@echo "make test     set up and run lint, type check and the whole test suite"
 	@echo "make install  the Python environment alone (.venv from uv.lock)"
 	@echo "make bench    run the benchmarks"
+	@echo "make test-long  the reproduction commands end to end (manipulator, goalkeeper, realtime, beyond)"
 	@echo "make screenshots  the README's screenshots (docs/screenshots) from the browser tests at 1440 px"
 
 $(UV):
@@ -66,6 +68,9 @@ typecheck: install frontend
 
 test: install frontend browser toxiproxy lint typecheck
 	$(VENV)/bin/pytest $(PYTEST_ARGS)
+
+test-long: install frontend browser toxiproxy
+	$(VENV)/bin/pytest -m long
 
 # the README's screenshots (docs/screenshots), taken by the browser tests at 1440 px
 screenshots: install frontend browser toxiproxy

@@ -65,6 +65,10 @@ def start_server(
         "ERLAB_TOKEN": TOKEN,
         "ERLAB_ZENOH_LISTEN": f"tcp/127.0.0.1:{zenoh_port}",
         "ERLAB_VIEWER_PORT": str(free_port()),
+        # the suite's own load on this 2-core VM misses up to 8% of a 200 Hz rig's deadlines (measured: 6.0,
+        # 7.9, 8.0% in one run), which paused sessions the tests did not mean to pause; the lab's default
+        # is 5%, and the deadline test's rig misses 25%
+        "ERLAB_RIG_MISSED_LIMIT": "0.15",
         **(extra_env or {}),
     }
     process = subprocess.Popen(

@@ -97,7 +97,7 @@ def test_quick_pendulum_runs_every_algorithm_through_the_lab(tmp_path: Path) -> 
     assert len({s[2] for s in stored}) == 4  # one lab experiment per plan
 
 
-@pytest.mark.slow
+@pytest.mark.long
 @pytest.mark.timeout(600)
 def test_quick_manipulator_and_goalkeeper(tmp_path: Path) -> None:
     results, report = reproduce(tmp_path / "m", "manipulator")
@@ -110,7 +110,7 @@ def test_quick_manipulator_and_goalkeeper(tmp_path: Path) -> None:
     assert "goalkeeper-policy.png" in report and "catch rate" in report
 
 
-@pytest.mark.slow
+@pytest.mark.long
 @pytest.mark.timeout(600)
 def test_quick_realtime_pendulum_shares_rigs_one_session_at_a_time(tmp_path: Path) -> None:
     results, report = reproduce(tmp_path, "realtime-pendulum", "--rigs", "2")
@@ -132,7 +132,7 @@ def test_quick_realtime_pendulum_shares_rigs_one_session_at_a_time(tmp_path: Pat
     assert np.abs(starts).max() > 0.5
 
 
-@pytest.mark.slow
+@pytest.mark.long
 @pytest.mark.timeout(600)
 def test_quick_beyond_answers_every_question_through_the_lab(tmp_path: Path) -> None:
     results, report = reproduce(tmp_path, "beyond")

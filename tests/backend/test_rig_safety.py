@@ -364,7 +364,7 @@ def test_stored_transitions_are_what_the_rig_applied(server: LabServer, tmp_path
 
 
 def test_too_many_missed_deadlines_pause_the_session_with_the_reason(server: LabServer) -> None:
-    """A rig whose states skip every 10th sample number during a trial: 10% missed deadlines (> 5%). The
+    """A rig whose states skip every 4th sample number during a trial: 25% missed deadlines (> 15%). The
     rig's applied actions make the data true, so the trial is learned from, but the session pauses."""
     rig = start_fake(server, "skipping", "late1")
     try:
@@ -374,7 +374,7 @@ def test_too_many_missed_deadlines_pause_the_session_with_the_reason(server: Lab
             paused = wait_status(client, sid, ("paused", "failed", "finished"), 90)
             timings = [t["timing"] for t in client.get(f"/api/sessions/{sid}/trajectories").json()]
             assert paused["status"] == "paused" and paused["paused_by"] == "rig", (paused, timings)
-            assert "deadlines missed in" in paused["error"] and "> 5%" in paused["error"]
+            assert "deadlines missed in" in paused["error"] and "> 15%" in paused["error"]
             trajectories = client.get(f"/api/sessions/{sid}/trajectories").json()
             if trajectories:  # the first evaluation's rollouts may already have shown it
                 assert trajectories[-1]["learned_from"]

@@ -8,7 +8,6 @@ import subprocess
 import sys
 import time
 from collections.abc import Iterator
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -205,7 +204,9 @@ def test_the_watchdog_drives_the_rig_safe_when_the_lab_stops_answering(server: L
         rig.wait(10)
 
 
-def test_goalkeeper_rig_streams_camera_frames_and_runs_a_session(server: LabServer, tmp_path: Path) -> None:
+def test_goalkeeper_rig_streams_camera_frames(server: LabServer) -> None:
+    """The rig's camera messages; a session on a goalkeeper rig, its outcomes and its frames on the page are
+    tests/frontend/test_session_panels_browser.py's."""
     rig = start_rig(server, "goalkeeper", "keeper1")
     try:
         with server.client() as client:
@@ -213,21 +214,6 @@ def test_goalkeeper_rig_streams_camera_frames_and_runs_a_session(server: LabServ
             # ten JPEG frames; their rate (up to 25/s) follows the host's load, so it is not asserted
             count, magic = probe(server, "camera", "keeper1", "10")
             assert count >= 10 and magic == "ffd8"
-            body = {
-                "plant": "goalkeeper",
-                "algorithm": "er-sarsa-samples",
-                "trajectories": 3,
-                "params": {"eval_every": 3},
-                "source": {"rig": "keeper1"},
-            }
-            sid = client.post("/api/sessions", json=body).json()["id"]
-            client.post(f"/api/sessions/{sid}/start")
-            done = wait_status(client, sid, ("finished", "failed", "paused"), timeout=180)
-            assert done["status"] == "finished", done
-            outcomes = [
-                client.get(f"/api/sessions/{sid}/trajectories/{l}").json()["outcome"] for l in (1, 2, 3)
-            ]
-            assert all(o in ("caught", "goal", "wide") for o in outcomes), outcomes
     finally:
         rig.terminate()
         rig.wait(10)

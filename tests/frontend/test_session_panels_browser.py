@@ -217,6 +217,10 @@ def test_a_goalkeeper_rig_session_shows_the_rigs_camera_frames(page: Page, serve
             expect(page.locator("#camera-waiting")).to_be_hidden()
             assert page.locator("#camera-overlay").get_attribute("data-visible") in ("true", "false")
             expect(page.locator("#session-status")).to_have_text("finished", timeout=180_000)
+            outcomes = [
+                client.get(f"/api/sessions/{sid}/trajectories/{l}").json()["outcome"] for l in (1, 2, 3, 4)
+            ]
+            assert all(o in ("caught", "goal", "wide") for o in outcomes), outcomes
     finally:
         rig.terminate()
         rig.wait(10)

@@ -3,8 +3,8 @@
 
 - ``refusing``: an emulated pendulum whose motor driver refuses ``start`` from its third trial on (a rig's
   own reason that the lab must show and pause on, not fail on).
-- ``skipping``: an emulated pendulum whose states skip a sample counter value every 10 samples of a
-  trial (a lossy link, deterministically): 10% missed deadlines.
+- ``skipping``: an emulated pendulum whose states skip a sample counter value every 4 samples of a
+  trial (a lossy link, deterministically): 25% missed deadlines.
 - ``broken``: an emulated pendulum that ignores the protocol's safety obligations — it does not clip, has no
   watchdog, no stop latch, and counts no malformed action — for the conformance check to catch.
 - ``token``: only a liveliness token under the id (for ids the lab must list as invalid).
@@ -38,12 +38,12 @@ class RefusingRig(EmulatedRig):
 
 
 class SkippingRig(EmulatedRig):
-    """Numbers its states as if every 10th one was lost on the way while a trial runs: the lab sees a gap
-    in k there, a missed deadline, 10% of a trial's samples."""
+    """Numbers its states as if every 4th one was lost on the way while a trial runs: the lab sees a gap
+    in k there, a missed deadline, 25% of a trial's samples (well above the test servers' 15% limit)."""
 
     def _tick(self) -> None:
         super()._tick()
-        if self.mode == "running" and self.k % 10 == 0:
+        if self.mode == "running" and self.k % 4 == 0:
             with self._lock:
                 self.k += 1
 
