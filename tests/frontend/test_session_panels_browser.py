@@ -191,6 +191,7 @@ def test_the_camera_marks_the_detected_ball_and_scrubs_the_latest_trajectory(
     camera = page.locator(".camera").bounding_box()
     assert curve is not None and camera is not None and abs(camera["y"] - curve["y"]) < 80
     expect(page.locator("#session-status")).to_have_text("finished", timeout=180_000)
+    expect(page.locator("#policy-map")).to_have_attribute("data-l", "30", timeout=20_000)
 
 
 def test_a_goalkeeper_rig_session_shows_the_rigs_camera_frames(page: Page, server: LabServer) -> None:

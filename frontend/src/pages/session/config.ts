@@ -15,7 +15,8 @@ function same(a: unknown, b: unknown): boolean {
 /** What a session runs with: its seed and source, and every resolved hyperparameter beside the paper's
  * default for the plant, the ones that differ marked (issue 19, point 2). */
 export class ConfigPanel {
-  readonly element = el("details", { id: "session-config", open: "" });
+  // closed: the summary names what differs from the paper; the whole table (30 rows) is one click away
+  readonly element = el("details", { id: "session-config" });
 
   constructor(private readonly session: Session) {}
 
@@ -37,9 +38,18 @@ export class ConfigPanel {
           el("td", {}, field === undefined ? "" : shown(field.default)),
         );
       });
-    const changed = rows.filter((r) => r.classList.contains("differs")).length;
+    const changed = Object.entries(s.config).filter(([name, value]) => {
+      const field = defaults.get(name);
+      return name !== "rig" && field !== undefined && !same(field.default, value);
+    });
+    const listed = changed.map(([name, value]) => `${name} ${shown(value)} (${shown(defaults.get(name)?.default)})`);
     this.element.replaceChildren(
-      el("summary", {}, `Configuration: seed ${s.seed}, ${s.source}, ${changed} setting(s) not the paper's`),
+      el(
+        "summary",
+        {},
+        `Configuration: seed ${s.seed}, ${s.source}, ${changed.length} setting(s) not the paper's` +
+          (listed.length > 0 ? `: ${listed.join(", ")}` : ""),
+      ),
       el(
         "table",
         { class: "config" },

@@ -13,7 +13,11 @@ const label = (name: string, unit: string) => (unit ? `${name} [${unit}]` : name
  * toggleable. Redrawn at most twice a second. */
 export class PolicyMaps {
   readonly element: HTMLElement;
-  private readonly maps = el("div", { class: "maps" });
+  private readonly maps = el(
+    "div",
+    { class: "maps" },
+    el("p", { class: "empty" }, "No policy yet: the first snapshot comes after the first trajectory."),
+  );
   private readonly pickers = el("div", { class: "controls map-pickers" });
   private readonly label = el("p", { class: "caption", id: "map-caption" }, "");
   private readonly showVisited = el("input", { type: "checkbox", id: "map-visited", checked: "" });
