@@ -202,6 +202,11 @@ def test_the_3d_view_connects_and_replays(page: Page, server: LabServer) -> None
     page.goto(f"{server.url}/#/session/{sid}")
     expect(page.locator("#session-status")).to_have_text("finished", timeout=120_000)
     expect(page.locator("#view-live")).to_be_disabled()  # nothing runs: nothing to follow (issue 19, point 9)
+    # the view opens on demand (software WebGL held the page's main thread), on the session's plant
+    expect(page.locator("#viewer")).to_be_hidden()
+    expect(page.locator("#viewer")).to_have_attribute("data-plant", "pendulum")
+    page.click("#view-open")
+    expect(page.locator("#viewer")).to_be_visible()
     page.locator("#viewer").scroll_into_view_if_needed()  # Chromium loads an iframe once it is in view
     with server.client() as client:
         poll_until(
@@ -417,7 +422,7 @@ def test_a_rig_in_the_form_timing_on_the_page_and_the_3d_view_following_it(
             }
             sid = client.post("/api/sessions", json=body).json()["id"]
             page.goto(f"{server.url}/#/session/{sid}")
-            page.locator("#viewer").scroll_into_view_if_needed()
+            page.locator("#view-live").scroll_into_view_if_needed()
             client.post(f"/api/sessions/{sid}/start")
             expect(page.locator("#session-status")).to_have_text("running", timeout=60_000)
             page.click("#view-live")

@@ -66,7 +66,7 @@ export async function sessionPage(root: HTMLElement, id: number): Promise<() => 
   const lastSeen = history.length > 0 ? history[history.length - 1].l : -1;
   if (session.progress.trajectories > 0) {
     void maps.refresh();
-    void trajectory.show(session.progress.trajectories);
+    trajectory.show(session.progress.trajectories);
   }
 
   const onMessage = (msg: StreamMessage) => {
@@ -82,7 +82,7 @@ export async function sessionPage(root: HTMLElement, id: number): Promise<() => 
         session.progress.samples = msg.samples;
         session.progress.interaction_seconds = msg.interaction_time;
         session.progress.exploration = msg.exploration;
-        void trajectory.show(msg.l);
+        trajectory.show(msg.l);
         header.update(session);
         break;
       case "snapshot":
@@ -108,6 +108,7 @@ export async function sessionPage(root: HTMLElement, id: number): Promise<() => 
   return () => {
     stream.close();
     maps.close();
+    trajectory.close();
     header.close();
     chart.close();
   };

@@ -27,6 +27,7 @@ export class PolicyMaps {
   private fixed: number[] = [];
   private timer: number | undefined;
   private dirty = false;
+  private readonly samples: number[][] = [];
 
   constructor(
     private readonly sessionId: number,
@@ -183,8 +184,10 @@ export class PolicyMaps {
   /** Visited states on the map's two axes, thinned to at most MAX_MARKS (every k-th sample). */
   private async visited(map: PolicyMap): Promise<{ points: [number, number][] | undefined; note: string }> {
     try {
-      const page = await api.samples(this.sessionId, 0, 100_000);
-      const all = page.samples.x;
+      // only the samples stored since the last fetch: a session's samples are never removed
+      const page = await api.samples(this.sessionId, this.samples.length, 100_000);
+      for (const x of page.samples.x) this.samples.push(x); // (a spread of 100 000 overflows the stack)
+      const all = this.samples;
       const stride = Math.max(1, Math.ceil(all.length / MAX_MARKS));
       const points = all
         .filter((_, i) => i % stride === 0)

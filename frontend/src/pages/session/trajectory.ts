@@ -1,4 +1,4 @@
-import { api, type TrajectorySummary } from "../../api";
+import { api, type PlantSummary, type TrajectorySummary } from "../../api";
 import { lineChart } from "../../components/charts";
 import { el } from "../../components/dom";
 
@@ -14,6 +14,9 @@ export class TrajectoryPanel {
   private readonly counts = el("div", { class: "panel", id: "timing-counts" });
   private readonly history = el("div", { id: "timing-history" }, this.latency, this.counts);
   private shown = 0;
+  private wanted = 0;
+  private timer: number | undefined;
+  private plantInfo: Promise<PlantSummary | undefined> | undefined;
 
   constructor(
     private readonly sessionId: number,
@@ -23,7 +26,25 @@ export class TrajectoryPanel {
     this.history.hidden = true;
   }
 
-  async show(l: number): Promise<void> {
+  /** Show trajectory l soon: at most twice a second, the newest asked for (a fast session ends several
+   * trajectories a second, and three panels rebuilt for each kept the page's main thread busy). */
+  show(l: number): void {
+    this.wanted = Math.max(this.wanted, l);
+    if (this.timer !== undefined) return;
+    this.timer = window.setTimeout(
+      () => {
+        this.timer = undefined;
+        void this.draw(this.wanted);
+      },
+      this.shown === 0 ? 0 : 500,
+    );
+  }
+
+  close(): void {
+    window.clearTimeout(this.timer);
+  }
+
+  private async draw(l: number): Promise<void> {
     if (l < this.shown) return;
     this.shown = l;
     const t = await api.trajectory(this.sessionId, l);
@@ -45,7 +66,8 @@ export class TrajectoryPanel {
         ),
       );
     }
-    const plant = (await api.plants()).find((p) => p.name === this.plant);
+    this.plantInfo ??= api.plants().then((all) => all.find((p) => p.name === this.plant));
+    const plant = await this.plantInfo;
     const t0 = t.t.slice(0, -1);
     const title = `trajectory ${String(l)}${t.outcome ? ` (${t.outcome})` : ""}`;
     // one panel per quantity, each axis in its unit (issue 19, point 8)
