@@ -177,8 +177,9 @@ def test_the_camera_marks_the_detected_ball_and_scrubs_the_latest_trajectory(
     assert 0 <= u <= 320 and 120 < v <= 240  # on the ball, on the field: below the horizon
     # once a trajectory has ended, its frames can be scrubbed
     scrub = page.locator("#camera-scrub")
-    expect(scrub).to_be_enabled(timeout=120_000)
-    assert int(scrub.get_attribute("data-frames") or 0) >= 2
+    # a trajectory seen whole (the page may join one midway; the feed is at most 30 frames a second)
+    expect(scrub).to_have_attribute("data-frames", re.compile(r"^([2-9]|\d{2,})$"), timeout=120_000)
+    expect(scrub).to_be_enabled()
     scrub.fill("0")
     # the first frame the feed (≤ 30 a second) sent of that trajectory
     expect(page.locator("#camera-caption")).to_have_text(

@@ -51,19 +51,23 @@ export class CameraPanel {
   /** The frames of the trajectory being run, and of the one before it once a new one starts. */
   private current: Frame[] = [];
   private latest: Frame[] = [];
+  /** The trajectory being scrubbed: held while the user scrubs, though newer ones end meanwhile. */
+  private scrubbed: Frame[] = [];
   private scrubbing = false;
 
   constructor() {
     this.image.hidden = true;
     this.scrub.oninput = () => {
+      if (!this.scrubbing) this.scrubbed = this.latest;
       this.scrubbing = true;
       this.live.disabled = false;
-      const frame = this.latest[Number(this.scrub.value)];
+      const frame = this.scrubbed[Number(this.scrub.value)];
       if (frame) this.show(frame);
     };
     this.live.onclick = () => {
       this.scrubbing = false;
       this.live.disabled = true;
+      this.resetScrub();
       const last = this.current.at(-1) ?? this.latest.at(-1);
       if (last) this.show(last);
     };
