@@ -13,6 +13,7 @@ The layout of the sample blobs is documented in ``storage/schema.py``.
 
 from storage.errors import (
     DatabaseBusyError,
+    FencedError,
     NewerSchemaError,
     NotADatabaseError,
     NotFoundError,
@@ -35,6 +36,7 @@ __all__ = [
     "SESSION_STATUSES",
     "DatabaseBusyError",
     "ExperimentRecord",
+    "FencedError",
     "NewerSchemaError",
     "NotADatabaseError",
     "NotFoundError",

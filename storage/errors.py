@@ -25,3 +25,8 @@ class ReadOnlyError(StorageError):
 
 class NotFoundError(StorageError):
     """An experiment or session id that does not exist."""
+
+
+class FencedError(StorageError):
+    """A write of a run that no longer owns its session (a newer start or resume took a new epoch): the
+    stale writer must stop; nothing of the write was stored."""

@@ -71,6 +71,10 @@ class SessionRecord:
     paused_by: str | None = None
     """Why a paused session is paused: 'user', 'rig' (a refusal, a fault, broken timing), 'rig_offline' or
     'rig_conflict' (these two resume by themselves), 'estop' (its rig was stopped while it waited)."""
+    epoch: int = 0
+    """The run epoch that owns the session: taken anew by every start or resume (fencing)."""
+    placement: dict[str, Any] | None = None
+    """Where its latest run went (executor, host, node, pid), kept after it ended."""
     trajectories: int = 0
     samples: int = 0
     latest_return: float | None = None

@@ -21,7 +21,7 @@ tuple (Algorithm 1, line 8).
 
 from __future__ import annotations
 
-SCHEMA_VERSION = 4
+SCHEMA_VERSION = 5
 
 # MIGRATIONS[i] upgrades a database at user_version i to i + 1.
 MIGRATIONS: list[str] = [
@@ -142,6 +142,14 @@ MIGRATIONS: list[str] = [
         created_at  REAL NOT NULL
     );
     INSERT INTO id_sequence VALUES ('sweeps', 0);
+    """,
+    # 5: ownership — each start or resume of a session takes the next run epoch and every write of the run
+    # carries it (a stale run's writes are refused: fencing); where the last run went, kept after it ends;
+    # the event log's fields as JSON beside its message
+    """
+    ALTER TABLE sessions ADD COLUMN epoch INTEGER NOT NULL DEFAULT 0;
+    ALTER TABLE sessions ADD COLUMN placement TEXT;
+    ALTER TABLE events ADD COLUMN data TEXT;
     """,
 ]
 assert len(MIGRATIONS) == SCHEMA_VERSION

@@ -15,6 +15,7 @@ import pytest
 from storage import (
     SCHEMA_VERSION,
     DatabaseBusyError,
+    FencedError,
     NewerSchemaError,
     NotADatabaseError,
     NotFoundError,
@@ -243,9 +244,10 @@ def test_a_version_1_database_is_migrated_keeping_its_data(tmp_path: Path) -> No
     conn.commit()
     conn.close()
     with Repository(path) as repo:
-        assert repo.check()["schema_version"] == SCHEMA_VERSION == 4
+        assert repo.check()["schema_version"] == SCHEMA_VERSION == 5
         assert repo.list_sweeps() == []  # schema 4's sweeps table, empty
         rec = repo.get_session(1)
+        assert (rec.epoch, rec.placement) == (0, None)  # schema 5: no run has owned it yet
         assert (rec.seed, rec.status, rec.error, rec.paused_by) == (3, "paused", "rig rig1 offline", None)
         repo.add_trajectory(1, block(1, 5))
         assert repo.trajectories(1)[0]["learned_from"] and repo.blocks(1)[0].applied_differs is None
@@ -275,7 +277,7 @@ def test_a_version_2_database_keeps_its_snapshot_counters(tmp_path: Path) -> Non
     conn.commit()
     conn.close()
     with Repository(path) as repo:
-        assert repo.check()["schema_version"] == SCHEMA_VERSION == 4
+        assert repo.check()["schema_version"] == SCHEMA_VERSION == 5
         rec = repo.get_session(1)
         assert (rec.updates, rec.exploration) == (12_000, {"epsilon": 0.95})
         snap = repo.latest_snapshot(1)
@@ -305,3 +307,49 @@ def test_sweeps_are_stored_with_their_points(tmp_path: Path) -> None:
             repo.get_sweep(999)
         (listed, counts), *_ = repo.list_experiments()
         assert listed.id == eid and counts == {}
+
+
+def test_a_stale_run_epoch_is_fenced_out_of_every_write(tmp_path: Path) -> None:
+    """Each start or resume takes a new epoch; every write of a run carries its own and the writes of an
+    earlier run (an orphaned worker) are refused whole, in their own transaction, whatever they write."""
+    with Repository(tmp_path / "lab.db") as repo:
+        sid = repo.create_session(plant="pendulum", algorithm="er-q-samples", config={}, seed=0)
+        first = repo.begin_run(sid, placement={"executor": "local", "host": "h", "pid": 11})
+        repo.add_trajectory(sid, block(1), epoch=first)
+        repo.add_snapshot(sid, Snapshot(l=1, interaction_time=1.5, theta=np.zeros((3, 4))), epoch=first)
+        second = repo.begin_run(sid, placement={"executor": "local", "host": "h", "pid": 12})
+        assert second == first + 1 and repo.get_session(sid).epoch == second
+        stale_writes = [
+            lambda: repo.add_trajectory(sid, block(2), epoch=first),
+            lambda: repo.add_snapshot(
+                sid, Snapshot(l=2, interaction_time=3.0, theta=np.ones((3, 4))), epoch=first
+            ),
+            lambda: repo.add_evaluation(
+                sid, l=2, interaction_time=3.0, average_return=-1.0, returns=[-1.0], epoch=first
+            ),
+            lambda: repo.set_status(sid, "finished", epoch=first),
+            lambda: repo.discard_after(sid, 0, epoch=first),
+            lambda: repo.set_placement(sid, {"executor": "local", "pid": 11}, epoch=first),
+        ]
+        for write in stale_writes:
+            with pytest.raises(FencedError, match=f"epoch {first} was refused; run epoch {second} owns"):
+                write()
+        rec = repo.get_session(sid)
+        assert (rec.trajectories, rec.status, rec.placement) == (
+            1,
+            "created",
+            {"executor": "local", "host": "h", "pid": 12},
+        )
+        assert repo.latest_snapshot(sid).l == 1 and repo.curve(sid) == []  # type: ignore[union-attr]
+        repo.add_trajectory(sid, block(2), epoch=second)  # the owner writes on
+        assert repo.set_status(sid, "finished", epoch=second)
+        kinds = [(e["kind"], (e["data"] or {}).get("epoch")) for e in repo.events(sid)]
+        assert ("epoch", first) in kinds and ("epoch", second) in kinds and ("status", second) in kinds
+        # a server that died: its sessions are fenced out as they are marked interrupted
+        sid2 = repo.create_session(plant="pendulum", algorithm="er-q-samples", config={}, seed=0)
+        orphan = repo.begin_run(sid2)
+        repo.set_status(sid2, "running", epoch=orphan)
+        assert repo.interrupt_running() == [sid2]
+        with pytest.raises(FencedError):
+            repo.add_trajectory(sid2, block(1), epoch=orphan)
+        assert repo.get_session(sid2).status == "interrupted"

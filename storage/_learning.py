@@ -1,0 +1,238 @@
+"""The learning record of a session: trajectories with their samples, snapshots, evaluations. Every write
+a run makes carries the run's epoch and is refused once another run owns the session."""
+
+from __future__ import annotations
+
+import json
+import sqlite3
+import time
+from typing import Any
+
+import numpy as np
+
+from storage._base import RepositoryBase, event, fence
+from storage.blobs import array, blob, block_from_row, concatenate, sample_row
+from storage.records import SampleBlock, Snapshot
+
+_SNAPSHOT_COLUMNS = "l, interaction_time, theta, theta_shape, state, updates, exploration"
+
+
+def _snapshot(row: tuple[Any, ...]) -> Snapshot:
+    l, t, theta, shape, state, updates, exploration = row
+    return Snapshot(
+        int(l),
+        float(t),
+        array(theta, "float64", tuple(json.loads(shape))),
+        json.loads(state),
+        int(updates),
+        json.loads(exploration),
+    )
+
+
+class LearningStore(RepositoryBase):
+    def add_trajectory(
+        self,
+        session_id: int,
+        block: SampleBlock,
+        *,
+        outcome: str | None = None,
+        timing: dict[str, Any] | None = None,
+        actions: str | None = None,
+        epoch: int | None = None,
+    ) -> None:
+        """A trajectory and all its samples, in one transaction. ``actions`` says whose word the stored
+        actions are: 'applied' (the rig reported them), 'sent' (the lab's, unverified), None (a simulator).
+        ``epoch``: the run's (``begin_run``); a stale run's write is refused."""
+        block.validate()
+        row = sample_row(session_id, block)
+        start = blob(block.x[0] if block.count else np.zeros(block.x.shape[1]), "float64")
+
+        def job(c: sqlite3.Connection) -> None:
+            fence(c, session_id, epoch)
+            c.execute(
+                "INSERT INTO trajectories (session_id, l, first_k, length, start_state, outcome, timing, created_at, "
+                "fault, actions) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                (
+                    session_id,
+                    block.l,
+                    block.first_k,
+                    block.count,
+                    start,
+                    outcome,
+                    None if timing is None else json.dumps(timing),
+                    time.time(),
+                    block.fault,
+                    actions,
+                ),
+            )
+            c.execute("INSERT INTO samples VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)", row)
+
+        self._writer.run(job)
+
+    def add_snapshot(self, session_id: int, snapshot: Snapshot, *, epoch: int | None = None) -> None:
+        theta = np.asarray(snapshot.theta, dtype=np.float64)
+
+        def job(c: sqlite3.Connection) -> None:
+            fence(c, session_id, epoch)
+            c.execute(
+                "INSERT OR REPLACE INTO snapshots (session_id, l, interaction_time, theta, theta_shape, state, "
+                "created_at, updates, exploration) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                (
+                    session_id,
+                    snapshot.l,
+                    snapshot.interaction_time,
+                    blob(theta, "float64"),
+                    json.dumps(list(theta.shape)),
+                    json.dumps(snapshot.state),
+                    time.time(),
+                    int(snapshot.updates),
+                    json.dumps(snapshot.exploration),
+                ),
+            )
+
+        self._writer.run(job)
+
+    def latest_snapshot(self, session_id: int) -> Snapshot | None:
+        rows = self._read(
+            f"SELECT {_SNAPSHOT_COLUMNS} FROM snapshots WHERE session_id = ? ORDER BY l DESC LIMIT 1",
+            (session_id,),
+        )
+        return _snapshot(rows[0]) if rows else None
+
+    def snapshot_at(self, session_id: int, l: int) -> Snapshot | None:
+        """The snapshot taken after trajectory l, or None."""
+        rows = self._read(
+            f"SELECT {_SNAPSHOT_COLUMNS} FROM snapshots WHERE session_id = ? AND l = ?", (session_id, l)
+        )
+        return _snapshot(rows[0]) if rows else None
+
+    def add_evaluation(
+        self,
+        session_id: int,
+        *,
+        l: int,
+        interaction_time: float,
+        average_return: float,
+        returns: list[float],
+        extra: dict[str, Any] | None = None,
+        epoch: int | None = None,
+    ) -> None:
+        if not np.isfinite(average_return):
+            raise ValueError(
+                f"evaluation of session {session_id} at l = {l}: average return is {average_return}"
+            )
+
+        def job(c: sqlite3.Connection) -> None:
+            fence(c, session_id, epoch)
+            c.execute(
+                "INSERT OR REPLACE INTO evaluations VALUES (?, ?, ?, ?, ?, ?)",
+                (
+                    session_id,
+                    l,
+                    interaction_time,
+                    average_return,
+                    json.dumps(returns),
+                    None if extra is None else json.dumps(extra),
+                ),
+            )
+
+        self._writer.run(job)
+
+    def curve(self, session_id: int, since: int = -1) -> list[dict[str, Any]]:
+        """Evaluation points with trajectory index l > since, in order."""
+        rows = self._read(
+            "SELECT l, interaction_time, average_return FROM evaluations WHERE session_id = ? AND l > ? ORDER BY l",
+            (session_id, since),
+        )
+        return [{"l": l, "interaction_time": t, "return": r} for l, t, r in rows]
+
+    def evaluations(self, session_id: int) -> list[dict[str, Any]]:
+        """Every evaluation point in full: l, interaction time, average and per-state returns, and what else
+        the evaluation recorded (horizon; outcomes per start state for episodic plants)."""
+        rows = self._read(
+            "SELECT l, interaction_time, average_return, returns, extra FROM evaluations "
+            "WHERE session_id = ? ORDER BY l",
+            (session_id,),
+        )
+        return [
+            {
+                "l": l,
+                "interaction_time": t,
+                "return": r,
+                "returns": json.loads(rs),
+                **({} if extra is None else json.loads(extra)),
+            }
+            for l, t, r, rs, extra in rows
+        ]
+
+    def blocks(self, session_id: int, *, from_l: int = 0, to_l: int | None = None) -> list[SampleBlock]:
+        """The sample blocks of trajectories from_l ≤ l ≤ to_l, in order."""
+        rows = self._read(
+            "SELECT s.l, s.first_k, s.count, s.state_dim, s.action_dim, s.x, s.u, s.x_next, s.r, s.u_index, "
+            "s.u_next_index, s.terminal, s.applied_differs, t.fault FROM samples s JOIN trajectories t "
+            "ON t.session_id = s.session_id AND t.l = s.l WHERE s.session_id = ? AND s.l >= ? AND s.l <= ? ORDER BY s.l",
+            (session_id, from_l, to_l if to_l is not None else 2**62),
+        )
+        return [block_from_row(row) for row in rows]
+
+    def sample_page(self, session_id: int, offset: int, limit: int) -> tuple[int, dict[str, np.ndarray]]:
+        """(total, the samples offset … offset + limit − 1 as arrays): reads only the blocks that hold them
+        (the row index of each block comes from the small (l, count) columns, not the blobs)."""
+        rows = self._read("SELECT l, count FROM samples WHERE session_id = ? ORDER BY l", (session_id,))
+        counts = np.array([r[1] for r in rows], dtype=np.int64)
+        starts = np.concatenate([[0], np.cumsum(counts)]) if len(rows) else np.zeros(1, np.int64)
+        total = int(starts[-1])
+        end = min(offset + limit, total)
+        if offset >= end:
+            return total, concatenate([])
+        first = int(np.searchsorted(starts, offset, side="right") - 1)
+        last = int(np.searchsorted(starts, end, side="left") - 1)
+        blocks = self.blocks(session_id, from_l=int(rows[first][0]), to_l=int(rows[last][0]))
+        arrays = concatenate(blocks)
+        skip = offset - int(starts[first])
+        return total, {name: a[skip : skip + end - offset] for name, a in arrays.items()}
+
+    def load_samples(self, session_id: int) -> dict[str, np.ndarray]:
+        """Every sample of a session as contiguous arrays: k, l, tau, x, u, x_next, r, u_index, u_next_index, terminal."""
+        return concatenate(self.blocks(session_id))
+
+    def trajectories(self, session_id: int) -> list[dict[str, Any]]:
+        rows = self._read(
+            "SELECT l, first_k, length, outcome, timing, fault, actions FROM trajectories WHERE session_id = ? ORDER BY l",
+            (session_id,),
+        )
+        return [
+            {
+                "l": l,
+                "first_k": k,
+                "length": n,
+                "outcome": o,
+                "timing": None if t is None else json.loads(t),
+                "fault": fault,
+                "learned_from": fault is None,
+                "action_source": actions,
+            }
+            for l, k, n, o, t, fault, actions in rows
+        ]
+
+    def discard_after(self, session_id: int, l: int, *, epoch: int | None = None) -> int:
+        """Delete the trajectories (with samples), evaluations and snapshots after trajectory l: what a
+        resume from the snapshot at l collects again. Returns the number of trajectories removed."""
+
+        def job(c: sqlite3.Connection) -> int:
+            fence(c, session_id, epoch)
+            n = c.execute("DELETE FROM trajectories WHERE session_id = ? AND l > ?", (session_id, l)).rowcount
+            c.execute("DELETE FROM evaluations WHERE session_id = ? AND l > ?", (session_id, l))
+            c.execute("DELETE FROM snapshots WHERE session_id = ? AND l > ?", (session_id, l))
+            if n:
+                event(
+                    c,
+                    session_id,
+                    "warning",
+                    "resume",
+                    f"discarded {n} trajectories after l = {l} (no snapshot)",
+                    {"discarded": int(n), "after_l": l},
+                )
+            return int(n)
+
+        return self._writer.run(job)

@@ -1,0 +1,258 @@
+"""Sessions: their rows, the status machine's writes, run epochs (fencing), placement, the event log."""
+
+from __future__ import annotations
+
+import json
+import sqlite3
+import time
+from typing import Any
+
+from storage._base import RepositoryBase, event, fence, next_id
+from storage.errors import NotFoundError
+from storage.records import PAUSE_CAUSES, SESSION_STATUSES, SessionRecord
+
+_SESSION_COLUMNS = (
+    "id, experiment_id, plant, source, algorithm, config, seed, status, created_at, started_at, finished_at, "
+    "error, paused_by, epoch, placement"
+)
+# what a session's summary needs beyond its row, each an indexed lookup (no curve or snapshot is loaded):
+# trajectories, samples, the latest evaluation's return, the latest snapshot's updates and exploration
+_SESSION_SUMMARY = (
+    "(SELECT COUNT(*) FROM trajectories t WHERE t.session_id = s.id), "
+    "(SELECT SUM(length) FROM trajectories t WHERE t.session_id = s.id), "
+    "(SELECT average_return FROM evaluations e WHERE e.session_id = s.id ORDER BY l DESC LIMIT 1), "
+    "(SELECT updates || ' ' || exploration FROM snapshots p WHERE p.session_id = s.id ORDER BY l DESC LIMIT 1), "
+    "(SELECT MAX(average_return) FROM evaluations e WHERE e.session_id = s.id)"
+)
+_NO_SUMMARY = "0, 0, NULL, NULL, NULL"
+_EVENT_COLUMNS = ("id", "at", "level", "kind", "message", "data")
+
+
+def _session(row: tuple[Any, ...]) -> SessionRecord:
+    rec = SessionRecord(*row[:13])
+    rec.config = json.loads(row[5])
+    rec.epoch = int(row[13])
+    rec.placement = None if row[14] is None else json.loads(row[14])
+    rec.trajectories, rec.samples = int(row[15] or 0), int(row[16] or 0)
+    rec.latest_return = None if row[17] is None else float(row[17])
+    if row[18] is not None:
+        updates, _, exploration = str(row[18]).partition(" ")
+        rec.updates = int(float(updates or 0))
+        rec.exploration = json.loads(exploration or "{}")
+    rec.best_return = None if row[19] is None else float(row[19])
+    return rec
+
+
+class SessionStore(RepositoryBase):
+    def create_session(
+        self,
+        *,
+        plant: str,
+        algorithm: str,
+        config: dict[str, Any],
+        seed: int,
+        source: str = "simulated",
+        experiment_id: int | None = None,
+    ) -> int:
+        def job(c: sqlite3.Connection) -> int:
+            sid = next_id(c, "sessions")
+            c.execute(
+                "INSERT INTO sessions (id, experiment_id, plant, source, algorithm, config, seed, status, created_at) "
+                "VALUES (?, ?, ?, ?, ?, ?, ?, 'created', ?)",
+                (sid, experiment_id, plant, source, algorithm, json.dumps(config), seed, time.time()),
+            )
+            event(c, sid, "info", "status", "created", {"status": "created"})
+            return sid
+
+        return self._writer.run(job)
+
+    def set_status(
+        self,
+        session_id: int,
+        status: str,
+        *,
+        error: str | None = None,
+        paused_by: str | None = None,
+        unless: tuple[str, ...] = (),
+        epoch: int | None = None,
+    ) -> bool:
+        """Set a session's status (and, for 'paused', why). With ``unless``, leave a session whose status is
+        one of those as it is (a worker must not overwrite the server's 'stopped'). With ``epoch``, the
+        write of a run: refused (``FencedError``) once another run owns the session. True when written."""
+        if status not in SESSION_STATUSES:
+            raise ValueError(f"status: unknown {status!r}; allowed: {list(SESSION_STATUSES)}")
+        if paused_by is not None and paused_by not in PAUSE_CAUSES:
+            raise ValueError(f"paused_by: unknown {paused_by!r}; allowed: {list(PAUSE_CAUSES)}")
+        if status == "paused" and paused_by is None:
+            paused_by = "user"
+
+        def job(c: sqlite3.Connection) -> bool:
+            fence(c, session_id, epoch)
+            now = time.time()
+            guard = f" AND status NOT IN ({', '.join('?' * len(unless))})" if unless else ""
+            cur = c.execute(
+                # a pause says its own reason (none for a user's); other statuses keep the last error
+                "UPDATE sessions SET status = ?, error = CASE WHEN ? IN ('running', 'paused') THEN ? "
+                "ELSE COALESCE(?, error) END, paused_by = ? WHERE id = ?" + guard,
+                (status, status, error, error, paused_by, session_id, *unless),
+            )
+            exists = (
+                cur.rowcount > 0 or c.execute("SELECT 1 FROM sessions WHERE id = ?", (session_id,)).fetchone()
+            )
+            if cur.rowcount == 0 and unless and exists:
+                return False
+            if cur.rowcount == 0:
+                raise NotFoundError(f"session {session_id} does not exist")
+            if status == "running":
+                c.execute(
+                    "UPDATE sessions SET started_at = COALESCE(started_at, ?) WHERE id = ?", (now, session_id)
+                )
+            if status in ("finished", "stopped", "failed"):
+                c.execute("UPDATE sessions SET finished_at = ? WHERE id = ?", (now, session_id))
+            level = "error" if status == "failed" else "warning" if status == "interrupted" else "info"
+            data: dict[str, Any] = {"status": status}
+            for key, value in (("error", error), ("paused_by", paused_by), ("epoch", epoch)):
+                if value is not None:
+                    data[key] = value
+            event(c, session_id, level, "status", status if error is None else f"{status}: {error}", data)
+            return True
+
+        return bool(self._writer.run(job))
+
+    # --- runs: who owns a session now --------------------------------------------------------------
+    def begin_run(self, session_id: int, *, placement: dict[str, Any] | None = None) -> int:
+        """A new run of the session (a start or resume): it takes the next epoch, which every write of
+        the run carries; the writes of any earlier run are refused from now on. Returns the epoch."""
+
+        def job(c: sqlite3.Connection) -> int:
+            row = c.execute(
+                "UPDATE sessions SET epoch = epoch + 1 WHERE id = ? RETURNING epoch", (session_id,)
+            ).fetchone()
+            if row is None:
+                raise NotFoundError(f"session {session_id} does not exist")
+            epoch = int(row[0])
+            event(c, session_id, "info", "epoch", f"run epoch {epoch} begins", {"epoch": epoch})
+            if placement is not None:
+                _place(c, session_id, placement, epoch)
+            return epoch
+
+        return int(self._writer.run(job))
+
+    def fence_out(self, session_id: int, reason: str) -> int:
+        """End the current run's ownership without starting another (its worker is gone or must be
+        ignored): a later write of it is refused. Returns the new epoch."""
+
+        def job(c: sqlite3.Connection) -> int:
+            row = c.execute(
+                "UPDATE sessions SET epoch = epoch + 1 WHERE id = ? RETURNING epoch", (session_id,)
+            ).fetchone()
+            if row is None:
+                raise NotFoundError(f"session {session_id} does not exist")
+            epoch = int(row[0])
+            event(c, session_id, "warning", "epoch", f"run fenced out: {reason}", {"epoch": epoch})
+            return epoch
+
+        return int(self._writer.run(job))
+
+    def set_placement(self, session_id: int, placement: dict[str, Any], *, epoch: int | None = None) -> None:
+        """Where the session's run goes (executor, host, node, pid): kept after it ends, and logged."""
+        self._writer.run(lambda c: _place(c, session_id, placement, epoch))
+
+    def get_session(self, session_id: int) -> SessionRecord:
+        rows = self._read(
+            f"SELECT {_SESSION_COLUMNS}, {_SESSION_SUMMARY} FROM sessions s WHERE id = ?",
+            (session_id,),
+        )
+        if not rows:
+            raise NotFoundError(f"session {session_id} does not exist")
+        return _session(rows[0])
+
+    def session_exists(self, session_id: int) -> bool:
+        return bool(self._read("SELECT 1 FROM sessions WHERE id = ?", (session_id,)))
+
+    def list_sessions(
+        self,
+        *,
+        status: str | None = None,
+        plant: str | None = None,
+        algorithm: str | None = None,
+        experiment_id: int | None = None,
+        offset: int = 0,
+        limit: int = 100,
+    ) -> list[SessionRecord]:
+        if offset < 0 or limit < 0:
+            raise ValueError("offset and limit must be ≥ 0")
+        where, args = [], []
+        for column, value in (
+            ("status", status),
+            ("plant", plant),
+            ("algorithm", algorithm),
+            ("experiment_id", experiment_id),
+        ):
+            if value is not None:
+                where.append(f"{column} = ?")
+                args.append(value)
+        clause = f"WHERE {' AND '.join(where)}" if where else ""
+        rows = self._read(
+            f"SELECT {_SESSION_COLUMNS}, {_SESSION_SUMMARY} FROM sessions s {clause} ORDER BY id LIMIT ? OFFSET ?",
+            (*args, limit, offset),
+        )
+        return [_session(r) for r in rows]
+
+    def delete_session(self, session_id: int) -> None:
+        def job(c: sqlite3.Connection) -> None:
+            if c.execute("DELETE FROM sessions WHERE id = ?", (session_id,)).rowcount == 0:
+                raise NotFoundError(f"session {session_id} does not exist")
+
+        self._writer.run(job)
+
+    def paused_by(self, causes: tuple[str, ...]) -> list[SessionRecord]:
+        """Paused sessions whose pause has one of these causes (indexed)."""
+        rows = self._read(
+            f"SELECT {_SESSION_COLUMNS}, {_NO_SUMMARY} FROM sessions WHERE status = 'paused' AND paused_by IN "
+            f"({', '.join('?' * len(causes))}) ORDER BY id",
+            causes,
+        )
+        return [_session(r) for r in rows]
+
+    def interrupt_running(self) -> list[int]:
+        """Sessions left running or queued by a server that died: mark them interrupted (resumable) and
+        fence their runs out, so that a worker the crash left behind can write nothing more."""
+        rows = self._read("SELECT id FROM sessions WHERE status IN ('running', 'queued')")
+        ids = [int(r[0]) for r in rows]
+        for sid in ids:
+            self.fence_out(sid, "the server stopped while this session ran")
+            self.set_status(sid, "interrupted", error="the server stopped while this session ran")
+        return ids
+
+    # --- the event log -----------------------------------------------------------------------------
+    def log_event(
+        self,
+        session_id: int | None,
+        level: str,
+        kind: str,
+        message: str,
+        data: dict[str, Any] | None = None,
+    ) -> None:
+        self._writer.run(lambda c: event(c, session_id, level, kind, message, data))
+
+    def events(self, session_id: int, since_id: int = 0, limit: int = 10_000) -> list[dict[str, Any]]:
+        """A session's lifecycle log in order: status changes with their reasons, run epochs,
+        placements, resumes (``data`` holds each line's fields)."""
+        rows = self._read(
+            f"SELECT {', '.join(_EVENT_COLUMNS)} FROM events WHERE session_id = ? AND id > ? ORDER BY id LIMIT ?",
+            (session_id, since_id, limit),
+        )
+        out = []
+        for row in rows:
+            item = dict(zip(_EVENT_COLUMNS, row, strict=True))
+            item["data"] = None if item["data"] is None else json.loads(item["data"])
+            out.append(item)
+        return out
+
+
+def _place(c: sqlite3.Connection, session_id: int, placement: dict[str, Any], epoch: int | None) -> None:
+    fence(c, session_id, epoch)
+    c.execute("UPDATE sessions SET placement = ? WHERE id = ?", (json.dumps(placement), session_id))
+    where = ", ".join(f"{k} {v}" for k, v in placement.items() if v is not None)
+    event(c, session_id, "info", "placement", f"runs on {where}", {**placement, "epoch": epoch})
