@@ -74,12 +74,21 @@ def snapshot_record(session: LearningSession) -> Snapshot:
 class Recorder:
     """Subscribes to a session's events and writes them: trajectories with samples and evaluations;
     ``snapshot()`` after each whole step stores what a bit-exact resume needs (``store_snapshot`` one
-    made elsewhere: on a Ray node)."""
+    made elsewhere: on a Ray node). Every write carries the run's ``epoch``: once another run owns the
+    session, the next write raises ``storage.FencedError`` and nothing of it is stored."""
 
-    def __init__(self, repo: Repository, session_id: int, session: LearningSession | None = None) -> None:
+    def __init__(
+        self,
+        repo: Repository,
+        session_id: int,
+        session: LearningSession | None = None,
+        *,
+        epoch: int | None = None,
+    ) -> None:
         self.repo = repo
         self.session_id = session_id
         self.session = session
+        self.epoch = epoch
 
     def __call__(self, event: Event) -> None:
         match event:
@@ -90,7 +99,12 @@ class Recorder:
                     else ("applied" if traj.applied_differs is not None else "sent")
                 )
                 self.repo.add_trajectory(
-                    self.session_id, to_block(traj), outcome=traj.outcome, timing=traj.timing, actions=actions
+                    self.session_id,
+                    to_block(traj),
+                    outcome=traj.outcome,
+                    timing=traj.timing,
+                    actions=actions,
+                    epoch=self.epoch,
                 )
             case Evaluated():
                 extra: dict[str, Any] = {"horizon": event.horizon}
@@ -105,6 +119,7 @@ class Recorder:
                     average_return=event.mean_return,
                     returns=event.returns,
                     extra=extra,
+                    epoch=self.epoch,
                 )
             case StageDone() | TrialFaulted():
                 pass  # the snapshot after the step holds the stage's result; the fault is on the trajectory
@@ -114,7 +129,7 @@ class Recorder:
         self.store_snapshot(snapshot_record(self.session))
 
     def store_snapshot(self, snapshot: Snapshot) -> None:
-        self.repo.add_snapshot(self.session_id, snapshot)
+        self.repo.add_snapshot(self.session_id, snapshot, epoch=self.epoch)
 
 
 def new_session(

@@ -147,22 +147,42 @@ class SessionOut(BaseModel):
     actions: list[Action] = Field(description="what the session's status allows now (POST …/start, …)")
     placement: dict[str, Any] | None = Field(
         default=None,
-        description="where it runs now: executor (local or ray), host, and the Ray node or the local pid",
+        description="where it runs now, or where its last run went (kept after it ended): executor (local "
+        "or ray), host, and the Ray node or the local pid",
+    )
+    epoch: int = Field(
+        default=0,
+        description="the run epoch that owns the session: every start or resume takes the next one, and a "
+        "write of an earlier run is refused (GET …/events lists them)",
     )
 
     @classmethod
     def of(cls, rec: SessionRecord, placement: dict[str, Any] | None = None) -> SessionOut:
         """The stored session with what follows from it: its progress, the actions allowed now, and where
-        it runs (``WorkerPool.placement``)."""
+        it runs (``WorkerPool.placement``; else where its last run went)."""
         progress = SimpleNamespace(
             **vars(rec),
             total_trajectories=int(rec.config.get("trajectories", 0)),
             interaction_seconds=rec.samples * plants.spec(rec.plant).ts,
         )
-        view = SimpleNamespace(
-            **vars(rec), progress=progress, actions=allowed_actions(rec.status), placement=placement
-        )
+        fields = {**vars(rec), "placement": placement or rec.placement}
+        view = SimpleNamespace(**fields, progress=progress, actions=allowed_actions(rec.status))
         return cls.model_validate(view)
+
+
+class SessionEventOut(BaseModel):
+    """One line of a session's lifecycle log."""
+
+    id: int = Field(description="increasing; ask for ?since=<id> to get only later lines")
+    at: float = Field(description="Unix time")
+    level: Literal["info", "warning", "error"]
+    kind: str = Field(description="status, epoch, placement, resume, …")
+    message: str
+    data: dict[str, Any] | None = Field(
+        default=None,
+        description="the line's fields: status and error, the run epoch, the placement (executor, host, "
+        "node, pid), who resumed it",
+    )
 
 
 class SessionPage(BaseModel):

@@ -18,7 +18,6 @@ session, and the queue waits until the cluster answers again.
 
 from __future__ import annotations
 
-import json
 import logging
 import os
 import signal
@@ -32,7 +31,7 @@ from backend.recording import Recorder, stored_job
 from backend.services.hub import EventHub
 from backend.services.worker_process import RigLink, summarize
 from backend.services.workers import WorkerPool, _Running
-from storage import NotFoundError, Repository
+from storage import FencedError, NotFoundError, Repository
 
 log = logging.getLogger(__name__)
 
@@ -112,6 +111,7 @@ class RaySessionRun:
         self.pause = _ActorFlag(self, "pause")
         self.stop = _ActorFlag(self, "stop")
         self.requeue = False
+        self.epoch: int | None = None
         self.placement: dict[str, Any] = {"executor": "ray", "node": None, "host": None}
         self._actor: Any = None
         self._actor_lock = threading.Lock()
@@ -160,8 +160,13 @@ class RaySessionRun:
         repo, sid = self.pool.repo, self.session_id
         reusable = False
         try:
+            # a run of its own: a drain of an earlier run of this session (a node thought lost that is still
+            # alive) can commit nothing from now on
+            self.epoch = epoch = repo.begin_run(sid)
             job = stored_job(repo, sid)
-            repo.discard_after(sid, job.resumes_at)  # what ran after the last snapshot runs again
+            repo.discard_after(
+                sid, job.resumes_at, epoch=epoch
+            )  # what ran after the last snapshot runs again
             with self._actor_lock:
                 self._actor = self.pool.take_actor()
                 actor = self._actor
@@ -170,9 +175,9 @@ class RaySessionRun:
             result_ref = actor.run.remote(job)
             self.placement = ray.get(actor.where.remote())
             # the session's record says where each run of it went (a resume may go to another node)
-            repo.log_event(sid, "info", "placement", json.dumps(self.placement))
+            repo.set_placement(sid, self.placement, epoch=epoch)
             self._status("running", trajectories=job.resumes_at, placement=self.placement)
-            recorder = Recorder(repo, sid)
+            recorder = Recorder(repo, sid, epoch=epoch)
             while True:
                 self._commit(recorder, ray.get(actor.drain.remote(0.2)))
                 done, _ = ray.wait([result_ref], timeout=0)
@@ -188,6 +193,8 @@ class RaySessionRun:
             self._lost(f"the lab lost the Ray cluster ({type(exc).__name__}); it resumes when it is back")
         except NotFoundError:
             pass  # deleted meanwhile
+        except FencedError:
+            self.tell("stop")  # another run owns the session: this one commits nothing more
         except Exception as exc:
             log.exception("ray session %s", sid)
             self._finish("failed", f"{type(exc).__name__}: {exc}")
@@ -220,7 +227,7 @@ class RaySessionRun:
                 events.put((kind, self.session_id, payload))
 
     def _status(self, status: str, **data: Any) -> None:
-        if self.pool.repo.set_status(self.session_id, status, unless=("stopped",)):
+        if self.pool.repo.set_status(self.session_id, status, unless=("stopped",), epoch=self.epoch):
             self.pool.events.put(("status", self.session_id, {"status": status, **data}))
         else:  # stopped by the server before it ran: the actor ends at its first check
             self.stop.set()
@@ -231,7 +238,7 @@ class RaySessionRun:
             status, error = "stopped", None
         paused_by = "user" if status == "paused" else None
         if not self.pool.repo.set_status(
-            self.session_id, status, error=error, paused_by=paused_by, unless=("stopped",)
+            self.session_id, status, error=error, paused_by=paused_by, unless=("stopped",), epoch=self.epoch
         ):
             return
         message: dict[str, Any] = {"status": status}
@@ -245,7 +252,9 @@ class RaySessionRun:
         if self.stop.is_set() or self.pause.is_set():
             self._finish("stopped" if self.stop.is_set() else "paused", None)
             return
-        if self.pool.repo.set_status(self.session_id, "interrupted", error=reason, unless=("stopped",)):
+        if self.pool.repo.set_status(
+            self.session_id, "interrupted", error=reason, unless=("stopped",), epoch=self.epoch
+        ):
             self.pool.events.put(("status", self.session_id, {"status": "interrupted", "error": reason}))
             self.requeue = True
         self.pool.cluster_suspect()

@@ -96,7 +96,7 @@ class RigSupervisor:
             if lab.pool.running_on(rec.source) is not None or lab.pool.is_active(rec.id):
                 continue
             try:
-                lab.pool.submit(rec.id)
+                lab.pool.submit(rec.id, by="lab")
             except NotFoundError:
                 continue
             lifecycle("session.resumed", session=rec.id, rig=rig_id, by="rig back", was=rec.error)

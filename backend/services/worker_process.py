@@ -1,11 +1,13 @@
 """What runs inside a learner worker process: open the session (and its rig, for a real plant), run
-Algorithm 1 step by step until it finishes or is paused or stopped, record every event in storage, and
-send each event's summary (and a ≤ 30 Hz state feed) back over the pool's queue."""
+Algorithm 1 step by step until it finishes or is paused or stopped, record every event in storage under
+the run's epoch, and send each event's summary (and a ≤ 30 Hz state feed) back over the worker's own
+channel (``worker_link``)."""
 
 from __future__ import annotations
 
 import contextlib
 import os
+import sys
 import time
 from dataclasses import dataclass, field
 from multiprocessing.synchronize import Event as MpEvent
@@ -13,8 +15,10 @@ from typing import Any
 
 from backend.frames import jpeg_base64
 from backend.rigs.remote import Halted, RigConflict, RigError, RigHold, RigOffline
+from backend.services.worker_link import Outbox, bind_to_server
+from learners.config import ConfigError
 from learners.events import Evaluated, Event, StageDone, TrajectoryCollected, TrialFaulted
-from storage import Repository
+from storage import FencedError, Repository, StorageError
 
 
 def summarize(event: Event) -> dict[str, Any]:
@@ -56,25 +60,59 @@ class RigLink:
     missed_limit: float = 0.05
 
 
-def worker_main(
-    db_path: str, session_id: int, pause: MpEvent, stop: MpEvent, events: Any, link: RigLink | None = None
-) -> None:
+EXIT_INFRASTRUCTURE = 75
+"""The exit code of a worker whose run broke for a cause outside the session (its storage, the OS, memory):
+the pool resumes such a session once by itself."""
+EXIT_FENCED = 71
+"""The exit code of a worker whose run was fenced out (another run owns the session): it wrote nothing more."""
+FAILS = (ConfigError, RigError)
+"""Errors a resume would repeat: the session fails. Anything else interrupts it, resumable."""
+INFRASTRUCTURE = (StorageError, OSError, MemoryError)
+
+
+@dataclass(frozen=True)
+class WorkerJob:
+    """What a worker is told at its start: the session, the run epoch the server took for it (every write
+    carries it), and who its server is."""
+
+    db_path: str
+    session_id: int
+    epoch: int
+    server_pid: int
+    death_signal: int | None
+    link: RigLink = field(default_factory=RigLink)
+
+
+def worker_main(job: WorkerJob, pause: MpEvent, stop: MpEvent, channel: Any, lifeline: Any) -> None:
     """Run or resume one session until it finishes, or pause/stop is asked (checked between steps; on a rig,
     a stop also ends whatever the rig is doing at once: ``RemotePlant`` checks it before every command and
-    action)."""
+    action). ``channel`` is this worker's own pipe to the server; ``lifeline`` ends when the server does."""
     from backend.recording import Recorder, load_session
 
+    session_id, epoch = job.session_id, job.epoch
+    remote: Any = None
+
+    def orphaned() -> None:  # the server is gone: nothing may drive its rig now
+        stop.set()
+        if remote is not None:
+            remote.go_safe_quietly(latch=False)
+
+    bind_to_server(job.server_pid, lifeline, death_signal=job.death_signal, on_orphaned=orphaned)
+    events = Outbox(channel)
     # Learning is batch work: let the server, its streams and real-time rig loops go first.
     with contextlib.suppress(OSError):
         os.nice(5)
-    repo = Repository(db_path)
-    remote = None
+    repo = Repository(job.db_path)
+    exit_code = 0
 
     def finish(status: str, error: str | None = None, paused_by: str | None = None) -> None:
         # the server may have marked the session stopped already (the emergency stop): a stop is final
         if stop.is_set():
             status, error, paused_by = "stopped", None, None
-        if not repo.set_status(session_id, status, error=error, paused_by=paused_by, unless=("stopped",)):
+        written = repo.set_status(
+            session_id, status, error=error, paused_by=paused_by, unless=("stopped",), epoch=epoch
+        )
+        if not written:
             return  # stopped by the server, which said so already
         message: dict[str, Any] = {"status": status}
         if error is not None:
@@ -88,7 +126,7 @@ def worker_main(
         plant = None
         eval_states = None
         if rec.source.startswith("rig:"):
-            remote = _open_rig(rec.source[4:], rec.config.get("rig", {}), link or RigLink(), stop)
+            remote = _open_rig(rec.source[4:], rec.config.get("rig", {}), job.link, stop)
             plant = remote
             if remote.spec.x0_eval_real is not None:
                 eval_states = remote.spec.x0_eval_real  # the paper's real-system evaluation set
@@ -107,11 +145,11 @@ def worker_main(
         if remote is not None:
             session.warm_up()
             remote.arm()  # this run was asked for by a user (or resumes after the rig came back)
-        repo.discard_after(session_id, session.l)
-        if not repo.set_status(session_id, "running", unless=("stopped",)):
+        repo.discard_after(session_id, session.l, epoch=epoch)
+        if not repo.set_status(session_id, "running", unless=("stopped",), epoch=epoch):
             raise Halted("stopped before it ran")
         events.put(("status", session_id, {"status": "running", "trajectories": session.l}))
-        recorder = Recorder(repo, session_id, session)
+        recorder = Recorder(repo, session_id, session, epoch=epoch)
         final, reason, cause = "finished", None, None
         while not session.done:
             if stop.is_set():
@@ -139,27 +177,48 @@ def worker_main(
                 break
         finish(final, reason, cause)
     except Halted:
-        finish("stopped")
+        exit_code = _finish_quietly(finish, "stopped")
     except RigConflict as exc:
-        finish("paused", str(exc), "rig_conflict")
+        exit_code = _finish_quietly(finish, "paused", str(exc), "rig_conflict")
     except RigOffline as exc:
         # committed trajectories stay; the trial that was running is not stored (it had no learning stage)
-        finish("paused", str(exc), "rig_offline")
+        exit_code = _finish_quietly(finish, "paused", str(exc), "rig_offline")
     except RigHold as exc:
-        finish("paused", str(exc), "rig")
+        exit_code = _finish_quietly(finish, "paused", str(exc), "rig")
+    except FencedError:
+        exit_code = EXIT_FENCED  # another run owns the session now: this one writes nothing more
     except Exception as exc:  # a failing session must say why, not take the pool down
         reason = f"{type(exc).__name__}: {exc}"
-        try:
-            finish("failed", reason)
-        except Exception:  # the database itself failed: the pool still hears why
-            events.put(("status", session_id, {"status": "failed", "error": reason}))
+        status = "failed" if isinstance(exc, FAILS) else "interrupted"
+        exit_code = EXIT_INFRASTRUCTURE if isinstance(exc, INFRASTRUCTURE) else 0
+        code = _finish_quietly(finish, status, reason)
+        if code:
+            # the database itself failed: the pool hears why, and marks the session when it can
+            events.put(("status", session_id, {"status": status, "error": reason}))
+            exit_code = code if code == EXIT_FENCED else EXIT_INFRASTRUCTURE
     finally:
         if remote is not None:
             remote.go_safe_quietly(latch=stop.is_set())
             with contextlib.suppress(Exception):
                 remote.close()
                 remote.session.close()  # an open Zenoh session would keep the process from exiting
-        repo.close()
+        with contextlib.suppress(Exception):
+            repo.close()
+        events.close()
+    if exit_code:
+        sys.exit(exit_code)
+
+
+def _finish_quietly(finish: Any, *args: Any) -> int:
+    """``finish`` for a run that ended by an exception: 0 when its status was written, else the exit code
+    that says why not (fenced out, or the storage failed)."""
+    try:
+        finish(*args)
+        return 0
+    except FencedError:
+        return EXIT_FENCED
+    except Exception:
+        return EXIT_INFRASTRUCTURE
 
 
 def _open_rig(rig_id: str, options: dict[str, Any], link: RigLink, stop: MpEvent) -> Any:

@@ -1,8 +1,19 @@
 """Learner workers: one spawned process per running session, a pool sized to the CPU count, a queue for
-the rest. Workers write their own records (one writer per process, WAL lets them share the file) and send
-event summaries back over a multiprocessing queue; a monitor thread fans them out to the hub and notices
-workers that die. ``backend.services.ray_pool.RayPool`` runs simulated sessions on a Ray cluster instead,
-through the same queue and monitor (``_launch`` and ``_has_room`` are what it changes)."""
+the rest. ``backend.services.ray_pool.RayPool`` runs simulated sessions on a Ray cluster instead, through
+the same queue and monitor (``_launch`` and ``_has_room`` are what it changes).
+
+Who owns a session is a mechanism here, not a convention:
+
+- every start or resume takes a new **run epoch** in the database (``Repository.begin_run``); the worker's
+  every write carries it and a stale run's write is refused, so no crash can give a session two writers;
+- each worker has **its own channel** (a pipe read by a thread of its own, ``worker_link``), so a worker
+  killed mid-message breaks only its own, and its slot is freed when its process is gone, whatever state
+  its channel is in;
+- workers are **bound to the server's life** (a death signal and a lifeline pipe): none outlives a crash;
+- a worker that died (a signal, the OOM killer, a storage or OS error) leaves its session **interrupted**
+  with the reason, resumable bit-exact from its stored rows, and resumed once by the pool itself for a
+  cause outside the session; ``failed`` is for what a resume would repeat (a configuration, a rig's data).
+"""
 
 from __future__ import annotations
 
@@ -11,22 +22,40 @@ import logging
 import multiprocessing as mp
 import os
 import queue as queue_mod
+import signal
 import socket
 import threading
 import time
 from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
 
 from backend.lifecycle import lifecycle
 from backend.services.hub import EventHub
-from backend.services.worker_process import RigLink, worker_main
-from storage import NotFoundError, Repository
+from backend.services.worker_link import EXIT_ORPHANED, default_death_signal, read_channel
+from backend.services.worker_process import (
+    EXIT_FENCED,
+    EXIT_INFRASTRUCTURE,
+    RigLink,
+    WorkerJob,
+    worker_main,
+)
+from storage import NotFoundError, Repository, StorageError
 
 Message = tuple[str, int, dict[str, Any]]
 log = logging.getLogger(__name__)
+
+AUTO_RESUMES = 1
+"""How many times in a row the pool resumes a session by itself after its worker died for a cause outside
+the session; after that it stays interrupted until a user resumes it."""
+EXIT_GRACE = 10.0
+"""Seconds a worker may take to exit after it reported its run's end before it is terminated (and, 5 s
+later, killed): a process that said it is done must not hold its slot."""
+STALL_SECONDS = 5.0
+"""Sessions waiting this long while the pool has room for them make ``health`` say degraded."""
 
 
 class Flag(Protocol):
@@ -64,6 +93,16 @@ class _Running:
     """After it ended: whether the session goes back in the queue (its Ray node was lost)."""
     placement: dict[str, Any] | None = None
     """Where it runs: executor, host, node."""
+    epoch: int | None = None
+    """The run epoch it writes under."""
+    channel: threading.Thread | None = None
+    """The thread that reads its own channel (local workers)."""
+    lifeline: Any = None
+    """The write end of its lifeline: held while it runs, closed when it has ended."""
+    ended_at: float | None = None
+    """When it reported its run's end (a final status, a pause): it should exit soon after."""
+    signalled: list[str] = field(default_factory=list)
+    """How the pool ended it when it would not end by itself: 'terminated', 'killed'."""
 
 
 class WorkerPool:
@@ -85,21 +124,32 @@ class WorkerPool:
         # worker per core, and BLAS threads of different workers spinning for each other made LSPI ~10x slower.
         for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
             os.environ.setdefault(var, "1")
-        self._events: Any = self._ctx.Queue()
+        # what the workers' channel readers (and the Ray drains) hand over: in this process only, so no
+        # worker, dead or alive, holds a lock of it
+        self._events: queue_mod.Queue[Message] = queue_mod.Queue()
         self._running: dict[int, _Running] = {}
         self._waiting: deque[int] = deque()
         self._resubmit: set[int] = set()
         self._origins: dict[int, tuple[str, int | None]] = {}
+        self._auto_resumed: dict[int, int] = {}
+        self._launch_error: str | None = None
+        self._stalled_since: float | None = None
         self.on_state: Callable[[int, list[float]], None] | None = None
         self._lock = threading.Lock()
         self._closing = False
+        # Every worker is started from this one long-lived thread: Linux's parent-death signal follows the
+        # thread that forked, and the request threads that call submit() come and go.
+        self._launcher = ThreadPoolExecutor(max_workers=1, thread_name_prefix="erlab-launcher")
         self._monitor = threading.Thread(target=self._monitor_loop, name="erlab-worker-monitor", daemon=True)
         self._monitor.start()
 
     # --- commands ----------------------------------------------------------------------------------
-    def submit(self, session_id: int) -> str:
-        """Queue a session to run; it starts when a worker slot is free. Returns 'queued'."""
+    def submit(self, session_id: int, *, by: str = "user") -> str:
+        """Queue a session to run; it starts when a worker slot is free. Returns 'queued'. ``by``: 'user' (a
+        start or resume asked for), or 'lab' (the pool or a supervisor resuming it by itself)."""
         with self._lock:
+            if by == "user":
+                self._auto_resumed.pop(session_id, None)
             if session_id in self._waiting:
                 return "queued"
             running = self._running.get(session_id)
@@ -193,12 +243,33 @@ class WorkerPool:
 
     def state(self) -> dict[str, Any]:
         with self._lock:
-            return {
+            out: dict[str, Any] = {
                 "size": self.size,
                 "running": sorted(self._running),
                 "queued": list(self._waiting),
                 "pids": {str(sid): r.process.pid for sid, r in self._running.items()},
             }
+        problems = self.problems()
+        out["status"] = "degraded" if problems else "ok"
+        if problems:
+            out["problems"] = problems
+        return out
+
+    def problems(self) -> list[str]:
+        """What keeps the pool from doing its work now (empty: nothing): ``/api/health`` says degraded."""
+        out = []
+        if not self._monitor.is_alive() and not self._closing:
+            out.append("the worker monitor has stopped: ended workers are not reaped")
+        with self._lock:
+            launch_error, stalled_since, waiting = self._launch_error, self._stalled_since, len(self._waiting)
+        if launch_error is not None and waiting:
+            out.append(f"cannot start a worker: {launch_error}; {waiting} sessions wait")
+        elif stalled_since is not None and time.monotonic() - stalled_since > STALL_SECONDS:
+            out.append(
+                f"{waiting} sessions have waited {time.monotonic() - stalled_since:.0f} s while the pool "
+                "has room for them"
+            )
+        return out
 
     # --- machinery ---------------------------------------------------------------------------------
     def _start_waiting(self) -> None:
@@ -223,7 +294,17 @@ class WorkerPool:
                 if session_id < 0:
                     return
                 # started under the lock, so the monitor never sees an entry whose worker has not started
-                self._running[session_id] = self._launch(session_id, experiment_id, source)
+                try:
+                    self._running[session_id] = self._launch(session_id, experiment_id, source)
+                    self._launch_error = None
+                except NotFoundError:
+                    continue  # deleted meanwhile
+                except (OSError, StorageError) as exc:  # no descriptors, processes or database now
+                    self._waiting.appendleft(session_id)
+                    if self._launch_error is None:
+                        log.error("cannot start the worker of session %s: %s", session_id, exc)
+                    self._launch_error = f"{type(exc).__name__}: {exc}"
+                    return  # tried again at the monitor's next round
 
     def _origin(self, session_id: int) -> tuple[str, int | None] | None:
         """A queued session's (source, experiment id), read once (a long queue is looked through often),
@@ -245,20 +326,60 @@ class WorkerPool:
         return len(self._running) < self.size
 
     def _launch(self, session_id: int, experiment_id: int | None, source: str) -> _Running:
-        """Start the worker of one session (called under the lock)."""
+        """Start the worker of one session under a new run epoch, with its own channel and lifeline
+        (called under the lock)."""
         pause, stop = self._ctx.Event(), self._ctx.Event()
-        process = self._ctx.Process(
-            target=worker_main,
-            args=(str(self.db_path), session_id, pause, stop, self._events, self.link),
-            name=f"erlab-session-{session_id}",
+        reader, writer = self._ctx.Pipe(duplex=False)
+        life_read, life_write = self._ctx.Pipe(duplex=False)
+        try:
+            epoch = self.repo.begin_run(session_id)
+            job = WorkerJob(
+                db_path=str(self.db_path),
+                session_id=session_id,
+                epoch=epoch,
+                server_pid=os.getpid(),
+                death_signal=default_death_signal(source),
+                link=self.link,
+            )
+            process = self._ctx.Process(
+                target=worker_main,
+                args=(job, pause, stop, writer, life_read),
+                name=f"erlab-session-{session_id}",
+                daemon=True,
+            )
+            self._launcher.submit(process.start).result()
+        except BaseException:
+            for end in (reader, writer, life_read, life_write):
+                end.close()
+            raise
+        # the worker holds the other ends now: the server's copies would keep its pipes from ever ending
+        writer.close()
+        life_read.close()
+        channel = threading.Thread(
+            target=read_channel,
+            args=(reader, self._events.put),
+            name=f"erlab-channel-{session_id}",
             daemon=True,
         )
-        process.start()
+        channel.start()
         placement = {"executor": "local", "host": socket.gethostname(), "pid": process.pid}
-        return _Running(process, pause, stop, experiment_id, source, placement=placement)
+        with contextlib.suppress(StorageError):
+            self.repo.set_placement(session_id, placement, epoch=epoch)
+        return _Running(
+            process,
+            pause,
+            stop,
+            experiment_id,
+            source,
+            placement=placement,
+            epoch=epoch,
+            channel=channel,
+            lifeline=life_write,
+        )
 
     def placement(self, session_id: int) -> dict[str, Any] | None:
-        """Where a running session runs (executor, host, and the Ray node or the local pid), or None."""
+        """Where a running session runs now (executor, host, and the Ray node or the local pid), or None
+        (the stored ``SessionRecord.placement`` says where its last run went)."""
         with self._lock:
             running = self._running.get(session_id)
             return None if running is None or running.placement is None else dict(running.placement)
@@ -280,6 +401,8 @@ class WorkerPool:
         self.hub.publish(f"session:{session_id}", message)
         with self._lock:
             running = self._running.get(session_id)
+            if running is not None and kind == "status" and data.get("status") != "running":
+                running.ended_at = running.ended_at or time.monotonic()
         experiment_id = running.experiment_id if running else None
         if experiment_id is None and kind == "status":
             try:
@@ -305,46 +428,117 @@ class WorkerPool:
             return True
         except queue_mod.Empty:
             pass
-        except (EOFError, OSError):
-            return False
         self._reap()
+        self._end_lingering()
+        if self._launch_error is not None or self._stall_check():
+            self._start_waiting()
         return not (self._closing and not self._running)
+
+    def _stall_check(self) -> bool:
+        """Whether sessions wait while the pool has room (noted for ``problems``)."""
+        with self._lock:
+            stalled = bool(self._waiting) and self._any_room() and not self._closing
+            if not stalled:
+                self._stalled_since = None
+            elif self._stalled_since is None:
+                self._stalled_since = time.monotonic()
+            return stalled
+
+    def _end_lingering(self) -> None:
+        """A worker that reported its run's end but has not exited within ``EXIT_GRACE`` (a stuck flush, a
+        hung library): terminated, then killed. Its session's status is already written."""
+        now = time.monotonic()
+        with self._lock:
+            late = [
+                (sid, r)
+                for sid, r in self._running.items()
+                if r.ended_at is not None and now - r.ended_at > EXIT_GRACE and r.process.is_alive()
+            ]
+        for session_id, running in late:
+            if "terminated" not in running.signalled:
+                running.signalled.append("terminated")
+                log.warning("worker of session %s did not exit after its run ended: terminated", session_id)
+                running.process.terminate()
+            elif now - running.ended_at > EXIT_GRACE + 5 and "killed" not in running.signalled:  # type: ignore[operator]
+                running.signalled.append("killed")
+                pid = running.process.pid
+                if pid is not None:
+                    with contextlib.suppress(OSError):
+                        os.kill(pid, signal.SIGKILL)
 
     def _reap(self) -> None:
         with self._lock:
             done = [(sid, r) for sid, r in self._running.items() if not r.process.is_alive()]
         for session_id, running in done:
             running.process.join()
-            # drain what the worker sent before it ended, so the final status is published in order
+            if running.channel is not None:
+                running.channel.join(1.0)  # what the worker sent before it ended (a cut message ends it)
+            if running.lifeline is not None:
+                running.lifeline.close()
+            # publish what the worker sent before it ended, so its final status comes out in order
             while True:
                 try:
                     kind, sid, data = self._events.get_nowait()
                 except queue_mod.Empty:
                     break
                 self._publish(kind, sid, data)
-            code = running.process.exitcode
-            with self._lock:
-                self._running.pop(session_id, None)
-                if session_id in self._resubmit or running.requeue():
-                    self._resubmit.discard(session_id)
-                    self._waiting.append(session_id)
-                    resubmitted = True
-                else:
-                    resubmitted = False
-            if resubmitted:
-                self.repo.set_status(session_id, "queued")
-                self._publish("status", session_id, {"status": "queued"})
-            if code != 0:
-                try:
-                    status = self.repo.get_session(session_id).status
-                except NotFoundError:
-                    status = None
-                if status in ("running", "queued"):
-                    reason = f"worker process ended with {'signal ' + str(-code) if code and code < 0 else 'exit code ' + str(code)}"
-                    self.repo.set_status(session_id, "failed", error=reason)
-                    self._publish("status", session_id, {"status": "failed", "error": reason})
+            self._ended(session_id, running)
         if done:
             self._start_waiting()
+
+    def _ended(self, session_id: int, running: _Running) -> None:
+        """After a worker has ended: queue its session again if a resume asked for it meanwhile, or if its
+        run died; a dead run's session becomes interrupted with the reason (and is fenced out first)."""
+        code = running.process.exitcode
+        try:
+            status = self.repo.get_session(session_id).status
+        except NotFoundError:
+            status = None
+        except StorageError:
+            status = "running"  # cannot tell: treat it as a run that died
+        died = code not in (0, EXIT_FENCED) and status in ("running", "queued", "interrupted")
+        if died and status != "interrupted":
+            reason = (
+                f"worker process ended with signal {-code}"
+                if code is not None and code < 0
+                else f"worker process ended with exit code {code}"
+            )
+            if running.signalled:
+                reason += f" ({' then '.join(running.signalled)} by the lab)"
+            with contextlib.suppress(StorageError, NotFoundError):
+                self.repo.fence_out(session_id, reason)
+                self.repo.set_status(session_id, "interrupted", error=reason)
+            self._publish("status", session_id, {"status": "interrupted", "error": reason})
+        outside_cause = code is not None and (code < 0 or code in (EXIT_INFRASTRUCTURE, EXIT_ORPHANED))
+        with self._lock:
+            self._running.pop(session_id, None)
+            requeue = session_id in self._resubmit or running.requeue()
+            self._resubmit.discard(session_id)
+            auto = (
+                not requeue
+                and died
+                and outside_cause
+                and not self._closing
+                and self._auto_resumed.get(session_id, 0) < AUTO_RESUMES
+            )
+            if auto:
+                self._auto_resumed[session_id] = self._auto_resumed.get(session_id, 0) + 1
+            if requeue or auto:
+                self._waiting.append(session_id)
+        if auto:
+            with contextlib.suppress(StorageError, NotFoundError):
+                self.repo.log_event(
+                    session_id,
+                    "warning",
+                    "resume",
+                    "resumed by the lab after its worker died",
+                    {"by": "lab", "exit_code": code},
+                )
+            lifecycle("session.resumed", session=session_id, by="lab", exit_code=code)
+        if requeue or auto:
+            with contextlib.suppress(StorageError, NotFoundError):
+                self.repo.set_status(session_id, "queued")
+            self._publish("status", session_id, {"status": "queued"})
 
     def shutdown(self, timeout: float = 30.0) -> None:
         """Ask every worker to stop after its current step, wait, then end the stragglers."""
@@ -364,6 +558,7 @@ class WorkerPool:
                 r.process.terminate()
                 r.process.join(5)
         self._monitor.join(5)
+        self._launcher.shutdown(wait=False)
         for session_id, _ in running:
             try:
                 if self.repo.get_session(session_id).status in ("running", "paused"):

@@ -20,7 +20,7 @@ from websockets.sync.client import connect
 
 from storage import Repository
 from tests.conftest import LabServer, start_server, stop_server
-from tests.polling import wait_status, wait_trajectories
+from tests.polling import poll_until, wait_status, wait_trajectories
 
 SHORT = {"trajectories": 6, "params": {"eval_every": 2}}
 
@@ -193,20 +193,62 @@ def test_the_stream_delivers_every_evaluation_once_and_in_order(server: LabServe
             assert [json.loads(ws.recv(timeout=10))["l"] for _ in range(3)] == [10, 11, 12]
 
 
-def test_a_killed_worker_marks_the_session_failed_and_keeps_its_data(server: LabServer) -> None:
+def test_a_killed_worker_interrupts_its_session_which_resumes_bit_exact_once_by_itself_then_by_the_user(
+    server: LabServer,
+) -> None:
+    """An OOM kill or a stray SIGKILL is a cause outside the session: it becomes interrupted with the
+    reason and the lab resumes it once by itself, under a new run epoch; killed again, it waits for the
+    user's resume. Either way it ends with the θ and curve of a run never interrupted, its event log tells
+    what happened and its placement stays after it ended."""
+    params = {"trajectories": 300, "params": {"eval_every": 50}}
     with server.client() as client:
-        sid = create(client, trajectories=400, params={"eval_every": 50})["id"]
+        sid = create(client, seed=21, **params)["id"]
+        reference = create(client, seed=21, **params)["id"]
         client.post(f"/api/sessions/{sid}/start")
         wait_trajectories(client, sid, 5, timeout=120)
-        pid = worker_pid(client, sid)
-        os.kill(pid, signal.SIGKILL)
-        failed = wait_status(client, sid, ("failed",), timeout=30)
-        assert "signal 9" in failed["error"]
-        assert failed["progress"]["trajectories"] >= 5
-        assert (
-            client.get(f"/api/sessions/{sid}/samples", params={"limit": 1}).json()["total"]
-            == 300 * failed["progress"]["trajectories"]
+        first_pid = worker_pid(client, sid)
+        first_epoch = client.get(f"/api/sessions/{sid}").json()["epoch"]
+        os.kill(first_pid, signal.SIGKILL)
+        # resumed by the lab: a new worker (a new pid) under a later epoch
+        resumed = poll_until(
+            lambda: (
+                (b := client.get(f"/api/sessions/{sid}").json())["epoch"] > first_epoch
+                and b["status"] == "running"
+                and b
+            ),
+            60,
+            "the lab's own resume",
         )
+        assert resumed["placement"]["pid"] != first_pid
+        wait_trajectories(client, sid, resumed["progress"]["trajectories"] + 2, timeout=120)
+        os.kill(worker_pid(client, sid), signal.SIGKILL)
+        interrupted = wait_status(client, sid, ("interrupted",), timeout=30)
+        assert interrupted["error"] == "worker process ended with signal 9"
+        assert interrupted["actions"] == ["resume", "stop", "delete"]
+        assert client.post(f"/api/sessions/{sid}/resume").status_code == 200
+        client.post(f"/api/sessions/{reference}/start")
+        done = wait_status(client, sid, ("finished", "failed"), timeout=240)
+        assert done["status"] == "finished" and done["epoch"] > resumed["epoch"]
+        wait_status(client, reference, ("finished",), timeout=240)
+        assert done["placement"]["executor"] == "local" and done["placement"]["pid"] > 0  # kept after the end
+        curve = client.get(f"/api/sessions/{sid}/curve").json()
+        assert curve == client.get(f"/api/sessions/{reference}/curve").json()
+        events = client.get(f"/api/sessions/{sid}/events").json()
+        said = [(e["kind"], e["message"]) for e in events]
+        assert said.count(("status", "interrupted: worker process ended with signal 9")) == 2
+        assert ("resume", "resumed by the lab after its worker died") in said
+        begun = [e["data"]["epoch"] for e in events if e["kind"] == "epoch" and "begins" in e["message"]]
+        assert len(begun) == 3 and begun == sorted(set(begun)) and begun[-1] == done["epoch"]
+        assert sum(1 for e in events if e["kind"] == "placement") == 3
+        later = client.get(f"/api/sessions/{sid}/events", params={"since": events[-2]["id"]}).json()
+        assert later == events[-1:]
+        assert client.get(f"/api/sessions/{sid}/events", params={"since": -1}).status_code == 422
+        assert client.get("/api/sessions/999999/events").status_code == 404
+    with Repository(server.data_dir / "erlab.db") as repo:
+        a, b = repo.latest_snapshot(sid), repo.latest_snapshot(reference)
+        assert a is not None and b is not None and a.l == b.l == 300
+        np.testing.assert_array_equal(a.theta, b.theta)
+        assert repo.load_samples(sid)["k"].tolist() == list(range(300 * 300))  # one run's record, no gap
 
 
 def worker_pid(client: httpx.Client, session_id: int) -> int:

@@ -12,6 +12,7 @@ from fastapi.responses import Response, StreamingResponse
 
 import plants
 from backend.api.deps import (
+    MAX_INT,
     LabDep,
     Offset,
     OptionalExperiment,
@@ -24,7 +25,7 @@ from backend.api.deps import (
     snapshot_or_404,
 )
 from backend.api.errors import conflict, invalid, invalid_all, invalid_query, not_found
-from backend.api.schemas import CSV, SamplePage, SessionCreate, SessionOut, SessionPage
+from backend.api.schemas import CSV, SamplePage, SessionCreate, SessionEventOut, SessionOut, SessionPage
 from backend.lifecycle import lifecycle
 from backend.rigs.protocol import valid_id
 from backend.services import rig_control
@@ -186,6 +187,18 @@ def delete_session(session: SessionDep, lab: LabDep) -> None:
     if lab.pool.is_active(session.id) and not lab.pool.wait_ended(session.id, timeout=30):
         conflict(f"session {session.id} is {session.status} but its worker has not ended yet; try again")
     lab.repo.delete_session(session.id)
+
+
+@router.get("/{session_id}/events", response_model=list[SessionEventOut])
+def get_events(
+    rec: SessionDep,
+    repo: RepoDep,
+    since: Annotated[int, Query(ge=0, le=MAX_INT, description="only lines after this id")] = 0,
+    limit: Annotated[int, Query(ge=1, le=10_000)] = 1000,
+) -> list[dict[str, Any]]:
+    """The session's lifecycle, oldest first: every status with its reason, each run's epoch and
+    placement, interruptions and who resumed it."""
+    return repo.events(rec.id, since_id=since, limit=limit)
 
 
 @router.get("/{session_id}/curve")
