@@ -329,9 +329,12 @@ class WorkerPool:
         """Start the worker of one session under a new run epoch, with its own channel and lifeline
         (called under the lock)."""
         pause, stop = self._ctx.Event(), self._ctx.Event()
-        reader, writer = self._ctx.Pipe(duplex=False)
-        life_read, life_write = self._ctx.Pipe(duplex=False)
+        opened: list[Any] = []
         try:
+            reader, writer = self._ctx.Pipe(duplex=False)
+            opened += [reader, writer]
+            life_read, life_write = self._ctx.Pipe(duplex=False)
+            opened += [life_read, life_write]
             epoch = self.repo.begin_run(session_id)
             job = WorkerJob(
                 db_path=str(self.db_path),
@@ -349,7 +352,7 @@ class WorkerPool:
             )
             self._launcher.submit(process.start).result()
         except BaseException:
-            for end in (reader, writer, life_read, life_write):
+            for end in opened:
                 end.close()
             raise
         # the worker holds the other ends now: the server's copies would keep its pipes from ever ending

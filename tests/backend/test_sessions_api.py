@@ -9,7 +9,6 @@ import os
 import signal
 import time
 from collections.abc import Iterator
-from pathlib import Path
 from typing import Any
 
 import httpx
@@ -363,42 +362,6 @@ def test_algorithms_describe_their_hyperparameters(server: LabServer) -> None:
     er = algorithms[0]["hyperparameters"]
     alpha = {h["name"]: h for h in er["manipulator"]}["alpha"]
     assert alpha["default"] == 0.3 and alpha["range"] == [0.0, 1.0] and "Learning rate" in alpha["doc"]
-
-
-def test_server_killed_and_restarted_resumes_interrupted_sessions_to_the_same_theta(tmp_path: Path) -> None:
-    srv = start_server(tmp_path / "a")
-    try:
-        with srv.client() as client:
-            sid = create(client, seed=8, trajectories=30, params={"eval_every": 5})["id"]
-            reference = create(client, seed=8, trajectories=30, params={"eval_every": 5})["id"]
-            client.post(f"/api/sessions/{sid}/start")
-            wait_trajectories(client, sid, 4, timeout=120)
-            pid = worker_pid(client, sid)
-        # a machine crash: the server and its worker die at once, nothing is shut down cleanly
-        srv.process.kill()
-        os.kill(pid, signal.SIGKILL)
-        srv.process.wait()
-    finally:
-        if srv.process.poll() is None:
-            stop_server(srv)
-    srv2 = start_server(tmp_path / "a")
-    try:
-        with srv2.client() as client:
-            assert client.get(f"/api/sessions/{sid}").json()["status"] == "interrupted"
-            assert client.post(f"/api/sessions/{sid}/resume").status_code == 200
-            client.post(f"/api/sessions/{reference}/start")
-            wait_status(client, sid, ("finished",), timeout=240)
-            wait_status(client, reference, ("finished",), timeout=240)
-            assert (
-                client.get(f"/api/sessions/{sid}/curve").json()
-                == client.get(f"/api/sessions/{reference}/curve").json()
-            )
-    finally:
-        stop_server(srv2)
-    with Repository(tmp_path / "a" / "erlab.db") as repo:
-        a, b = repo.latest_snapshot(sid), repo.latest_snapshot(reference)
-        assert a is not None and b is not None and a.l == b.l == 30
-        np.testing.assert_array_equal(a.theta, b.theta)
 
 
 def test_the_stream_carries_a_throttled_state_feed_and_goalkeeper_camera(server: LabServer) -> None:

@@ -143,3 +143,43 @@ def test_a_killed_server_leaves_no_writer_and_its_sessions_resume_bit_exact(tmp_
         np.testing.assert_array_equal(a.theta, b.theta)
         np.testing.assert_array_equal(repo.load_samples(sid)["x"], repo.load_samples(reference)["x"])
         assert repo.load_samples(sid)["k"].tolist() == list(range(300 * 300))
+
+
+def test_a_pool_that_cannot_start_its_workers_says_degraded_and_recovers(tmp_path: Path) -> None:
+    """Out of file descriptors (a real limit, set on the server with prlimit): the queued session cannot
+    get its channel, and /api/health says degraded with the reason instead of "ok"; once the limit is
+    back, the pool starts it by itself."""
+    import resource
+
+    srv = start_server(tmp_path / "lab", extra_env={"ERLAB_WORKERS": "1"})
+    limits = resource.prlimit(srv.process.pid, resource.RLIMIT_NOFILE)
+    try:
+        with srv.client() as client:
+            body = {"plant": "pendulum", "trajectories": 300, "params": {"eval_every": 100}}
+            running, waiting = (
+                create(client, **body),
+                create(client, plant="pendulum", seed=1, trajectories=2),
+            )
+            client.post(f"/api/sessions/{running}/start")
+            wait_trajectories(client, running, 2, timeout=60)
+            client.post(f"/api/sessions/{waiting}/start")
+            assert client.get("/api/health").json()["status"] == "ok"
+            open_fds = len(os.listdir(f"/proc/{srv.process.pid}/fd"))
+            resource.prlimit(srv.process.pid, resource.RLIMIT_NOFILE, (open_fds, limits[1]))
+            os.kill(worker_pids(client)[running], signal.SIGKILL)  # its slot frees: the queue moves
+            degraded = poll_until(
+                lambda: (h := client.get("/api/health").json())["status"] == "degraded" and h,
+                30,
+                "health degraded",
+            )
+            assert "cannot start a worker" in degraded["problems"][0]
+            assert "Too many open files" in degraded["problems"][0]
+            assert (
+                httpx.get(f"{srv.url}/api/health").json()["status"] == "degraded"
+            )  # no reason without the token
+            resource.prlimit(srv.process.pid, resource.RLIMIT_NOFILE, limits)
+            assert wait_status(client, waiting, ("finished",), timeout=60)["progress"]["trajectories"] == 2
+            assert client.get("/api/health").json()["status"] == "ok"
+    finally:
+        resource.prlimit(srv.process.pid, resource.RLIMIT_NOFILE, limits)
+        stop_server(srv)

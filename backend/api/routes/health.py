@@ -3,8 +3,10 @@ its Zenoh peer and its workers (nothing about the installation is told to whoeve
 
 from __future__ import annotations
 
+from typing import Literal
+
 from fastapi import APIRouter, Request
-from pydantic import BaseModel
+from pydantic import BaseModel, Field
 
 from backend import __version__
 from backend.api.deps import LabDep
@@ -14,8 +16,11 @@ router = APIRouter(tags=["health"])
 
 
 class Health(BaseModel):
-    status: str
+    status: Literal["ok", "degraded"] = Field(
+        description="degraded when the lab cannot do work it has room for (with the token: problems says why)"
+    )
     version: str
+    problems: list[str] | None = None
     database: str | None = None
     zenoh: dict[str, object] | None = None
     workers: dict[str, object] | None = None
@@ -24,11 +29,14 @@ class Health(BaseModel):
 @router.get("/health", response_model=Health, response_model_exclude_none=True)
 def health(lab: LabDep, request: Request) -> Health:
     headers = {k.lower(): v for k, v in request.headers.items()}
+    problems = lab.pool.problems()
+    status: Literal["ok", "degraded"] = "degraded" if problems else "ok"
     if not token_ok(presented_token(headers, _cookies(headers), {}), lab.token):
-        return Health(status="ok", version=__version__)
+        return Health(status=status, version=__version__)
     return Health(
-        status="ok",
+        status=status,
         version=__version__,
+        problems=problems or None,
         database=str(lab.settings.db_path.resolve()),
         zenoh=lab.zenoh.status(),
         workers=lab.pool.state(),
