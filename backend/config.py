@@ -84,13 +84,27 @@ class Settings(BaseSettings):
     )
     ray_address: str = Field(
         default="",
-        description="With executor 'ray': the cluster to join ('auto', 'host:6379', 'ray://host:10001'); "
-        "empty starts a local Ray instance on loopback.",
+        description="With executor 'ray': the cluster to join, by its Ray Client address ('ray://host:10001'); "
+        "empty starts a local Ray instance on loopback. A driver address ('auto', 'host:6379') is refused: "
+        "Ray ends a driver process when the node it attaches to goes, so the lab would die with the head.",
     )
     frontend_dist: Path = Field(
         default=Path(__file__).resolve().parent.parent / "frontend" / "dist",
         description="Built dashboard served at '/'.",
     )
+
+    @field_validator("ray_address")
+    @classmethod
+    def _ray_client_only(cls, value: str) -> str:
+        value = value.strip()
+        if value and not value.startswith("ray://"):
+            raise ValueError(
+                f"{value!r} would join the Ray cluster as a driver attached to one of its nodes, and Ray ends "
+                "a driver when that node's raylet goes (a head loss ends the lab at once, its sessions left "
+                "'running'); give the cluster's Ray Client address instead, ray://<head>:10001 "
+                "(the head runs it by default: `ray start --head` listens on 10001)"
+            )
+        return value
 
     @field_validator("zenoh_connect", "zenoh_listen", mode="before")
     @classmethod

@@ -28,7 +28,8 @@ def add_executor_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--ray-address",
-        help="the Ray cluster to join: auto, host:6379 or ray://host:10001; empty starts a local Ray "
+        help="the Ray cluster to join by its Ray Client address, ray://host:10001 (a driver address such as "
+        "host:6379 is refused: the lab would die with the head); empty starts a local Ray "
         "(ERLAB_RAY_ADDRESS); implies --executor ray",
     )
 

@@ -39,15 +39,18 @@ BLAS_ONE_THREAD = {var: "1" for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS
 """As the local workers: one CPU per session, so one BLAS thread."""
 RESOURCES_EVERY = 2.0
 """Seconds between reads of the cluster's CPU count (and checks that it answers)."""
+RESET_SECONDS = 2.0
+"""How long the lab waits for an idle actor to answer before it starts a fresh one for a waiting session."""
 IDLE_ACTOR_SECONDS = 10.0
 """How long an actor whose session ended waits for the next one (a fresh actor costs 1-2 s to start and
 import the learners) before it is ended and its CPU given back to the cluster."""
 
 
 def connect(address: str | None, *, num_cpus: int | None = None) -> None:
-    """Join the Ray cluster at ``address`` ('auto', 'ray://host:10001', 'host:6379'), or start a local
-    instance on loopback when it is empty. Token authentication stays as the cluster has it: the token is
-    read from ``RAY_AUTH_TOKEN`` / ``RAY_AUTH_TOKEN_PATH`` / ``~/.ray`` by Ray itself."""
+    """Join the Ray cluster at ``address`` as a Ray Client ('ray://host:10001': the lab outlives the head
+    and joins again when it is back; ``Settings`` refuses a driver address), or start a local instance on
+    loopback when it is empty. Token authentication stays as the cluster has it: the token is read from
+    ``RAY_AUTH_TOKEN`` / ``RAY_AUTH_TOKEN_PATH`` / ``~/.ray`` by Ray itself."""
     import ray
 
     if ray.is_initialized():
@@ -278,9 +281,16 @@ class RayPool(WorkerPool):
         self._wake = threading.Event()
         self._idle: list[tuple[Any, float]] = []
         self._idle_lock = threading.Lock()
-        connect(address, num_cpus=size or os.cpu_count() or 1)
-        self._refresh_cpus()
+        self._joined = threading.Event()
+        self._unreachable_since: float | None = None
+        self._join_error: str | None = None
+        if not address:
+            connect(None, num_cpus=size or os.cpu_count() or 1)  # the lab's own instance: here, at once
+            self._joined.set()
+            self._refresh_cpus()
         super().__init__(db_path, repo, hub, size=size, link=link)
+        # a cluster is joined by the watcher: a lab whose cluster does not answer yet starts all the same,
+        # serves, queues its sessions, and joins when the cluster appears
         self._watch = threading.Thread(target=self._watch_cluster, name="erlab-ray-watch", daemon=True)
         self._watch.start()
 
@@ -340,25 +350,47 @@ class RayPool(WorkerPool):
         out = super().state()
         out["executor"] = "ray"
         out["cluster_cpus"] = self._cluster_cpus
+        out["cluster"] = "joined" if self._joined.is_set() and self._cluster_cpus else "unreachable"
+        return out
+
+    def problems(self) -> list[str]:
+        out = super().problems()
+        since = self._unreachable_since
+        if since is not None:
+            why = f": {self._join_error}" if self._join_error else ""
+            out.append(
+                f"the Ray cluster at {self.address} has not answered for {time.monotonic() - since:.0f} s{why}; "
+                "simulated sessions wait in the queue until it does"
+            )
         return out
 
     # --- actors: started once, reused by the sessions after --------------------------------------------
     def take_actor(self) -> Any:
-        """An idle actor, reset for a new session, or a new one."""
+        """An idle actor, reset for a new session, or a new one. Every idle actor is asked at once and the
+        first to answer is taken (one lost with its node must not keep a waiting session from the CPU an
+        idle actor holds): the others stay idle, the lost ones are ended."""
         import ray
 
         from backend.services.ray_worker import SessionActor
 
-        while True:
-            with self._idle_lock:
-                if not self._idle:
-                    break
-                actor, _ = self._idle.pop()
-            try:
-                ray.get(actor.reset.remote(), timeout=10)
-                return actor
-            except Exception:  # lost with its node meanwhile: try the next, or start one
-                _kill(actor)
+        with self._idle_lock:
+            idle, self._idle = self._idle, []
+        if idle:
+            asked = {actor.reset.remote(): (actor, since) for actor, since in idle}
+            ready, pending = ray.wait(list(asked), num_returns=1, timeout=RESET_SECONDS)
+            taken = None
+            for ref in ready:
+                actor, _ = asked[ref]
+                try:
+                    ray.get(ref, timeout=0)
+                    taken = actor
+                except Exception:  # lost with its node meanwhile
+                    _kill(actor)
+            for ref in pending:  # slow to answer: kept idle if alive, ended at its idle time if not
+                with self._idle_lock:
+                    self._idle.append(asked[ref])
+            if taken is not None:
+                return taken
         remote = ray.remote(SessionActor).options(
             num_cpus=1, max_concurrency=4, max_restarts=0, runtime_env={"env_vars": BLAS_ONE_THREAD}
         )
@@ -383,16 +415,23 @@ class RayPool(WorkerPool):
         self._wake.set()
 
     def _watch_cluster(self) -> None:
-        """Every few seconds: the CPU count (sessions queued for want of room start when there is), and
-        the connection (joined again when the cluster came back)."""
+        """Joins the cluster (again and again until it answers), then every few seconds: the CPU count
+        (sessions queued for want of room start when there is), and the connection (joined again when
+        the cluster came back)."""
+        if not self._joined.is_set():
+            self._unreachable_since = time.monotonic()
         while not self._closing:
-            self._wake.wait(RESOURCES_EVERY)
-            self._wake.clear()
-            if self._refresh_cpus() == 0 and self.address:
+            if not self._joined.is_set() or (self._refresh_cpus() == 0 and self.address):
+                if self._unreachable_since is None:
+                    self._unreachable_since = time.monotonic()
                 self._rejoin()
-                self._refresh_cpus()
+                if self._refresh_cpus() > 0:
+                    self._joined.set()
+                    self._unreachable_since, self._join_error = None, None
             self._start_waiting()
             self._end_idle(IDLE_ACTOR_SECONDS)
+            self._wake.wait(RESOURCES_EVERY)
+            self._wake.clear()
 
     def _rejoin(self) -> None:
         import ray
@@ -402,9 +441,10 @@ class RayPool(WorkerPool):
         try:
             ray.shutdown()
             connect(self.address)
-            lifecycle("ray.rejoined", address=self.address)
+            lifecycle("ray.joined", address=self.address)
         except Exception as exc:
-            log.warning("Ray cluster at %s not back yet: %s", self.address, exc)
+            self._join_error = f"{type(exc).__name__}: {str(exc)[:200]}"
+            log.warning("Ray cluster at %s does not answer: %s", self.address, exc)
 
     def shutdown(self, timeout: float = 30.0) -> None:
         super().shutdown(timeout)

@@ -317,6 +317,15 @@ class WorkerPool:
             self._origins[session_id] = (rec.source, rec.experiment_id)
         return self._origins[session_id]
 
+    def _startable(self, session_id: int) -> bool:
+        """Whether a queued session could start now: its rig (if any) is free and there is room for it
+        (called under the lock)."""
+        origin = self._origins.get(session_id)
+        if origin is None:
+            return False
+        busy_rigs = {r.source for r in self._running.values() if r.source.startswith("rig:")}
+        return origin[0] not in busy_rigs and self._has_room(origin[0])
+
     def _has_room(self, source: str) -> bool:
         """Whether a session from ``source`` may start now (called under the lock)."""
         return len(self._running) < self.size
@@ -440,7 +449,9 @@ class WorkerPool:
     def _stall_check(self) -> bool:
         """Whether sessions wait while the pool has room (noted for ``problems``)."""
         with self._lock:
-            stalled = bool(self._waiting) and self._any_room() and not self._closing
+            stalled = (
+                not self._closing and self._any_room() and any(self._startable(sid) for sid in self._waiting)
+            )
             if not stalled:
                 self._stalled_since = None
             elif self._stalled_since is None:

@@ -89,10 +89,23 @@ export interface Session {
   paused_by: string | null;
   progress: Progress;
   actions: SessionAction[];
+  /** Where it runs now, or where its last run went (kept after it ended). */
   placement: Placement | null;
+  /** The run epoch that owns the session: every start or resume takes the next one. */
+  epoch: number;
 }
 
-/** Where a running session runs: a local worker process, or a Ray actor on a cluster node. */
+/** One line of a session's lifecycle log (``GET /api/sessions/{id}/events``). */
+export interface SessionEvent {
+  id: number;
+  at: number;
+  level: "info" | "warning" | "error";
+  kind: string;
+  message: string;
+  data: Record<string, unknown> | null;
+}
+
+/** Where a session runs or ran: a local worker process, or a Ray actor on a cluster node. */
 export interface Placement {
   executor: "local" | "ray";
   host: string | null;
@@ -319,6 +332,7 @@ export const api = {
   control: (id: number, action: ControlAction) => request<Session>("POST", `/api/sessions/${id}/${action}`),
   deleteSession: (id: number) => request<void>("DELETE", `/api/sessions/${id}`),
   curve: (id: number, since = -1) => request<CurvePoint[]>("GET", `/api/sessions/${id}/curve?since=${since}`),
+  events: (id: number, since = 0) => request<SessionEvent[]>("GET", `/api/sessions/${id}/events?since=${since}`),
   policy: (id: number, resolution = 60, dims: [number, number] = [0, 1], fixed: number[] | null = null) =>
     request<PolicyMap>(
       "GET",

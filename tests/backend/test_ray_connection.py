@@ -63,13 +63,23 @@ def test_a_lost_link_to_the_cluster_interrupts_and_the_session_resumes_when_it_i
             "RAY_CLIENT_RECONNECT_GRACE_PERIOD": GRACE,
             "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0",
         }
-        srv: LabServer = start_server(tmp_path / "lab", extra_env=env, startup_timeout=120)
+        proxy.enabled(False)  # the cluster is out of reach when the lab starts: it starts all the same
+        srv: LabServer = start_server(tmp_path / "lab", extra_env=env, startup_timeout=30)
         try:
             with srv.client() as client:
                 body = {"plant": "pendulum", "algorithm": "er-q-samples", "seed": 5, "params": overrides}
                 sid = client.post("/api/sessions", json=body).json()["id"]
-                client.post(f"/api/sessions/{sid}/start")
-                assert wait_trajectories(client, sid, 3, timeout=120)["placement"]["executor"] == "ray"
+                assert client.post(f"/api/sessions/{sid}/start").json()["status"] == "queued"
+                health = poll_until(
+                    lambda: (h := client.get("/api/health").json())["status"] == "degraded" and h,
+                    30,
+                    "health degraded while the cluster does not answer",
+                )
+                assert "Ray cluster" in health["problems"][0] and "has not answered" in health["problems"][0]
+                assert client.get(f"/api/sessions/{sid}").json()["status"] == "queued"
+                proxy.enabled(True)  # the cluster appears: the lab joins it and the session runs there
+                assert wait_trajectories(client, sid, 3, timeout=180)["placement"]["executor"] == "ray"
+                assert client.get("/api/health").json()["status"] == "ok"
                 proxy.enabled(False)  # the lab's link to the cluster goes
 
                 def interrupted() -> str | None:

@@ -1,6 +1,7 @@
 """The Ray executor on a real cluster: Ray's own multi-node harness (``ray.cluster_utils.Cluster``) with a
-head that runs nothing and two one-CPU nodes, all on loopback, and a lab server that joins it
-(``ERLAB_EXECUTOR=ray``). One cluster for the module."""
+head that runs nothing and two one-CPU nodes, all on loopback, and a lab server that joins it as a Ray
+Client (``ERLAB_EXECUTOR=ray``, ``ray://``: the one way the lab joins a cluster). One cluster for the
+module."""
 
 from __future__ import annotations
 
@@ -19,7 +20,7 @@ os.environ.setdefault("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")
 
 from learners import LearningSession, resolve, simulated
 from storage import Repository
-from tests.conftest import LabServer, start_server, stop_server
+from tests.conftest import LabServer, free_port, start_server, stop_server
 from tests.polling import poll_until, wait_status, wait_trajectories
 
 LOOPBACK = {"node_ip_address": "127.0.0.1"}
@@ -29,7 +30,10 @@ LOOPBACK = {"node_ip_address": "127.0.0.1"}
 def cluster() -> Iterator[Any]:
     from ray.cluster_utils import Cluster
 
-    c = Cluster(initialize_head=True, head_node_args={"num_cpus": 0, "include_dashboard": False, **LOOPBACK})
+    port = free_port()
+    head = {"num_cpus": 0, "include_dashboard": False, "ray_client_server_port": port, **LOOPBACK}
+    c = Cluster(initialize_head=True, head_node_args=head)
+    c.client_address = f"ray://127.0.0.1:{port}"  # type: ignore[attr-defined]
     for _ in range(2):
         c.add_node(num_cpus=1, **LOOPBACK)
     c.wait_for_nodes()
@@ -41,7 +45,7 @@ def cluster() -> Iterator[Any]:
 def server(cluster: Any, tmp_path_factory: pytest.TempPathFactory) -> Iterator[LabServer]:
     env = {
         "ERLAB_EXECUTOR": "ray",
-        "ERLAB_RAY_ADDRESS": cluster.address,
+        "ERLAB_RAY_ADDRESS": cluster.client_address,
         "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0",
     }
     srv = start_server(tmp_path_factory.mktemp("ray"), extra_env=env, startup_timeout=120)
@@ -52,7 +56,7 @@ def server(cluster: Any, tmp_path_factory: pytest.TempPathFactory) -> Iterator[L
 def placements(server: LabServer, sid: int) -> list[dict[str, Any]]:
     """Where each run of a session went, from the session's event log in the lab's file."""
     with Repository(server.data_dir / "erlab.db") as repo:
-        return [json.loads(e["message"]) for e in repo.events(sid) if e["kind"] == "placement"]
+        return [e["data"] for e in repo.events(sid) if e["kind"] == "placement"]
 
 
 def theta_of(server: LabServer, sid: int) -> np.ndarray:
@@ -165,7 +169,7 @@ def test_pause_resume_and_stop_of_a_session_on_a_ray_node(server: LabServer) -> 
         paused = wait_status(client, sid, ("paused",), timeout=60)
         assert paused["paused_by"] == "user"
         poll_until(
-            lambda: client.get(f"/api/sessions/{sid}").json()["placement"] is None, 60, "its actor gone"
+            lambda: sid not in client.get("/api/health").json()["workers"]["running"], 60, "its actor gone"
         )
         n = paused["progress"]["trajectories"]
         assert client.post(f"/api/sessions/{sid}/resume").status_code == 200
@@ -174,10 +178,11 @@ def test_pause_resume_and_stop_of_a_session_on_a_ray_node(server: LabServer) -> 
         stop = client.post(f"/api/sessions/{sid}/stop")
         assert stop.status_code == 200 and stop.json()["status"] == "stopped"
         poll_until(
-            lambda: client.get(f"/api/sessions/{sid}").json()["placement"] is None, 60, "the actor ended"
+            lambda: sid not in client.get("/api/health").json()["workers"]["running"], 60, "the actor ended"
         )
         final = client.get(f"/api/sessions/{sid}").json()
         assert final["status"] == "stopped" and final["actions"] == ["delete"]
+        assert final["placement"]["executor"] == "ray"  # where it ran, kept after it ended (issue 24)
     assert len(placements(server, sid)) == 2  # the first run and the resumed one
 
 
@@ -186,7 +191,7 @@ def test_a_lab_stopped_with_sessions_on_the_cluster_marks_them_interrupted(
 ) -> None:
     env = {
         "ERLAB_EXECUTOR": "ray",
-        "ERLAB_RAY_ADDRESS": cluster.address,
+        "ERLAB_RAY_ADDRESS": cluster.client_address,
         "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0",
     }
     srv = start_server(tmp_path / "lab", extra_env=env, startup_timeout=120)

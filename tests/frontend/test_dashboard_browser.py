@@ -351,6 +351,42 @@ def test_a_session_page_shows_what_it_runs_with(page: Page, server: LabServer) -
     expect(page.locator(f"#sessions tr[data-session='{sid}'] td").nth(5)).to_have_text("7")
 
 
+def test_a_session_page_shows_its_lifecycle_and_where_it_ran(page: Page, server: LabServer) -> None:
+    """Issue 24: the lifecycle log on the page, live: the worker killed under the page's eyes, its
+    interruption and the lab's own resume appear as they happen; once finished, where it ran stays."""
+    import os
+    import signal
+
+    with server.client() as client:
+        body = {
+            "plant": "pendulum",
+            "algorithm": "er-q-samples",
+            "trajectories": 150,
+            "params": {"eval_every": 50},
+        }
+        sid = client.post("/api/sessions", json=body).json()["id"]
+        client.post(f"/api/sessions/{sid}/start")
+        wait_trajectories(client, sid, 2)
+        page.goto(f"{server.url}/#/session/{sid}")
+        expect(page.locator("#placement")).to_contain_text("runs on local worker")
+        events = page.locator("#session-events")
+        events.locator("summary").click()
+        expect(events.locator("tr[data-kind=epoch]")).to_have_count(1)
+        pid = client.get("/api/health").json()["workers"]["pids"][str(sid)]
+        os.kill(int(pid), signal.SIGKILL)
+        expect(
+            events.locator("tr.warning", has_text="interrupted: worker process ended with signal 9")
+        ).to_be_visible(timeout=20_000)
+        expect(events.locator("tr[data-kind=resume]")).to_contain_text("resumed by the lab")
+        expect(events.locator("summary")).to_contain_text("1 interruption(s)")
+        wait_status(client, sid, ("finished",), timeout=120)
+        expect(page.locator("#session-status")).to_have_text("finished", timeout=15_000)
+        expect(page.locator("#placement")).to_contain_text("ran on local worker")
+        epoch = client.get(f"/api/sessions/{sid}").json()["epoch"]
+        expect(page.locator("#placement")).to_contain_text(f"run {epoch}")
+        expect(events.locator("tr[data-kind=placement]")).to_have_count(2)
+
+
 def test_twenty_sessions_keep_the_sessions_page_responsive(page: Page, server: LabServer) -> None:
     with server.client() as client:
         ids = [

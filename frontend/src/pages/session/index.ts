@@ -4,6 +4,7 @@ import { el } from "../../components/dom";
 import { LiveStream } from "../../components/stream";
 import { CameraPanel } from "./camera";
 import { ConfigPanel } from "./config";
+import { EventLog } from "./events";
 import { PolicyMaps } from "./maps";
 import { SessionHeader } from "./stats";
 import { TrajectoryPanel } from "./trajectory";
@@ -26,6 +27,8 @@ export async function sessionPage(root: HTMLElement, id: number): Promise<() => 
   const camera = new CameraPanel();
   const config = new ConfigPanel(session);
   void config.load();
+  const events = new EventLog(id);
+  void events.refresh();
   // the camera sits beside the curve (point 5); the panels share the screen's width (point 7)
   const curveRow = el("div", { class: "curve-row wide" }, curveBox);
   if (session.plant === "goalkeeper") curveRow.append(camera.element);
@@ -33,6 +36,7 @@ export async function sessionPage(root: HTMLElement, id: number): Promise<() => 
   root.append(
     header.element,
     config.element,
+    events.element,
     el("div", { class: "session-grid" }, curveRow, maps.element, trajectory.element, viewer.element),
   );
   update(session);
@@ -97,6 +101,7 @@ export async function sessionPage(root: HTMLElement, id: number): Promise<() => 
         break;
       case "status":
         void api.session(id).then(update);
+        void events.refresh();
         break;
       case "state":
         if (msg.frame_jpeg)

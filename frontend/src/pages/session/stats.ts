@@ -100,7 +100,17 @@ export class SessionHeader {
       el("span", {}, `updates ${p.updates.toLocaleString()}`),
       el("span", { id: "exploration" }, explorationText(session)),
       el("span", { id: "latest-return" }, `latest return ${fmt(p.latest_return, 2)}`),
-      ...(session.placement ? [el("span", { id: "placement" }, `runs on ${placementText(session.placement)}`)] : []),
+      ...(session.placement
+        ? [
+            el(
+              "span",
+              { id: "placement" },
+              `${["running", "queued"].includes(session.status) ? "runs" : "ran"} on ${placementText(session.placement)}` +
+                (session.placement.pid ? `, pid ${session.placement.pid}` : "") +
+                `, run ${session.epoch}`,
+            ),
+          ]
+        : []),
       ...(session.error ? [el("span", { class: "error" }, session.error)] : []),
     );
     this.controls.update(session);
