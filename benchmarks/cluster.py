@@ -25,7 +25,7 @@ from typing import Any
 os.environ.setdefault("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")  # the harness's nodes on loopback
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from storage import Repository
-from tests.conftest import start_server, stop_server
+from tests.conftest import free_port, start_server, stop_server
 from tests.polling import wait_status
 
 VARIANTS = ["er-q-samples", "er-q-trajectories", "er-sarsa-samples", "er-sarsa-trajectories"]
@@ -133,15 +133,21 @@ def main() -> None:
         )
         from ray.cluster_utils import Cluster
 
+        client_port = free_port()
         cluster = Cluster(
             initialize_head=True,
-            head_node_args={"num_cpus": 0, "include_dashboard": False, "node_ip_address": "127.0.0.1"},
+            head_node_args={
+                "num_cpus": 0,
+                "include_dashboard": False,
+                "node_ip_address": "127.0.0.1",
+                "ray_client_server_port": client_port,
+            },
         )
         for _ in range(2):
             cluster.add_node(num_cpus=1, node_ip_address="127.0.0.1")
         cluster.wait_for_nodes()
         try:
-            env = {"ERLAB_EXECUTOR": "ray", "ERLAB_RAY_ADDRESS": cluster.address}
+            env = {"ERLAB_EXECUTOR": "ray", "ERLAB_RAY_ADDRESS": f"ray://127.0.0.1:{client_port}"}
             nodes = experiment(env, 2, min(args.trajectories, 50), Path(tmp) / "nodes")
         finally:
             cluster.shutdown()

@@ -14,6 +14,7 @@ for script in (
     "cluster.py",
     "realtime.py",
     "paper_pendulum.py",
+    "worker_kills.py",
 ):
     print(f"== {script}", flush=True)
     subprocess.run([sys.executable, str(here / script)], check=True)

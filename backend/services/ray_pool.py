@@ -35,6 +35,12 @@ from storage import FencedError, NotFoundError, Repository
 
 log = logging.getLogger(__name__)
 
+# Without this, any Ray call made while the lab is not connected (a drain, a kill, a resource read between a
+# lost head and the next join) starts Ray's auto-init, which attaches the lab as a *driver* to whatever
+# cluster this machine last ran, possibly the dead one, and blocks there for minutes (seen: a session's
+# thread stuck, the lab never joining its head again). The lab connects only through ``connect``.
+os.environ.setdefault("RAY_ENABLE_AUTO_CONNECT", "0")
+
 BLAS_ONE_THREAD = {var: "1" for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")}
 """As the local workers: one CPU per session, so one BLAS thread."""
 RESOURCES_EVERY = 2.0
