@@ -54,6 +54,11 @@ the session; after that it stays interrupted until a user resumes it."""
 EXIT_GRACE = 10.0
 """Seconds a worker may take to exit after it reported its run's end before it is terminated (and, 5 s
 later, killed): a process that said it is done must not hold its slot."""
+STOP_GRACE = 5.0
+"""Seconds a worker may take to end after a stop (it finishes its step cooperatively) before it is
+terminated: a stop always ends the worker."""
+KILL_AFTER = 3.0
+"""Seconds after a termination before the lab kills a worker that still runs."""
 STALL_SECONDS = 5.0
 """Sessions waiting this long while the pool has room for them make ``health`` say degraded."""
 
@@ -101,6 +106,8 @@ class _Running:
     """The write end of its lifeline: held while it runs, closed when it has ended."""
     ended_at: float | None = None
     """When it reported its run's end (a final status, a pause): it should exit soon after."""
+    stop_at: float | None = None
+    """When a stop was asked for: the worker must end within ``STOP_GRACE`` seconds."""
     signalled: list[str] = field(default_factory=list)
     """How the pool ended it when it would not end by itself: 'terminated', 'killed'."""
 
@@ -221,6 +228,8 @@ class WorkerPool:
         if running is None:
             return False
         getattr(running, which).set()
+        if which == "stop":
+            running.stop_at = running.stop_at or time.monotonic()
         return True
 
     def wait_ended(self, session_id: int, timeout: float) -> bool:
@@ -459,26 +468,41 @@ class WorkerPool:
             return stalled
 
     def _end_lingering(self) -> None:
-        """A worker that reported its run's end but has not exited within ``EXIT_GRACE`` (a stuck flush, a
-        hung library): terminated, then killed. Its session's status is already written."""
+        """A worker that does not end when it should is ended by the lab: one asked to stop that is still
+        running ``STOP_GRACE`` seconds later (deep in a learning stage: a stop is checked between steps), or
+        one that reported its run's end and has not exited ``EXIT_GRACE`` seconds later (a stuck flush, a
+        hung library). Terminated first, killed ``KILL_AFTER`` seconds later; the session's log says which.
+        Nothing is lost: every record is its own transaction, and the status is written already."""
         now = time.monotonic()
         with self._lock:
-            late = [
-                (sid, r)
-                for sid, r in self._running.items()
-                if r.ended_at is not None and now - r.ended_at > EXIT_GRACE and r.process.is_alive()
-            ]
-        for session_id, running in late:
+            late = []
+            for sid, r in self._running.items():
+                due = [t + grace for t, grace in ((r.ended_at, EXIT_GRACE), (r.stop_at, STOP_GRACE)) if t]
+                if due and now > min(due) and r.process.is_alive():
+                    late.append((sid, r, now - min(due)))
+        for session_id, running, overdue in late:
+            why = "asked to stop" if running.stop_at is not None else "its run ended"
             if "terminated" not in running.signalled:
                 running.signalled.append("terminated")
-                log.warning("worker of session %s did not exit after its run ended: terminated", session_id)
                 running.process.terminate()
-            elif now - running.ended_at > EXIT_GRACE + 5 and "killed" not in running.signalled:  # type: ignore[operator]
+            elif overdue > KILL_AFTER and "killed" not in running.signalled:
                 running.signalled.append("killed")
                 pid = running.process.pid
                 if pid is not None:
                     with contextlib.suppress(OSError):
                         os.kill(pid, signal.SIGKILL)
+            else:
+                continue
+            what = running.signalled[-1]
+            log.warning("worker of session %s %s: %s", session_id, why, what)
+            with contextlib.suppress(StorageError, NotFoundError):
+                self.repo.log_event(
+                    session_id,
+                    "warning",
+                    "worker",
+                    f"worker {what} by the lab: it was {why} and had not ended",
+                    {"action": what, "pid": running.process.pid},
+                )
 
     def _reap(self) -> None:
         with self._lock:

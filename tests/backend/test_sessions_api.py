@@ -9,6 +9,7 @@ import os
 import signal
 import time
 from collections.abc import Iterator
+from pathlib import Path
 from typing import Any
 
 import httpx
@@ -248,6 +249,29 @@ def test_a_killed_worker_interrupts_its_session_which_resumes_bit_exact_once_by_
         assert a is not None and b is not None and a.l == b.l == 300
         np.testing.assert_array_equal(a.theta, b.theta)
         assert repo.load_samples(sid)["k"].tolist() == list(range(300 * 300))  # one run's record, no gap
+
+
+def test_a_stop_ends_the_worker_even_in_the_middle_of_a_long_learning_stage(server: LabServer) -> None:
+    """A stop is checked between steps; a worker deep in a stage (here fitted Q-iteration: 1 000 forests
+    of 500 trees after the first trajectory, minutes of work) is terminated by the lab 5 s after the stop,
+    and its session's log says so. The session is stopped from the first answer on."""
+    with server.client() as client:
+        params = {"fqi_iterations": 1000, "trees": 500, "min_samples_leaf": 1, "eval_every": 100}
+        sid = create(client, algorithm="fqi-trees", trajectories=2, params=params)["id"]
+        client.post(f"/api/sessions/{sid}/start")
+        wait_trajectories(client, sid, 1, timeout=60)
+        pid = worker_pid(client, sid)
+        answer = client.post(f"/api/sessions/{sid}/stop")
+        assert answer.status_code == 200 and answer.json()["status"] == "stopped"
+        # the bound of issue 26: any stop ends the worker within 10 s
+        poll_until(
+            lambda: str(sid) not in client.get("/api/health").json()["workers"]["pids"], 10, "worker ended"
+        )
+        assert not Path(f"/proc/{pid}").exists()  # reaped: gone, not a zombie
+        said = [e["message"] for e in client.get(f"/api/sessions/{sid}/events").json()]
+        assert "worker terminated by the lab: it was asked to stop and had not ended" in said, said
+        final = client.get(f"/api/sessions/{sid}").json()
+        assert final["status"] == "stopped" and final["progress"]["trajectories"] == 1
 
 
 def worker_pid(client: httpx.Client, session_id: int) -> int:
