@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import logging
 import secrets
-from collections.abc import AsyncIterator
+from collections.abc import AsyncIterator, Callable
 from contextlib import asynccontextmanager
 
 from fastapi import FastAPI
@@ -18,6 +19,7 @@ from backend.api.security import TokenMiddleware
 from backend.config import Settings, get_settings
 from backend.rigs.directory import RigDirectory
 from backend.rigs.realtime import RealtimeScheduling
+from backend.services.estop import PendingStop, StopKeeper
 from backend.services.hub import EventHub
 from backend.services.rig_control import RigSupervisor
 from backend.services.viewer import PlantViewer
@@ -48,6 +50,31 @@ def make_pool(settings: Settings, repo: Repository, hub: EventHub, link: RigLink
             link=link,
         )
     return WorkerPool(settings.db_path, repo, hub, size=settings.workers, link=link)
+
+
+def alarm_to(repo: Repository, pool: WorkerPool) -> Callable[[PendingStop], None]:
+    """An unconfirmed emergency stop: in the session's log and on its live stream (the dashboard's alarm)."""
+
+    def alarm(stop: PendingStop) -> None:
+        if stop.session is not None:
+            with contextlib.suppress(Exception):
+                repo.log_event(stop.session, "error", "estop", stop.alarm or "", stop.view())
+            pool.publish(stop.session, "alarm", {"alarm": stop.alarm, "rig": stop.rig, "stop": stop.view()})
+
+    return alarm
+
+
+def confirmed_to(repo: Repository, pool: WorkerPool) -> Callable[[PendingStop], None]:
+    def confirmed(stop: PendingStop) -> None:
+        if stop.session is not None:
+            message = f"rig {stop.rig} confirmed the emergency stop after {stop.confirmed_ms:.0f} ms ({stop.sends} sends)"
+            with contextlib.suppress(Exception):
+                repo.log_event(
+                    stop.session, "warning" if stop.alarmed else "info", "estop", message, stop.view()
+                )
+            pool.publish(stop.session, "alarm", {"alarm": None, "rig": stop.rig, "stop": stop.view()})
+
+    return confirmed
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
@@ -96,6 +123,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         )  # loopback only: reached through the lab
         pool.on_state = viewer.on_state
         rigs = RigDirectory(peer.session, settings.rig_prefix) if peer.session is not None else None
+        stops = (
+            None
+            if rigs is None
+            else StopKeeper(rigs, on_alarm=alarm_to(repo, pool), on_confirmed=confirmed_to(repo, pool))
+        )
         app.state.lab = LabState(
             settings=settings,
             zenoh=peer,
@@ -105,12 +137,15 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             token=token,
             viewer=viewer,
             rigs=rigs,
+            stops=stops,
         )
         supervisor = RigSupervisor(app.state.lab)
         try:
             yield
         finally:
             supervisor.close()
+            if stops is not None:
+                stops.close()
             await asyncio.to_thread(pool.shutdown)
             if rigs is not None:
                 rigs.close()

@@ -6,6 +6,7 @@ from dataclasses import dataclass
 
 from backend.config import Settings
 from backend.rigs.directory import RigDirectory
+from backend.services.estop import StopKeeper
 from backend.services.hub import EventHub
 from backend.services.viewer import PlantViewer
 from backend.services.workers import WorkerPool
@@ -23,3 +24,5 @@ class LabState:
     token: str
     viewer: PlantViewer
     rigs: RigDirectory | None
+    stops: StopKeeper | None = None
+    """Every rig's latest emergency stop, kept until the rig's states confirm it (None without Zenoh)."""

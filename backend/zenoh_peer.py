@@ -24,6 +24,10 @@ class ZenohPeer:
     user: str | None = None
     password: str | None = field(default=None, repr=False)
     """Credentials for a router that authenticates by user name and password (deploy/zenoh-router.json5)."""
+    reconnect_ms: int | None = None
+    """How often a lost link to the configured endpoints is tried again (Zenoh's default backs off from 1 s
+    to 4 s). A rig sets it short, so that an emergency stop re-sent across a healed partition reaches it
+    within a few tens of milliseconds (docs/rig-protocol.md)."""
     session: zenoh.Session | None = None
     error: str | None = None
     threads: list[int] = field(default_factory=list)
@@ -34,6 +38,13 @@ class ZenohPeer:
         conf.insert_json5("mode", json.dumps(self.mode))
         if self.connect:
             conf.insert_json5("connect/endpoints", json.dumps(self.connect))
+            if self.reconnect_ms is not None:
+                retry = {
+                    "period_init_ms": self.reconnect_ms,
+                    "period_max_ms": self.reconnect_ms,
+                    "period_increase_factor": 1,
+                }
+                conf.insert_json5("connect/retry", json.dumps(retry))
         if self.listen:
             conf.insert_json5("listen/endpoints", json.dumps(self.listen))
         if self.user:

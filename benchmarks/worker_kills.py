@@ -35,7 +35,7 @@ from tests.conftest import LabServer, start_server, stop_server
 WEDGE_SECONDS = 60.0
 
 
-def make_sessions(srv: LabServer, n: int, trajectories: int) -> list[int]:
+def make_sessions(srv: LabServer, n: int, trajectories: int, first_seed: int = 0) -> list[int]:
     with srv.client() as client:
         body = {"plant": "pendulum", "algorithm": "er-q-samples", "trajectories": trajectories}
         sids = [
@@ -44,15 +44,19 @@ def make_sessions(srv: LabServer, n: int, trajectories: int) -> list[int]:
                     "/api/sessions", json={**body, "seed": seed, "params": {"eval_every": 20}}
                 ).json()["id"]
             )
-            for seed in range(n)
+            for seed in range(first_seed, first_seed + n)
         ]
         for sid in sids:
             client.post(f"/api/sessions/{sid}/start")
     return sids
 
 
-def drive(srv: LabServer, sids: list[int], kills: int, rng: random.Random) -> dict[str, Any]:
-    """Kill workers until ``kills`` are done, resume what stays interrupted, wait until all finished."""
+def drive(
+    srv: LabServer, sids: list[int], kills: int, rng: random.Random, batch: tuple[int, int]
+) -> dict[str, Any]:
+    """Kill workers until ``kills`` are done (a new batch of sessions queued whenever all have finished
+    before that), resume what stays interrupted, wait until all finished. ``sids`` grows with the batches;
+    session ``sids[i]`` has seed i."""
     killed, user_resumes, wedges = 0, 0, 0
     health_ms: list[float] = []
     last_total, last_progress = -1, time.monotonic()
@@ -80,7 +84,10 @@ def drive(srv: LabServer, sids: list[int], kills: int, rng: random.Random) -> di
                 if s["status"] == "failed":
                     raise SystemExit(f"session {s['id']} failed: {s['error']}")
             if all(s["status"] == "finished" for s in mine):
-                break
+                if killed >= kills:
+                    break
+                sids += make_sessions(srv, batch[0], batch[1], first_seed=len(sids))
+                continue
             pids = health["workers"]["pids"]
             if killed < kills and pids and time.monotonic() >= next_kill:
                 pid = int(rng.choice(sorted(pids.values())))
@@ -126,7 +133,7 @@ def main() -> None:
             baseline = make_sessions(srv, args.sessions, args.trajectories)
             baseline_s = untouched(srv, baseline)
             sids = make_sessions(srv, args.sessions, args.trajectories)
-            result = drive(srv, sids, args.kills, rng)
+            result = drive(srv, sids, args.kills, rng, (args.sessions, args.trajectories))
         finally:
             stop_server(srv)
         exact, events = 0, {"interrupted": 0, "lab_resumes": 0}
@@ -150,22 +157,23 @@ def main() -> None:
     out = {
         **result,
         **events,
-        "sessions": args.sessions,
+        "sessions": len(sids),
         "bit_exact": exact,
         "baseline_wall_s": baseline_s,
-        "wall_ratio": result["wall_s"] / baseline_s,
+        "wall_ratio": (result["wall_s"] / len(sids)) / (baseline_s / args.sessions),
     }
     if args.json:
         print(json.dumps(out))
     else:
         print(
-            f"{out['kills']} SIGKILLs of local workers, {args.sessions} sessions on 2 slots: {out['wedges']} wedges; "
+            f"{out['kills']} SIGKILLs of local workers, {len(sids)} sessions on 2 slots: {out['wedges']} wedges; "
             f"{out['interrupted']} interruptions, {out['lab_resumes']} resumed by the lab, {out['user_resumes']} by "
-            f"the user; {out['bit_exact']}/{args.sessions} sessions bit-exact with an uninterrupted run\n"
-            f"wall {out['wall_s']:.1f} s against {baseline_s:.1f} s untouched (×{out['wall_ratio']:.2f}); "
+            f"the user; {out['bit_exact']}/{len(sids)} sessions bit-exact with an uninterrupted run\n"
+            f"wall {out['wall_s']:.1f} s against {baseline_s:.1f} s untouched for {args.sessions} "
+            f"(×{out['wall_ratio']:.2f}, per session); "
             f"/api/health beside the kills: p50 {out['health_p50_ms']:.1f} ms, p99 {out['health_p99_ms']:.1f} ms"
         )
-    if out["wedges"] or out["bit_exact"] != args.sessions:
+    if out["wedges"] or out["bit_exact"] != len(sids) or out["kills"] < args.kills:
         raise SystemExit(1)
 
 

@@ -150,6 +150,12 @@ class SessionOut(BaseModel):
         description="where it runs now, or where its last run went (kept after it ended): executor (local "
         "or ray), host, and the Ray node or the local pid",
     )
+    stop_acknowledged: bool | None = Field(
+        default=None,
+        description="a rig session: whether its rig acknowledged its latest emergency stop (its states show "
+        "the latch); false: not (yet): it is sent again until they do, an alarm is raised, and no session "
+        "starts or resumes on the rig meanwhile; null: no stop of its rig asked for",
+    )
     epoch: int = Field(
         default=0,
         description="the run epoch that owns the session: every start or resume takes the next one, and a "
@@ -157,15 +163,26 @@ class SessionOut(BaseModel):
     )
 
     @classmethod
-    def of(cls, rec: SessionRecord, placement: dict[str, Any] | None = None) -> SessionOut:
-        """The stored session with what follows from it: its progress, the actions allowed now, and where
-        it runs (``WorkerPool.placement``; else where its last run went)."""
+    def of(
+        cls,
+        rec: SessionRecord,
+        placement: dict[str, Any] | None = None,
+        *,
+        stop_acknowledged: bool | None = None,
+    ) -> SessionOut:
+        """The stored session with what follows from it: its progress, the actions allowed now, where
+        it runs (``WorkerPool.placement``; else where its last run went) and, on a rig, whether its rig
+        acknowledged its latest stop."""
         progress = SimpleNamespace(
             **vars(rec),
             total_trajectories=int(rec.config.get("trajectories", 0)),
             interaction_seconds=rec.samples * plants.spec(rec.plant).ts,
         )
-        fields = {**vars(rec), "placement": placement or rec.placement}
+        fields = {
+            **vars(rec),
+            "placement": placement or rec.placement,
+            "stop_acknowledged": stop_acknowledged,
+        }
         view = SimpleNamespace(**fields, progress=progress, actions=allowed_actions(rec.status))
         return cls.model_validate(view)
 
@@ -251,11 +268,21 @@ class RigOut(BaseModel):
     ts: float | None
     session: int | None = Field(description="the session driving the rig now")
     last_state: RigStateOut | None
+    stop: dict[str, Any] | None = Field(
+        default=None,
+        description="its latest emergency stop: asked_at, session, command, acknowledged (its states show "
+        "it), replied_ms, confirmed_ms, sends, alarm ('rig … did not confirm the emergency stop' while "
+        "unconfirmed past 0.5 s); null when none was asked for since the lab started",
+    )
 
 
 class RigSafeOut(BaseModel):
     rig: str
-    acknowledged: bool
+    acknowledged: bool = Field(
+        description="the rig's states showed the stop (latched) within the request's short wait (about 80 ms); "
+        "false: not (yet): the lab sends it again until they do, and raises an alarm"
+    )
+    stop_acknowledged: bool = Field(description="the same, under the name the session answers use")
     safe_ms: float | None = Field(description="milliseconds until the rig acknowledged the stop")
     stopped_session: int | None
 

@@ -9,6 +9,10 @@ import sys
 
 from backend.cli._common import PLANT_NAMES, SubParsers, UsageError
 
+RIG_RECONNECT_MS = 50
+"""A rig tries a lost link again every 50 ms (docs/rig-protocol.md): a stop re-sent by the lab reaches it soon
+after the link heals."""
+
 
 def register(sub: SubParsers) -> None:
     rig = sub.add_parser("rig", help="run an emulated rig over Zenoh", description=__doc__)
@@ -107,7 +111,12 @@ def run_serve(args: argparse.Namespace) -> int:
     if args.user and not password:
         raise UsageError(f"--user {args.user}: set its password in ERLAB_ZENOH_PASSWORD")
     peer = ZenohPeer(
-        connect=args.connect, listen=args.listen, mode=args.mode, user=args.user, password=password
+        connect=args.connect,
+        listen=args.listen,
+        mode=args.mode,
+        user=args.user,
+        password=password,
+        reconnect_ms=RIG_RECONNECT_MS,
     )
     peer.open()
     if peer.session is None:

@@ -8,6 +8,7 @@ from __future__ import annotations
 import contextlib
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -65,6 +66,8 @@ class RigDirectory:
         self._session = session
         self._prefix = prefix
         self._rigs: dict[str, RigEntry] = {}
+        self.on_state: Callable[[str], None] | None = None
+        """Told each rig id whose state arrives (from Zenoh's thread: it must return at once)."""
         self._lock = threading.Lock()
         self._closed = threading.Event()
         self._wake = threading.Event()
@@ -115,6 +118,8 @@ class RigDirectory:
         with self._lock:
             entry = self._entry(rig_id)
             entry.last_payload, entry.last_state_at = payload, time.monotonic()
+        if self.on_state is not None:
+            self.on_state(rig_id)
 
     # --- info, refreshed -----------------------------------------------------------------------------
     def _resync_tokens(self) -> None:

@@ -9,7 +9,6 @@ in the queue for a stopped rig are paused, so that only a new user action — th
 from __future__ import annotations
 
 import threading
-import time
 from typing import TYPE_CHECKING
 
 from backend.lifecycle import lifecycle
@@ -25,25 +24,43 @@ AUTO_RESUME = ("rig_offline", "rig_conflict")
 
 
 def estop_rig(lab: LabState, rig_id: str, *, session_id: int | None = None) -> float | None:
-    """Send the latching stop to the rig; returns the milliseconds until it acknowledged (None: no rig
-    answered). Queued sessions for the rig are paused (only their resume may arm it again)."""
-    if lab.rigs is None:
+    """Send the latching stop to the rig, kept by ``lab.stops`` until the rig's states confirm it (an alarm
+    if they do not: ``backend/services/estop.py``); returns the milliseconds until the rig replied (None: no
+    reply within the stop's short wait, whatever the network). Queued sessions for the rig are paused (only
+    their resume may arm it again)."""
+    if lab.rigs is None or lab.stops is None:
         return None
-    t0 = time.perf_counter()
-    acknowledged = lab.rigs.emergency_stop(rig_id)
-    ms = (time.perf_counter() - t0) * 1000 if acknowledged else None
+    stop = lab.stops.stop(rig_id, session_id)
+    ms = stop.replied_ms
     lifecycle(
         "rig.estop",
         level="warning",
         rig=rig_id,
         session=session_id,
         safe_ms=None if ms is None else round(ms, 2),
-        acknowledged=acknowledged,
+        acknowledged=stop.confirmed,
     )
     for waiting in lab.pool.waiting_for(f"rig:{rig_id}"):
         if lab.pool.pause(waiting, paused_by="estop", reason=f"rig {rig_id} emergency stop: resume to run"):
             lifecycle("session.paused", session=waiting, reason=f"rig {rig_id} emergency stop")
     return ms
+
+
+def stop_acknowledged(lab: LabState, source: str) -> bool | None:
+    """For a rig session: whether its rig's latest emergency stop is acknowledged — its own states show it
+    latched (a reply alone is a rig's word that it heard, not that it holds); None when no stop of that
+    rig was asked for (or the session runs on a simulator)."""
+    if lab.stops is None or not source.startswith("rig:"):
+        return None
+    stop = lab.stops.status(source[4:])
+    return None if stop is None else stop.confirmed
+
+
+def rig_refusal(lab: LabState, source: str) -> str | None:
+    """Why no session may start or resume on this source now (its rig's stop is unconfirmed), or None."""
+    if lab.stops is None or not source.startswith("rig:"):
+        return None
+    return lab.stops.refusal(source[4:])
 
 
 def stop_session(lab: LabState, session_id: int) -> float | None:
@@ -95,6 +112,8 @@ class RigSupervisor:
                 continue
             if lab.pool.running_on(rec.source) is not None or lab.pool.is_active(rec.id):
                 continue
+            if rig_refusal(lab, rec.source) is not None:
+                continue  # its rig's last emergency stop is unconfirmed: nothing runs on it
             try:
                 lab.pool.submit(rec.id, by="lab")
             except NotFoundError:

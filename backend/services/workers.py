@@ -205,6 +205,10 @@ class WorkerPool:
     def publish_status(self, session_id: int, status: str, **data: Any) -> None:
         self._publish("status", session_id, {"status": status, **data})
 
+    def publish(self, session_id: int, kind: str, data: dict[str, Any]) -> None:
+        """A message of the lab's own on a session's live stream (an alarm)."""
+        self._publish(kind, session_id, data)
+
     def _signal(
         self, session_id: int, which: str, *, paused_by: str = "user", reason: str | None = None
     ) -> bool:

@@ -93,6 +93,8 @@ export interface Session {
   placement: Placement | null;
   /** The run epoch that owns the session: every start or resume takes the next one. */
   epoch: number;
+  /** A rig session: whether its rig acknowledged its latest emergency stop (null: none asked for). */
+  stop_acknowledged: boolean | null;
 }
 
 /** One line of a session's lifecycle log (``GET /api/sessions/{id}/events``). */
@@ -260,10 +262,25 @@ export interface Rig {
   ts: number | null;
   session: number | null;
   last_state: RigState | null;
+  /** Its latest emergency stop, kept until its states confirm it; null when none was asked for. */
+  stop: RigStop | null;
+}
+export interface RigStop {
+  asked_at: number;
+  session: number | null;
+  command: string;
+  /** Its states show the stop (latched). */
+  acknowledged: boolean;
+  replied_ms: number | null;
+  confirmed_ms: number | null;
+  sends: number;
+  /** "rig … did not confirm the emergency stop" while unconfirmed past its deadline. */
+  alarm: string | null;
 }
 export interface RigSafe {
   rig: string;
   acknowledged: boolean;
+  stop_acknowledged: boolean;
   safe_ms: number | null;
   stopped_session: number | null;
 }
@@ -386,6 +403,7 @@ export type StreamMessage =
       exploration: Record<string, number>;
     }
   | { type: "snapshot"; session: number; l: number; interaction_time: number }
+  | { type: "alarm"; session: number; rig: string; alarm: string | null; stop: RigStop }
   | { type: "status"; session: number; status: SessionStatus; error?: string }
   | { type: "stage"; session: number; updates: number; total_updates: number; seconds: number }
   | { type: "stage_progress"; session: number; l: number; fraction: number }

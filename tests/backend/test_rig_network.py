@@ -19,7 +19,7 @@ import pytest
 
 from tests.backend.rig_support import end, start_session, teleport_session, wait_online
 from tests.conftest import REPO, LabServer, start_server, stop_server
-from tests.polling import wait_status, wait_trajectories
+from tests.polling import poll_until, wait_status, wait_trajectories
 from tests.toxiproxy import Proxy, toxiproxy
 
 
@@ -143,3 +143,58 @@ def test_a_reset_connection_pauses_the_session_and_it_resumes_by_itself(
             assert paused["paused_by"] == "rig_offline", paused
 
     run_with_fault(server, proxy, tmp_path, "reset1", fault)
+
+
+def test_a_stop_during_a_partition_is_an_alarm_and_is_delivered_when_the_link_heals(
+    server: LabServer, proxy: Proxy, tmp_path: Path
+) -> None:
+    """Issue 25: the stop of a running rig session while the link is cut (3 s). The stop answers at once
+    with stop_acknowledged: false, the rig and the session show the alarm, no session may start on the
+    rig; once the link heals the lab's repeated estop reaches the rig, which latches (its own record says
+    when), and the alarm clears."""
+    record = tmp_path / "stop1.npz"
+    rig = rig_through(server, proxy, "stop1", record)
+    try:
+        with server.client() as client:
+            wait_online(client, "stop1")
+            sid = start_session(client, teleport_session("stop1", 20, T=200, eval_every=100))
+            wait_trajectories(client, sid, 1, 90)
+            proxy.toxic("cut-up", "timeout", "upstream", timeout=0)
+            proxy.toxic("cut-down", "timeout", "downstream", timeout=0)
+            cut_at = time.monotonic()
+            t0 = time.perf_counter()
+            answer = client.post(f"/api/sessions/{sid}/stop")
+            took_ms = (time.perf_counter() - t0) * 1000
+            assert answer.status_code == 200, answer.text
+            body = answer.json()
+            assert body["status"] == "stopped" and body["stop_acknowledged"] is False, body
+            assert took_ms < 100, took_ms  # the issue's bound: the answer does not wait for the network
+            alarm = poll_until(
+                lambda: (client.get("/api/rigs/stop1").json()["stop"] or {}).get("alarm"),
+                5,
+                "the rig's alarm",
+            )
+            assert alarm == "rig stop1 did not confirm the emergency stop"
+            said = [e["message"] for e in client.get(f"/api/sessions/{sid}/events").json()]
+            assert alarm in said
+            refused = client.post("/api/sessions", json=teleport_session("stop1", 2))
+            assert refused.status_code == 422 and "has not confirmed its emergency stop" in refused.text
+            time.sleep(max(0.0, 3.0 - (time.monotonic() - cut_at)))  # the partition lasts 3 s
+            proxy.remove("cut-up")
+            proxy.remove("cut-down")
+            healed_at = time.monotonic()
+            stop = poll_until(
+                lambda: (s := client.get("/api/rigs/stop1").json()["stop"])["acknowledged"] and s,
+                10,
+                "the stop confirmed by the rig's states",
+            )
+            assert stop["alarm"] is None and stop["sends"] > 1
+            assert client.get(f"/api/sessions/{sid}").json()["stop_acknowledged"] is True
+            assert client.post("/api/sessions", json=teleport_session("stop1", 2)).status_code == 201
+    finally:
+        end(rig)
+    rec = np.load(record)
+    latched = [t for t, f in zip(rec["rig_time"], rec["flags"], strict=True) if int(f) & 256 and t >= cut_at]
+    assert latched, "the rig never latched"
+    print(f"latched {1000 * (latched[0] - healed_at):.1f} ms after the link healed")
+    assert latched[0] - healed_at < 0.1  # the issue's bound

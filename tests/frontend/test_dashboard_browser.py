@@ -537,6 +537,42 @@ def test_the_rigs_page_lists_rigs_and_its_stop_button_stops_one(page: Page, serv
         rig.wait(10)
 
 
+def test_a_stop_the_rig_does_not_confirm_is_an_alarm_on_the_session_and_rigs_pages(
+    page: Page, server: LabServer
+) -> None:
+    """Issue 25: a rig that answers the stop but never latches (the fake "broken" rig). The stop answers
+    stop_acknowledged: false, the session page and the rigs page show the alarm, and no session may start
+    on the rig."""
+    from tests.backend.rig_support import end, start_fake, teleport_session
+
+    rig = start_fake(server, "broken", "uinolatch")
+    try:
+        with server.client() as client:
+            poll_until(
+                lambda: "uinolatch" in [r["rig"] for r in client.get("/api/rigs").json()], 30, "rig seen"
+            )
+            sid = client.post(
+                "/api/sessions", json=teleport_session("uinolatch", 20, T=200, eval_every=100)
+            ).json()["id"]
+            page.goto(f"{server.url}/#/session/{sid}")
+            client.post(f"/api/sessions/{sid}/start")
+            expect(page.locator("#session-status")).to_have_text("running", timeout=60_000)
+            answer = client.post(f"/api/sessions/{sid}/stop").json()
+            assert answer["status"] == "stopped" and answer["stop_acknowledged"] is False
+            alarm = page.locator("#stop-alarm")
+            expect(alarm).to_have_text("rig uinolatch did not confirm the emergency stop", timeout=10_000)
+            refused = client.post("/api/sessions", json=teleport_session("uinolatch", 2))
+            assert refused.status_code == 422 and "has not confirmed its emergency stop" in refused.text
+            page.goto(f"{server.url}/#/rigs")
+            row = page.locator("#rigs tr[data-rig='uinolatch']")
+            expect(row).to_have_attribute("data-stop", "unconfirmed", timeout=10_000)
+            expect(row.locator("td.estop[role=alert]")).to_contain_text(
+                "ALARM: rig uinolatch did not confirm"
+            )
+    finally:
+        end(rig)
+
+
 AXE = REPO / "frontend" / "node_modules" / "axe-core" / "axe.min.js"
 
 

@@ -18,6 +18,7 @@ router = APIRouter(prefix="/rigs", tags=["rigs"])
 def rig_out(lab: LabState, entry: RigEntry) -> RigOut:
     info = entry.info or {}
     state = entry.last_state
+    stop = lab.stops.status(entry.rig) if lab.stops is not None else None
     return RigOut.model_validate(
         {
             "rig": entry.rig,
@@ -33,6 +34,7 @@ def rig_out(lab: LabState, entry: RigEntry) -> RigOut:
             "watchdog": info.get("watchdog"),
             "ts": info.get("ts"),
             "session": lab.pool.running_on(f"rig:{entry.rig}"),
+            "stop": None if stop is None else stop.view(),
             "last_state": None
             if state is None
             else {
@@ -84,4 +86,10 @@ def make_safe(rig_id: str, lab: LabDep) -> RigSafeOut:
         ms = stop_session(lab, session)
     else:
         ms = estop_rig(lab, rig_id) if entry.valid else None
-    return RigSafeOut(rig=rig_id, acknowledged=ms is not None, safe_ms=ms, stopped_session=session)
+    return RigSafeOut(
+        rig=rig_id,
+        acknowledged=ms is not None,
+        stop_acknowledged=ms is not None,
+        safe_ms=ms,
+        stopped_session=session,
+    )

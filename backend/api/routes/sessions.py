@@ -42,6 +42,20 @@ from storage.records import SessionStatus
 router = APIRouter(prefix="/sessions", tags=["sessions"])
 
 
+def session_out(lab: LabState, rec: SessionRecord) -> SessionOut:
+    """A session as the API answers it: with where it runs and, on a rig, its rig's stop acknowledgement."""
+    return SessionOut.of(
+        rec, lab.pool.placement(rec.id), stop_acknowledged=rig_control.stop_acknowledged(lab, rec.source)
+    )
+
+
+def allow_on_rig(lab: LabState, session: SessionRecord) -> None:
+    """409 while the session's rig has not confirmed its last emergency stop (it may not be safe)."""
+    reason = rig_control.rig_refusal(lab, session.source)
+    if reason is not None:
+        conflict(reason)
+
+
 def allow(action: Action, session: SessionRecord) -> None:
     """409 unless the session's status allows ``action`` (the status machine: services/session_status)."""
     reason = refusal(action, session.id, session.status)
@@ -77,6 +91,9 @@ def source_of(lab: LabState, plant: str, source: str | dict[str, Any] | None) ->
     rig_id = str(source["rig"])
     if not valid_id(rig_id):
         invalid(("source", "rig"), f"rig id {rig_id!r} is invalid: 1-64 ASCII letters, digits, '-' or '_'")
+    unconfirmed = rig_control.rig_refusal(lab, f"rig:{rig_id}")
+    if unconfirmed is not None:
+        invalid(("source", "rig"), unconfirmed)
     if lab.rigs is None or not lab.rigs.is_online(rig_id):
         online = [] if lab.rigs is None else lab.rigs.online()
         invalid(("source", "rig"), f"rig {rig_id!r} is not online; online rigs: {online}")
@@ -116,7 +133,7 @@ def create_session(body: SessionCreate, lab: LabDep) -> SessionOut:
         plant=body.plant, algorithm=body.algorithm, config=config, seed=body.seed, source=source
     )
     lifecycle("session.created", session=sid, plant=body.plant, algorithm=body.algorithm, source=source)
-    return SessionOut.of(repo.get_session(sid))
+    return session_out(lab, repo.get_session(sid))
 
 
 @router.get("", response_model=SessionPage)
@@ -133,30 +150,30 @@ def list_sessions(
     items = repo.list_sessions(
         status=status, plant=plant, algorithm=algorithm, experiment_id=experiment, offset=offset, limit=limit
     )
-    return SessionPage(
-        items=[SessionOut.of(r, lab.pool.placement(r.id)) for r in items], offset=offset, limit=limit
-    )
+    return SessionPage(items=[session_out(lab, r) for r in items], offset=offset, limit=limit)
 
 
 @router.get("/{session_id}", response_model=SessionOut)
 def get_session(session: SessionDep, lab: LabDep) -> SessionOut:
-    return SessionOut.of(session, lab.pool.placement(session.id))
+    return session_out(lab, session)
 
 
 @router.post("/{session_id}/start", response_model=SessionOut)
 def start_session(session: SessionDep, lab: LabDep) -> SessionOut:
     allow("start", session)
+    allow_on_rig(lab, session)
     lab.pool.submit(session.id)
     lifecycle("session.started", session=session.id)
-    return SessionOut.of(lab.repo.get_session(session.id), lab.pool.placement(session.id))
+    return session_out(lab, lab.repo.get_session(session.id))
 
 
 @router.post("/{session_id}/resume", response_model=SessionOut)
 def resume_session(session: SessionDep, lab: LabDep) -> SessionOut:
     allow("resume", session)
+    allow_on_rig(lab, session)
     lab.pool.submit(session.id)
     lifecycle("session.resumed", session=session.id, by="user")
-    return SessionOut.of(lab.repo.get_session(session.id), lab.pool.placement(session.id))
+    return session_out(lab, lab.repo.get_session(session.id))
 
 
 @router.post("/{session_id}/pause", response_model=SessionOut)
@@ -164,7 +181,7 @@ def pause_session(session: SessionDep, lab: LabDep) -> SessionOut:
     allow("pause", session)
     if not lab.pool.pause(session.id):
         conflict(f"session {session.id} has ended meanwhile; there is nothing to pause")
-    return SessionOut.of(lab.repo.get_session(session.id), lab.pool.placement(session.id))
+    return session_out(lab, lab.repo.get_session(session.id))
 
 
 @router.post("/{session_id}/stop", response_model=SessionOut)
@@ -177,7 +194,7 @@ def stop_session(session: SessionDep, lab: LabDep) -> SessionOut:
     allow("stop", session)
     # the emergency stop: halt the worker, latch the rig safe, mark it stopped — in that order
     rig_control.stop_session(lab, session.id)
-    return SessionOut.of(lab.repo.get_session(session.id), lab.pool.placement(session.id))
+    return session_out(lab, lab.repo.get_session(session.id))
 
 
 @router.delete("/{session_id}", status_code=204)

@@ -18,6 +18,14 @@ function flagText(flags: number): string {
     .join(", ");
 }
 
+function stopText(r: Rig): string {
+  const stop = r.stop;
+  if (stop === null) return "–";
+  if (stop.alarm) return `ALARM: ${stop.alarm} (sent ${stop.sends} times)`;
+  if (!stop.acknowledged) return `sent, not confirmed yet (${stop.sends})`;
+  return `latched, confirmed in ${fmt(stop.confirmed_ms, 1)} ms`;
+}
+
 function health(r: Rig): string {
   if (!r.valid) return "invalid";
   if (r.conflict) return "conflict";
@@ -32,7 +40,18 @@ class RigRow {
 
   constructor(rig: string, onStop: (rig: string) => void) {
     this.row = el("tr", { "data-rig": rig });
-    for (const name of ["rig", "health", "plant", "protocol", "teleport", "session", "state", "flags", "applied"]) {
+    for (const name of [
+      "rig",
+      "health",
+      "plant",
+      "protocol",
+      "teleport",
+      "session",
+      "state",
+      "flags",
+      "applied",
+      "estop",
+    ]) {
       this.cells[name] = el("td", { class: name });
       this.row.append(this.cells[name]);
     }
@@ -59,7 +78,12 @@ class RigRow {
     set("flags", s ? flagText(s.flags) : "–");
     set("applied", s?.applied ? `[${s.applied.map((v) => fmt(v, 2)).join(", ")}]` : "–");
     this.row.dataset.flags = String(s?.flags ?? 0);
-    this.stop.disabled = !r.valid || !r.online; // an offline rig cannot hear it; its own watchdog holds it safe
+    set("estop", stopText(r));
+    this.cells.estop.className = `estop${r.stop?.alarm ? " alarm" : ""}`;
+    this.cells.estop.setAttribute("role", r.stop?.alarm ? "alert" : "cell");
+    this.row.dataset.stop = r.stop === null ? "none" : r.stop.acknowledged ? "confirmed" : "unconfirmed";
+    // a stop of a rig that does not answer now is kept and sent again the moment it is heard from
+    this.stop.disabled = !r.valid;
   }
 }
 
@@ -81,6 +105,7 @@ export async function rigsPage(root: HTMLElement): Promise<() => void> {
     "last state",
     "flags",
     "applied action",
+    "last emergency stop",
     "stop",
   ];
   const table = el(
@@ -95,10 +120,10 @@ export async function rigsPage(root: HTMLElement): Promise<() => void> {
   const onStop = async (rig: string) => {
     try {
       const answer = await api.rigSafe(rig);
-      note.textContent = answer.acknowledged
+      note.textContent = answer.stop_acknowledged
         ? `rig ${rig} safe and latched in ${fmt(answer.safe_ms, 1)} ms` +
           (answer.stopped_session === null ? "" : `; session #${answer.stopped_session} stopped`)
-        : `rig ${rig} did not acknowledge the stop`;
+        : `rig ${rig} did not acknowledge the stop: it is sent again until the rig's states show it latched`;
     } catch (error) {
       note.textContent = `stop failed: ${error instanceof ApiError ? String(error.detail) : String(error)}`;
     }

@@ -103,6 +103,10 @@ export async function sessionPage(root: HTMLElement, id: number): Promise<() => 
         void api.session(id).then(update);
         void events.refresh();
         break;
+      case "alarm":
+        header.stopAlarm(msg.alarm);
+        void events.refresh();
+        break;
       case "state":
         if (msg.frame_jpeg)
           camera.frame(msg.l, msg.tau, msg.frame_jpeg, msg.x[0], msg.ball_visible ?? false, msg.ball_pixel);

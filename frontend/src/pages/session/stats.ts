@@ -22,6 +22,7 @@ export class SessionHeader {
   readonly element: HTMLElement;
   private readonly status = el("span", { id: "session-status" });
   private readonly link = el("span", { id: "link-state" }, "");
+  private readonly alarm = el("p", { id: "stop-alarm", class: "alarm", role: "alert", hidden: "" });
   private readonly stats = el("div", { id: "stats", class: "stats" });
   private readonly stage = el("progress", { id: "stage-progress", max: "1", value: "0" });
   private readonly controls: SessionControls;
@@ -55,6 +56,7 @@ export class SessionHeader {
         this.status,
         this.link,
       ),
+      this.alarm,
       this.controls.element,
       this.stats,
       el("div", {}, el("span", {}, "update stage "), this.stage),
@@ -114,6 +116,18 @@ export class SessionHeader {
       ...(session.error ? [el("span", { class: "error" }, session.error)] : []),
     );
     this.controls.update(session);
+    if (session.stop_acknowledged === false && this.alarm.hidden) {
+      this.stopAlarm(`rig ${session.source.slice(4)} has not acknowledged the emergency stop`);
+    } else if (session.stop_acknowledged === true) {
+      this.stopAlarm(null);
+    }
+  }
+
+  /** The emergency stop of its rig is unconfirmed (an alarm until the rig's states show the latch), or
+   * confirmed (``null``). */
+  stopAlarm(text: string | null): void {
+    this.alarm.hidden = text === null;
+    this.alarm.textContent = text ?? "";
   }
 
   linkState(state: "open" | "reconnecting"): void {
