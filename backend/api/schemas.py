@@ -255,8 +255,11 @@ class RigStateOut(BaseModel):
 class RigOut(BaseModel):
     rig: str
     valid: bool = Field(
-        description="the id is 1-64 ASCII letters, digits, '-' or '_'; no session runs on an invalid one"
+        description="sessions may run on it: its id is 1-64 ASCII letters, digits, '-' or '_', and its info "
+        "matches its plant (Ts, sizes, spec, a watchdog of 1 sample to 1 s, its name equal to its id); "
+        "problem says what is wrong otherwise"
     )
+    id_valid: bool = Field(description="its id is well formed (it can be stopped, whatever its info says)")
     online: bool
     conflict: bool = Field(description="more than one rig answers for this id: no session starts or goes on")
     instances: int = Field(description="how many rigs answered the latest info query")

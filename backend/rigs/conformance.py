@@ -20,6 +20,7 @@ import zenoh
 
 import plants
 from backend.rigs import protocol as p
+from backend.rigs.info import info_problem
 from backend.rigs.remote import distinct, rig_instances
 
 
@@ -108,37 +109,8 @@ def run_check(session: zenoh.Session, rig_id: str, prefix: str = p.DEFAULT_PREFI
         record("info reply", False, "no reply to the info query")
         return results
     info = answers[0]
-    missing = [
-        f
-        for f in (
-            "protocol",
-            "rig",
-            "plant",
-            "state_dim",
-            "action_dim",
-            "ts",
-            "watchdog",
-            "can_teleport",
-            "spec",
-        )
-        if f not in info
-    ]
-    spec = None
-    problem = ""
-    if missing:
-        problem = f"missing {missing}"
-    elif info["rig"] != rig_id:
-        problem = f"rig is {info['rig']!r}, not {rig_id!r}"
-    elif info["plant"] not in plants.names():
-        problem = f"unknown plant {info['plant']!r}"
-    else:
-        spec = plants.spec(info["plant"])
-        if (info["state_dim"], info["action_dim"]) != (spec.state_dim, spec.action_dim):
-            problem = f"sizes {info['state_dim']}/{info['action_dim']}, the {spec.name} has {spec.state_dim}/{spec.action_dim}"
-        elif abs(float(info["ts"]) - spec.ts) > 1e-9:
-            problem = f"ts {info['ts']} s, the {spec.name}'s is {spec.ts} s"
-        elif not isinstance(info["spec"], dict) or "name" not in info["spec"]:
-            problem = "spec is not the plant's spec object"
+    problem = info_problem(rig_id, info, check_version=False) or ""
+    spec = None if problem else plants.spec(info["plant"])
     record(
         "info reply",
         not problem and distinct(answers) == 1,

@@ -16,7 +16,8 @@ import zenoh
 
 from backend.lifecycle import lifecycle
 from backend.rigs import protocol as p
-from backend.rigs.remote import distinct, rig_instances
+from backend.rigs.info import info_problem
+from backend.rigs.remote import ask_instances, collect_instances, distinct, rig_instances
 
 
 @dataclass
@@ -24,7 +25,8 @@ class RigEntry:
     """What the lab knows of one rig id."""
 
     rig: str
-    valid: bool
+    id_valid: bool
+    """The id's form is right (1-64 ASCII letters, digits, '-', '_')."""
     online: bool = False
     info: dict[str, Any] | None = None
     instances: int = 0
@@ -33,7 +35,18 @@ class RigEntry:
     and this runs in the server process)."""
     last_state_at: float | None = None  # time.monotonic() of its arrival
     invalid_reason: str | None = None
+    info_problem: str | None = None
+    """Why its latest info does not describe a rig the lab may run on (``backend.rigs.info``), or None."""
     since: float = field(default_factory=time.time)
+
+    @property
+    def valid(self) -> bool:
+        """Sessions may run on it: its id is well formed and its info matches its plant."""
+        return self.id_valid and self.info_problem is None
+
+    @property
+    def problem(self) -> str | None:
+        return self.invalid_reason or self.info_problem
 
     @property
     def last_state(self) -> p.StateMessage | None:
@@ -59,13 +72,22 @@ class RigEntry:
         return self.last_state is not None and not self.last_state.flags & p.FLAG_TRIAL_RUNNING
 
 
+MAX_RIGS = 1024
+"""Rig ids tracked at most: a new id past it takes the place of the one offline longest; while every
+tracked rig is online, a new id is not tracked (counted in ``untracked``)."""
+
+
 class RigDirectory:
     REFRESH_SECONDS = 1.0
+    INFO_TIMEOUT = 1.0
+    """How long the background refresh waits for the info replies (asked of every online rig at once)."""
 
     def __init__(self, session: zenoh.Session, prefix: str = p.DEFAULT_PREFIX) -> None:
         self._session = session
         self._prefix = prefix
         self._rigs: dict[str, RigEntry] = {}
+        self.untracked = 0
+        """Messages of rig ids not tracked (the table was full of online rigs) or oversized states dropped."""
         self.on_state: Callable[[str], None] | None = None
         """Told each rig id whose state arrives (from Zenoh's thread: it must return at once)."""
         self._lock = threading.Lock()
@@ -83,13 +105,21 @@ class RigDirectory:
         parts = key[len(self._prefix) + 1 :].split("/") if key.startswith(self._prefix + "/") else []
         return parts[0] if len(parts) == 2 else ""
 
-    def _entry(self, rig_id: str) -> RigEntry:
+    def _entry(self, rig_id: str) -> RigEntry | None:
+        """The id's entry, made if it is new (called under the lock); None when the table is full of online
+        rigs: a flood of made-up ids must not grow the lab's memory."""
         entry = self._rigs.get(rig_id)
         if entry is None:
+            if len(self._rigs) >= MAX_RIGS:
+                offline = [e for e in self._rigs.values() if not e.online]
+                if not offline:
+                    self.untracked += 1
+                    return None
+                del self._rigs[min(offline, key=lambda e: e.since).rig]
             valid = p.valid_id(rig_id)
             entry = RigEntry(
                 rig=rig_id,
-                valid=valid,
+                id_valid=valid,
                 invalid_reason=None if valid else "not a valid rig id (1-64 ASCII letters, digits, '-', '_')",
             )
             self._rigs[rig_id] = entry
@@ -102,7 +132,7 @@ class RigDirectory:
         online = sample.kind == zenoh.SampleKind.PUT
         with self._lock:
             entry = self._entry(rig_id)
-            if entry.online == online:
+            if entry is None or entry.online == online:
                 return
             entry.online, entry.since = online, time.time()
             if not online:
@@ -114,9 +144,14 @@ class RigDirectory:
         rig_id = self._rig_of(str(sample.key_expr))
         if not rig_id:
             return
+        if len(sample.payload) > p.MAX_STATE_BYTES:
+            self.untracked += 1  # not even copied: a 20 MB "state" must not sit in the lab's memory
+            return
         payload = sample.payload.to_bytes()
         with self._lock:
             entry = self._entry(rig_id)
+            if entry is None:
+                return
             entry.last_payload, entry.last_state_at = payload, time.monotonic()
         if self.on_state is not None:
             self.on_state(rig_id)
@@ -135,7 +170,7 @@ class RigDirectory:
         with self._lock:
             for rig_id in alive:
                 self._entry(rig_id)
-            for entry in self._rigs.values():
+            for entry in list(self._rigs.values()):
                 online = entry.rig in alive
                 if online != entry.online:
                     entry.online, entry.since = online, time.time()
@@ -152,24 +187,49 @@ class RigDirectory:
             with contextlib.suppress(Exception):
                 self._resync_tokens()
             with self._lock:
-                ids = [e.rig for e in self._rigs.values() if e.online and e.valid]
-            for rig_id in ids:
-                with contextlib.suppress(Exception):  # a session closing under us, a rig vanishing
-                    self.refresh(rig_id)
+                ids = [e.rig for e in self._rigs.values() if e.online and e.id_valid]
+            with contextlib.suppress(Exception):  # a session closing under us
+                self.refresh_all(ids)
+
+    def refresh_all(self, ids: list[str], timeout: float | None = None) -> None:
+        """Ask every one of these rigs for its info at once and wait for the replies together: twenty rigs
+        that never answer cost one timeout, not twenty."""
+        timeout = self.INFO_TIMEOUT if timeout is None else timeout
+        asked = {
+            rig_id: ask_instances(self._session, p.keys(rig_id, self._prefix)["info"], timeout)
+            for rig_id in ids
+        }
+        for rig_id, replies in asked.items():
+            self._note(rig_id, collect_instances(replies))
 
     def refresh(self, rig_id: str, timeout: float = 1.0) -> RigEntry | None:
         """Ask the rig for its info now; returns the updated entry (None for an unknown or invalid id)."""
         if not p.valid_id(rig_id):
             return None
-        answers = rig_instances(self._session, p.keys(rig_id, self._prefix)["info"], timeout)
+        return self._note(rig_id, rig_instances(self._session, p.keys(rig_id, self._prefix)["info"], timeout))
+
+    def _note(self, rig_id: str, answers: list[dict[str, Any]]) -> RigEntry | None:
         with self._lock:
             entry = self._entry(rig_id)
+            if entry is None:
+                return None
             before = entry.conflict
             entry.instances = distinct(answers)
+            changed_problem = False
             if answers:
                 info = {k: v for k, v in answers[0].items() if not k.startswith("_")}
                 entry.info = info
+                problem = info_problem(rig_id, info)
+                changed_problem = problem != entry.info_problem
+                entry.info_problem = problem
             conflict = entry.conflict
+        if changed_problem:
+            lifecycle(
+                "rig.invalid" if entry.info_problem else "rig.valid",
+                level="warning" if entry.info_problem else "info",
+                rig=rig_id,
+                problem=entry.info_problem,
+            )
         if conflict != before:
             lifecycle(
                 "rig.conflict" if conflict else "rig.conflict_cleared",
@@ -180,9 +240,15 @@ class RigDirectory:
         return entry
 
     # --- queries -------------------------------------------------------------------------------------
-    def entries(self) -> list[RigEntry]:
+    def entries(self, offset: int = 0, limit: int | None = None) -> list[RigEntry]:
+        """Tracked rigs by id; a page of them with ``offset`` and ``limit``."""
         with self._lock:
-            return sorted(self._rigs.values(), key=lambda e: e.rig)
+            ordered = sorted(self._rigs.values(), key=lambda e: e.rig)
+        return ordered[offset : None if limit is None else offset + limit]
+
+    def count(self) -> int:
+        with self._lock:
+            return len(self._rigs)
 
     def entry(self, rig_id: str) -> RigEntry | None:
         with self._lock:

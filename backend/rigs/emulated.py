@@ -108,25 +108,24 @@ class EmulatedRig:
             elif k == self.k:
                 self._answered.set()
 
+    def info(self) -> dict[str, Any]:
+        """What the rig says of itself (docs/rig-protocol.md, the info reply)."""
+        return {
+            "protocol": self.protocol,
+            "instance": self.instance,
+            "rig": self.rig_id,
+            "plant": self.plant,
+            "state_dim": self.spec.state_dim,
+            "action_dim": self.spec.action_dim,
+            "ts": self.spec.ts,
+            "watchdog": self.watchdog,
+            "can_teleport": self.can_teleport,
+            "latch": self.protocol >= 2,
+            "spec": self.spec.to_dict(),
+        }
+
     def _on_info(self, query: zenoh.Query) -> None:
-        query.reply(
-            self.keys["info"],
-            p.encode_json(
-                {
-                    "protocol": self.protocol,
-                    "instance": self.instance,
-                    "rig": self.rig_id,
-                    "plant": self.plant,
-                    "state_dim": self.spec.state_dim,
-                    "action_dim": self.spec.action_dim,
-                    "ts": self.spec.ts,
-                    "watchdog": self.watchdog,
-                    "can_teleport": self.can_teleport,
-                    "latch": self.protocol >= 2,
-                    "spec": self.spec.to_dict(),
-                }
-            ),
-        )
+        query.reply(self.keys["info"], p.encode_json(self.info()))
 
     def _on_control(self, query: zenoh.Query) -> None:
         try:

@@ -48,6 +48,19 @@ OUTCOMES = {0: None, 1: "caught", 2: "goal", 3: "wide"}
 OUTCOME_CODES = {v: k for k, v in OUTCOMES.items()}
 
 
+MAX_STATE_BYTES = 4096
+"""The largest state message the lab reads (a pendulum's is 49 bytes); a larger one is dropped unread."""
+MAX_FRAME_BYTES = 512 * 1024
+"""The largest camera frame the lab forwards (a 160 × 120 JPEG is a few kB)."""
+JPEG_START, JPEG_END = b"\xff\xd8\xff", b"\xff\xd9"
+
+
+def looks_like_jpeg(data: bytes) -> bool:
+    """A JPEG starts with its SOI marker and ends with its EOI marker: anything else is not forwarded to a
+    browser as one."""
+    return len(data) >= 4 and data.startswith(JPEG_START) and data.rstrip(b"\x00").endswith(JPEG_END)
+
+
 class ProtocolError(ValueError):
     """A message that does not follow the protocol: wrong version, length or size."""
 
@@ -100,6 +113,8 @@ def _finite(name: str, values: np.ndarray) -> np.ndarray:
 
 
 def decode_state(data: bytes, state_dim: int | None = None, action_dim: int | None = None) -> StateMessage:
+    if len(data) > MAX_STATE_BYTES:
+        raise ProtocolError(f"state message of {len(data)} bytes, more than {MAX_STATE_BYTES}")
     if len(data) < STATE_HEADER.size:
         raise ProtocolError(
             f"state message of {len(data)} bytes is shorter than its {STATE_HEADER.size}-byte header"
@@ -181,10 +196,15 @@ def encode_camera(k: int, rig_time: float, jpeg: bytes, *, version: int = PROTOC
 def decode_camera(data: bytes) -> tuple[int, float, bytes]:
     if len(data) < CAMERA_HEADER.size:
         raise ProtocolError("camera message shorter than its header")
+    if len(data) > CAMERA_HEADER.size + MAX_FRAME_BYTES:
+        raise ProtocolError(f"camera frame of {len(data)} bytes, more than {MAX_FRAME_BYTES}")
     version, k, t, n = CAMERA_HEADER.unpack_from(data)
     if version not in SUPPORTED_VERSIONS or len(data) != CAMERA_HEADER.size + n:
         raise ProtocolError("malformed camera message")
-    return k, t, data[CAMERA_HEADER.size :]
+    jpeg = data[CAMERA_HEADER.size :]
+    if not looks_like_jpeg(jpeg):
+        raise ProtocolError("camera frame is not a JPEG")
+    return k, t, jpeg
 
 
 def encode_json(obj: Any) -> bytes:

@@ -25,6 +25,7 @@ import zenoh
 
 import plants
 from backend.rigs import protocol as p
+from backend.rigs.info import info_problem
 from backend.rigs.realtime import RealtimeScheduling
 from learners.plant import Plant
 
@@ -61,10 +62,19 @@ SAFE_COMMANDS = ("safe", "estop", "stop", "status")
 
 def rig_instances(session: zenoh.Session, key: str, timeout: float) -> list[dict[str, Any]]:
     """Every ``info`` reply for one rig id, unconsolidated: more than one means two rigs share the id."""
-    answers: list[dict[str, Any]] = []
-    replies = session.get(
+    return collect_instances(ask_instances(session, key, timeout))
+
+
+def ask_instances(session: zenoh.Session, key: str, timeout: float) -> Any:
+    """Send an unconsolidated ``info`` query; its replies are read with ``collect_instances`` (many queries
+    can be in flight at once)."""
+    return session.get(
         key, target=zenoh.QueryTarget.ALL, consolidation=zenoh.ConsolidationMode.NONE, timeout=timeout
     )
+
+
+def collect_instances(replies: Any) -> list[dict[str, Any]]:
+    answers: list[dict[str, Any]] = []
     for reply in replies:
         if reply.ok is None:
             continue
@@ -131,18 +141,11 @@ class RemotePlant(Plant):
             raise RigError(
                 f"rig {rig_id} speaks protocol version {version}, this lab speaks {list(p.SUPPORTED_VERSIONS)}"
             )
+        problem = info_problem(rig_id, self.info)
+        if problem is not None:
+            raise RigError(f"rig {rig_id} is invalid: {problem}")
         self.version: int = int(version)
-        try:
-            self.spec = plants.spec(str(self.info.get("plant")))
-        except ValueError as exc:
-            raise RigError(f"rig {rig_id}: {exc}") from None
-        if (
-            self.info.get("state_dim") != self.spec.state_dim
-            or self.info.get("action_dim") != self.spec.action_dim
-        ):
-            raise RigError(
-                f"rig {rig_id}: state/action sizes {self.info.get('state_dim')}/{self.info.get('action_dim')} do not match {self.spec.name}"
-            )
+        self.spec = plants.spec(str(self.info.get("plant")))
         self.can_teleport = bool(self.info.get("can_teleport", False))
         if teleport and not self.can_teleport:
             raise RigHold(f"rig {rig_id} cannot teleport (its info says can_teleport: false)")

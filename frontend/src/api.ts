@@ -250,7 +250,10 @@ export interface RigState {
 }
 export interface Rig {
   rig: string;
+  /** Sessions may run on it: a well-formed id and an info that matches its plant. */
   valid: boolean;
+  /** Its id is well formed: it can be stopped whatever its info says. */
+  id_valid: boolean;
   online: boolean;
   conflict: boolean;
   instances: number;
@@ -374,7 +377,7 @@ export const api = {
   experiment: (id: number) => request<Experiment>("GET", `/api/experiments/${id}`),
   experiments: () => request<ExperimentSummary[]>("GET", "/api/experiments?limit=500"),
   viewer: () => request<ViewerInfo>("GET", "/api/viewer"),
-  rigs: () => request<Rig[]>("GET", "/api/rigs"),
+  rigs: () => request<Rig[]>("GET", "/api/rigs?limit=1000"),
   rigSafe: (id: string) => request<RigSafe>("POST", `/api/rigs/${encodeURIComponent(id)}/safe`),
   view: (
     id: number,

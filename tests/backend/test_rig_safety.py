@@ -242,7 +242,10 @@ def test_bad_rig_ids_are_listed_invalid_and_never_run(server: LabServer, bad: st
     try:
         with server.client() as client:
             listed = poll_until(
-                lambda: next((r for r in client.get("/api/rigs").json() if r["rig"] == bad), None),
+                lambda: next(
+                    (r for r in client.get("/api/rigs", params={"limit": 1000}).json() if r["rig"] == bad),
+                    None,
+                ),
                 10,
                 "the bad id listed",
             )
@@ -255,6 +258,76 @@ def test_bad_rig_ids_are_listed_invalid_and_never_run(server: LabServer, bad: st
             assert r.status_code == 422 and "invalid" in r.text
     finally:
         end(token)
+
+
+@pytest.mark.parametrize(
+    ("kind", "reason"),
+    [
+        ("lying-ts", "ts 0.01 s, the pendulum's is 0.005 s"),
+        ("lying-watchdog", "a rig without a working watchdog"),
+        ("lying-spec", "its spec is not the plant's spec object"),
+        ("lying-name", "its info names it 'somebody-else', not its id"),
+    ],
+)
+def test_a_rig_whose_info_lies_is_listed_invalid_with_the_reason_and_refused(
+    server: LabServer, kind: str, reason: str
+) -> None:
+    """Issue 25, point 4: an info that does not match the plant (Ts, watchdog, spec, name) makes the rig
+    invalid — listed with the reason, no session created on it — but it can still be stopped."""
+    rig_id = kind.replace("lying-", "liar-")
+    rig = start_fake(server, kind, rig_id)
+    try:
+        with server.client() as client:
+            listed = poll_until(
+                lambda: (
+                    (r := client.get(f"/api/rigs/{rig_id}")).status_code == 200
+                    and r.json()["problem"]
+                    and r.json()
+                ),
+                15,
+                "the rig listed with its problem",
+            )
+            assert listed["valid"] is False and listed["id_valid"] is True and reason in listed["problem"], (
+                listed
+            )
+            refused = client.post("/api/sessions", json=teleport_session(rig_id, 2))
+            assert refused.status_code == 422 and reason in refused.text, refused.text
+            assert client.post(f"/api/rigs/{rig_id}/safe").json()["stop_acknowledged"] is True
+    finally:
+        end(rig)
+
+
+def test_a_flood_of_rig_ids_and_silent_rigs_keeps_the_lab_bounded_and_fast(server: LabServer) -> None:
+    """Issue 25, point 5: states on 10 000 made-up ids, a 20 MB state and 20 rigs that never answer their
+    info query. The directory keeps at most MAX_RIGS ids, the 20 MB state is not kept, and the rigs list,
+    the plants and health answer at once."""
+    from backend.rigs.directory import MAX_RIGS
+
+    flood = start_fake(server, "flood", "flood")
+    try:
+        with server.client() as client:
+            poll_until(
+                lambda: all(client.get(f"/api/rigs/flood-silent-{i}").status_code == 200 for i in range(20)),
+                30,
+                "the silent rigs listed",
+            )
+            took = {}
+            for route in ("/api/rigs", "/api/plants", "/api/health"):
+                times = []
+                for _ in range(5):
+                    t0 = time.perf_counter()
+                    assert client.get(route).status_code == 200
+                    times.append(time.perf_counter() - t0)
+                took[route] = sorted(times)[2]
+            assert took["/api/rigs"] < 0.1 and took["/api/plants"] < 0.1 and took["/api/health"] < 0.1, took
+            listed = client.get("/api/rigs", params={"limit": 1000}).json()
+            later = client.get("/api/rigs", params={"offset": 1000, "limit": 1000}).json()
+            assert len(listed) + len(later) <= MAX_RIGS
+            big = client.get("/api/rigs/flood-big")
+            assert big.status_code == 404 or big.json()["last_state"] is None  # not kept: 20 MB > the bound
+            assert client.get("/api/rigs", params={"limit": 0}).status_code == 422
+    finally:
+        end(flood)
 
 
 def test_a_rig_that_comes_back_resumes_its_session_by_itself(server: LabServer) -> None:

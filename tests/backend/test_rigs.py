@@ -54,6 +54,22 @@ def test_protocol_round_trips_and_refuses_malformed_messages() -> None:
         p.keys("a/b")
 
 
+def test_oversized_states_and_frames_that_are_not_jpegs_are_refused_unread() -> None:
+    """Issue 25, point 5: what a stranger can push at the lab is bounded before it is read."""
+    from backend.frames import jpeg_bytes
+
+    big = p.encode_state(1, 0.0, np.zeros(600))
+    assert len(big) > p.MAX_STATE_BYTES
+    with pytest.raises(p.ProtocolError, match="more than 4096"):
+        p.decode_state(big)
+    jpeg = jpeg_bytes(np.zeros((12, 16, 3), np.uint8))
+    assert p.decode_camera(p.encode_camera(3, 0.5, jpeg))[2] == jpeg
+    with pytest.raises(p.ProtocolError, match="not a JPEG"):
+        p.decode_camera(p.encode_camera(3, 0.5, bytes(range(256)) * 8))
+    with pytest.raises(p.ProtocolError, match="more than"):
+        p.decode_camera(p.encode_camera(3, 0.5, jpeg[:3] + bytes(2 * 1024 * 1024) + jpeg[-2:]))
+
+
 def test_a_realtime_pendulum_session_runs_with_timing_statistics(server: LabServer) -> None:
     rig = start_rig(server, "pendulum", "pend1", "--friction", "0.0005", "--noise", "0.001")
     try:
@@ -167,20 +183,25 @@ def probe(server: LabServer, kind: str, rig_id: str, *args: str) -> Any:
 
 
 def test_a_rig_speaking_another_protocol_version_is_refused_clearly(server: LabServer) -> None:
+    """Checked with the rest of its info: the rig is listed invalid with the reason, and a session on it
+    is refused at creation (no worker starts to find out)."""
     fake = start_fake(server, "protocol99", "fake1")
     try:
         with server.client() as client:
-            body = {"plant": "pendulum", "algorithm": "er-q-samples", "source": {"rig": "fake1"}}
-            created = poll_until(
-                lambda: (r := client.post("/api/sessions", json=body)).status_code == 201 and r,
+            listed = poll_until(
+                lambda: (
+                    (r := client.get("/api/rigs/fake1")).status_code == 200
+                    and r.json()["problem"]
+                    and r.json()
+                ),
                 20,
-                "the rig listed online",
+                "the rig listed with its problem",
                 0.2,
             )
-            sid = created.json()["id"]
-            client.post(f"/api/sessions/{sid}/start")
-            failed = wait_status(client, sid, ("failed",), timeout=30)
-            assert "protocol version 99" in failed["error"]
+            assert listed["valid"] is False and "protocol version 99" in listed["problem"]
+            body = {"plant": "pendulum", "algorithm": "er-q-samples", "source": {"rig": "fake1"}}
+            refused = client.post("/api/sessions", json=body)
+            assert refused.status_code == 422 and "speaks protocol version 99" in refused.text
             assert client.get("/api/health").json()["status"] == "ok"  # nothing crashed
     finally:
         end(fake)

@@ -15,12 +15,13 @@ router = APIRouter(tags=["plants"])
 
 @router.get("/plants")
 def list_plants(lab: LabDep) -> list[dict[str, Any]]:
-    """The simulated plants, then every rig online (from its liveliness token and its info reply)."""
+    """The simulated plants, then every valid rig online (from its liveliness token and the info reply the
+    directory asked for in the background: a rig that does not answer is not waited for)."""
     out = [{**plants.spec(name).to_dict(), "kind": "simulated"} for name in plants.names()]
     if lab.rigs is not None:
         for rig_id in lab.rigs.online():
             entry = lab.rigs.entry(rig_id)
-            info = entry.info if entry is not None and entry.info is not None else lab.rigs.info(rig_id, 0.5)
+            info = entry.info if entry is not None else None
             if info is not None and isinstance(info.get("spec"), dict):
                 out.append(
                     {

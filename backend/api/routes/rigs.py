@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
-from fastapi import APIRouter
+from typing import Annotated
 
-from backend.api.deps import LabDep
+from fastapi import APIRouter, Query
+
+from backend.api.deps import LabDep, Offset
 from backend.api.errors import not_found
 from backend.api.schemas import RigOut, RigSafeOut
 from backend.rigs.directory import RigEntry
@@ -23,10 +25,11 @@ def rig_out(lab: LabState, entry: RigEntry) -> RigOut:
         {
             "rig": entry.rig,
             "valid": entry.valid,
+            "id_valid": entry.id_valid,
             "online": entry.online,
             "conflict": entry.conflict,
             "instances": entry.instances,
-            "problem": entry.invalid_reason
+            "problem": entry.problem
             or (f"{entry.instances} rigs answer for this id" if entry.conflict else None),
             "plant": info.get("plant"),
             "protocol": info.get("protocol"),
@@ -64,11 +67,14 @@ def _entry(lab: LabState, rig_id: str) -> RigEntry:
 
 
 @router.get("", response_model=list[RigOut])
-def list_rigs(lab: LabDep) -> list[RigOut]:
-    """Every rig id seen since the lab started: online or not, valid or not, in conflict or not."""
+def list_rigs(
+    lab: LabDep, offset: Offset = 0, limit: Annotated[int, Query(ge=1, le=1000)] = 100
+) -> list[RigOut]:
+    """Rig ids seen since the lab started (at most ``directory.MAX_RIGS``, the longest offline making room
+    for new ones), by id, a page at a time: online or not, valid or not, in conflict or not."""
     if lab.rigs is None:
         return []
-    return [rig_out(lab, e) for e in lab.rigs.entries()]
+    return [rig_out(lab, e) for e in lab.rigs.entries(offset, limit)]
 
 
 @router.get("/{rig_id}", response_model=RigOut)
@@ -85,11 +91,10 @@ def make_safe(rig_id: str, lab: LabDep) -> RigSafeOut:
     if session is not None:
         ms = stop_session(lab, session)
     else:
-        ms = estop_rig(lab, rig_id) if entry.valid else None
+        # a rig whose info is wrong gets its stop too: only an id that cannot be a key expression does not
+        ms = estop_rig(lab, rig_id) if entry.id_valid else None
+    stop = lab.stops.status(rig_id) if lab.stops is not None and entry.id_valid else None
+    confirmed = stop is not None and stop.confirmed
     return RigSafeOut(
-        rig=rig_id,
-        acknowledged=ms is not None,
-        stop_acknowledged=ms is not None,
-        safe_ms=ms,
-        stopped_session=session,
+        rig=rig_id, acknowledged=confirmed, stop_acknowledged=confirmed, safe_ms=ms, stopped_session=session
     )

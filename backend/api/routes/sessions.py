@@ -42,6 +42,10 @@ from storage.records import SessionStatus
 router = APIRouter(prefix="/sessions", tags=["sessions"])
 
 
+INFO_WAIT = 0.25
+"""Seconds a session's creation waits for the info of a rig the directory has no answer from yet."""
+
+
 def session_out(lab: LabState, rec: SessionRecord) -> SessionOut:
     """A session as the API answers it: with where it runs and, on a rig, its rig's stop acknowledgement."""
     return SessionOut.of(
@@ -94,13 +98,22 @@ def source_of(lab: LabState, plant: str, source: str | dict[str, Any] | None) ->
     unconfirmed = rig_control.rig_refusal(lab, f"rig:{rig_id}")
     if unconfirmed is not None:
         invalid(("source", "rig"), unconfirmed)
+    listed = lab.rigs.entry(rig_id) if lab.rigs is not None else None
+    if listed is not None and listed.info_problem is not None:
+        invalid(("source", "rig"), f"rig {rig_id!r} is invalid: {listed.info_problem}")
     if lab.rigs is None or not lab.rigs.is_online(rig_id):
         online = [] if lab.rigs is None else lab.rigs.online()
         invalid(("source", "rig"), f"rig {rig_id!r} is not online; online rigs: {online}")
-    entry = lab.rigs.refresh(rig_id)
+    # what the directory asked in the background (every second); asked now, briefly, only for a rig it has
+    # no answer from yet: a silent rig must not hold a request for seconds
+    entry = lab.rigs.entry(rig_id)
+    if entry is None or entry.info is None or not entry.instances:
+        entry = lab.rigs.refresh(rig_id, timeout=INFO_WAIT)
     info = entry.info if entry is not None and entry.instances else None
     if info is None:
         invalid(("source", "rig"), f"rig {rig_id!r} does not answer its info query")
+    if entry is not None and entry.info_problem is not None:
+        invalid(("source", "rig"), f"rig {rig_id!r} is invalid: {entry.info_problem}")
     if entry is not None and entry.conflict:
         invalid(("source", "rig"), f"rig {rig_id!r} conflict: {entry.instances} rigs answer for this id")
     if info.get("plant") != plant:

@@ -83,7 +83,7 @@ class RigRow {
     this.cells.estop.setAttribute("role", r.stop?.alarm ? "alert" : "cell");
     this.row.dataset.stop = r.stop === null ? "none" : r.stop.acknowledged ? "confirmed" : "unconfirmed";
     // a stop of a rig that does not answer now is kept and sent again the moment it is heard from
-    this.stop.disabled = !r.valid;
+    this.stop.disabled = !r.id_valid;
   }
 }
 

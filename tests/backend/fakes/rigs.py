@@ -8,6 +8,10 @@
 - ``broken``: an emulated pendulum that ignores the protocol's safety obligations — it does not clip, has no
   watchdog, no stop latch, and counts no malformed action — for the conformance check to catch.
 - ``token``: only a liveliness token under the id (for ids the lab must list as invalid).
+- ``flood``: an attacker's client that publishes a state on 10 000 made-up rig ids, a 20 MB "state", and
+  the liveliness tokens of 20 rigs that never answer their info query.
+- ``lying-ts``, ``lying-watchdog``, ``lying-spec``, ``lying-name``: an emulated pendulum whose info lies
+  about one thing (Ts 0.01 s on a 0.005 s plant, no watchdog, no spec, another rig's name).
 - ``protocol99``: a token and an info answer for a protocol version the lab does not speak.
 """
 
@@ -17,7 +21,7 @@ import json
 import signal
 import sys
 import threading
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 import zenoh
@@ -70,6 +74,21 @@ class BrokenRig(EmulatedRig):
         return super()._control(cmd)
 
 
+LIES: dict[str, dict[str, Any]] = {
+    "lying-ts": {"ts": 0.01},
+    "lying-watchdog": {"watchdog": 0},
+    "lying-spec": {"spec": None},
+    "lying-name": {"rig": "somebody-else"},
+}
+
+
+class LyingRig(EmulatedRig):
+    lie: ClassVar[dict[str, Any]] = {}
+
+    def info(self) -> dict[str, Any]:
+        return {**super().info(), **self.lie}
+
+
 def _session(endpoint: str) -> zenoh.Session:
     conf = zenoh.Config()
     conf.insert_json5("mode", '"peer"')
@@ -81,6 +100,21 @@ def _session(endpoint: str) -> zenoh.Session:
 def main() -> None:
     kind, rig_id, endpoint = sys.argv[1:4]
     session = _session(endpoint)
+    if kind == "flood":
+        base = p.DEFAULT_PREFIX
+        state = p.encode_state(1, 0.0, np.zeros(2), 0, None, np.zeros(1))
+        for i in range(10_000):
+            session.put(f"{base}/{rig_id}-{i}/state", state)
+        session.put(f"{base}/{rig_id}-big/state", b"\x02\x00" + bytes(20 * 1024 * 1024))
+        tokens = [session.liveliness().declare_token(f"{base}/{rig_id}-silent-{i}/alive") for i in range(20)]
+        print("ready", flush=True)
+        done = threading.Event()
+        signal.signal(signal.SIGTERM, lambda *_: done.set())
+        done.wait()
+        for t in tokens:
+            t.undeclare()
+        session.close()
+        return
     if kind in ("token", "protocol99"):
         base = f"{p.DEFAULT_PREFIX}/{rig_id}"
         if kind == "protocol99":
@@ -96,7 +130,14 @@ def main() -> None:
         token.undeclare()
         session.close()
         return
-    cls = {"refusing": RefusingRig, "broken": BrokenRig, "skipping": SkippingRig}[kind]
+    if kind in LIES:
+        LyingRig.lie = LIES[kind]
+    cls = {
+        "refusing": RefusingRig,
+        "broken": BrokenRig,
+        "skipping": SkippingRig,
+        **dict.fromkeys(LIES, LyingRig),
+    }[kind]
     rig = cls(session, plant="pendulum", rig_id=rig_id)
     signal.signal(signal.SIGTERM, lambda *_: rig.stop())
     print("ready", flush=True)
