@@ -125,12 +125,7 @@ class SessionStore(RepositoryBase):
         the run carries; the writes of any earlier run are refused from now on. Returns the epoch."""
 
         def job(c: sqlite3.Connection) -> int:
-            row = c.execute(
-                "UPDATE sessions SET epoch = epoch + 1 WHERE id = ? RETURNING epoch", (session_id,)
-            ).fetchone()
-            if row is None:
-                raise NotFoundError(f"session {session_id} does not exist")
-            epoch = int(row[0])
+            epoch = _next_epoch(c, session_id)
             event(c, session_id, "info", "epoch", f"run epoch {epoch} begins", {"epoch": epoch})
             if placement is not None:
                 _place(c, session_id, placement, epoch)
@@ -143,12 +138,7 @@ class SessionStore(RepositoryBase):
         ignored): a later write of it is refused. Returns the new epoch."""
 
         def job(c: sqlite3.Connection) -> int:
-            row = c.execute(
-                "UPDATE sessions SET epoch = epoch + 1 WHERE id = ? RETURNING epoch", (session_id,)
-            ).fetchone()
-            if row is None:
-                raise NotFoundError(f"session {session_id} does not exist")
-            epoch = int(row[0])
+            epoch = _next_epoch(c, session_id)
             event(c, session_id, "warning", "epoch", f"run fenced out: {reason}", {"epoch": epoch})
             return epoch
 
@@ -249,6 +239,15 @@ class SessionStore(RepositoryBase):
             item["data"] = None if item["data"] is None else json.loads(item["data"])
             out.append(item)
         return out
+
+
+def _next_epoch(c: sqlite3.Connection, session_id: int) -> int:
+    row = c.execute(
+        "UPDATE sessions SET epoch = epoch + 1 WHERE id = ? RETURNING epoch", (session_id,)
+    ).fetchone()
+    if row is None:
+        raise NotFoundError(f"session {session_id} does not exist")
+    return int(row[0])
 
 
 def _place(c: sqlite3.Connection, session_id: int, placement: dict[str, Any], epoch: int | None) -> None:
