@@ -2,9 +2,11 @@
 // (tests/frontend/test_api_types.py checks the field names against /openapi.json).
 
 export interface Health {
-  status: string;
+  /** "degraded" when the lab cannot do work it has room for; problems says why. */
+  status: "ok" | "degraded";
   version: string;
   // the rest only with the token (the dashboard has it)
+  problems?: string[];
   database?: string;
   zenoh?: Record<string, unknown>;
   workers?: { size: number; running: number[]; queued: number[] };
@@ -91,9 +93,9 @@ export interface Session {
   actions: SessionAction[];
   /** Where it runs now, or where its last run went (kept after it ended). */
   placement: Placement | null;
-  /** The run epoch that owns the session: every start or resume takes the next one. */
+  /** The run epoch that owns the session (every start or resume takes the next one). */
   epoch: number;
-  /** A rig session: whether its rig acknowledged its latest emergency stop (null: none asked for). */
+  /** On a rig, whether its rig acknowledged its latest emergency stop (null when none was asked for). */
   stop_acknowledged: boolean | null;
 }
 
@@ -250,9 +252,9 @@ export interface RigState {
 }
 export interface Rig {
   rig: string;
-  /** Sessions may run on it: a well-formed id and an info that matches its plant. */
+  /** Sessions may run on it (a well-formed id, and an info that matches its plant). */
   valid: boolean;
-  /** Its id is well formed: it can be stopped whatever its info says. */
+  /** Its id is well formed (it can be stopped, whatever its info says). */
   id_valid: boolean;
   online: boolean;
   conflict: boolean;

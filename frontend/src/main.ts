@@ -82,7 +82,9 @@ async function start(): Promise<void> {
   );
   try {
     const health = await api.health();
-    status.textContent = `service ${health.status} · v${health.version} · workers ${health.workers?.size ?? "?"}`;
+    status.textContent =
+      `service ${health.status} · v${health.version} · workers ${health.workers?.size ?? "?"}` +
+      (health.problems ? ` · ${health.problems.join("; ")}` : "");
     status.dataset.state = health.status;
   } catch (error) {
     status.textContent = `service unreachable: ${String(error)}`;
