@@ -372,31 +372,23 @@ class RayPool(WorkerPool):
 
     # --- actors: started once, reused by the sessions after --------------------------------------------
     def take_actor(self) -> Any:
-        """An idle actor, reset for a new session, or a new one. Every idle actor is asked at once and the
-        first to answer is taken (one lost with its node must not keep a waiting session from the CPU an
-        idle actor holds): the others stay idle, the lost ones are ended."""
+        """An idle actor, reset for a new session, or a new one. An idle actor that does not answer within
+        ``RESET_SECONDS`` (lost with its node) is ended at once, so that it holds no CPU a waiting session
+        needs, and the next is tried."""
         import ray
 
         from backend.services.ray_worker import SessionActor
 
-        with self._idle_lock:
-            idle, self._idle = self._idle, []
-        if idle:
-            asked = {actor.reset.remote(): (actor, since) for actor, since in idle}
-            ready, pending = ray.wait(list(asked), num_returns=1, timeout=RESET_SECONDS)
-            taken = None
-            for ref in ready:
-                actor, _ = asked[ref]
-                try:
-                    ray.get(ref, timeout=0)
-                    taken = actor
-                except Exception:  # lost with its node meanwhile
-                    _kill(actor)
-            for ref in pending:  # slow to answer: kept idle if alive, ended at its idle time if not
-                with self._idle_lock:
-                    self._idle.append(asked[ref])
-            if taken is not None:
-                return taken
+        while True:
+            with self._idle_lock:
+                if not self._idle:
+                    break
+                actor, _ = self._idle.pop()
+            try:
+                ray.get(actor.reset.remote(), timeout=RESET_SECONDS)
+                return actor
+            except Exception:  # lost with its node meanwhile: try the next, or start one
+                _kill(actor)
         remote = ray.remote(SessionActor).options(
             num_cpus=1, max_concurrency=4, max_restarts=0, runtime_env={"env_vars": BLAS_ONE_THREAD}
         )
