@@ -48,7 +48,7 @@ def experiment(env: dict[str, str], runs: int, trajectories: int, data: Path) ->
             for s in sessions:
                 rec = repo.get_session(s["id"])
                 queued = next(e["at"] for e in repo.events(s["id"]) if e["message"] == "queued")
-                placed = [json.loads(e["message"]) for e in repo.events(s["id"]) if e["kind"] == "placement"]
+                placed = [e["data"] for e in repo.events(s["id"]) if e["kind"] == "placement"]
                 assert rec.started_at is not None and rec.finished_at is not None
                 out.append(
                     {
@@ -56,7 +56,7 @@ def experiment(env: dict[str, str], runs: int, trajectories: int, data: Path) ->
                         "seed": rec.seed,
                         "waited": rec.started_at - queued,
                         "wall": rec.finished_at - rec.started_at,
-                        "node": placed[-1]["node"] if placed else None,
+                        "node": placed[-1].get("node") if placed else None,
                         "started": rec.started_at,
                         "finished": rec.finished_at,
                     }
