@@ -14,6 +14,7 @@ trajectory committed anywhere. Every session's final θ is compared with the sam
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import random
@@ -91,11 +92,9 @@ def drive(
             pids = health["workers"]["pids"]
             if killed < kills and pids and time.monotonic() >= next_kill:
                 pid = int(rng.choice(sorted(pids.values())))
-                try:
+                with contextlib.suppress(ProcessLookupError):  # it ended by itself meanwhile
                     os.kill(pid, signal.SIGKILL)
                     killed += 1
-                except ProcessLookupError:
-                    pass
                 next_kill = time.monotonic() + rng.uniform(0.05, 1.5)
             time.sleep(0.05)
     return {

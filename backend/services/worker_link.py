@@ -128,12 +128,10 @@ def bind_to_server(
         os._exit(EXIT_ORPHANED)
 
     def watch() -> None:
-        try:
-            lifeline.recv()  # the server never sends: this returns only with the end of the pipe
-        except (EOFError, OSError):
-            pass
-        except Exception:
-            log.debug("lifeline", exc_info=True)
+        # the server never sends: this returns (raising EOFError) only with the end of the pipe; whatever
+        # else ends it, the worker leaves all the same
+        with contextlib.suppress(Exception):
+            lifeline.recv()
         deadline = time.monotonic() + ORPHAN_EXIT_SECONDS
         done = threading.Thread(target=on_orphaned, name="erlab-orphaned", daemon=True)
         done.start()
