@@ -5,6 +5,8 @@ from __future__ import annotations
 import json
 import logging
 from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
 
 import zenoh
 
@@ -24,6 +26,10 @@ class ZenohPeer:
     user: str | None = None
     password: str | None = field(default=None, repr=False)
     """Credentials for a router that authenticates by user name and password (deploy/zenoh-router.json5)."""
+    dictionary: Path | None = None
+    """A router's users (``user:password`` lines): every link must log in as one of them (backend/zenoh_auth.py)."""
+    access_control: dict[str, Any] | None = None
+    """A router's access-control rules (Zenoh's ``access_control`` section)."""
     reconnect_ms: int | None = None
     """How often a lost link to the configured endpoints is tried again (Zenoh's default backs off from 1 s
     to 4 s). A rig sets it short, so that an emergency stop re-sent across a healed partition reaches it
@@ -33,8 +39,16 @@ class ZenohPeer:
     threads: list[int] = field(default_factory=list)
     """The threads the session started (its runtime: routing and delivery), for real-time scheduling."""
 
+    config_file: Path | None = None
+    """A Zenoh configuration (JSON5) to start from (TLS certificates); the fields above are laid over it."""
+
     def open(self) -> None:
-        conf = zenoh.Config()
+        try:
+            conf = zenoh.Config.from_file(str(self.config_file)) if self.config_file else zenoh.Config()
+        except Exception as exc:  # zenoh's ZError: a file it cannot read or parse
+            self.error = f"could not read the Zenoh configuration {self.config_file}: {exc}"
+            log.warning(self.error)
+            return
         conf.insert_json5("mode", json.dumps(self.mode))
         if self.connect:
             conf.insert_json5("connect/endpoints", json.dumps(self.connect))
@@ -50,6 +64,10 @@ class ZenohPeer:
         if self.user:
             conf.insert_json5("transport/auth/usrpwd/user", json.dumps(self.user))
             conf.insert_json5("transport/auth/usrpwd/password", json.dumps(self.password or ""))
+        if self.dictionary is not None:
+            conf.insert_json5("transport/auth/usrpwd/dictionary_file", json.dumps(str(self.dictionary)))
+        if self.access_control is not None:
+            conf.insert_json5("access_control", json.dumps(self.access_control))
         if not self.multicast:
             # Only the configured links: nothing is sent to multicast groups.
             conf.insert_json5("scouting/multicast/enabled", "false")
@@ -74,4 +92,5 @@ class ZenohPeer:
             "zid": str(self.session.info.zid()),
             "connect": self.connect,
             "listen": self.listen,
+            "authenticated": self.dictionary is not None or self.user is not None,
         }

@@ -25,6 +25,17 @@ def free_port() -> int:
 
 TOKEN = "test-token-not-secret"
 
+TEST_RIGS = (
+    *("arm1", "back1", "broken1", "busy1", "dup1", "estop1", "fake1", "good1", "keeper1", "late1"),
+    *("old1", "pend1", "pend2", "pend3", "phys1", "refuse1", "stall1", "stop1", "truth1", "wd1", "wd2"),
+    *("uikeeper", "uinolatch", "uirig", "uirig2", "twin1", "twin2", "twin3", "attacked1"),
+    *("lat1", "part1", "reset1"),
+    *("stop-trial", "stop-drive", "stop-evaluation", "stop-stage", "stop-fqi"),
+    *("liar-ts", "liar-watchdog", "liar-spec", "liar-name", "somebody-else"),
+)
+"""The rig ids the suite's servers admit: their router reads its users at start (backend/zenoh_auth.py), so a
+test's rig id is listed here."""
+
 
 @dataclass
 class LabServer:
@@ -34,6 +45,19 @@ class LabServer:
     log: Path
     token: str = TOKEN
     zenoh_port: int = 0
+
+    def login(self, user: str) -> Path:
+        """The credentials file a rig (its id) or the lab ("lab") logs in to this server's router with."""
+        from backend.zenoh_auth import LAB_USER, lab_credential, rig_credentials_path, zenoh_dir
+
+        if user == LAB_USER:
+            path = zenoh_dir(self.data_dir) / "lab.credentials"
+            path.write_text(lab_credential(self.data_dir).line() + "\n")
+            path.chmod(0o600)
+            return path
+        path = rig_credentials_path(self.data_dir, user)
+        assert path.is_file(), f"rig {user!r} is not admitted: add it to tests.conftest.TEST_RIGS"
+        return path
 
     def client(self, **kwargs: object) -> httpx.Client:
         """An HTTP client that presents the token."""
@@ -52,11 +76,16 @@ def start_server(
     extra_env: dict[str, str] | None = None,
     port: int | None = None,
     startup_timeout: float = 30,
+    rigs: tuple[str, ...] = TEST_RIGS,
 ) -> LabServer:
     """A lab server on a free loopback port, once its health route answers (``startup_timeout`` seconds
     at most: joining a Ray cluster as its client takes longer than the rest of a start)."""
     port = port or free_port()
     data_dir.mkdir(parents=True, exist_ok=True)
+    from backend.zenoh_auth import add_rig
+
+    for rig_id in rigs:
+        add_rig(data_dir, rig_id)
     log = data_dir / "server.log"
     zenoh_port = free_port()
     env = {

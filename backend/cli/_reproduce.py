@@ -59,10 +59,12 @@ def run(args: argparse.Namespace) -> int:
         LabError,
         embedded_lab,
         emulated_rigs,
+        rig_ids,
         run_suite,
         suite,
         write,
     )
+    from backend.zenoh_auth import add_rig, rig_credentials_path
 
     chosen = suite(args.name)
     runs = args.runs if args.runs is not None else (chosen.quick_runs if args.quick else chosen.default_runs)
@@ -88,6 +90,12 @@ def run(args: argparse.Namespace) -> int:
         if sys.argv[1:2] == ["reproduce"]
         else f"erlab reproduce {args.name}"
     )
+    logins: dict[str, Path] = {}
+    if chosen.realtime and args.url is None and settings.zenoh_auth:
+        # admitted before the lab starts: its router reads its users when it opens
+        for rig_id in rig_ids(args.rigs, chosen.plant):
+            add_rig(settings.data_dir, rig_id)
+            logins[rig_id] = rig_credentials_path(settings.data_dir, rig_id)
     with contextlib.ExitStack() as stack:
         if args.url is not None:
             client = stack.enter_context(contextlib.closing(LabClient(args.url.rstrip("/"), args.token)))
@@ -104,7 +112,14 @@ def run(args: argparse.Namespace) -> int:
                     "realtime-pendulum needs the lab's Zenoh peer (ERLAB_ZENOH_ENABLED, ERLAB_ZENOH_LISTEN)"
                 )
             rigs = stack.enter_context(
-                emulated_rigs(args.rigs, chosen.plant, settings.zenoh_listen[0], RIG_REALISM, client)
+                emulated_rigs(
+                    rig_ids(args.rigs, chosen.plant),
+                    chosen.plant,
+                    settings.zenoh_listen[0],
+                    RIG_REALISM,
+                    client,
+                    logins,
+                )
             )
         try:
             results = run_suite(

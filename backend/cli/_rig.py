@@ -6,8 +6,15 @@ import argparse
 import os
 import signal
 import sys
+from collections.abc import Callable
+from pathlib import Path
+from typing import TYPE_CHECKING
 
 from backend.cli._common import PLANT_NAMES, SubParsers, UsageError
+
+if TYPE_CHECKING:
+    from backend.zenoh_auth import Credential
+    from backend.zenoh_peer import ZenohPeer
 
 RIG_RECONNECT_MS = 50
 """A rig tries a lost link again every 50 ms (docs/rig-protocol.md): a stop re-sent by the lab reaches it soon
@@ -15,7 +22,7 @@ after the link heals."""
 
 
 def register(sub: SubParsers) -> None:
-    rig = sub.add_parser("rig", help="run an emulated rig over Zenoh", description=__doc__)
+    rig = sub.add_parser("rig", help="run, check or admit a rig over Zenoh", description=__doc__)
     rsub = rig.add_subparsers(dest="rig_command", metavar="COMMAND", required=True)
     serve = rsub.add_parser(
         "serve",
@@ -40,14 +47,11 @@ def register(sub: SubParsers) -> None:
     serve.add_argument(
         "--mode",
         choices=["peer", "client"],
-        default="peer",
-        help="Zenoh mode: peer (default, the lab's embedded router) or client (of a deployment's router)",
+        default="client",
+        help="Zenoh mode: client (default: one authenticated link to the router) or peer (a peer also "
+        "listens and links to other peers, and those links carry no login: only without authentication)",
     )
-    serve.add_argument(
-        "--user",
-        default=os.environ.get("ERLAB_ZENOH_USER"),
-        help="user name for a router that authenticates; the password comes from ERLAB_ZENOH_PASSWORD",
-    )
+    add_login_arguments(serve, "the rig's")
     serve.add_argument("--prefix", default="erlab/rigs", help="key-expression prefix")
     serve.add_argument(
         "--no-teleport",
@@ -55,7 +59,7 @@ def register(sub: SubParsers) -> None:
         help="behave as a physical rig: refuse to be placed at a state (the lab drives it to each start)",
     )
     serve.add_argument(
-        "--protocol", type=int, choices=[1, 2], default=2, help="protocol version to speak (default 2)"
+        "--protocol", type=int, choices=[1, 2, 3], default=3, help="protocol version to speak (default 3)"
     )
     serve.add_argument(
         "--record",
@@ -84,10 +88,93 @@ def register(sub: SubParsers) -> None:
         default=[],
         help="Zenoh endpoint to connect to (repeatable; default the lab's tcp/127.0.0.1:7447)",
     )
-    check.add_argument("--mode", choices=["peer", "client"], default="peer")
-    check.add_argument("--user", default=os.environ.get("ERLAB_ZENOH_USER"))
+    check.add_argument("--mode", choices=["peer", "client"], default="client")
+    add_login_arguments(check, "the lab's")
     check.add_argument("--prefix", default="erlab/rigs")
     check.set_defaults(handler=run_check)
+    add = rsub.add_parser(
+        "add",
+        help="admit a rig to the lab's Zenoh router",
+        description="Admit a rig to the lab's own Zenoh router: a user named by its id, with a new password, in "
+        "<data dir>/zenoh/credentials.txt, and the rig's own credentials file (user:password, mode 0600) to "
+        "copy to the rig. The router reads its users when the lab starts: restart a running lab.",
+    )
+    add.add_argument("--id", required=True, help="rig id (letters, digits, '-', '_')")
+    add.add_argument("--data-dir", type=Path, help="the lab's data directory (ERLAB_DATA_DIR, default ./var)")
+    add.set_defaults(handler=run_add)
+
+
+def add_login_arguments(p: argparse.ArgumentParser, whose: str) -> None:
+    p.add_argument(
+        "--credentials",
+        type=Path,
+        metavar="FILE",
+        help=f"{whose} Zenoh login, a file of one user:password line (default: from the lab's data directory "
+        "on this host, if there; else --user)",
+    )
+    p.add_argument(
+        "--user",
+        default=os.environ.get("ERLAB_ZENOH_USER"),
+        help="user name for a router that authenticates; the password comes from ERLAB_ZENOH_PASSWORD",
+    )
+    p.add_argument("--data-dir", type=Path, help="the lab's data directory (ERLAB_DATA_DIR, default ./var)")
+
+
+def login(args: argparse.Namespace, on_this_host: Callable[[Path], Credential | None]) -> Credential | None:
+    """The login the command uses: --credentials, else --user with ERLAB_ZENOH_PASSWORD (not an option: argv
+    is visible to every user), else what the lab's data directory on this host holds for it, else none."""
+    from backend.zenoh_auth import Credential, CredentialError, read_credentials
+
+    try:
+        if args.credentials is not None:
+            return read_credentials(args.credentials)
+        if args.user:
+            password = os.environ.get("ERLAB_ZENOH_PASSWORD")
+            if not password:
+                raise UsageError(f"--user {args.user}: set its password in ERLAB_ZENOH_PASSWORD")
+            return Credential(args.user, password)
+        return on_this_host(data_dir(args))
+    except CredentialError as exc:
+        raise UsageError(str(exc)) from None
+
+
+def data_dir(args: argparse.Namespace) -> Path:
+    from backend.config import Settings
+
+    return args.data_dir if args.data_dir is not None else Settings().data_dir
+
+
+def refused(peer: ZenohPeer, credential: Credential | None) -> UsageError:
+    why = peer.error or "could not open a Zenoh session"
+    hint = (
+        " (no login given: a router that authenticates refuses the link; admit the rig with `erlab rig add "
+        "--id ID` on the lab's host and pass its file with --credentials)"
+        if credential is None
+        else f" (logged in as {credential.user!r}: check the password, and that the lab was restarted since "
+        "the rig was added)"
+    )
+    return UsageError(why + hint)
+
+
+def run_add(args: argparse.Namespace) -> int:
+    from backend.zenoh_auth import CredentialError, add_rig, rig_credentials_path
+
+    directory = data_dir(args)
+    try:
+        credential, created = add_rig(directory, args.id)
+    except (CredentialError, OSError) as exc:
+        raise UsageError(str(exc)) from None
+    path = rig_credentials_path(directory, args.id)
+    print(
+        f"rig {args.id}: {'admitted' if created else 'already admitted'}; its login is in {path} (mode 0600)"
+    )
+    print("copy that file to the rig, readable only by the rig's user, and start it with")
+    print(f"  erlab rig serve --id {args.id} --plant NAME --connect tcp/LAB-HOST:7447 --credentials FILE")
+    print(
+        f"(a rig of its own: Zenoh client mode, transport/auth/usrpwd user {credential.user!r} and the password "
+        "in the file; docs/rig-protocol.md). The lab admits it at its next start: restart a running lab."
+    )
+    return 0
 
 
 def run_serve(args: argparse.Namespace) -> int:
@@ -107,20 +194,29 @@ def run_serve(args: argparse.Namespace) -> int:
 
     if not protocol.valid_id(args.id):
         raise UsageError(f"--id {args.id!r}: a rig id is 1-64 ASCII letters, digits, '-' or '_'")
-    password = os.environ.get("ERLAB_ZENOH_PASSWORD")  # not an option: argv is visible to every user
-    if args.user and not password:
-        raise UsageError(f"--user {args.user}: set its password in ERLAB_ZENOH_PASSWORD")
+    from backend.zenoh_auth import read_credentials, rig_credentials_path
+
+    def rig_file(directory: Path) -> Credential | None:
+        path = rig_credentials_path(directory, args.id)
+        return read_credentials(path) if path.is_file() else None
+
+    credential = login(args, rig_file)
+    if credential is not None and credential.user != args.id:
+        raise UsageError(
+            f"the login is {credential.user!r}, the rig {args.id!r}: a rig logs in under its own id "
+            "(the router lets a user speak only for the rig of that name)"
+        )
     peer = ZenohPeer(
         connect=args.connect,
         listen=args.listen,
         mode=args.mode,
-        user=args.user,
-        password=password,
+        user=credential.user if credential else None,
+        password=credential.password if credential else None,
         reconnect_ms=RIG_RECONNECT_MS,
     )
     peer.open()
     if peer.session is None:
-        raise UsageError(peer.error or "could not open a Zenoh session")
+        raise refused(peer, credential)
     try:
         rig = EmulatedRig(
             peer.session,
@@ -180,19 +276,33 @@ def run_check(args: argparse.Namespace) -> int:
 
     if not protocol.valid_id(args.id):
         raise UsageError(f"--id {args.id!r}: a rig id is 1-64 ASCII letters, digits, '-' or '_'")
+    from backend.rigs.conformance import check_login
+    from backend.zenoh_auth import LAB_USER, Credential, dictionary_path, read_dictionary
+
+    def lab_login(directory: Path) -> Credential | None:
+        # on the lab's host: the lab's own line of its router's dictionary
+        path = dictionary_path(directory)
+        if not path.is_file():
+            return None
+        users = read_dictionary(path)
+        return Credential(LAB_USER, users[LAB_USER]) if LAB_USER in users else None
+
+    credential = login(args, lab_login)
+    endpoints = args.connect or ["tcp/127.0.0.1:7447"]
     peer = ZenohPeer(
-        connect=args.connect or ["tcp/127.0.0.1:7447"],
+        connect=endpoints,
         mode=args.mode,
-        user=args.user,
-        password=os.environ.get("ERLAB_ZENOH_PASSWORD"),
+        user=credential.user if credential else None,
+        password=credential.password if credential else None,
     )
     peer.open()
     if peer.session is None:
-        raise UsageError(peer.error or "could not open a Zenoh session")
+        raise refused(peer, credential)
     try:
         results = check_rig(peer.session, args.id, args.prefix)
     finally:
         peer.close()
+    results.append(check_login(endpoints, args.id, args.prefix))
     print(f"rig {args.id}: protocol conformance")
     print(format_table(results))
     return 0 if results and all(r.passed for r in results) else 1

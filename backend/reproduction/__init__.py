@@ -4,7 +4,7 @@ Public face: ``SUITES`` / ``suite`` (what each reproduction runs), ``run_suite``
 REST API), ``write`` (the report), ``embedded_lab`` / ``emulated_rigs`` / ``LabClient`` (where it runs).
 """
 
-from backend.reproduction.lab import LabClient, LabError, embedded_lab, emulated_rigs
+from backend.reproduction.lab import LabClient, LabError, embedded_lab, emulated_rigs, rig_ids
 from backend.reproduction.report import write
 from backend.reproduction.runner import run_suite
 from backend.reproduction.suites import RIG_REALISM, SUITES, Suite, suite
@@ -17,6 +17,7 @@ __all__ = [
     "Suite",
     "embedded_lab",
     "emulated_rigs",
+    "rig_ids",
     "run_suite",
     "suite",
     "write",

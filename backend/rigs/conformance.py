@@ -41,6 +41,8 @@ class _Wire:
         self.states: list[tuple[float, p.StateMessage | None, str | None]] = []
         self.sub = session.declare_subscriber(self.keys["state"], self._on_state)
         self.pub = session.declare_publisher(self.keys["action"])
+        self.instance = 0
+        """The rig instance the check is bound to (protocol 3), named in its actions and commands."""
 
     def _on_state(self, sample: zenoh.Sample) -> None:
         now = time.monotonic()
@@ -57,6 +59,8 @@ class _Wire:
             self.cond.notify_all()
 
     def control(self, cmd: str, **args: Any) -> tuple[bool, Any]:
+        if self.instance:
+            args = {"instance": p.instance_hex(self.instance), **args}
         for reply in self.session.get(
             self.keys["control"], payload=p.encode_json({"cmd": cmd, **args}), timeout=3.0
         ):
@@ -130,6 +134,8 @@ def run_check(session: zenoh.Session, rig_id: str, prefix: str = p.DEFAULT_PREFI
         f"protocol {version}; this lab speaks {list(p.SUPPORTED_VERSIONS)}",
     )
     wire = _Wire(session, rig_id, prefix)
+    if version >= 3:
+        wire.instance = p.parse_instance(info.get("instance")) or 0
     try:
         _run_obligations(wire, spec, version, int(info["watchdog"]), bool(info["can_teleport"]), record)
     finally:
@@ -190,7 +196,7 @@ def _run_obligations(
     clipped_ok, flags_ok, n = True, True, 0
     over = 10 * u_high
     while msg is not None and n < 100:
-        wire.pub.put(p.encode_action(msg.k, over, version=version))
+        wire.pub.put(p.encode_action(msg.k, over, version=version, instance=wire.instance))
         nxt = wire.next_state(msg.k)
         if nxt is None:
             break
@@ -219,18 +225,22 @@ def _run_obligations(
     _, before = wire.control("status")
     assert msg is not None
     good = 0.5 * u_high
-    wire.pub.put(p.encode_action(msg.k, good, version=version))
+    wire.pub.put(p.encode_action(msg.k, good, version=version, instance=wire.instance))
     bad = [
         b"\x07\x00garbage",  # an unknown version, too short
-        p.encode_action(msg.k, np.full(spec.action_dim + 1, 0.1), version=version),  # wrong size
-        p.encode_action(msg.k, np.full(spec.action_dim, np.nan), version=version),  # NaN
-        p.encode_action(msg.k, good, version=version)[:-1],  # truncated
+        p.encode_action(
+            msg.k, np.full(spec.action_dim + 1, 0.1), version=version, instance=wire.instance
+        ),  # wrong size
+        p.encode_action(
+            msg.k, np.full(spec.action_dim, np.nan), version=version, instance=wire.instance
+        ),  # NaN
+        p.encode_action(msg.k, good, version=version, instance=wire.instance)[:-1],  # truncated
     ]
     for blob in bad:
         wire.pub.put(blob)
     time.sleep(3 * ts)
     cur = wire.next_state(wire.latest_k())
-    wire.pub.put(p.encode_action(cur.k if cur else 0, good, version=version))
+    wire.pub.put(p.encode_action(cur.k if cur else 0, good, version=version, instance=wire.instance))
     after_state = wire.next_state(cur.k if cur else 0)
     _, after = wire.control("status")
     counted = int(after.get("malformed", 0)) - int(before.get("malformed", 0))
@@ -271,7 +281,7 @@ def _run_obligations(
     latched_state = wire.next_state(wire.latest_k())
     refused_start, why = wire.control("start")
     refused_prepare, _ = wire.control("prepare")
-    wire.pub.put(p.encode_action(wire.latest_k(), 0.5 * u_high, version=version))
+    wire.pub.put(p.encode_action(wire.latest_k(), 0.5 * u_high, version=version, instance=wire.instance))
     moved = wire.next_state(wire.latest_k())
     still = moved is not None and moved.applied is not None and not np.any(moved.applied)
     ok_arm, _ = wire.control("arm")
@@ -288,6 +298,38 @@ def _run_obligations(
         and ok_start,
         f"estop → flag 256 {'set' if latched_state is not None and latched_state.flags & p.FLAG_LATCHED else 'missing'}; start {'refused' if not refused_start else 'ACCEPTED'} ({str(why)[:60]}); actions ignored: {still}; arm then start: {ok_arm and ok_start}",
     )
+    _instance_binding(wire, spec, version, record)
+
+
+def _instance_binding(
+    wire: _Wire, spec: plants.PlantSpec, version: int, record: Callable[[str, bool, str], bool]
+) -> None:
+    """Protocol 3: the rig's states carry its instance, and it acts on no action or command for another
+    (the rig is running, after the stop latch's arm and start)."""
+    if version < 3:
+        record("instance binding", True, f"protocol {version}: none (a protocol 3 rig must bind)")
+        return
+    other = wire.instance ^ 0x5A5A5A5A5A5A5A5A
+    bound = wire.instance
+    start = wire.latest_k()
+    wire.instance = other
+    refused, _ = wire.control("start")
+    wire.pub.put(p.encode_action(wire.latest_k(), 0.5 * spec.action_high, version=version, instance=other))
+    after = wire.next_state(wire.latest_k())
+    wire.instance = bound
+    states = [m for m in wire.since(0) if m.k > start]
+    own = bool(states) and all(m.instance == bound for m in states)
+    ignored = (
+        after is not None
+        and after.applied is not None
+        and not np.allclose(after.applied, 0.5 * spec.action_high)
+    )
+    record(
+        "instance binding",
+        own and not refused and ignored,
+        f"states carry instance {p.instance_hex(bound)}: {own}; a start for another instance "
+        f"{'refused' if not refused else 'ACCEPTED'}; its action ignored: {ignored}",
+    )
 
 
 def format_table(results: list[Result]) -> str:
@@ -297,3 +339,32 @@ def format_table(results: list[Result]) -> str:
     passed = sum(r.passed for r in results)
     lines.append(f"{passed} passed, {len(results) - passed} failed")
     return "\n".join(lines)
+
+
+def check_login(endpoints: list[str], rig_id: str, prefix: str) -> Result:
+    """A link without a login must get nothing through: the router refuses it (docs/rig-protocol.md,
+    Credentials). One it accepts fails the check, and the detail says whether the rig even answers it."""
+    import json
+
+    conf = zenoh.Config()
+    conf.insert_json5("mode", '"client"')
+    conf.insert_json5("connect/endpoints", json.dumps(endpoints))
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    try:
+        anonymous = zenoh.open(conf)
+    except Exception:  # zenoh's ZError: the router refused the link
+        return Result("credentials", True, "the router refuses a link without a login")
+    try:
+        answers = rig_instances(anonymous, p.keys(rig_id, prefix)["info"], 1.0)
+    finally:
+        anonymous.close()
+    return Result(
+        "credentials",
+        False,
+        "the router ACCEPTS a link without a login"
+        + (
+            " and the rig answers it: anyone who reaches the endpoint can command the rig"
+            if answers
+            else " (the rig does not answer it)"
+        ),
+    )

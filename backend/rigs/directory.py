@@ -38,6 +38,8 @@ class RigEntry:
     info_problem: str | None = None
     """Why its latest info does not describe a rig the lab may run on (``backend.rigs.info``), or None."""
     since: float = field(default_factory=time.time)
+    publishing: dict[int, float] = field(default_factory=dict)
+    """Protocol 3: the instances whose states arrived, with when the latest did (time.monotonic())."""
 
     @property
     def valid(self) -> bool:
@@ -58,9 +60,24 @@ class RigEntry:
         except p.ProtocolError:
             return None
 
+    TWIN_SECONDS = 2.0
+    """A second instance's state keeps the id in conflict this long after it: a twin that went is forgotten."""
+
+    def publishing_now(self) -> int:
+        """How many protocol 3 instances published a state within TWIN_SECONDS."""
+        now = time.monotonic()
+        return sum(1 for at in self.publishing.values() if now - at <= self.TWIN_SECONDS)
+
+    @property
+    def instance_count(self) -> int:
+        """How many rigs answer for the id as far as the lab can tell: by their info replies or their states."""
+        return max(self.instances, self.publishing_now())
+
     @property
     def conflict(self) -> bool:
-        return self.instances > 1
+        """Two rigs answer for this id: two instances in the info replies, or (protocol 3) in the states —
+        whatever their counters."""
+        return self.instances > 1 or self.publishing_now() > 1
 
     def fresh(self, within: float) -> bool:
         """A state arrived within the last ``within`` seconds."""
@@ -152,7 +169,19 @@ class RigDirectory:
             entry = self._entry(rig_id)
             if entry is None:
                 return
-            entry.last_payload, entry.last_state_at = payload, time.monotonic()
+            now = time.monotonic()
+            entry.last_payload, entry.last_state_at = payload, now
+            instance = p.state_instance(payload)
+            if instance is not None:
+                before = entry.publishing_now()
+                if instance not in entry.publishing and len(entry.publishing) >= 4:
+                    del entry.publishing[min(entry.publishing, key=entry.publishing.__getitem__)]
+                entry.publishing[instance] = now
+                twin = entry.publishing_now() > 1 and before <= 1
+            else:
+                twin = False
+        if twin:
+            lifecycle("rig.conflict", level="warning", rig=rig_id, instances=entry.publishing_now())
         if self.on_state is not None:
             self.on_state(rig_id)
 
@@ -235,7 +264,7 @@ class RigDirectory:
                 "rig.conflict" if conflict else "rig.conflict_cleared",
                 level="warning" if conflict else "info",
                 rig=rig_id,
-                instances=entry.instances,
+                instances=entry.instance_count,
             )
         return entry
 

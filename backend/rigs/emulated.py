@@ -49,8 +49,10 @@ class EmulatedRig:
         self.watchdog = watchdog
         self.can_teleport = can_teleport
         self.protocol = protocol
-        self.instance = secrets.token_hex(8)
-        """Changes at every start of the process: two rigs answering for one id tell themselves apart."""
+        self.instance = secrets.randbits(64) | 1
+        """A random u64 drawn at every start of the process (never 0): two rigs answering for one id tell
+        themselves apart, and (protocol 3) it is in every state, and every action and command names it."""
+        self.foreign = 0  # protocol 3: actions and commands for another instance of this id, ignored
         self.latched = False
         self.refused = 0  # start/prepare refused while latched
         self.latched_at: float | None = None  # monotonic time the latest estop arrived
@@ -95,6 +97,11 @@ class EmulatedRig:
             self.malformed += 1
             log.warning("rig %s: ignored a malformed action: %s", self.rig_id, exc)
             return
+        if self.protocol >= 3 and p.action_instance(sample.payload.to_bytes()) != self.instance:
+            self.foreign += (
+                1  # an action for another rig on this id (or from a lab bound to one): never applied
+            )
+            return
         with self._lock:
             if self.latched:
                 self.actions_while_latched += 1
@@ -112,7 +119,7 @@ class EmulatedRig:
         """What the rig says of itself (docs/rig-protocol.md, the info reply)."""
         return {
             "protocol": self.protocol,
-            "instance": self.instance,
+            "instance": p.instance_hex(self.instance),
             "rig": self.rig_id,
             "plant": self.plant,
             "state_dim": self.spec.state_dim,
@@ -138,6 +145,13 @@ class EmulatedRig:
 
     def _control(self, cmd: dict[str, Any]) -> dict[str, Any]:
         name = cmd.get("cmd")
+        named = cmd.get("instance")
+        foreign = named is not None and p.parse_instance(named) != self.instance
+        if self.protocol >= 3 and foreign and name not in p.ANY_INSTANCE_COMMANDS:
+            self.foreign += 1
+            raise ValueError(
+                f"{name} refused: it is for instance {named}, this is {p.instance_hex(self.instance)}"
+            )
         with self._lock:
             if name in ("prepare", "start") and self.latched:
                 self.refused += 1
@@ -182,6 +196,7 @@ class EmulatedRig:
                 "latched": self.latched,
                 "refused": self.refused,
                 "actions_while_latched": self.actions_while_latched,
+                "foreign": self.foreign,
                 "latched_at": self.latched_at,
                 "phase": self.phase,
             }
@@ -265,7 +280,14 @@ class EmulatedRig:
             applied = np.asarray(u, dtype=np.float64)
             rig_time = time.monotonic()
             message = p.encode_state(
-                self.k, rig_time, self.obs, flags, self._outcome, applied, version=self.protocol
+                self.k,
+                rig_time,
+                self.obs,
+                flags,
+                self._outcome,
+                applied,
+                version=self.protocol,
+                instance=self.instance,
             )
             if self.record is not None:
                 self.record.append((self.k, rig_time, self.obs.tolist(), applied.tolist(), flags))

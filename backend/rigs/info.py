@@ -44,6 +44,10 @@ def info_problem(rig_id: str, info: dict[str, Any], *, check_version: bool = Tru
             f"watchdog {watchdog} samples = {watchdog * spec.ts:g} s, longer than the {MAX_WATCHDOG_SECONDS:g} s "
             "a rig may run on without the lab"
         )
+    if info["protocol"] >= 3 and p.parse_instance(info.get("instance")) is None:
+        return (
+            f"instance {info.get('instance')!r}: protocol 3 names a rig's instance by 16 lowercase hex digits"
+        )
     if not isinstance(info["can_teleport"], bool):
         return f"can_teleport {info['can_teleport']!r} is not true or false"
     return None

@@ -1,7 +1,10 @@
-"""The rig protocol, version 2 (docs/rig-protocol.md): key expressions and byte layouts.
+"""The rig protocol, version 3 (docs/rig-protocol.md): key expressions and byte layouts.
 
-All binary messages are little-endian. JSON is used for the low-rate queries (info, control). Version 1
-messages are still read and written, for rigs that speak it (their applied actions are unverified).
+All binary messages are little-endian. JSON is used for the low-rate queries (info, control). Version 3 adds
+the rig's instance (a random u64 drawn at each rig start) to every state and action: the lab binds a session
+to one instance, and a rig acts only on actions for its own. Versions 1 and 2 are still read and written, for
+rigs that speak them (version 1's applied actions are unverified; version 1 and 2 twins are told apart by
+their sample counters only).
 """
 
 from __future__ import annotations
@@ -14,8 +17,14 @@ from typing import Any
 
 import numpy as np
 
-PROTOCOL_VERSION = 2
-SUPPORTED_VERSIONS = (1, 2)
+PROTOCOL_VERSION = 3
+SUPPORTED_VERSIONS = (1, 2, 3)
+ANY_INSTANCE_COMMANDS = frozenset({"safe", "estop", "status"})
+"""Commands every instance on an id obeys whatever instance they name (version 3): making a rig safe is never
+refused, a twin included. The others (prepare, start, stop, arm) name the lab's bound instance and any other
+refuses them."""
+INSTANCE = re.compile(r"[0-9a-f]{16}")
+"""A rig instance in info and commands: the u64 of its states and actions as 16 lowercase hex digits."""
 DEFAULT_PREFIX = "erlab/rigs"
 RIG_ID = re.compile(r"[A-Za-z0-9_-]{1,64}")
 """What a rig id may be: ASCII letters, digits, '-' and '_', 1 to 64 of them."""
@@ -28,6 +37,9 @@ COUNT = struct.Struct("<H")
 ACTION_HEADER_V1 = struct.Struct("<HQH")
 # action v2: version u16, k u64, flags u16, m u16, then m × f64
 ACTION_HEADER = struct.Struct("<HQHH")
+# v3: the rig's instance, u64, just before the value count of the state and the action headers
+INSTANCE_FIELD = struct.Struct("<Q")
+ACTION_HEADER_V3 = struct.Struct("<HQHQH")
 # camera: version u16, k u64, rig time f64, JPEG length u32, then the JPEG bytes
 CAMERA_HEADER = struct.Struct("<HQdI")
 
@@ -86,6 +98,17 @@ class StateMessage:
     applied: np.ndarray | None = None
     """What the rig applied over [k−1, k) (version 2); None from a version 1 rig."""
     version: int = PROTOCOL_VERSION
+    instance: int | None = None
+    """The rig instance that sent it (version 3); None from older rigs."""
+
+
+def instance_hex(instance: int) -> str:
+    return f"{instance:016x}"
+
+
+def parse_instance(text: object) -> int | None:
+    """The u64 of an instance written as 16 lowercase hex digits; None if it is not one."""
+    return int(text, 16) if isinstance(text, str) and INSTANCE.fullmatch(text) else None
 
 
 def encode_state(
@@ -97,11 +120,14 @@ def encode_state(
     applied: np.ndarray | None = None,
     *,
     version: int = PROTOCOL_VERSION,
+    instance: int = 0,
 ) -> bytes:
     values = np.ascontiguousarray(state, dtype="<f8")
     head = STATE_HEADER.pack(version, flags, OUTCOME_CODES[outcome], k, rig_time, values.size)
     if version == 1:
         return head + values.tobytes()
+    if version >= 3:
+        head = head[: -COUNT.size] + INSTANCE_FIELD.pack(instance) + head[-COUNT.size :]
     u = np.ascontiguousarray(np.zeros(0) if applied is None else applied, dtype="<f8")
     return head + values.tobytes() + COUNT.pack(u.size) + u.tobytes()
 
@@ -124,7 +150,14 @@ def decode_state(data: bytes, state_dim: int | None = None, action_dim: int | No
         raise ProtocolError(
             f"state message has protocol version {version}, expected one of {SUPPORTED_VERSIONS}"
         )
-    end = STATE_HEADER.size + 8 * n
+    instance, start = None, STATE_HEADER.size
+    if version >= 3:
+        if len(data) < STATE_HEADER.size + INSTANCE_FIELD.size:
+            raise ProtocolError(f"version 3 state message of {len(data)} bytes is shorter than its header")
+        (instance,) = INSTANCE_FIELD.unpack_from(data, STATE_HEADER.size - COUNT.size)
+        (n,) = COUNT.unpack_from(data, STATE_HEADER.size - COUNT.size + INSTANCE_FIELD.size)
+        start = STATE_HEADER.size + INSTANCE_FIELD.size
+    end = start + 8 * n
     if state_dim is not None and n != state_dim:
         raise ProtocolError(f"state of size {n}, expected {state_dim}")
     if outcome not in OUTCOMES:
@@ -137,7 +170,9 @@ def decode_state(data: bytes, state_dim: int | None = None, action_dim: int | No
             )
     else:
         if len(data) < end + COUNT.size:
-            raise ProtocolError(f"version 2 state message of {len(data)} bytes has no applied-action count")
+            raise ProtocolError(
+                f"version {version} state message of {len(data)} bytes has no applied-action count"
+            )
         (m,) = COUNT.unpack_from(data, end)
         if len(data) != end + COUNT.size + 8 * m:
             raise ProtocolError(
@@ -149,23 +184,34 @@ def decode_state(data: bytes, state_dim: int | None = None, action_dim: int | No
             "applied action",
             np.frombuffer(data, dtype="<f8", count=m, offset=end + COUNT.size).astype(np.float64),
         )
-    state = _finite(
-        "state", np.frombuffer(data, dtype="<f8", count=n, offset=STATE_HEADER.size).astype(np.float64)
-    )
+    state = _finite("state", np.frombuffer(data, dtype="<f8", count=n, offset=start).astype(np.float64))
     return StateMessage(
-        k=k, rig_time=t, state=state, flags=flags, outcome=OUTCOMES[outcome], applied=applied, version=version
+        k=k,
+        rig_time=t,
+        state=state,
+        flags=flags,
+        outcome=OUTCOMES[outcome],
+        applied=applied,
+        version=version,
+        instance=instance,
     )
 
 
-def encode_action(k: int, action: np.ndarray, flags: int = 0, *, version: int = PROTOCOL_VERSION) -> bytes:
+def encode_action(
+    k: int, action: np.ndarray, flags: int = 0, *, version: int = PROTOCOL_VERSION, instance: int = 0
+) -> bytes:
     values = np.ascontiguousarray(action, dtype="<f8")
     if version == 1:
         return ACTION_HEADER_V1.pack(1, k, values.size) + values.tobytes()
-    return ACTION_HEADER.pack(version, k, flags, values.size) + values.tobytes()
+    head = ACTION_HEADER.pack(version, k, flags, values.size)
+    if version >= 3:
+        head = head[: -COUNT.size] + INSTANCE_FIELD.pack(instance) + head[-COUNT.size :]
+    return head + values.tobytes()
 
 
 def decode_action(data: bytes, action_dim: int) -> tuple[int, np.ndarray, int]:
-    """(k, action, flags) of an action message of either version; flags are 0 for version 1."""
+    """(k, action, flags) of an action message of any version; flags are 0 for version 1. (A version 3
+    action's instance: ``action_instance``.)"""
     if len(data) < 2:
         raise ProtocolError(f"action message of {len(data)} bytes is shorter than its header")
     (version,) = COUNT.unpack_from(data)
@@ -174,11 +220,14 @@ def decode_action(data: bytes, action_dim: int) -> tuple[int, np.ndarray, int]:
         if len(data) < header.size:
             raise ProtocolError(f"action message of {len(data)} bytes is shorter than its header")
         _, k, m = header.unpack_from(data)
-    elif version == 2:
+    elif version in (2, 3):
         header = ACTION_HEADER
-        if len(data) < header.size:
+        if len(data) < header.size + (INSTANCE_FIELD.size if version == 3 else 0):
             raise ProtocolError(f"action message of {len(data)} bytes is shorter than its header")
         _, k, flags, m = header.unpack_from(data)
+        if version == 3:
+            (m,) = COUNT.unpack_from(data, header.size - COUNT.size + INSTANCE_FIELD.size)
+            header = ACTION_HEADER_V3
     else:
         raise ProtocolError(
             f"action message has protocol version {version}, expected one of {SUPPORTED_VERSIONS}"
@@ -187,6 +236,22 @@ def decode_action(data: bytes, action_dim: int) -> tuple[int, np.ndarray, int]:
         raise ProtocolError(f"action of size {m}, expected {action_dim}")
     u = np.frombuffer(data, dtype="<f8", count=m, offset=header.size).astype(np.float64)
     return k, _finite("action", u), flags
+
+
+def state_instance(data: bytes) -> int | None:
+    """The instance a version 3 state comes from, read from its header alone (None for older versions or a
+    message too short to say)."""
+    at = STATE_HEADER.size - COUNT.size
+    if len(data) >= at + INSTANCE_FIELD.size and COUNT.unpack_from(data)[0] == 3:
+        return int(INSTANCE_FIELD.unpack_from(data, at)[0])
+    return None
+
+
+def action_instance(data: bytes) -> int | None:
+    """The instance a version 3 action is for (None for older versions or a message too short to say)."""
+    if len(data) >= ACTION_HEADER_V3.size and COUNT.unpack_from(data)[0] == 3:
+        return int(ACTION_HEADER_V3.unpack_from(data)[3])
+    return None
 
 
 def encode_camera(k: int, rig_time: float, jpeg: bytes, *, version: int = PROTOCOL_VERSION) -> bytes:

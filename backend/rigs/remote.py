@@ -145,6 +145,9 @@ class RemotePlant(Plant):
         if problem is not None:
             raise RigError(f"rig {rig_id} is invalid: {problem}")
         self.version: int = int(version)
+        self.instance: int | None = p.parse_instance(self.info.get("instance")) if self.version >= 3 else None
+        """The rig instance this session is bound to (protocol 3): states from any other are a twin's, and
+        every action and command names it, so that no other instance acts on them."""
         self.spec = plants.spec(str(self.info.get("plant")))
         self.can_teleport = bool(self.info.get("can_teleport", False))
         if teleport and not self.can_teleport:
@@ -184,9 +187,22 @@ class RemotePlant(Plant):
             raise Halted(f"session stopped: nothing more is sent to rig {self.rig_id}")
 
     def _query(self, payload: dict[str, Any]) -> dict[str, Any]:
-        replies = self._session.get(
-            self.keys["control"], payload=p.encode_json(payload), timeout=self.timeout * 3
+        if self.instance is not None:
+            payload = {**payload, "instance": p.instance_hex(self.instance)}
+        # every rig answering for the id replies (a twin refuses a command naming another instance): two
+        # repliers are a conflict, whatever they answered
+        replies = list(
+            self._session.get(
+                self.keys["control"],
+                payload=p.encode_json(payload),
+                target=zenoh.QueryTarget.ALL,
+                consolidation=zenoh.ConsolidationMode.NONE,
+                timeout=self.timeout * 3,
+            )
         )
+        repliers = {str(r.replier_id.zid) for r in replies if r.replier_id is not None}
+        if len(repliers) > 1:
+            raise RigConflict(f"rig {self.rig_id} conflict: {len(repliers)} rigs answer for this id")
         for reply in replies:
             if reply.ok is None:
                 err = reply.err
@@ -217,6 +233,16 @@ class RemotePlant(Plant):
                 self._cond.notify_all()
             return
         with self._cond:
+            if self.instance is not None and msg.instance != self.instance:
+                # protocol 3: a state from another instance of this id is a twin's, whatever its counter; it
+                # is never taken for the bound rig's
+                if self._error is None:
+                    self._error = RigConflict(
+                        f"rig {self.rig_id} conflict: a second rig (instance {p.instance_hex(msg.instance or 0)}) "
+                        f"publishes under this id beside the session's (instance {p.instance_hex(self.instance)})"
+                    )
+                self._cond.notify_all()
+                return
             if self._latest is not None and msg.k <= self._latest.k and self._error is None:
                 # one rig's k only grows: a k that repeats or goes back is a second rig with this id
                 # (or one that restarted under the lab's feet); either way the trial cannot go on
@@ -271,7 +297,9 @@ class RemotePlant(Plant):
 
     def _publish(self, u: np.ndarray) -> None:
         self._check_halt()
-        self._pub.put(p.encode_action(self._k, u, self._action_flags, version=self.version))
+        self._pub.put(
+            p.encode_action(self._k, u, self._action_flags, version=self.version, instance=self.instance or 0)
+        )
 
     def _safe_reason(self, msg: p.StateMessage) -> str | None:
         """Why a state shows the rig not running a trial it should be running, or None."""
@@ -284,8 +312,20 @@ class RemotePlant(Plant):
         return f"rig {self.rig_id} went safe by itself (flags {msg.flags})"
 
     # --- Plant ---------------------------------------------------------------------------------------
+    def _check_alone(self) -> None:
+        """Before each trial: one instance answers for the id. A twin that publishes no states (or whose
+        counter runs above the rig's) shows here, and the session pauses as a conflict, not as something
+        else; with protocol 3 it could not have acted on the session's commands or actions anyway."""
+        answers = rig_instances(self._session, self.keys["info"], self.timeout)
+        if distinct(answers) > 1:
+            raise RigConflict(f"rig {self.rig_id} conflict: {distinct(answers)} rigs answer for this id")
+        with self._cond:
+            if self._error is not None:
+                raise self._error
+
     def reset(self, rng: np.random.Generator, state: np.ndarray | None = None) -> np.ndarray:
         self._check_halt()
+        self._check_alone()
         if self.realtime is not None:
             self.realtime.enter()
         self._evaluating = state is not None

@@ -4,6 +4,7 @@ ask a rig for its status and watch its states, and waiting for conditions instea
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 import threading
@@ -15,23 +16,48 @@ import zenoh
 
 from backend.rigs import protocol as p
 from backend.rigs.emulated import serve_command
+from backend.zenoh_auth import LAB_USER, read_credentials
 from tests.conftest import REPO, LabServer
 from tests.polling import poll_until
 
 
 def start_rig(server: LabServer, plant: str, rig_id: str, *extra: str) -> subprocess.Popen[bytes]:
+    """An emulated rig logged in to the server's router as itself (``extra`` may move its endpoint)."""
     return subprocess.Popen(
-        serve_command(plant, rig_id, f"tcp/127.0.0.1:{server.zenoh_port}", *extra),
+        serve_command(
+            plant,
+            rig_id,
+            f"tcp/127.0.0.1:{server.zenoh_port}",
+            "--credentials",
+            str(server.login(rig_id)),
+            *extra,
+        ),
         cwd=REPO,
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
     )
 
 
+def login_env(server: LabServer | None, user: str | None) -> dict[str, str]:
+    """The environment of a fake or probe process that logs in as ``user`` (none: as nobody)."""
+    env = dict(os.environ)
+    env.pop("ERLAB_ZENOH_CREDENTIALS", None)
+    if server is not None and user is not None:
+        env["ERLAB_ZENOH_CREDENTIALS"] = str(server.login(user))
+    return env
+
+
 def start_fake(
-    server: LabServer, kind: str, rig_id: str, endpoint: str | None = None
+    server: LabServer,
+    kind: str,
+    rig_id: str,
+    endpoint: str | None = None,
+    *,
+    login: str | bool | None = True,
 ) -> subprocess.Popen[bytes]:
-    """A misbehaving rig of tests/backend/fakes/rigs.py, once it says it is ready."""
+    """A misbehaving rig of tests/backend/fakes/rigs.py, once it says it is ready; logged in as the rig
+    (``login=True``), as another user, or as nobody (``None``)."""
+    user = rig_id if login is True else login if isinstance(login, str) else None
     proc = subprocess.Popen(
         [
             sys.executable,
@@ -43,6 +69,7 @@ def start_fake(
         ],
         cwd=REPO,
         stdout=subprocess.PIPE,
+        env=login_env(server, user),
     )
     assert proc.stdout is not None and proc.stdout.readline().strip() == b"ready"
     return proc
@@ -89,13 +116,16 @@ def teleport_session(rig_id: str, trajectories: int, **params: int) -> dict[str,
 
 
 class Probe:
-    """The test's own Zenoh peer on the lab's router: a rig's control status, and the states it publishes."""
+    """The test's own Zenoh client of the lab's router, logged in as the lab: a rig's control status, and the states it publishes."""
 
     def __init__(self, server: LabServer) -> None:
+        login = read_credentials(server.login(LAB_USER))  # it commands rigs: only the lab may
         conf = zenoh.Config()
-        conf.insert_json5("mode", '"peer"')
+        conf.insert_json5("mode", '"client"')
         conf.insert_json5("connect/endpoints", json.dumps([f"tcp/127.0.0.1:{server.zenoh_port}"]))
         conf.insert_json5("scouting/multicast/enabled", "false")
+        conf.insert_json5("transport/auth/usrpwd/user", json.dumps(login.user))
+        conf.insert_json5("transport/auth/usrpwd/password", json.dumps(login.password))
         self.session = zenoh.open(conf)
         self._lock = threading.Lock()
         self.states: dict[str, list[tuple[float, p.StateMessage]]] = {}

@@ -31,6 +31,8 @@ def check(server: LabServer, rig_id: str) -> tuple[int, dict[str, str]]:
             rig_id,
             "--connect",
             f"tcp/127.0.0.1:{server.zenoh_port}",
+            "--data-dir",
+            str(server.data_dir),
         ],
         cwd=REPO,
         capture_output=True,
@@ -56,6 +58,8 @@ OBLIGATIONS = {
     "malformed actions ignored",
     "watchdog",
     "stop latch",
+    "instance binding",
+    "credentials",
 }
 
 
@@ -79,6 +83,32 @@ def test_a_rig_without_its_safety_obligations_fails_the_right_lines(server: LabS
         code, rows = check(server, "broken1")
         assert code == 1
         failed = {name for name, verdict in rows.items() if verdict == "FAIL"}
-        assert failed == {"clipping", "malformed actions ignored", "watchdog", "stop latch"}, rows
+        # and it applies an action whatever instance it names
+        assert failed == {
+            "clipping",
+            "malformed actions ignored",
+            "watchdog",
+            "stop latch",
+            "instance binding",
+        }, rows
     finally:
         end(rig)
+
+
+def test_the_check_fails_a_router_that_lets_anyone_in(server: LabServer) -> None:
+    """The credentials line: the lab's router refuses a link without a login; a router without logins (a
+    bare Zenoh router here, in this process) fails it."""
+    import zenoh
+
+    from backend.rigs.conformance import check_login
+    from tests.conftest import free_port
+
+    assert check_login([f"tcp/127.0.0.1:{server.zenoh_port}"], "good1", "erlab/rigs").passed
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    conf = zenoh.Config()
+    conf.insert_json5("mode", '"router"')
+    conf.insert_json5("listen/endpoints", f'["{endpoint}"]')
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    with zenoh.open(conf):
+        open_router = check_login([endpoint], "good1", "erlab/rigs")
+    assert not open_router.passed and "ACCEPTS" in open_router.detail

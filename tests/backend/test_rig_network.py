@@ -38,9 +38,11 @@ def proxy(server: LabServer) -> Iterator[Proxy]:
 
 def rig_through(server: LabServer, proxy: Proxy, rig_id: str, record: Path) -> subprocess.Popen[bytes]:
     return subprocess.Popen(
-        # a client: it keeps to its one endpoint, the proxy (a peer would also reach the lab's router directly
-        # once gossip told it the router's own address, and the faults would miss it)
-        [*_serve(rig_id, f"tcp/127.0.0.1:{proxy.listen}"), "--mode", "client", "--record", str(record)],
+        # a client (the default): it keeps to its one endpoint, the proxy
+        [
+            *_serve(rig_id, f"tcp/127.0.0.1:{proxy.listen}"),
+            *("--credentials", str(server.login(rig_id)), "--record", str(record)),
+        ],
         cwd=REPO,
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,

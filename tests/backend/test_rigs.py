@@ -14,7 +14,8 @@ import numpy as np
 import pytest
 
 from backend.rigs import protocol as p
-from tests.backend.rig_support import end, start_fake, start_rig, teleport_session, wait_online
+from backend.zenoh_auth import LAB_USER
+from tests.backend.rig_support import end, login_env, start_fake, start_rig, teleport_session, wait_online
 from tests.conftest import REPO, LabServer, start_server, stop_server
 from tests.polling import poll_until, wait_status, wait_trajectories
 
@@ -30,7 +31,7 @@ def test_protocol_round_trips_and_refuses_malformed_messages() -> None:
     data = p.encode_state(7, 1.5, np.array([0.1, -2.0]), p.FLAG_TRIAL_ENDED, "caught")
     msg = p.decode_state(data, 2)
     assert (msg.k, msg.rig_time, msg.state.tolist(), msg.outcome) == (7, 1.5, [0.1, -2.0], "caught")
-    assert len(data) == p.STATE_HEADER.size + 16 + 2 == 41  # no applied action: m = 0
+    assert len(data) == p.STATE_HEADER.size + p.INSTANCE_FIELD.size + 16 + 2 == 49  # v3; no applied action
     with pytest.raises(p.ProtocolError, match="version 9"):
         p.decode_state(data[:0] + (9).to_bytes(2, "little") + data[2:], 2)
     with pytest.raises(p.ProtocolError, match="expected 4"):
@@ -43,9 +44,26 @@ def test_protocol_round_trips_and_refuses_malformed_messages() -> None:
     assert (k, u.tolist(), flags) == (5, [3.0], p.ACTION_DRIVE)
     k, u, flags = p.decode_action(p.encode_action(6, np.array([1.0]), version=1), 1)  # a v1 rig's layout
     assert (k, u.tolist(), flags) == (6, [1.0], 0)
-    # version 2 states carry the applied action; version 1 states none
-    v2 = p.decode_state(p.encode_state(3, 0.1, np.zeros(2), applied=np.array([-3.0])), 2, 1)
-    assert v2.applied is not None and v2.applied.tolist() == [-3.0] and v2.version == 2
+    # version 3 states and actions carry the rig's instance; version 2 and 3 states the applied action;
+    # version 1 states none
+    v3 = p.decode_state(
+        p.encode_state(3, 0.1, np.zeros(2), applied=np.array([-3.0]), instance=2**64 - 1), 2, 1
+    )
+    assert (
+        v3.applied is not None
+        and v3.applied.tolist() == [-3.0]
+        and (v3.version, v3.instance) == (3, 2**64 - 1)
+    )
+    assert p.state_instance(p.encode_state(3, 0.1, np.zeros(2), instance=42)) == 42
+    action = p.encode_action(8, np.array([-1.0]), p.ACTION_EVALUATION, instance=7)
+    assert p.decode_action(action, 1)[0] == 8 and p.action_instance(action) == 7 and len(action) == 30
+    with pytest.raises(p.ProtocolError, match="shorter"):
+        p.decode_action(action[:15], 1)
+    v2 = p.decode_state(p.encode_state(3, 0.1, np.zeros(2), applied=np.array([-3.0]), version=2), 2, 1)
+    assert v2.applied is not None and v2.applied.tolist() == [-3.0] and (v2.version, v2.instance) == (2, None)
+    assert p.state_instance(p.encode_state(3, 0.1, np.zeros(2), version=2)) is None
+    assert p.action_instance(p.encode_action(8, np.array([-1.0]), version=2)) is None
+    assert p.parse_instance("00000000000000ff") == 255 and p.parse_instance("FF") is None
     v1 = p.decode_state(p.encode_state(3, 0.1, np.zeros(2), version=1), 2, 1)
     assert v1.applied is None and v1.version == 1
     with pytest.raises(p.ProtocolError, match="NaN"):
@@ -75,7 +93,7 @@ def test_a_realtime_pendulum_session_runs_with_timing_statistics(server: LabServ
     try:
         with server.client() as client:
             listed = wait_online(client, "pend1")
-            assert listed is not None and listed["name"] == "pendulum" and listed["protocol"] == 2
+            assert listed is not None and listed["name"] == "pendulum" and listed["protocol"] == 3
             body = teleport_session("pend1", 3, T=100, eval_every=3)
             created = client.post("/api/sessions", json=body)
             assert created.status_code == 201, created.text
@@ -177,6 +195,7 @@ def probe(server: LabServer, kind: str, rig_id: str, *args: str) -> Any:
         timeout=60,
         text=True,
         cwd=REPO,
+        env=login_env(server, LAB_USER),
     )
     assert out.returncode == 0, out.stderr
     return json.loads(out.stdout.strip().splitlines()[-1])
@@ -260,6 +279,7 @@ def test_a_stalled_rig_pauses_emulated_time_instead_of_bursting(server: LabServe
             stdout=subprocess.PIPE,
             text=True,
             cwd=REPO,
+            env=login_env(server, LAB_USER),
         )
         assert recorder.stdout is not None and recorder.stdout.readline().strip() == "ready"
         time.sleep(0.5)

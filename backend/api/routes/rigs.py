@@ -28,7 +28,7 @@ def rig_out(lab: LabState, entry: RigEntry) -> RigOut:
             "id_valid": entry.id_valid,
             "online": entry.online,
             "conflict": entry.conflict,
-            "instances": entry.instances,
+            "instances": entry.instance_count,
             "problem": entry.problem
             or (f"{entry.instances} rigs answer for this id" if entry.conflict else None),
             "plant": info.get("plant"),

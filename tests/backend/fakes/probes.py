@@ -6,6 +6,9 @@
   bytes of the last, in hex].
 - ``states``: prints "ready", records (k, arrival time, flags) of every state for SECONDS, prints them.
 - ``status``: prints the rig's ``status`` answer.
+- ``attack``: what an outsider tried on a rig (issue 25): re-arm and start it, send it actions, publish a
+  state with the largest counter and a camera frame under its key, pose as a rig under a new id; prints
+  whether it connected and which commands got an answer.
 
 Each waits for the rig's first state (routing between peers takes a moment to set up) instead of sleeping.
 """
@@ -36,9 +39,41 @@ def _control(session: zenoh.Session, keys: dict[str, str], **cmd: Any) -> dict[s
     return poll_until(answer, 20, f"an answer to {cmd}", 0.1)
 
 
+def attack(endpoint: str, rig_id: str) -> dict[str, Any]:
+    """Everything issue 25 found an outsider could do to a rig, tried once each; what got an answer."""
+    try:
+        session = _session(endpoint)
+    except Exception as exc:  # zenoh's ZError: the router refused the link
+        return {"connected": False, "error": str(exc)[:200]}
+    keys = p.keys(rig_id)
+    try:
+        answers = {}
+        for cmd in ("arm", "start", "status"):  # re-arm and drive a latched rig
+            replies = session.get(keys["control"], payload=p.encode_json({"cmd": cmd}), timeout=1.0)
+            answers[cmd] = [r.ok is not None for r in replies]
+        for k in range(50):
+            session.put(keys["action"], p.encode_action(k, np.array([-3.0])))
+        # a state with the largest counter (it paused sessions as a twin), a forged camera frame, and a rig
+        # posed under a new id
+        session.put(keys["state"], p.encode_state(2**64 - 1, 0.0, np.zeros(2), 0, None, np.zeros(1)))
+        session.put(keys["camera"], p.encode_camera(1, 0.0, b"\xff\xd8" + bytes(1000)))
+        posed = p.keys("attacked-posed")
+        token = session.liveliness().declare_token(posed["alive"])
+        for k in range(50):
+            session.put(posed["state"], p.encode_state(k, 0.0, np.zeros(2), 0, None, np.zeros(1)))
+            time.sleep(0.01)
+        token.undeclare()
+        return {"connected": True, "answers": answers}
+    finally:
+        session.close()
+
+
 def main() -> None:
     kind, endpoint, rig_id = sys.argv[1:4]
     seconds = float(sys.argv[4]) if len(sys.argv) > 4 else 2.0  # a count of frames for ``camera``
+    if kind == "attack":
+        print(json.dumps(attack(endpoint, rig_id)), flush=True)
+        return
     session = _session(endpoint)
     keys = p.keys(rig_id)
     seen: list[Any] = []

@@ -1,26 +1,33 @@
 """Rigs that misbehave on purpose, run as real rig processes over Zenoh:
-``python -m tests.backend.fakes.rigs KIND ID ENDPOINT``.
+``python -m tests.backend.fakes.rigs KIND ID ENDPOINT``, logged in with the credentials file in
+``ERLAB_ZENOH_CREDENTIALS`` when set.
 
 - ``refusing``: an emulated pendulum whose motor driver refuses ``start`` from its third trial on (a rig's
   own reason that the lab must show and pause on, not fail on).
 - ``skipping``: an emulated pendulum whose states skip a sample counter value every 4 samples of a
   trial (a lossy link, deterministically): 25% missed deadlines.
 - ``broken``: an emulated pendulum that ignores the protocol's safety obligations — it does not clip, has no
-  watchdog, no stop latch, and counts no malformed action — for the conformance check to catch.
+  watchdog, no stop latch, counts no malformed action, and applies actions for any instance — for the
+  conformance check to catch.
 - ``token``: only a liveliness token under the id (for ids the lab must list as invalid).
 - ``flood``: an attacker's client that publishes a state on 10 000 made-up rig ids, a 20 MB "state", and
   the liveliness tokens of 20 rigs that never answer their info query.
 - ``lying-ts``, ``lying-watchdog``, ``lying-spec``, ``lying-name``: an emulated pendulum whose info lies
   about one thing (Ts 0.01 s on a 0.005 s plant, no watchdog, no spec, another rig's name).
 - ``protocol99``: a token and an info answer for a protocol version the lab does not speak.
+- ``ahead``, ``silent``: twins of a rig (protocol 3), one whose counter runs a million ahead, one that
+  publishes no state; at exit each prints how many trials it was made to start and how many actions and
+  commands for another instance it ignored.
 """
 
 from __future__ import annotations
 
 import json
+import os
 import signal
 import sys
 import threading
+from pathlib import Path
 from typing import Any, ClassVar
 
 import numpy as np
@@ -28,6 +35,7 @@ import zenoh
 
 from backend.rigs import protocol as p
 from backend.rigs.emulated import EmulatedRig
+from backend.zenoh_auth import read_credentials
 
 
 class RefusingRig(EmulatedRig):
@@ -50,6 +58,43 @@ class SkippingRig(EmulatedRig):
         if self.mode == "running" and self.k % 4 == 0:
             with self._lock:
                 self.k += 1
+
+
+class TwinRig(EmulatedRig):
+    """Counts the trials it was made to start; prints them and the foreign messages it ignored at exit."""
+
+    started = 0
+
+    def _control(self, cmd: dict[str, Any]) -> dict[str, Any]:
+        reply = super()._control(cmd)
+        if cmd.get("cmd") == "start":
+            self.started += 1
+        return reply
+
+
+class AheadRig(TwinRig):
+    """A twin whose sample counter runs a million ahead of the rig it doubles."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self.k = 10**6
+
+
+class _Mute:
+    def put(self, *_: Any) -> None:
+        pass
+
+    def undeclare(self) -> None:
+        pass
+
+
+class SilentRig(TwinRig):
+    """A twin that answers info and commands but publishes no state."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self._state_pub.undeclare()
+        self._state_pub = _Mute()  # type: ignore[assignment]
 
 
 class BrokenRig(EmulatedRig):
@@ -90,10 +135,16 @@ class LyingRig(EmulatedRig):
 
 
 def _session(endpoint: str) -> zenoh.Session:
+    """A client of the lab's router, logged in with the credentials file in ERLAB_ZENOH_CREDENTIALS if set
+    (as nobody otherwise: an attacker's session)."""
     conf = zenoh.Config()
-    conf.insert_json5("mode", '"peer"')
+    conf.insert_json5("mode", '"client"')
     conf.insert_json5("connect/endpoints", json.dumps([endpoint]))
     conf.insert_json5("scouting/multicast/enabled", "false")
+    if path := os.environ.get("ERLAB_ZENOH_CREDENTIALS"):
+        login = read_credentials(Path(path))
+        conf.insert_json5("transport/auth/usrpwd/user", json.dumps(login.user))
+        conf.insert_json5("transport/auth/usrpwd/password", json.dumps(login.password))
     return zenoh.open(conf)
 
 
@@ -136,6 +187,8 @@ def main() -> None:
         "refusing": RefusingRig,
         "broken": BrokenRig,
         "skipping": SkippingRig,
+        "ahead": AheadRig,
+        "silent": SilentRig,
         **dict.fromkeys(LIES, LyingRig),
     }[kind]
     rig = cls(session, plant="pendulum", rig_id=rig_id)
@@ -146,6 +199,8 @@ def main() -> None:
     finally:
         rig.close()
         session.close()
+    if isinstance(rig, TwinRig):
+        print(json.dumps({"started": rig.started, "foreign": rig.foreign}), flush=True)
 
 
 if __name__ == "__main__":
