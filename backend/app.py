@@ -15,7 +15,7 @@ from fastapi.staticfiles import StaticFiles
 
 from backend import __version__
 from backend.api.main import api_router
-from backend.api.security import TokenMiddleware
+from backend.api.security import SecurityHeaders, TokenMiddleware
 from backend.config import Settings, get_settings
 from backend.rigs.directory import RigDirectory
 from backend.rigs.realtime import RealtimeScheduling
@@ -26,6 +26,7 @@ from backend.services.viewer import PlantViewer
 from backend.services.worker_process import RigLink
 from backend.services.workers import WorkerPool
 from backend.state import LabState
+from backend.zenoh_auth import router_guard
 from backend.zenoh_peer import ZenohPeer
 from storage import Repository
 
@@ -77,6 +78,16 @@ def confirmed_to(repo: Repository, pool: WorkerPool) -> Callable[[PendingStop], 
     return confirmed
 
 
+def worker_endpoints(settings: Settings) -> tuple[str, ...]:
+    """Where the workers (on this host) reach the rigs: the lab's own loopback endpoints when it listens on
+    any (a TLS endpoint for other hosts needs certificates they do not hold), else all it listens on, else
+    the deployment's router."""
+    if not settings.zenoh_listen:
+        return tuple(settings.zenoh_connect)
+    local = [e for e in settings.zenoh_listen if "/127." in e or "/localhost:" in e or "/[::1]:" in e]
+    return tuple(local or settings.zenoh_listen)
+
+
 def create_app(settings: Settings | None = None) -> FastAPI:
     settings = settings or get_settings()
     token = settings.token or secrets.token_urlsafe(24)
@@ -92,13 +103,38 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             )
         hub = EventHub()
         hub.bind(asyncio.get_running_loop())
-        # Workers reach rigs through the lab's own router when it listens (the embedded default), else
-        # as clients of the deployment's router, with the lab's credentials (docker-compose.yml).
-        password = settings.zenoh_password.get_secret_value() if settings.zenoh_password else None
+        # Workers reach rigs as clients of the lab's own router when it listens (the embedded default, as
+        # the lab's user), else of the deployment's router with the lab's credentials (docker-compose.yml).
+        guard = (
+            router_guard(settings.data_dir, settings.rig_prefix)
+            if settings.zenoh_enabled and settings.zenoh_listen and settings.zenoh_auth
+            else None
+        )
+        if guard is not None:
+            log.info(
+                "Zenoh router: logins required (%s); rigs admitted: %s; admit one with `erlab rig add ID` "
+                "(its credentials file goes to the rig) and restart the lab",
+                guard.dictionary,
+                ", ".join(guard.rigs) or "none",
+            )
+        elif settings.zenoh_enabled and settings.zenoh_listen:
+            log.warning(
+                "Zenoh router without logins (ERLAB_ZENOH_AUTH off): anyone who reaches %s can command "
+                "and pose as any rig",
+                ", ".join(settings.zenoh_listen),
+            )
+        user = guard.lab.user if guard is not None else settings.zenoh_user
+        password = (
+            guard.lab.password
+            if guard is not None
+            else settings.zenoh_password.get_secret_value()
+            if settings.zenoh_password
+            else None
+        )
         link = RigLink(
-            connect=tuple(settings.zenoh_listen or settings.zenoh_connect),
-            mode="peer" if settings.zenoh_listen else "client",
-            user=settings.zenoh_user,
+            connect=worker_endpoints(settings),
+            mode="client" if guard is not None or not settings.zenoh_listen else "peer",
+            user=user,
             password=password,
             prefix=settings.rig_prefix,
             timeout=settings.rig_timeout,
@@ -111,8 +147,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             listen=settings.zenoh_listen,
             multicast=settings.zenoh_multicast,
             mode=settings.zenoh_mode,
-            user=settings.zenoh_user,
-            password=password,
+            user=None if guard is not None else settings.zenoh_user,
+            password=None if guard is not None else password,
+            config_file=settings.zenoh_config,
+            dictionary=None if guard is None else guard.dictionary,
+            access_control=None if guard is None else guard.access_control,
         )
         if settings.zenoh_enabled:
             peer.open()
@@ -155,7 +194,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     app = FastAPI(title="ER Lab", version=__version__, lifespan=lifespan)
     app.state.token = token
-    app.add_middleware(TokenMiddleware, token=token)
+    app.add_middleware(TokenMiddleware, token=token, body_seconds=settings.http_body_timeout)
+    app.add_middleware(SecurityHeaders)  # outermost: the token's refusals carry the headers too
     app.include_router(api_router)
 
     dist = settings.frontend_dist

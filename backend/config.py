@@ -43,6 +43,18 @@ class Settings(BaseSettings):
         description="User name for a Zenoh router that authenticates (deploy/zenoh-router.json5); also the workers'.",
     )
     zenoh_password: SecretStr | None = Field(default=None, description="Its password.")
+    zenoh_auth: bool = Field(
+        default=True,
+        description="The lab's own router (when it listens) admits only logged-in users: the lab's and each "
+        "admitted rig's credentials, generated under <data_dir>/zenoh (`erlab rig add ID`), with access control "
+        "letting only the lab command a rig and only a rig publish its own state. Off: anyone who reaches the "
+        "endpoint can command and pose as any rig (a closed bench network only).",
+    )
+    zenoh_config: Path | None = Field(
+        default=None,
+        description="A Zenoh configuration file (JSON5) the lab's session starts from, its own settings laid "
+        "over it: TLS certificates for rigs on other hosts (docs/rig-protocol.md, Connecting).",
+    )
     zenoh_enabled: bool = Field(default=True, description="Open the in-process Zenoh peer at start.")
     viewer_port: int = Field(
         default=8081, ge=0, le=65535, description="Port of the viser 3D view (the next free one if taken)."
@@ -87,6 +99,26 @@ class Settings(BaseSettings):
         description="With executor 'ray': the cluster to join, by its Ray Client address ('ray://host:10001'); "
         "empty starts a local Ray instance on loopback. A driver address ('auto', 'host:6379') is refused: "
         "Ray ends a driver process when the node it attaches to goes, so the lab would die with the head.",
+    )
+    http_header_timeout: float = Field(
+        default=10.0,
+        gt=0,
+        le=300,
+        description="Seconds a client has to send a request's line and headers (from its connection, or the "
+        "end of its previous request); then 408 and the connection closed.",
+    )
+    http_body_timeout: float = Field(
+        default=30.0, gt=0, le=3600, description="Seconds a client has to send a request's body; then 408."
+    )
+    http_max_header_bytes: int = Field(
+        default=32 * 1024, ge=1024, le=1 << 20, description="Request line and headers, bytes; more is 431."
+    )
+    http_max_headers: int = Field(default=100, ge=10, le=10_000, description="Request headers; more is 431.")
+    http_max_connections_per_client: int = Field(
+        default=128,
+        ge=1,
+        le=100_000,
+        description="Connections open at once from one client address; more are answered 503 and closed.",
     )
     frontend_dist: Path = Field(
         default=Path(__file__).resolve().parent.parent / "frontend" / "dist",

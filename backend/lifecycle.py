@@ -11,15 +11,31 @@ import copy
 import logging
 import re
 from typing import Any
+from urllib.parse import unquote_plus
 
 log = logging.getLogger("erlab.lifecycle")
 
 _TOKEN_IN_TEXT = re.compile(r"(?i)(token=)[^&\s\"']+|(Bearer\s+)[A-Za-z0-9._~+/=-]+")
+_QUERY_PAIR = re.compile(r"([?&;])([^=&;\s\"'#]+)=([^&;\s\"'#]*)")
+
+
+def _decoded(key: str) -> str:
+    """A query key as the server reads it: percent-decoded (``tok%65n`` is ``token``), repeatedly."""
+    for _ in range(3):
+        plain = unquote_plus(key)
+        if plain == key:
+            break
+        key = plain
+    return key.strip().lower()
 
 
 def redact(text: str) -> str:
-    """The text with every token value (``token=…`` in a query, ``Bearer …``) replaced by ``***``."""
-    return _TOKEN_IN_TEXT.sub(lambda m: (m.group(1) or m.group(2)) + "***", text)
+    """The text with every token value (``token=…`` in a query, whatever its key's percent-encoding, and
+    ``Bearer …``) replaced by ``***``."""
+    text = _TOKEN_IN_TEXT.sub(lambda m: (m.group(1) or m.group(2)) + "***", text)
+    return _QUERY_PAIR.sub(
+        lambda m: f"{m.group(1)}{m.group(2)}=***" if _decoded(m.group(2)) == "token" else m.group(0), text
+    )
 
 
 def _value(v: Any) -> str:

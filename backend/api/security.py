@@ -4,18 +4,21 @@ it costs microseconds and leaves WebSockets to check the token themselves (``pre
 
 from __future__ import annotations
 
+import asyncio
 import hmac
 import json
 from collections.abc import Mapping
-from http.cookies import SimpleCookie
 from typing import Any
 from urllib.parse import parse_qs, quote
 
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
+from backend.api.body_guard import json_body_problem
+
 COOKIE = "erlab_token"
 OPEN_PATHS = ("/api/health",)
 MAX_BODY = 1_000_000
+MAX_COOKIE = 8192
 
 
 def token_ok(presented: str | None, token: str) -> bool:
@@ -36,12 +39,17 @@ def _headers(scope: Scope) -> dict[str, str]:
 
 
 def _cookies(headers: Mapping[str, str]) -> dict[str, str]:
-    jar: SimpleCookie = SimpleCookie()
-    try:
-        jar.load(headers.get("cookie", ""))
-    except Exception:  # a malformed cookie header is the same as none
+    """The lab's own cookie, if the request carries it. Read by splitting on ';' — linear in the header,
+    which http.cookies is not (CVE-2024-7592: quadratic in backslashes, on the event loop, before any token
+    check) — and only up to MAX_COOKIE characters (the protocol already bounds all headers)."""
+    raw = headers.get("cookie", "")
+    if len(raw) > MAX_COOKIE:
         return {}
-    return {k: m.value for k, m in jar.items()}
+    for part in raw.split(";"):
+        name, sep, value = part.strip().partition("=")
+        if sep and name == COOKIE:
+            return {COOKIE: value.strip().strip('"')}
+    return {}
 
 
 async def _reply(
@@ -114,9 +122,11 @@ async def _read_limited(receive: Receive, limit: int) -> tuple[list[Message], bo
 
 
 class TokenMiddleware:
-    def __init__(self, app: ASGIApp, token: str) -> None:
+    def __init__(self, app: ASGIApp, token: str, body_seconds: float = 30.0) -> None:
         self.app = app
         self.token = token
+        self.body_seconds = body_seconds
+        """A body not complete within this many seconds is refused (408): a slow sender holds nothing."""
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] != "http":
@@ -127,9 +137,22 @@ class TokenMiddleware:
         if length is not None and length.isdigit() and int(length) > MAX_BODY:
             await _reply(send, 413, {"detail": f"request body over {MAX_BODY} bytes"})
             return
-        if length is None and scope.get("method") in ("POST", "PUT", "PATCH"):
-            # no length announced (chunked): count the body as it streams, then hand the app what was read
-            messages, within = await _read_limited(receive, MAX_BODY)
+        body = b""
+        if scope.get("method") in ("POST", "PUT", "PATCH", "DELETE") and length != "0":
+            # every body is read here first, within its deadline, counted as it streams (a chunked one
+            # announces no length); the app then gets what was read
+            try:
+                async with asyncio.timeout(self.body_seconds):
+                    messages, within = await _read_limited(receive, MAX_BODY)
+            except TimeoutError:
+                await _reply(
+                    send,
+                    408,
+                    {"detail": f"request body not complete within {self.body_seconds:g} s"},
+                    [(b"connection", b"close")],
+                )
+                return
+            body = b"".join(m.get("body", b"") for m in messages)
             if not within:
                 await _reply(
                     send, 413, {"detail": f"request body over {MAX_BODY} bytes"}, [(b"connection", b"close")]
@@ -187,4 +210,50 @@ class TokenMiddleware:
                     send, 401, {"detail": "missing or wrong token"}, [(b"www-authenticate", b"Bearer")]
                 )
             return
+        if body and "json" in headers.get("content-type", "application/json"):
+            problem = json_body_problem(body)
+            if problem is not None:
+                await _reply(
+                    send, 422, {"detail": [{"loc": ["body"], "msg": problem, "type": "value_error"}]}
+                )
+                return
         await self.app(scope, receive, send)
+
+
+DASHBOARD_CSP = (
+    "default-src 'self'; script-src 'self'; style-src 'self' 'unsafe-inline'; img-src 'self' data: blob:; "
+    "connect-src 'self'; frame-src 'self'; worker-src 'self' blob:; object-src 'none'; base-uri 'none'; "
+    "form-action 'self'; frame-ancestors 'self'"
+)
+"""The dashboard's page and the API's answers: only this server's own scripts, connections and frames."""
+FOREIGN_PAGES = ("/api/viewer/ui", "/docs", "/redoc")
+"""Pages made by others (viser's client, Swagger UI, ReDoc) keep their own needs: framing stays limited."""
+
+
+class SecurityHeaders:
+    """Headers on every HTTP answer: no framing by other sites (``frame-ancestors``, X-Frame-Options), no
+    content-type sniffing, no Referer (a login URL's token must not leak to a link's target), and the
+    dashboard's content security policy."""
+
+    def __init__(self, app: ASGIApp) -> None:
+        self.app = app
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        path: str = scope["path"]
+        csp = "frame-ancestors 'self'" if path.startswith(FOREIGN_PAGES) else DASHBOARD_CSP
+        extra = [
+            (b"x-content-type-options", b"nosniff"),
+            (b"x-frame-options", b"SAMEORIGIN"),
+            (b"referrer-policy", b"no-referrer"),
+            (b"content-security-policy", csp.encode()),
+        ]
+
+        async def with_headers(message: Message) -> None:
+            if message["type"] == "http.response.start":
+                message = {**message, "headers": [*message.get("headers", []), *extra]}
+            await send(message)
+
+        await self.app(scope, receive, with_headers)

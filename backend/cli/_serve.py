@@ -25,6 +25,7 @@ def run(args: argparse.Namespace) -> int:
     import uvicorn
     from pydantic import ValidationError
 
+    from backend.api.guarded_http import server_options
     from backend.app import create_app
     from backend.config import Settings
     from backend.lifecycle import uvicorn_log_config
@@ -57,13 +58,13 @@ def run(args: argparse.Namespace) -> int:
         settings.data_dir.mkdir(parents=True, exist_ok=True)
         login = settings.data_dir / "login-url"
         fd = os.open(login, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+        os.fchmod(fd, 0o600)  # an older file keeps its mode through O_CREAT: made private again
         with os.fdopen(fd, "w") as f:
             f.write(url + "\n")
         print(f"login URL in {login} (readable by this user only)", flush=True)
     uvicorn.run(
         app,
-        host=settings.host,
-        port=settings.port,
+        **server_options(settings),
         log_level=settings.log_level,
         log_config=uvicorn_log_config(settings.log_level),
         timeout_graceful_shutdown=5,  # streams end when their clients go; nothing may hold a SIGTERM longer

@@ -9,10 +9,12 @@ import threading
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import httpx
 
+from backend.api.guarded_http import server_options
 from backend.config import Settings
 from backend.rigs.emulated import serve_command
 
@@ -64,7 +66,7 @@ def embedded_lab(settings: Settings) -> Iterator[LabClient]:
     from backend.app import create_app
 
     app = create_app(settings)
-    server = uvicorn.Server(uvicorn.Config(app, host=settings.host, port=settings.port, log_level="warning"))
+    server = uvicorn.Server(uvicorn.Config(app, **server_options(settings), log_level="warning"))
     thread = threading.Thread(target=server.run, name="erlab-reproduce-server", daemon=True)
     thread.start()
     deadline = time.monotonic() + 60
@@ -82,16 +84,33 @@ def embedded_lab(settings: Settings) -> Iterator[LabClient]:
         thread.join(timeout=60)
 
 
+def rig_ids(count: int, plant: str, prefix: str = "repro") -> list[str]:
+    return [f"{prefix}-{plant}-{i + 1}" for i in range(count)]
+
+
 @contextlib.contextmanager
 def emulated_rigs(
-    count: int, plant: str, connect: str, realism: tuple[str, ...], client: LabClient, prefix: str = "repro"
+    ids: list[str],
+    plant: str,
+    connect: str,
+    realism: tuple[str, ...],
+    client: LabClient,
+    logins: dict[str, Path] | None = None,
 ) -> Iterator[list[str]]:
-    """``count`` emulated rigs (``erlab rig serve``) connected to the lab's Zenoh endpoint; their ids once
-    the lab lists them online."""
-    ids = [f"{prefix}-{plant}-{i + 1}" for i in range(count)]
+    """Emulated rigs (``erlab rig serve``) connected to the lab's Zenoh endpoint, each logged in with its
+    credentials file when the lab's router authenticates; their ids once the lab lists them online."""
+    logins = logins or {}
     procs = [
         subprocess.Popen(
-            serve_command(plant, rig_id, connect, "--seed", str(i), *realism),
+            serve_command(
+                plant,
+                rig_id,
+                connect,
+                "--seed",
+                str(i),
+                *realism,
+                *(("--credentials", str(logins[rig_id])) if rig_id in logins else ()),
+            ),
             stdout=subprocess.DEVNULL,
             stderr=subprocess.PIPE,
         )

@@ -39,6 +39,16 @@ def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LabServer]:
 
 
 @pytest.fixture(scope="module")
+def open_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LabServer]:
+    """A lab whose router admits anyone (ERLAB_ZENOH_AUTH off, a closed bench network): with logins on, no
+    one can publish under an id other than its own (tests/backend/test_rig_auth.py), so the directory's
+    own bounds are tried here."""
+    srv = start_server(tmp_path_factory.mktemp("rig-open"), extra_env={"ERLAB_ZENOH_AUTH": "false"}, rigs=())
+    yield srv
+    stop_server(srv)
+
+
+@pytest.fixture(scope="module")
 def probe(server: LabServer) -> Iterator[Probe]:
     pr = Probe(server)
     yield pr
@@ -148,7 +158,7 @@ def test_the_rig_stop_route_stops_its_session_and_pauses_those_waiting(
             wait_status(client, first, ("running",), 60)
             client.post(f"/api/sessions/{waiting}/start")
             listed = poll_until(lambda: rig_listed(client, "estop1"), 5, "rig listed")
-            assert listed["session"] == first and listed["online"] and listed["protocol"] == 2
+            assert listed["session"] == first and listed["online"] and listed["protocol"] == 3
             r = client.post("/api/rigs/estop1/safe")
             assert r.status_code == 200 and r.json()["acknowledged"] and r.json()["stopped_session"] == first
             assert client.get(f"/api/sessions/{first}").json()["status"] == "stopped"
@@ -229,7 +239,8 @@ def test_two_rigs_with_one_id_are_a_conflict(server: LabServer) -> None:
 
 
 @pytest.mark.parametrize("bad", ["bad.id", "bad id", "bäd"])
-def test_bad_rig_ids_are_listed_invalid_and_never_run(server: LabServer, bad: str) -> None:
+def test_bad_rig_ids_are_listed_invalid_and_never_run(open_server: LabServer, bad: str) -> None:
+    server = open_server
     cli = subprocess.run(
         serve_command("pendulum", bad, "tcp/127.0.0.1:1"),
         cwd=REPO,
@@ -238,7 +249,7 @@ def test_bad_rig_ids_are_listed_invalid_and_never_run(server: LabServer, bad: st
         timeout=60,
     )
     assert cli.returncode == 2 and "rig id" in cli.stderr
-    token = start_fake(server, "token", bad)
+    token = start_fake(server, "token", bad, login=None)
     try:
         with server.client() as client:
             listed = poll_until(
@@ -297,13 +308,14 @@ def test_a_rig_whose_info_lies_is_listed_invalid_with_the_reason_and_refused(
         end(rig)
 
 
-def test_a_flood_of_rig_ids_and_silent_rigs_keeps_the_lab_bounded_and_fast(server: LabServer) -> None:
+def test_a_flood_of_rig_ids_and_silent_rigs_keeps_the_lab_bounded_and_fast(open_server: LabServer) -> None:
     """Issue 25, point 5: states on 10 000 made-up ids, a 20 MB state and 20 rigs that never answer their
     info query. The directory keeps at most MAX_RIGS ids, the 20 MB state is not kept, and the rigs list,
     the plants and health answer at once."""
     from backend.rigs.directory import MAX_RIGS
 
-    flood = start_fake(server, "flood", "flood")
+    server = open_server
+    flood = start_fake(server, "flood", "flood", login=None)
     try:
         with server.client() as client:
             poll_until(
@@ -460,10 +472,14 @@ def test_lifecycle_lines_are_logged_and_no_line_carries_the_token(server: LabSer
     with server.client() as client:
         httpx.get(f"{server.url}/?token={TOKEN}", follow_redirects=False)
         httpx.get(f"{server.url}/api/health?token={TOKEN}")
+        # issue 26: a percent-encoded key logs in just as well, and is redacted just as well
+        encoded = httpx.get(f"{server.url}/?tok%65n={TOKEN}", follow_redirects=False)
+        assert encoded.status_code == 303
         client.get("/api/rigs")
     log = poll_until(
-        lambda: (t := server.log.read_text()) and "GET /?token=***" in t and t, 10, "the access line"
+        lambda: (t := server.log.read_text()) and "GET /?tok%65n=***" in t and t, 10, "the access lines"
     )
+    assert "GET /?token=***" in log
     assert TOKEN not in log
     for event in (
         "event=session.created",

@@ -10,12 +10,13 @@ import contextlib
 
 import httpx
 import websockets
-from fastapi import APIRouter, Request, WebSocket
+from fastapi import APIRouter, HTTPException, Request, WebSocket
 from fastapi.responses import Response
 from starlette.concurrency import run_in_threadpool
 from websockets.asyncio.client import connect
 
 from backend.api.deps import LabDep
+from backend.api.errors import not_found
 from backend.api.routes.stream import same_origin
 from backend.api.security import presented_token, token_ok
 from backend.state import LabState
@@ -31,9 +32,16 @@ async def _upstream(lab: LabState) -> int:
 
 @router.get(PREFIX + "/{path:path}", include_in_schema=False)
 async def viewer_page(path: str, lab: LabDep, request: Request) -> Response:
+    if any(ord(c) < 0x20 or ord(c) == 0x7F for c in path):
+        not_found("no such file of the 3D view")  # a control character is in no file's name
     port = await _upstream(lab)
-    async with httpx.AsyncClient(timeout=30) as client:
-        r = await client.get(f"http://127.0.0.1:{port}/{path}", params=request.query_params)
+    try:
+        async with httpx.AsyncClient(timeout=30) as client:
+            r = await client.get(f"http://127.0.0.1:{port}/{path}", params=request.query_params)
+    except httpx.HTTPError as exc:
+        raise HTTPException(
+            status_code=502, detail=f"the 3D view did not answer: {type(exc).__name__}"
+        ) from None
     keep = {k: v for k, v in r.headers.items() if k.lower() in ("content-type", "cache-control", "etag")}
     return Response(r.content, status_code=r.status_code, headers=keep)
 

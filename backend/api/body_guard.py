@@ -1,0 +1,59 @@
+"""What a JSON body may hold before any route sees it: JSON as RFC 8259 defines it (no NaN or Infinity,
+which Python's parser accepts), strings that are Unicode (no lone surrogate, which SQLite cannot store and a
+response cannot echo), integers within 64 bits (SQLite's, and every id's). A body outside these is refused
+with a 422 that names the problem and never repeats the input."""
+
+from __future__ import annotations
+
+import json
+from typing import Any
+
+INT64 = 2**63 - 1
+
+
+class _BodyError(ValueError):
+    pass
+
+
+def _constant(name: str) -> Any:
+    raise _BodyError(f"{name} is not a JSON number (RFC 8259): send a finite number, or null")
+
+
+def _walk(value: Any, where: str) -> None:
+    if isinstance(value, str):
+        try:
+            value.encode("utf-8")
+        except UnicodeEncodeError:
+            raise _BodyError(
+                f"{where or 'the body'} holds a lone UTF-16 surrogate, not a Unicode string"
+            ) from None
+    elif isinstance(value, bool):
+        return
+    elif isinstance(value, int):
+        if not -INT64 - 1 <= value <= INT64:
+            raise _BodyError(f"{where or 'the body'}: an integer beyond 64 bits")
+    elif isinstance(value, dict):
+        for key, item in value.items():
+            _walk(key, where)
+            _walk(item, f"{where}.{key}" if where else str(key))
+    elif isinstance(value, list):
+        for i, item in enumerate(value):
+            _walk(item, f"{where}[{i}]")
+
+
+def json_body_problem(body: bytes) -> str | None:
+    """Why this JSON body is refused, or None (a body that is not JSON at all is left to the route's own
+    validation, which says so)."""
+    try:
+        value = json.loads(body, parse_constant=_constant)
+    except _BodyError as exc:
+        return str(exc)
+    except (ValueError, RecursionError):
+        return None
+    try:
+        _walk(value, "")
+    except _BodyError as exc:
+        return str(exc)
+    except RecursionError:
+        return "the body nests too deeply"
+    return None

@@ -1,0 +1,56 @@
+"""Issue 26, point 3: input schemathesis cannot send — NaN and Infinity literals, lone surrogates, integers
+past 64 bits, a NUL in a path — gets a clear 4xx that never repeats the input, and the server stays
+itself. Each against the real server, over raw JSON bytes."""
+
+from __future__ import annotations
+
+import httpx
+import pytest
+
+from tests.conftest import LabServer
+
+SESSION = b'{"plant": "pendulum", "algorithm": "er-q-samples", "trajectories": 2, %s}'
+NUMERIC = [
+    b'"seed": NaN',
+    b'"seed": Infinity',
+    b'"trajectories": -Infinity, "seed": 1',
+    b'"params": {"alpha": NaN}',
+    b'"params": {"N": 9223372036854775808}',
+    b'"seed": -9223372036854775809',
+]
+
+
+def post(client: httpx.Client, path: str, body: bytes) -> httpx.Response:
+    return client.post(path, content=body, headers={"content-type": "application/json"})
+
+
+@pytest.mark.parametrize("field", NUMERIC, ids=[f.decode() for f in NUMERIC])
+def test_non_json_numbers_and_64_bit_edges_are_422(lab_server: LabServer, field: bytes) -> None:
+    with lab_server.client() as client:
+        r = post(client, "/api/sessions", SESSION % field)
+        assert r.status_code == 422, r.text
+        message = r.json()["detail"][0]["msg"]
+        assert "JSON number" in message or "64 bits" in message, message
+        assert client.get("/api/health").status_code == 200
+
+
+def test_a_lone_surrogate_is_refused_and_not_echoed(lab_server: LabServer) -> None:
+    with lab_server.client() as client:
+        r = post(client, "/api/sessions", SESSION % b'"name": "run \\ud800"')
+        assert r.status_code == 422 and "surrogate" in r.json()["detail"][0]["msg"]
+        assert "\\ud800" not in r.text
+        experiments = post(client, "/api/experiments", b'{"name": "\\udfff", "runs": NaN}')
+        assert experiments.status_code == 422
+
+
+def test_a_view_with_an_out_of_range_trajectory_and_a_nul_path_are_not_500(lab_server: LabServer) -> None:
+    with lab_server.client() as client:
+        sid = client.post(
+            "/api/sessions", json={"plant": "pendulum", "algorithm": "er-q-samples", "trajectories": 1}
+        ).json()["id"]
+        big = post(client, f"/api/sessions/{sid}/view", b'{"what": "trajectory", "l": 9223372036854775808}')
+        assert big.status_code == 422, big.text
+        seconds = post(client, f"/api/sessions/{sid}/view", b'{"what": "rollout", "seconds": Infinity}')
+        assert seconds.status_code == 422, seconds.text
+        assert client.get("/api/viewer/ui/%00").status_code == 404
+        client.delete(f"/api/sessions/{sid}")
