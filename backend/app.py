@@ -6,6 +6,7 @@ import asyncio
 import contextlib
 import logging
 import secrets
+import threading
 from collections.abc import AsyncIterator, Callable
 from contextlib import asynccontextmanager
 
@@ -29,6 +30,7 @@ from backend.state import LabState
 from backend.zenoh_auth import router_guard
 from backend.zenoh_peer import ZenohPeer
 from storage import Repository
+from storage.backup import ServerLock
 
 log = logging.getLogger("erlab")
 
@@ -95,6 +97,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         settings.data_dir.mkdir(parents=True, exist_ok=True)
+        lock = ServerLock(settings.db_path).__enter__()  # one lab per database: a second one stops here
         repo = Repository(settings.db_path)  # a bad file stops the start here, with its name
         interrupted = repo.interrupt_running()
         if interrupted:
@@ -177,6 +180,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             viewer=viewer,
             rigs=rigs,
             stops=stops,
+            heavy=threading.BoundedSemaphore(settings.heavy_reads),
         )
         supervisor = RigSupervisor(app.state.lab)
         try:
@@ -190,7 +194,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                 rigs.close()
             viewer.close()
             peer.close()
+            with contextlib.suppress(Exception):  # a full or damaged disk must not stop the shutdown
+                repo.checkpoint()  # erlab.db alone then holds everything (no commits left in -wal)
             repo.close()
+            lock.__exit__()
 
     app = FastAPI(title="ER Lab", version=__version__, lifespan=lifespan)
     app.state.token = token

@@ -3,12 +3,20 @@
 from __future__ import annotations
 
 import json
+import os
 from functools import lru_cache
 from pathlib import Path
 from typing import Annotated, Literal
 
 from pydantic import Field, SecretStr, field_validator
 from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
+
+
+def _physical_memory() -> int:
+    try:
+        return int(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
+    except (ValueError, OSError):
+        return 8 << 30
 
 
 class Settings(BaseSettings):
@@ -119,6 +127,19 @@ class Settings(BaseSettings):
         ge=1,
         le=100_000,
         description="Connections open at once from one client address; more are answered 503 and closed.",
+    )
+    session_memory_budget: int = Field(
+        default_factory=lambda: _physical_memory() // 2,
+        ge=1 << 20,
+        description="Bytes of memory one session's worker may need (its samples, replay stages, θ), estimated "
+        "at creation; a larger session is refused with 422 (default: half the host's memory).",
+    )
+    heavy_reads: int = Field(
+        default=4,
+        ge=1,
+        le=256,
+        description="Heavy reads (policy maps, rollouts, sample pages, exports) answered at once; one more is "
+        "503 with Retry-After, so health and control routes stay fast beside them.",
     )
     frontend_dist: Path = Field(
         default=Path(__file__).resolve().parent.parent / "frontend" / "dist",

@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import threading
+from dataclasses import dataclass, field
 
 from backend.config import Settings
 from backend.rigs.directory import RigDirectory
@@ -26,3 +27,6 @@ class LabState:
     rigs: RigDirectory | None
     stops: StopKeeper | None = None
     """Every rig's latest emergency stop, kept until the rig's states confirm it (None without Zenoh)."""
+    heavy: threading.BoundedSemaphore = field(default_factory=lambda: threading.BoundedSemaphore(4))
+    """Slots for heavy reads (policy maps, rollouts, sample pages, exports): one more is 503, so that they
+    never take every thread (and the interpreter) from health and control routes."""

@@ -15,6 +15,7 @@ for script in (
     "realtime.py",
     "paper_pendulum.py",
     "worker_kills.py",
+    "http_attacks.py",
 ):
     print(f"== {script}", flush=True)
     subprocess.run([sys.executable, str(here / script)], check=True)

@@ -13,8 +13,17 @@ BUSY_TIMEOUT_MS = 5000
 
 
 def _check_header(path: Path) -> None:
-    if not path.exists() or path.stat().st_size == 0:
+    if not path.exists():
         return
+    if path.is_dir():
+        raise NotADatabaseError(f"{path} is a directory, not a database file; nothing was changed")
+    if path.stat().st_size == 0:
+        # never re-created silently: an empty file where a database was is damage (a truncation, a copy
+        # that went wrong), and a new database there would hide it
+        raise NotADatabaseError(
+            f"{path} is empty (0 bytes); nothing was changed: restore a backup (erlab db restore), or move it "
+            "away to start a new database"
+        )
     with path.open("rb") as fh:
         header = fh.read(16)
     if header != SQLITE_HEADER:

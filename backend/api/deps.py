@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from typing import Annotated
 
-from fastapi import Depends, Path, Query, Request
+from fastapi import Depends, HTTPException, Path, Query, Request
 
 from backend.api.errors import not_found
 from backend.config import Settings
@@ -28,6 +29,25 @@ def get_repo(request: Request) -> Repository:
 
 
 LabDep = Annotated[LabState, Depends(get_lab_state)]
+
+
+def heavy_slot(request: Request) -> Iterator[None]:
+    """A slot of the lab's heavy reads for the request's time, or 503 with Retry-After when all are taken."""
+    lab: LabState = request.app.state.lab
+    if not lab.heavy.acquire(blocking=False):
+        raise HTTPException(
+            status_code=503,
+            detail=f"the lab is answering {lab.settings.heavy_reads} heavy reads already: retry in a second",
+            headers={"Retry-After": "1"},
+        )
+    try:
+        yield
+    finally:
+        lab.heavy.release()
+
+
+HeavySlot = Annotated[None, Depends(heavy_slot)]
+"""Declared by the routes that compute or read much (policy maps, rollouts, sample pages, exports)."""
 RepoDep = Annotated[Repository, Depends(get_repo)]
 SettingsDep = Annotated[Settings, Depends(get_app_settings)]
 

@@ -28,7 +28,13 @@ ERRORS: dict[int | str, dict[str, Any]] = {
     401: {"model": ErrorOut, "description": "missing or wrong token"},
     404: {"model": ErrorOut, "description": "no such resource"},
     409: {"model": ErrorOut, "description": "not allowed in the resource's present state"},
+    408: {"model": ErrorOut, "description": "headers or body not sent within their deadline"},
     413: {"model": ErrorOut, "description": "request body over 1 000 000 bytes"},
+    431: {"model": ErrorOut, "description": "request headers over their size or count bound"},
+    503: {
+        "model": ErrorOut,
+        "description": "busy: every heavy-read slot, or this client's connections, taken; see Retry-After",
+    },
 }
 
 api_router = APIRouter(prefix="/api")

@@ -211,11 +211,11 @@ class TokenMiddleware:
                 )
             return
         if body and "json" in headers.get("content-type", "application/json"):
-            problem = json_body_problem(body)
-            if problem is not None:
-                await _reply(
-                    send, 422, {"detail": [{"loc": ["body"], "msg": problem, "type": "value_error"}]}
-                )
+            refused = json_body_problem(body)
+            if refused is not None:
+                loc, problem = refused
+                detail = [{"loc": ["body", *loc], "msg": problem, "type": "value_error"}]
+                await _reply(send, 422, {"detail": detail})
                 return
         await self.app(scope, receive, send)
 

@@ -118,7 +118,11 @@ def test_db_check_and_export(tmp_path: Path) -> None:
     corrupt = tmp_path / "junk.db"
     corrupt.write_text("not sqlite")
     bad = erlab("db", "check", "--db", str(corrupt))
-    assert bad.returncode == 2 and "is not an SQLite database" in bad.stderr and "Traceback" not in bad.stderr
+    assert (
+        bad.returncode == 1
+        and "FAILED: not an SQLite database" in bad.stdout
+        and "Traceback" not in bad.stderr
+    )
 
 
 def test_the_parsers_offer_the_real_plant_and_suite_names() -> None:

@@ -54,3 +54,28 @@ def test_a_view_with_an_out_of_range_trajectory_and_a_nul_path_are_not_500(lab_s
         assert seconds.status_code == 422, seconds.text
         assert client.get("/api/viewer/ui/%00").status_code == 404
         client.delete(f"/api/sessions/{sid}")
+
+
+def test_a_session_that_would_take_the_host_is_refused_at_creation_naming_the_limit(
+    lab_server: LabServer,
+) -> None:
+    """Issue 26, point 2: this body reached 15.9 GB of worker memory and kept growing (10¹⁰ samples)."""
+    huge = {
+        "plant": "manipulator",
+        "algorithm": "er-q-samples",
+        "trajectories": 100_000,
+        "params": {"rbf_points": [50, 50, 2, 4], "N": 10_000, "T": 100_000},
+    }
+    with lab_server.client() as client:
+        r = client.post("/api/sessions", json=huge)
+        assert r.status_code == 422, r.text
+        message = r.json()["detail"][0]["msg"]
+        assert "ERLAB_SESSION_MEMORY_BUDGET" in message and "10,000,000,000 samples" in message, message
+        as_experiment = {k: v for k, v in huge.items() if k != "algorithm"}
+        experiment = client.post(
+            "/api/experiments", json={**as_experiment, "algorithms": ["er-q-samples"], "name": "x", "runs": 1}
+        )
+        assert experiment.status_code == 422 and "budget" in experiment.text
+        fine = client.post("/api/sessions", json={"plant": "pendulum", "algorithm": "er-q-samples"})
+        assert fine.status_code == 201
+        client.delete(f"/api/sessions/{fine.json()['id']}")

@@ -10,6 +10,7 @@ import stat
 import threading
 import time
 from collections.abc import Iterator
+from pathlib import Path
 
 import httpx
 import pytest
@@ -176,3 +177,31 @@ def test_every_answer_carries_the_security_headers(server: LabServer) -> None:
             assert headers["referrer-policy"] == "no-referrer"
             assert "frame-ancestors 'self'" in headers["content-security-policy"]
             assert "script-src 'self'" in headers["content-security-policy"]
+
+
+def test_heavy_reads_beyond_their_slots_are_503_and_health_stays_fast(tmp_path: Path) -> None:
+    """Issue 26, point 2: forty concurrent policy maps put /api/health at p50 1.3 s; now at most
+    ERLAB_HEAVY_READS (2 here) run, the rest are 503 with Retry-After at once."""
+    srv = start_server(tmp_path / "heavy", extra_env={"ERLAB_HEAVY_READS": "2"}, rigs=())
+    try:
+        with srv.client() as client:
+            body = {"plant": "pendulum", "algorithm": "er-q-samples", "trajectories": 2}
+            sid = client.post("/api/sessions", json=body).json()["id"]
+            client.post(f"/api/sessions/{sid}/start")
+            poll_until(lambda: client.get(f"/api/sessions/{sid}").json()["status"] == "finished", 60, "done")
+        codes: list[int] = []
+
+        def policy() -> None:
+            with srv.client() as c:
+                codes.append(c.get(f"/api/sessions/{sid}/policy", params={"resolution": 400}).status_code)
+
+        with HealthWatch(srv) as health:
+            threads = [threading.Thread(target=policy) for _ in range(20)]
+            for t in threads:
+                t.start()
+            for t in threads:
+                t.join(120)
+        assert codes.count(200) >= 2 and codes.count(503) >= 10 and set(codes) <= {200, 503}, codes
+        assert sorted(health.times)[len(health.times) // 2] < 0.2, sorted(health.times)
+    finally:
+        stop_server(srv)

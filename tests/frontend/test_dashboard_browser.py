@@ -622,7 +622,8 @@ def test_no_page_has_a_critical_or_serious_accessibility_violation(page: Page, s
     ):
         page.goto(f"{server.url}/{route}")
         expect(page.locator(ready).first).to_be_attached(timeout=20_000)
-        page.add_script_tag(path=str(AXE))
+        # evaluated by the browser's DevTools, not as a page script: the dashboard's CSP allows no inline one
+        page.evaluate(AXE.read_text() + "\n;void 0")
         violations = page.evaluate(
             "async () => (await axe.run(document, {resultTypes: ['violations']})).violations"
             ".filter(v => v.impact === 'critical' || v.impact === 'serious')"

@@ -36,7 +36,8 @@ def start_experiment(lab: LabState, body: ExperimentCreate) -> int:
     if len(set(body.algorithms)) != len(body.algorithms):
         invalid(("algorithms",), "each algorithm once")
     configs = {
-        alg: resolve_config(body.plant, alg, body.params, body.trajectories) for alg in body.algorithms
+        alg: resolve_config(body.plant, alg, body.params, body.trajectories, lab.settings)
+        for alg in body.algorithms
     }
     sources = _sources(lab, body)
     repo = lab.repo

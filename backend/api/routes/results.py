@@ -8,7 +8,7 @@ from typing import Annotated, Any
 from fastapi import APIRouter, Query
 
 import plants
-from backend.api.deps import OptionalIndex, RepoDep, SessionDep, snapshot_or_404
+from backend.api.deps import HeavySlot, OptionalIndex, RepoDep, SessionDep, snapshot_or_404
 from backend.api.errors import invalid_query
 from backend.services.rollout import greedy_rollout
 from learners.qfunction import q_function
@@ -35,6 +35,7 @@ def list_evaluations(rec: SessionDep, repo: RepoDep) -> list[dict[str, Any]]:
 def rollout(
     rec: SessionDep,
     repo: RepoDep,
+    _slot: HeavySlot,
     start: str,
     seconds: Annotated[float, Query(gt=0, le=120)] = 3.0,
     l: OptionalIndex = None,

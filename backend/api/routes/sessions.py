@@ -13,6 +13,7 @@ from fastapi.responses import Response, StreamingResponse
 import plants
 from backend.api.deps import (
     MAX_INT,
+    HeavySlot,
     LabDep,
     Offset,
     OptionalExperiment,
@@ -26,9 +27,11 @@ from backend.api.deps import (
 )
 from backend.api.errors import conflict, invalid, invalid_all, invalid_query, not_found
 from backend.api.schemas import CSV, SamplePage, SessionCreate, SessionEventOut, SessionOut, SessionPage
+from backend.config import Settings
 from backend.lifecycle import lifecycle
 from backend.rigs.protocol import valid_id
 from backend.services import rig_control
+from backend.services.budget import estimate, over_budget
 from backend.services.policy_map import policy_map
 from backend.services.session_status import FINAL, Action, refusal
 from backend.state import LabState
@@ -68,9 +71,14 @@ def allow(action: Action, session: SessionRecord) -> None:
 
 
 def resolve_config(
-    plant: str, algorithm: str, params: dict[str, Any], trajectories: int | None
+    plant: str,
+    algorithm: str,
+    params: dict[str, Any],
+    trajectories: int | None,
+    settings: Settings | None = None,
 ) -> dict[str, Any]:
-    """The full configuration, or 422 naming the field that is wrong."""
+    """The full configuration, or 422 naming the field that is wrong (or, with the lab's settings, the
+    budget a run of this size would break)."""
     overrides = dict(params)
     if trajectories is not None:
         overrides["trajectories"] = trajectories
@@ -83,7 +91,14 @@ def resolve_config(
                 for e in exc.errors
             ]
         )
-    return dataclasses.asdict(cfg)
+    config = dataclasses.asdict(cfg)
+    if settings is not None:
+        problem = over_budget(
+            estimate(plant, config), memory_budget=settings.session_memory_budget, data_dir=settings.data_dir
+        )
+        if problem is not None:
+            invalid(("trajectories",), problem)
+    return config
 
 
 def source_of(lab: LabState, plant: str, source: str | dict[str, Any] | None) -> tuple[str, dict[str, Any]]:
@@ -137,7 +152,7 @@ def source_of(lab: LabState, plant: str, source: str | dict[str, Any] | None) ->
 
 @router.post("", status_code=201, response_model=SessionOut)
 def create_session(body: SessionCreate, lab: LabDep) -> SessionOut:
-    config = resolve_config(body.plant, body.algorithm, body.params, body.trajectories)
+    config = resolve_config(body.plant, body.algorithm, body.params, body.trajectories, lab.settings)
     source, rig_options = source_of(lab, body.plant, body.source)
     if rig_options:
         config["rig"] = rig_options
@@ -245,6 +260,7 @@ async def get_curve(session_id: SessionId, repo: RepoDep, since: Since = -1) -> 
 def get_policy(
     rec: SessionDep,
     repo: RepoDep,
+    _slot: HeavySlot,
     l: OptionalIndex = None,
     resolution: Annotated[int, Query(ge=2, le=400)] = 50,
     dims: str = "0,1",
@@ -298,6 +314,7 @@ def get_trajectory(rec: SessionDep, l: TrajectoryIndex, repo: RepoDep) -> dict[s
 def get_samples(
     rec: SessionDep,
     repo: RepoDep,
+    _slot: HeavySlot,
     offset: Offset = 0,
     limit: Annotated[int, Query(ge=1, le=100_000)] = 1000,
 ) -> Response:
@@ -317,6 +334,7 @@ def get_samples(
 def export(
     rec: SessionDep,
     repo: RepoDep,
+    _slot: HeavySlot,
     format: Literal["csv", "npz"] = "csv",
     what: Literal["samples", "curve", "trajectories"] = "samples",
 ) -> StreamingResponse:

@@ -40,7 +40,7 @@ def create_sweep(body: SweepCreate, lab: LabDep, settings: SettingsDep) -> Sweep
     if len(settings_of_points) * body.runs > 2000:
         invalid(("runs",), f"{len(settings_of_points)} points × {body.runs} runs: at most 2000 sessions")
     for point in settings_of_points:  # 422 naming the field, before anything is stored
-        resolve_config(body.plant, body.algorithm, {**body.params, **point}, body.trajectories)
+        resolve_config(body.plant, body.algorithm, {**body.params, **point}, body.trajectories, lab.settings)
     points = []
     for point in settings_of_points:
         experiment = ExperimentCreate(
