@@ -6,7 +6,8 @@ p50 and p99 with nothing else running (the baseline, in the same run), then besi
 - headers: 8 threads sending 1 MB of headers, and 10 000 headers;
 - slow clients: 120 connections (under the per-client cap of 128) holding half a request (the server cuts them after its header deadline; the
   benchmark reopens them), with the default limits;
-- heavy reads: 40 concurrent policy maps at resolution 200 on a learned session (authenticated).
+- heavy reads: 40 concurrent clients asking policy maps at resolution 200 on a learned session (authenticated),
+  each waiting as Retry-After says when refused.
 
     .venv/bin/python benchmarks/http_attacks.py [--seconds 10] [--json]
 """
@@ -150,7 +151,9 @@ def main() -> None:
         ) as heavy:
 
             def policy_map() -> None:
-                heavy.get(f"/api/sessions/{sid}/policy", params={"resolution": 200})
+                r = heavy.get(f"/api/sessions/{sid}/policy", params={"resolution": 200})
+                if r.status_code == 503:  # as a client should: come back when it says
+                    time.sleep(float(r.headers.get("retry-after", "1")))
 
             with load(40, policy_map):
                 results["heavy_reads"] = summary(health_times(srv, args.seconds))

@@ -213,7 +213,7 @@ def expand_into(f: np.ndarray, counts: np.ndarray, phi: np.ndarray) -> None:
         size *= p
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)  # a policy map's 160 000 rows: the server's other threads run meanwhile
 def q_batch(
     theta: np.ndarray,
     X: np.ndarray,

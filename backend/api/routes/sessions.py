@@ -256,7 +256,7 @@ async def get_curve(session_id: SessionId, repo: RepoDep, since: Since = -1) -> 
     return points
 
 
-@router.get("/{session_id}/policy")
+@router.get("/{session_id}/policy", response_model=dict[str, Any])
 def get_policy(
     rec: SessionDep,
     repo: RepoDep,
@@ -265,7 +265,7 @@ def get_policy(
     resolution: Annotated[int, Query(ge=2, le=400)] = 50,
     dims: str = "0,1",
     fixed: str | None = None,
-) -> dict[str, Any]:
+) -> Response:
     snap = snapshot_or_404(repo, rec, l)
     try:
         parts = [int(d) for d in dims.split(",")]
@@ -283,7 +283,10 @@ def get_policy(
         )
     except ValueError as exc:
         invalid_query(str(exc))
-    return {"l": snap.l, "interaction_time": snap.interaction_time, **out}
+    # encoded by orjson: the generic encoder walked up to 400 × 400 × 5 numbers in Python, holding the
+    # interpreter (and every other request) for most of a second
+    payload = {"l": snap.l, "interaction_time": snap.interaction_time, **out}
+    return Response(orjson.dumps(payload), media_type="application/json")
 
 
 @router.get("/{session_id}/trajectories/{l}")
