@@ -15,6 +15,7 @@ from fastapi.responses import HTMLResponse
 from fastapi.staticfiles import StaticFiles
 
 from backend import __version__
+from backend.api.errors import install_handlers
 from backend.api.main import api_router
 from backend.api.security import SecurityHeaders, TokenMiddleware
 from backend.config import Settings, get_settings
@@ -200,6 +201,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             lock.__exit__()
 
     app = FastAPI(title="ER Lab", version=__version__, lifespan=lifespan)
+    install_handlers(app)
     app.state.token = token
     app.add_middleware(TokenMiddleware, token=token, body_seconds=settings.http_body_timeout)
     app.add_middleware(SecurityHeaders)  # outermost: the token's refusals carry the headers too

@@ -13,6 +13,7 @@ The layout of the sample blobs is documented in ``storage/schema.py``.
 
 from storage.errors import (
     DatabaseBusyError,
+    DiskFullError,
     FencedError,
     NewerSchemaError,
     NotADatabaseError,
@@ -35,6 +36,7 @@ __all__ = [
     "SCHEMA_VERSION",
     "SESSION_STATUSES",
     "DatabaseBusyError",
+    "DiskFullError",
     "ExperimentRecord",
     "FencedError",
     "NewerSchemaError",

@@ -5,7 +5,14 @@ from __future__ import annotations
 import sqlite3
 from pathlib import Path
 
-from storage.errors import DatabaseBusyError, NewerSchemaError, NotADatabaseError, ReadOnlyError, StorageError
+from storage.errors import (
+    DatabaseBusyError,
+    DiskFullError,
+    NewerSchemaError,
+    NotADatabaseError,
+    ReadOnlyError,
+    StorageError,
+)
 from storage.schema import MIGRATIONS, SCHEMA_VERSION
 
 SQLITE_HEADER = b"SQLite format 3\x00"
@@ -39,6 +46,8 @@ def translate(exc: sqlite3.Error, path: Path, busy_timeout_ms: int = BUSY_TIMEOU
         return DatabaseBusyError(f"{path} is locked by another writer (waited {busy_timeout_ms} ms): {text}")
     if "readonly" in text or "read-only" in text:
         return ReadOnlyError(f"{path} cannot be written: {text}")
+    if "disk is full" in text or "No space left" in text:
+        return DiskFullError(f"{path}: the disk is full (nothing of the write was stored): {text}")
     if "not a database" in text or "malformed" in text:
         return NotADatabaseError(f"{path} is damaged or not a database: {text}")
     return StorageError(f"{path}: {text}")

@@ -30,3 +30,7 @@ class NotFoundError(StorageError):
 class FencedError(StorageError):
     """A write of a run that no longer owns its session (a newer start or resume took a new epoch): the
     stale writer must stop; nothing of the write was stored."""
+
+
+class DiskFullError(StorageError):
+    """The disk (or its quota) has no room for the write: nothing of it was stored."""

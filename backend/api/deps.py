@@ -7,7 +7,7 @@ from typing import Annotated
 
 from fastapi import Depends, HTTPException, Path, Query, Request
 
-from backend.api.errors import not_found
+from backend.api.errors import conflict, not_found
 from backend.config import Settings
 from backend.state import LabState
 from storage import ExperimentRecord, NotFoundError, Repository, SessionRecord, Snapshot, SweepRecord
@@ -62,6 +62,8 @@ TrajectoryIndex = Annotated[int, Path(ge=0, le=MAX_INT, description="trajectory 
 Offset = Annotated[int, Query(ge=0, le=MAX_INT)]
 Since = Annotated[int, Query(ge=-1, le=MAX_INT, description="only points after this trajectory index")]
 OptionalIndex = Annotated[int | None, Query(ge=0, le=MAX_INT)]
+NUMBERS = r"^[-+]?[0-9.]+([eE][-+]?[0-9]+)?(,[-+]?[0-9.]+([eE][-+]?[0-9]+)?)*$"
+"""A query value of comma-separated decimal numbers (a state): schema-checked, so a fuzzer knows the form."""
 OptionalExperiment = Annotated[int | None, Query(ge=1, le=MAX_INT)]
 
 
@@ -99,8 +101,11 @@ SweepDep = Annotated[SweepRecord, Depends(sweep_or_404)]
 
 
 def snapshot_or_404(repo: Repository, session: SessionRecord, l: int | None = None) -> Snapshot:
-    """The session's snapshot after trajectory l (default: the latest), or 404."""
+    """The session's snapshot after trajectory l (default: the latest); 404 for an l it has none at, 409
+    when it has none yet (the session exists, it has not learned anything: ask again later)."""
     snap = repo.latest_snapshot(session.id) if l is None else repo.snapshot_at(session.id, l)
     if snap is None:
-        not_found(f"session {session.id} has no policy snapshot" + ("" if l is None else f" at l = {l}"))
+        if l is None:
+            conflict(f"session {session.id} has no policy snapshot yet: it has not learned from a trajectory")
+        not_found(f"session {session.id} has no policy snapshot at l = {l}")
     return snap

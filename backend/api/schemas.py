@@ -70,7 +70,9 @@ class ExperimentCreate(BaseModel):
     name: str = Field(min_length=1, max_length=200)
     plant: str = Field(json_schema_extra={"enum": PLANTS})
     algorithms: list[str] = Field(
-        min_length=1, max_length=20, json_schema_extra={"items": {"type": "string", "enum": ALGORITHMS}}
+        min_length=1,
+        max_length=20,
+        json_schema_extra={"items": {"type": "string", "enum": ALGORITHMS}, "uniqueItems": True},
     )
     runs: int = Field(ge=1, le=100)
     params: dict[str, Any] = Field(default_factory=dict)
@@ -95,6 +97,7 @@ class ExperimentCreate(BaseModel):
                                         "type": "array",
                                         "items": {"type": "string", "minLength": 1},
                                         "minItems": 1,
+                                        "uniqueItems": True,
                                     },
                                 ]
                             },
@@ -295,7 +298,13 @@ class ErrorOut(BaseModel):
 
 
 CSV: dict[int | str, dict[str, Any]] = {
-    200: {"content": {"text/csv": {"schema": {"type": "string"}}}, "description": "CSV, streamed"}
+    200: {
+        "content": {
+            "text/csv": {"schema": {"type": "string"}},
+            "application/zip": {"schema": {"type": "string", "format": "binary"}},
+        },
+        "description": "CSV, streamed; or numpy's .npz (format=npz)",
+    }
 }
 """The answer of the export routes, as the OpenAPI document must state it (not JSON)."""
 

@@ -21,7 +21,7 @@ import zenoh
 import plants
 from backend.rigs import protocol as p
 from backend.rigs.info import info_problem
-from backend.rigs.remote import distinct, rig_instances
+from backend.rigs.instances import distinct, rig_instances
 
 
 @dataclass

@@ -17,7 +17,7 @@ import zenoh
 from backend.lifecycle import lifecycle
 from backend.rigs import protocol as p
 from backend.rigs.info import info_problem
-from backend.rigs.remote import ask_instances, collect_instances, distinct, rig_instances
+from backend.rigs.instances import ask_instances, collect_instances, distinct, rig_instances
 
 
 @dataclass

@@ -26,6 +26,7 @@ import zenoh
 import plants
 from backend.rigs import protocol as p
 from backend.rigs.info import info_problem
+from backend.rigs.instances import distinct, rig_instances
 from backend.rigs.realtime import RealtimeScheduling
 from learners.plant import Plant
 
@@ -58,40 +59,6 @@ class HaltFlag(Protocol):
 
 SAFE_COMMANDS = ("safe", "estop", "stop", "status")
 """Commands that never move the plant, and so are sent even after a halt."""
-
-
-def rig_instances(session: zenoh.Session, key: str, timeout: float) -> list[dict[str, Any]]:
-    """Every ``info`` reply for one rig id, unconsolidated: more than one means two rigs share the id."""
-    return collect_instances(ask_instances(session, key, timeout))
-
-
-def ask_instances(session: zenoh.Session, key: str, timeout: float) -> Any:
-    """Send an unconsolidated ``info`` query; its replies are read with ``collect_instances`` (many queries
-    can be in flight at once)."""
-    return session.get(
-        key, target=zenoh.QueryTarget.ALL, consolidation=zenoh.ConsolidationMode.NONE, timeout=timeout
-    )
-
-
-def collect_instances(replies: Any) -> list[dict[str, Any]]:
-    answers: list[dict[str, Any]] = []
-    for reply in replies:
-        if reply.ok is None:
-            continue
-        try:
-            answer = p.decode_json(reply.ok.payload.to_bytes())
-        except p.ProtocolError:
-            answer = None
-        if isinstance(answer, dict):
-            replier = reply.replier_id
-            answer["_replier"] = str(replier.zid) if replier is not None else str(len(answers))
-            answers.append(answer)
-    return answers
-
-
-def distinct(answers: list[dict[str, Any]]) -> int:
-    """How many rigs the replies come from (by their instance, else their Zenoh session)."""
-    return len({a.get("instance") or a["_replier"] for a in answers})
 
 
 class RemotePlant(Plant):

@@ -276,7 +276,7 @@ def test_the_openapi_document_tells_the_truth(server: LabServer) -> None:
     with server.client() as client:
         doc = client.get("/openapi.json").json()
     export = doc["paths"]["/api/sessions/{session_id}/export"]["get"]["responses"]["200"]["content"]
-    assert list(export) == ["text/csv"]
+    assert list(export) == ["text/csv", "application/zip"]  # format=npz is served too (issue 26)
     responses = doc["paths"]["/api/sessions/{session_id}"]["delete"]["responses"]
     assert {"401", "404", "409", "422"} <= set(responses)
 

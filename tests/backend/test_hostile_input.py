@@ -8,6 +8,7 @@ import httpx
 import pytest
 
 from tests.conftest import LabServer
+from tests.polling import poll_until
 
 SESSION = b'{"plant": "pendulum", "algorithm": "er-q-samples", "trajectories": 2, %s}'
 NUMERIC = [
@@ -79,3 +80,34 @@ def test_a_session_that_would_take_the_host_is_refused_at_creation_naming_the_li
         fine = client.post("/api/sessions", json={"plant": "pendulum", "algorithm": "er-q-samples"})
         assert fine.status_code == 201
         client.delete(f"/api/sessions/{fine.json()['id']}")
+
+
+def test_racing_lifecycle_calls_and_deletes_never_answer_500(lab_server: LabServer) -> None:
+    """Issue 26, point 3: start, stop, pause, resume and delete racing on the same sessions (a session
+    deleted between a route's existence check and its action gave 18 × 500 in 2 200 calls): 404 or 409."""
+    import random
+    from concurrent.futures import ThreadPoolExecutor
+
+    with lab_server.client() as client:
+        body = {"plant": "pendulum", "algorithm": "er-q-samples", "trajectories": 1, "params": {"T": 20}}
+        sids = [client.post("/api/sessions", json=body).json()["id"] for _ in range(12)]
+    calls = [(sid, action) for sid in sids for action in ("start", "pause", "resume", "stop", "delete") * 8]
+    random.Random(7).shuffle(calls)
+
+    def call(item: tuple[int, str]) -> int:
+        sid, action = item
+        with lab_server.client() as c:
+            if action == "delete":
+                return c.delete(f"/api/sessions/{sid}").status_code
+            return c.post(f"/api/sessions/{sid}/{action}").status_code
+
+    with ThreadPoolExecutor(16) as pool:
+        codes = list(pool.map(call, calls))
+    assert 500 not in codes and set(codes) <= {200, 204, 404, 409}, sorted(set(codes))
+    with lab_server.client() as client:
+        assert client.get("/api/health").status_code == 200
+        for sid in sids:  # clean up what survived
+            client.post(f"/api/sessions/{sid}/stop")
+            poll_until(
+                lambda sid=sid: client.delete(f"/api/sessions/{sid}").status_code in (204, 404), 30, "deleted"
+            )

@@ -1,12 +1,11 @@
 """schemathesis (pinned in uv.lock) against the real OpenAPI document of a real server: every operation,
-all checks, a bounded number of cases each, state-changing operations included (sessions it creates and
+every check, a bounded number of cases each, state-changing operations included (sessions it creates and
 starts run in the one worker of this server, which ends with it). It must find nothing.
 
-One check is left out, with its reason: ``positive_data_acceptance`` takes every object the schema allows
-for ``params`` as valid, but which hyperparameters exist depends on the algorithm named beside it, which
-JSON Schema cannot say; an unknown one is refused with 422 naming it, as it should be. And
-``ensure_resource_availability`` (ST302) failed once in six runs: a session the stateful phase created was
-gone when it asked again — not yet traced (a DELETE of the fuzzer's own in between is the suspect)."""
+``positive_data_acceptance`` is narrowed in tests/backend/schemathesis.toml to the five operations whose
+validity depends on another field or on the lab's state (a rig online, the plant's state size, the
+algorithm's hyperparameters), each with its reason there; everywhere else it applies, as do
+``ensure_resource_availability`` and the rest (issue 26: a session with no snapshot yet is 409, declared)."""
 
 from __future__ import annotations
 
@@ -19,6 +18,8 @@ import pytest
 from tests.conftest import start_server, stop_server
 
 ST = Path(sys.executable).parent / "st"
+CONFIG = Path(__file__).with_name("schemathesis.toml")
+"""Where a check is narrowed to the operations it cannot apply to, each with its reason."""
 
 
 def test_schemathesis_finds_no_failure(tmp_path_factory: pytest.TempPathFactory) -> None:
@@ -28,14 +29,12 @@ def test_schemathesis_finds_no_failure(tmp_path_factory: pytest.TempPathFactory)
         out = subprocess.run(
             [
                 str(ST),
+                "--config-file",
+                str(CONFIG),
                 "run",
                 f"{srv.url}/openapi.json",
                 "-H",
                 f"Authorization: Bearer {srv.token}",
-                "--checks",
-                "all",
-                "--exclude-checks",
-                "positive_data_acceptance,ensure_resource_availability",
                 "--max-examples",
                 "30",
                 "--workers",

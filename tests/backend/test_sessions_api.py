@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import io
 import itertools
 import json
 import math
@@ -84,6 +85,10 @@ def test_a_session_runs_to_completion_with_curve_policy_and_trajectories(server:
         assert samples["total"] == 1800 and samples["samples"]["k"] == [10, 11, 12, 13, 14]
         csv = client.get(f"/api/sessions/{sid}/export", params={"format": "csv"}).text.splitlines()
         assert csv[0].startswith("k,l,tau,x0,x1") and len(csv) == 1801
+        npz = client.get(f"/api/sessions/{sid}/export", params={"format": "npz"})
+        assert npz.status_code == 200 and npz.headers["content-type"] == "application/zip"
+        with np.load(io.BytesIO(npz.content)) as arrays:
+            assert arrays["x"].shape == (1800, 2)
         conflict = client.post(f"/api/sessions/{sid}/start")
         assert conflict.status_code == 409 and "finished" in conflict.json()["detail"]
 

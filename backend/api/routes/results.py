@@ -8,7 +8,7 @@ from typing import Annotated, Any
 from fastapi import APIRouter, Query
 
 import plants
-from backend.api.deps import HeavySlot, OptionalIndex, RepoDep, SessionDep, snapshot_or_404
+from backend.api.deps import NUMBERS, HeavySlot, OptionalIndex, RepoDep, SessionDep, snapshot_or_404
 from backend.api.errors import invalid_query
 from backend.services.rollout import greedy_rollout
 from learners.qfunction import q_function
@@ -36,7 +36,9 @@ def rollout(
     rec: SessionDep,
     repo: RepoDep,
     _slot: HeavySlot,
-    start: str,
+    start: Annotated[
+        str, Query(pattern=NUMBERS, max_length=400, description="the start state, comma-separated")
+    ],
     seconds: Annotated[float, Query(gt=0, le=120)] = 3.0,
     l: OptionalIndex = None,
 ) -> dict[str, Any]:

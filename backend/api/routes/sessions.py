@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import io
 from typing import Annotated, Any, Literal
 
 import numpy as np
@@ -13,6 +14,7 @@ from fastapi.responses import Response, StreamingResponse
 import plants
 from backend.api.deps import (
     MAX_INT,
+    NUMBERS,
     HeavySlot,
     LabDep,
     Offset,
@@ -39,7 +41,7 @@ from learners import resolve
 from learners.config import ConfigError
 from learners.qfunction import q_function
 from storage import SessionRecord
-from storage.export import csv_chunks
+from storage.export import csv_chunks, write_npz
 from storage.records import SessionStatus
 
 router = APIRouter(prefix="/sessions", tags=["sessions"])
@@ -263,8 +265,12 @@ def get_policy(
     _slot: HeavySlot,
     l: OptionalIndex = None,
     resolution: Annotated[int, Query(ge=2, le=400)] = 50,
-    dims: str = "0,1",
-    fixed: str | None = None,
+    dims: Annotated[
+        str, Query(pattern=r"^[0-9]{1,2},[0-9]{1,2}$", description="two state dimensions")
+    ] = "0,1",
+    fixed: Annotated[
+        str | None, Query(pattern=NUMBERS, max_length=400, description="the other dimensions' values")
+    ] = None,
 ) -> Response:
     snap = snapshot_or_404(repo, rec, l)
     try:
@@ -340,10 +346,16 @@ def export(
     _slot: HeavySlot,
     format: Literal["csv", "npz"] = "csv",
     what: Literal["samples", "curve", "trajectories"] = "samples",
-) -> StreamingResponse:
-    if format != "csv":
-        invalid_query(
-            f"format: only 'csv' over HTTP (npz: `erlab export {rec.id} --format npz`), got {format!r}"
+) -> Response:
+    if format == "npz":
+        # numpy's .npz is a zip written in one piece: built in memory (a sample page's bound applies to the
+        # session as a whole: its stored size was checked against the budget at creation)
+        buffer = io.BytesIO()
+        write_npz(repo, rec.id, what, buffer)
+        return Response(
+            buffer.getvalue(),
+            media_type="application/zip",
+            headers={"Content-Disposition": f'attachment; filename="session-{rec.id}-{what}.npz"'},
         )
     return StreamingResponse(
         csv_chunks(repo, rec.id, what),
