@@ -116,7 +116,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         )
         if guard is not None:
             log.info(
-                "Zenoh router: logins required (%s); rigs admitted: %s; admit one with `erlab rig add ID` "
+                "Zenoh router: logins required (%s); rigs admitted: %s; admit one with `erlab rig add --id ID` "
                 "(its credentials file goes to the rig) and restart the lab",
                 guard.dictionary,
                 ", ".join(guard.rigs) or "none",

@@ -54,7 +54,7 @@ class Settings(BaseSettings):
     zenoh_auth: bool = Field(
         default=True,
         description="The lab's own router (when it listens) admits only logged-in users: the lab's and each "
-        "admitted rig's credentials, generated under <data_dir>/zenoh (`erlab rig add ID`), with access control "
+        "admitted rig's credentials, generated under <data_dir>/zenoh (`erlab rig add --id ID`), with access control "
         "letting only the lab command a rig and only a rig publish its own state. Off: anyone who reaches the "
         "endpoint can command and pose as any rig (a closed bench network only).",
     )

@@ -5,7 +5,7 @@ The router (the lab's embedded Zenoh session, ``make run``) authenticates every 
 (Zenoh's ``transport/auth/usrpwd``) against ``<data dir>/zenoh/credentials.txt``, one ``user:password`` per
 line, readable by the lab's user only. ``lab`` is the lab's own user (its workers log in with it); every other
 user is a rig, and its user name is its rig id: the access control below confines it to its own keys. A rig is
-admitted with ``erlab rig add ID``, which writes its line and a file of its own to hand to the rig
+admitted with ``erlab rig add --id ID``, which writes its line and a file of its own to hand to the rig
 (``<data dir>/zenoh/rigs/ID.credentials``). Zenoh reads both the dictionary and the access control when the
 router opens (it cannot change them at run time): the lab admits a rig added while it runs at its next start.
 """

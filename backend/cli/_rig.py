@@ -150,8 +150,8 @@ def refused(peer: ZenohPeer, credential: Credential | None) -> UsageError:
         " (no login given: a router that authenticates refuses the link; admit the rig with `erlab rig add "
         "--id ID` on the lab's host and pass its file with --credentials)"
         if credential is None
-        else f" (logged in as {credential.user!r}: check the password, and that the lab was restarted since "
-        "the rig was added)"
+        else f" (logged in as {credential.user!r}: is the lab running and reachable there? if it is, check the "
+        "password, and that the lab was restarted since the rig was added)"
     )
     return UsageError(why + hint)
 
