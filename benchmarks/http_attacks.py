@@ -87,28 +87,14 @@ def load(threads: int, job: Callable[[], None]) -> Iterator[None]:
             w.join(60)
 
 
-@contextlib.contextmanager
-def slow_clients(srv: LabServer, count: int) -> Iterator[None]:
-    stop = threading.Event()
-
-    def hold() -> None:
-        while not stop.is_set():
-            with (
-                contextlib.suppress(OSError),
-                socket.create_connection(("127.0.0.1", port_of(srv)), timeout=30) as sock,
-            ):
-                sock.sendall(b"GET /api/health HTTP/1.1\r\nhost: x\r\nx-slow: ")
-                sock.recv(4096)  # until the server cuts it off
-
-    workers = [threading.Thread(target=hold, daemon=True) for _ in range(count)]
-    for w in workers:
-        w.start()
-    try:
-        yield
-    finally:
-        stop.set()
-        for w in workers:
-            w.join(60)
+def slow_client(srv: LabServer) -> None:
+    """One connection holding half a request until the server cuts it off."""
+    with (
+        contextlib.suppress(OSError),
+        socket.create_connection(("127.0.0.1", port_of(srv)), timeout=30) as sock,
+    ):
+        sock.sendall(b"GET /api/health HTTP/1.1\r\nhost: x\r\nx-slow: ")
+        sock.recv(4096)
 
 
 def learned_session(srv: LabServer) -> int:
@@ -143,7 +129,9 @@ def main() -> None:
         )
         with load(4, lambda: send(srv, big)), load(4, lambda: send(srv, many)):
             results["headers"] = summary(health_times(srv, args.seconds))
-        with slow_clients(srv, 120):  # under the per-client cap: the health client must still get in
+        with load(
+            120, lambda: slow_client(srv)
+        ):  # under the per-client cap: the health client must still get in
             results["slow_clients"] = summary(health_times(srv, args.seconds))
         sid = learned_session(srv)
         with httpx.Client(

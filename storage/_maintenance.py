@@ -7,7 +7,7 @@ from typing import Any
 
 from storage._base import RepositoryBase
 
-_TABLES = (
+TABLES = (
     "experiments",
     "sweeps",
     "sessions",
@@ -23,7 +23,7 @@ class MaintenanceStore(RepositoryBase):
     def check(self) -> dict[str, Any]:
         """Integrity check, schema version and row counts."""
         rows = self._read("PRAGMA integrity_check")
-        counts = {table: int(self._read(f"SELECT COUNT(*) FROM {table}")[0][0]) for table in _TABLES}
+        counts = {table: int(self._read(f"SELECT COUNT(*) FROM {table}")[0][0]) for table in TABLES}
         samples = int(self._read("SELECT COALESCE(SUM(count), 0) FROM samples")[0][0])
         version = int(self._read("PRAGMA user_version")[0][0])
         return {

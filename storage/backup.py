@@ -18,20 +18,10 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from storage._maintenance import TABLES
 from storage.connection import SQLITE_HEADER
 from storage.errors import DatabaseBusyError, NotADatabaseError, StorageError
 from storage.schema import SCHEMA_VERSION
-
-TABLES = (
-    "experiments",
-    "sweeps",
-    "sessions",
-    "trajectories",
-    "samples",
-    "snapshots",
-    "evaluations",
-    "events",
-)
 
 
 def inspect(path: Path) -> dict[str, Any]:

@@ -81,11 +81,13 @@ class AheadRig(TwinRig):
 
 
 class _Mute:
+    """A publisher that publishes nothing."""
+
     def put(self, *_: Any) -> None:
-        pass
+        """Drops the message."""
 
     def undeclare(self) -> None:
-        pass
+        """Nothing was declared."""
 
 
 class SilentRig(TwinRig):
