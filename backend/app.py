@@ -30,7 +30,7 @@ from backend.services.workers import WorkerPool
 from backend.state import LabState
 from backend.zenoh_auth import router_guard
 from backend.zenoh_peer import ZenohPeer
-from storage import Repository
+from storage import Repository, reserve
 from storage.backup import ServerLock
 
 log = logging.getLogger("erlab")
@@ -100,6 +100,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         settings.data_dir.mkdir(parents=True, exist_ok=True)
         lock = ServerLock(settings.db_path).__enter__()  # one lab per database: a second one stops here
         repo = Repository(settings.db_path)  # a bad file stops the start here, with its name
+        if not reserve.hold(settings.db_path):
+            log.warning("the database's disk has little room: no reserve kept to record a full disk")
         interrupted = repo.interrupt_running()
         if interrupted:
             log.warning(

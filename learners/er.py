@@ -40,6 +40,13 @@ from learners.replay import (
 PROGRESS_CHUNK = 1 << 20
 """Updates per kernel call in a stage; progress is reported between calls."""
 
+DRAW_CHUNK = PROGRESS_CHUNK
+"""Replay indices drawn at a time, so a stage's memory is bounded by this and not by N·l·T (10⁵ × 10⁵
+drawn at once asked for 80 GB). A stage of at most this many draws takes them in one call: the very
+stream of earlier versions (every paper-sized stage). Longer stages draw chunk by chunk, still seeded and
+resumed exactly, but not the stream of one call (numpy's bounded integers restart their 32-bit buffer per
+call)."""
+
 
 class ERLearner:
     online = False
@@ -106,33 +113,36 @@ class ERLearner:
         backward, newest first, round after round (no draw: the order is fixed)."""
         backward = self.cfg.order == "backward"
         if self.replay_trajectories:
-            count = self._trajectory_count(memory)
-            if backward:
-                newest_first = np.arange(memory.n_traj - 1, -1, -1, dtype=np.int64)
-                order = newest_first[np.arange(count) % memory.n_traj]
-            else:
-                order = rng.integers(0, memory.n_traj, count)
-            per_item = data.traj_len[order]
-            chunk = max(1, PROGRESS_CHUNK // max(1, int(per_item.mean())))
+            count, high = self._trajectory_count(memory), memory.n_traj
+            newest_first = np.arange(memory.n_traj - 1, -1, -1, dtype=np.int64)
+            per_call = max(1, PROGRESS_CHUNK // max(1, memory.size // max(1, memory.n_traj)))
 
-            def run(part: np.ndarray) -> float:
-                return kernel.replay_trajectories(th, part, data, backward=backward)
+            def draw(begin: int, n: int) -> np.ndarray:
+                if backward:
+                    return newest_first[np.arange(begin, begin + n) % high]
+                return rng.integers(0, high, n)
+
+            def run(part: np.ndarray) -> tuple[float, int]:
+                done = int(data.traj_len[part].sum())
+                return kernel.replay_trajectories(th, part, data, backward=backward) * done, done
 
         else:
-            order = rng.integers(0, memory.size, self.stage_size(memory))
-            per_item = np.ones(order.shape[0], np.int64)
-            chunk = PROGRESS_CHUNK
+            count, per_call = self.stage_size(memory), PROGRESS_CHUNK
 
-            def run(part: np.ndarray) -> float:
-                return kernel.replay_samples(th, part, data)
+            def draw(begin: int, n: int) -> np.ndarray:
+                return rng.integers(0, memory.size, n)
 
-        # One kernel call per chunk: the same updates in the same order, with progress between chunks.
+            def run(part: np.ndarray) -> tuple[float, int]:
+                return kernel.replay_samples(th, part, data) * part.shape[0], part.shape[0]
+
+        # One kernel call per chunk: the same updates in the same order, with progress between calls.
         total_td, updates = 0.0, 0
-        for begin in range(0, order.shape[0], chunk):
-            done = int(per_item[begin : begin + chunk].sum())
-            total_td += run(order[begin : begin + chunk]) * done
-            updates += done
-            self._report(begin + chunk, order.shape[0], chunk)
+        for drawn in range(0, count, DRAW_CHUNK):
+            order = draw(drawn, min(DRAW_CHUNK, count - drawn))
+            for begin in range(0, order.shape[0], per_call):
+                td, done = run(order[begin : begin + per_call])
+                total_td, updates = total_td + td, updates + done
+                self._report(drawn + begin + per_call, count, per_call)
         return {"updates": updates, "mean_abs_td": total_td / max(updates, 1)}
 
     def _prioritized_stage(
@@ -147,14 +157,13 @@ class ERLearner:
         a stage depends on (θ, D, the Generator) alone, as the others do, and a resume stays exact."""
         rule = PriorityRule(self.cfg.priority_exponent, self.cfg.priority_correction, self.cfg.priority_sweep)
         trees = PriorityTrees.of(kernel.priorities(th, data, rule.exponent))
-        draws = rng.random(self.stage_size(memory))
+        count = self.stage_size(memory)
         total_td = 0.0
-        for begin in range(0, draws.shape[0], PROGRESS_CHUNK):
-            part = draws[begin : begin + PROGRESS_CHUNK]
+        for begin in range(0, count, DRAW_CHUNK):  # uniform doubles: chunked, the very same stream
+            part = rng.random(min(DRAW_CHUNK, count - begin))
             total_td += kernel.replay_prioritized(th, part, trees, data, rule) * part.shape[0]
-            self._report(begin + PROGRESS_CHUNK, draws.shape[0], PROGRESS_CHUNK)
-        updates = int(draws.shape[0])
-        return {"updates": updates, "mean_abs_td": total_td / max(updates, 1)}
+            self._report(begin + DRAW_CHUNK, count, DRAW_CHUNK)
+        return {"updates": count, "mean_abs_td": total_td / max(count, 1)}
 
     def _report(self, done: int, total: int, chunk: int) -> None:
         if self.progress is not None and total > chunk:

@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 import plants
+from learners.er import DRAW_CHUNK
 
 FLOAT = 8
 
@@ -32,9 +33,9 @@ def estimate(plant: str, config: dict[str, Any]) -> Estimate:
     # the worker's sample memory and the replay stage's copy of it, with room to grow
     memory = 3 * samples * row
     n = config.get("N")
-    if n is not None:  # an ER stage's draws: N·|D| indices (or the fixed budget), made at once
+    if n is not None:  # an ER stage's draws: N·|D| indices (or the fixed budget), two chunks at most held
         stage = int(config["updates_per_stage"]) if config.get("budget") == "fixed" else int(n) * samples
-        memory += stage * FLOAT
+        memory += min(stage, 2 * DRAW_CHUNK) * FLOAT
     points = config.get("rbf_points")
     if points:
         memory += math.prod(points) * 64 * FLOAT  # θ and traces over up to 64 discrete actions

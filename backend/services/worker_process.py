@@ -18,7 +18,7 @@ from backend.rigs.remote import Halted, RigConflict, RigError, RigHold, RigOffli
 from backend.services.worker_link import Outbox, bind_to_server
 from learners.config import ConfigError
 from learners.events import Evaluated, Event, StageDone, TrajectoryCollected, TrialFaulted
-from storage import FencedError, Repository, StorageError
+from storage import DiskFullError, FencedError, Repository, StorageError
 
 
 def summarize(event: Event) -> dict[str, Any]:
@@ -64,6 +64,10 @@ EXIT_INFRASTRUCTURE = 75
 """The exit code of a worker whose run broke for a cause outside the session (its storage, the OS, memory):
 the pool resumes such a session once by itself."""
 EXIT_FENCED = 71
+"""The exit code of a worker whose run was fenced out (another run owns the session): it wrote nothing more."""
+EXIT_DISK_FULL = 74
+"""The exit code of a worker whose run met a full disk: the session fails (a resume would meet it again
+until space is freed), and the pool, which frees the disk's reserve, records it when the worker could not."""
 """The exit code of a worker whose run was fenced out (another run owns the session): it wrote nothing more."""
 FAILS = (ConfigError, RigError)
 """Errors a resume would repeat: the session fails. Anything else interrupts it, resumable."""
@@ -189,10 +193,12 @@ def worker_main(job: WorkerJob, pause: MpEvent, stop: MpEvent, channel: Any, lif
         exit_code = EXIT_FENCED  # another run owns the session now: this one writes nothing more
     except Exception as exc:  # a failing session must say why, not take the pool down
         reason = f"{type(exc).__name__}: {exc}"
-        status = "failed" if isinstance(exc, FAILS) else "interrupted"
+        status = "failed" if isinstance(exc, (*FAILS, DiskFullError)) else "interrupted"
         exit_code = EXIT_INFRASTRUCTURE if isinstance(exc, INFRASTRUCTURE) else 0
         code = _finish_quietly(finish, status, reason)
-        if code:
+        if isinstance(exc, DiskFullError) and code != EXIT_FENCED:
+            exit_code = EXIT_DISK_FULL  # the pool records it if this worker could not
+        elif code:
             # the database itself failed: the pool hears why, and marks the session when it can
             events.put(("status", session_id, {"status": status, "error": reason}))
             exit_code = code if code == EXIT_FENCED else EXIT_INFRASTRUCTURE

@@ -37,13 +37,14 @@ from backend.lifecycle import lifecycle
 from backend.services.hub import EventHub
 from backend.services.worker_link import EXIT_ORPHANED, default_death_signal, read_channel
 from backend.services.worker_process import (
+    EXIT_DISK_FULL,
     EXIT_FENCED,
     EXIT_INFRASTRUCTURE,
     RigLink,
     WorkerJob,
     worker_main,
 )
-from storage import NotFoundError, Repository, StorageError
+from storage import NotFoundError, Repository, StorageError, reserve
 
 Message = tuple[str, int, dict[str, Any]]
 log = logging.getLogger(__name__)
@@ -357,6 +358,7 @@ class WorkerPool:
             opened += [reader, writer]
             life_read, life_write = self._ctx.Pipe(duplex=False)
             opened += [life_read, life_write]
+            reserve.hold(Path(self.db_path))  # taken again once the disk has room
             epoch = self.repo.begin_run(session_id)
             job = WorkerJob(
                 db_path=str(self.db_path),
@@ -538,6 +540,9 @@ class WorkerPool:
             status = None
         except StorageError:
             status = "running"  # cannot tell: treat it as a run that died
+        if code == EXIT_DISK_FULL:
+            self._record_disk_full(session_id, status)
+            status = "failed"
         died = code not in (0, EXIT_FENCED) and status in ("running", "queued", "interrupted")
         if died and status != "interrupted":
             reason = (
@@ -581,6 +586,24 @@ class WorkerPool:
             with contextlib.suppress(StorageError, NotFoundError):
                 self.repo.set_status(session_id, "queued")
             self._publish("status", session_id, {"status": "queued"})
+
+    def _record_disk_full(self, session_id: int, status: str | None) -> None:
+        """A run met a full disk: its session fails with the reason, written with the room the disk's reserve
+        gives back (every write was rolled back at that point, the worker's last status too). Not resumed by
+        the lab: it would meet the same disk; the user resumes it once space is freed."""
+        reserve.give_back(Path(self.db_path))
+        reason = (
+            f"the disk is full: {self.db_path} could not grow (the last trajectory was not stored; what was "
+            "committed before is kept); free space on its disk, then resume the session"
+        )
+        lifecycle("session.failed", session=session_id, reason=reason)
+        if status == "failed":
+            return  # the worker said it itself
+        with contextlib.suppress(StorageError, NotFoundError):
+            self.repo.fence_out(session_id, reason)
+            self.repo.set_status(session_id, "failed", error=reason)
+            self.repo.log_event(session_id, "error", "storage", reason, {"cause": "disk_full"})
+        self._publish("status", session_id, {"status": "failed", "error": reason})
 
     def shutdown(self, timeout: float = 30.0) -> None:
         """Ask every worker to stop after its current step, wait, then end the stragglers."""

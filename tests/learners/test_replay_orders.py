@@ -3,6 +3,7 @@ compiled kernel (numba and C) against the plain numpy reference, and the session
 
 from __future__ import annotations
 
+import tracemalloc
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -10,13 +11,16 @@ import numpy as np
 import pytest
 
 import plants
-from learners import LearningSession, TrajectoryCollected, native, reference, resolve, simulated
-from learners.config import ConfigError
+from learners import LearningSession, TrajectoryCollected, er, native, reference, resolve, simulated
+from learners.config import ConfigError, ERConfig
+from learners.er import ERLearner
+from learners.memory import SampleMemory, Trajectory
 from learners.rbf import Approximator, RBFGrid
 from learners.replay import (
     NumbaReplay,
     PriorityRule,
     PriorityTrees,
+    ReplayData,
     ReplayKernel,
     from_layout,
     kernel_for,
@@ -197,3 +201,59 @@ def test_an_order_its_algorithm_cannot_replay_is_refused() -> None:
         resolve("er-q-samples", "pendulum", {"order": "sideways"})
     with pytest.raises(ConfigError, match="priority_correction"):
         resolve("er-q-samples", "pendulum", {"order": "prioritized", "priority_correction": 1.5})
+
+
+def memory_of(name: str, n: int) -> tuple[SampleMemory, Approximator]:
+    spec = plants.spec(name)
+    d = random_samples(name, n, seed=5)
+    memory = SampleMemory(spec.state_dim, spec.action_dim)
+    actions = np.asarray(spec.actions, float).reshape(spec.n_actions, -1)
+    memory.add(
+        Trajectory(
+            l=0, first_k=0, x=d["x"], u=actions[d["u"]], u_index=d["u"], x_next=d["xn"], r=d["r"],
+            u_next_index=d["un"], terminal=d["terminal"],
+        )
+    )  # fmt: skip
+    return memory, Approximator(RBFGrid.for_spec(spec), spec.n_actions)
+
+
+@pytest.mark.parametrize("order", ["uniform", "prioritized"])
+def test_a_long_stage_draws_in_bounded_chunks(order: str) -> None:
+    """Issue 26: 10⁵ × 10⁵ asked for its N·l·T indices at once. A stage of four chunks' updates now holds at
+    most two chunks of draws at a time (the next is drawn before the last is freed) (numpy's allocations are traced), and learns all of them."""
+    memory, approx = memory_of("pendulum", 500)
+    cfg = resolve("er-q-samples", "pendulum", {"N": 4 * er.DRAW_CHUNK // 500 + 1, "order": order})
+    assert isinstance(cfg, ERConfig)
+    learner = ERLearner(cfg, approx, 0.98, sarsa=False, trajectories=False)
+    small = resolve("er-q-samples", "pendulum", {"N": 1, "order": order})
+    assert isinstance(small, ERConfig)
+    ERLearner(small, approx, 0.98, sarsa=False, trajectories=False).end_trajectory(
+        memory, np.random.default_rng(0)
+    )
+    tracemalloc.start()
+    try:
+        stats = learner.end_trajectory(memory, np.random.default_rng(1))
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert stats["updates"] == cfg.N * 500 > 4 * er.DRAW_CHUNK
+    assert peak < 2.5 * er.DRAW_CHUNK * 8, (
+        f"{peak / 1e6:.1f} MB traced for a {stats['updates']:,}-update stage"
+    )
+    assert np.abs(learner.theta).max() > 0.0
+
+
+def test_a_stage_within_one_chunk_draws_the_stream_of_one_call() -> None:
+    """Runs stored before the chunking (every paper-sized stage) replay exactly as they did."""
+    memory, approx = memory_of("pendulum", 300)
+    cfg = resolve("er-q-samples", "pendulum", {"N": 7})
+    assert isinstance(cfg, ERConfig)
+    learner = ERLearner(cfg, approx, 0.98, sarsa=False, trajectories=False)
+    learner.end_trajectory(memory, np.random.default_rng(9))
+    grid = approx.grid
+    th = to_layout(approx.zeros(), grid.points)
+    data = ReplayData.of(memory, approx, alpha=cfg.alpha, gamma=0.98, sarsa=False)
+    kernel_for(grid.points, th.shape[0], circular=False).replay_samples(
+        th, np.random.default_rng(9).integers(0, 300, 2100), data
+    )
+    np.testing.assert_array_equal(learner.theta, from_layout(th, grid.points))
