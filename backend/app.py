@@ -21,6 +21,7 @@ from backend.api.security import SecurityHeaders, TokenMiddleware
 from backend.config import Settings, get_settings
 from backend.rigs.directory import RigDirectory
 from backend.rigs.realtime import RealtimeScheduling
+from backend.services.compute import ComputePool
 from backend.services.estop import PendingStop, StopKeeper
 from backend.services.hub import EventHub
 from backend.services.rig_control import RigSupervisor
@@ -173,6 +174,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             if rigs is None
             else StopKeeper(rigs, on_alarm=alarm_to(repo, pool), on_confirmed=confirmed_to(repo, pool))
         )
+        compute = ComputePool(processes=settings.compute_processes)
         app.state.lab = LabState(
             settings=settings,
             zenoh=peer,
@@ -184,6 +186,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             rigs=rigs,
             stops=stops,
             heavy=threading.BoundedSemaphore(settings.heavy_reads),
+            compute=compute,
         )
         supervisor = RigSupervisor(app.state.lab)
         try:
@@ -196,6 +199,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             if rigs is not None:
                 rigs.close()
             viewer.close()
+            await asyncio.to_thread(compute.close)
             peer.close()
             with contextlib.suppress(Exception):  # a full or damaged disk must not stop the shutdown
                 repo.checkpoint()  # erlab.db alone then holds everything (no commits left in -wal)

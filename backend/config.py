@@ -141,6 +141,13 @@ class Settings(BaseSettings):
         description="Heavy reads (policy maps, rollouts, sample pages, exports) answered at once; one more is "
         "503 with Retry-After, so health and control routes stay fast beside them.",
     )
+    compute_processes: int = Field(
+        default_factory=lambda: min(4, os.cpu_count() or 1),
+        ge=1,
+        le=64,
+        description="Processes that compute policy maps and rollouts, away from the API's interpreter (default: "
+        "the cores, at most 4).",
+    )
     frontend_dist: Path = Field(
         default=Path(__file__).resolve().parent.parent / "frontend" / "dist",
         description="Built dashboard served at '/'.",

@@ -9,6 +9,7 @@ from fastapi import Depends, HTTPException, Path, Query, Request
 
 from backend.api.errors import conflict, not_found
 from backend.config import Settings
+from backend.services.compute import ComputePool
 from backend.state import LabState
 from storage import ExperimentRecord, NotFoundError, Repository, SessionRecord, Snapshot, SweepRecord
 
@@ -16,6 +17,12 @@ from storage import ExperimentRecord, NotFoundError, Repository, SessionRecord, 
 def get_lab_state(request: Request) -> LabState:
     state: LabState = request.app.state.lab
     return state
+
+
+def get_compute(request: Request) -> ComputePool:
+    compute = request.app.state.lab.compute
+    assert isinstance(compute, ComputePool)
+    return compute
 
 
 def get_app_settings(request: Request) -> Settings:
@@ -49,6 +56,8 @@ def heavy_slot(request: Request) -> Iterator[None]:
 HeavySlot = Annotated[None, Depends(heavy_slot)]
 """Declared by the routes that compute or read much (policy maps, rollouts, sample pages, exports)."""
 RepoDep = Annotated[Repository, Depends(get_repo)]
+ComputeDep = Annotated[ComputePool, Depends(get_compute)]
+"""The processes heavy reads compute in."""
 SettingsDep = Annotated[Settings, Depends(get_app_settings)]
 
 

@@ -8,6 +8,7 @@ from typing import NoReturn
 from fastapi import FastAPI, HTTPException, Request
 from fastapi.responses import JSONResponse
 
+from backend.services.compute import ComputeLostError
 from storage import (
     DatabaseBusyError,
     DiskFullError,
@@ -74,6 +75,9 @@ def install_handlers(app: FastAPI) -> None:
         log.error("storage error on %s %s: %s", request.method, request.url.path, exc)
         return JSONResponse({"detail": f"storage error: {exc}"}, status_code=503)
 
+    async def compute_lost(request: Request, exc: Exception) -> JSONResponse:
+        return JSONResponse({"detail": str(exc)}, status_code=503, headers={"Retry-After": "1"})
+
     async def unexpected(request: Request, exc: Exception) -> JSONResponse:
         log.exception("unexpected error on %s %s", request.method, request.url.path)
         return JSONResponse(
@@ -81,4 +85,5 @@ def install_handlers(app: FastAPI) -> None:
         )
 
     app.add_exception_handler(StorageError, storage_error)
+    app.add_exception_handler(ComputeLostError, compute_lost)
     app.add_exception_handler(Exception, unexpected)

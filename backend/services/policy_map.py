@@ -5,9 +5,10 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+import orjson
 
 import plants
-from learners.qfunction import QFunction
+from learners.qfunction import QFunction, q_function
 
 
 def policy_map(
@@ -54,3 +55,21 @@ def policy_map(
         "action_index": idx.reshape(resolution, resolution).tolist(),
         "q_max": q_max.reshape(resolution, resolution).tolist(),
     }
+
+
+def policy_answer(
+    plant: str,
+    algorithm: str,
+    config: dict[str, Any],
+    theta: np.ndarray,
+    *,
+    header: dict[str, Any],
+    dims: tuple[int, int],
+    resolution: int,
+    fixed: list[float] | None,
+) -> bytes:
+    """The policy route's answer, encoded (run in a compute process: building and encoding up to 400 × 400 × 5
+    numbers held the API's interpreter for tens of milliseconds a map)."""
+    q = q_function(plants.spec(plant), algorithm, config)
+    out = policy_map(plant, theta, q=q, dims=dims, resolution=resolution, fixed=fixed)
+    return orjson.dumps({**header, **out})

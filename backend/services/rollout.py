@@ -4,11 +4,13 @@ and 11) and the reproduction reports."""
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
+import orjson
 
 import plants
-from learners.qfunction import QFunction
+from learners.qfunction import QFunction, q_function
 
 
 @dataclass(frozen=True)
@@ -50,4 +52,30 @@ def greedy_rollout(
         np.array(rewards),
         spec.ts,
         spec.gamma,
+    )
+
+
+def rollout_answer(
+    plant: str,
+    algorithm: str,
+    config: dict[str, Any],
+    theta: np.ndarray,
+    *,
+    header: dict[str, Any],
+    start: list[float],
+    seconds: float,
+) -> bytes:
+    """The rollout route's answer, encoded (run in a compute process: up to 120 s of plant steps in Python)."""
+    spec = plants.spec(plant)
+    out = greedy_rollout(plant, theta, start, seconds, q_function(spec, algorithm, config))
+    return orjson.dumps(
+        {
+            **header,
+            "t": [i * spec.ts for i in range(out.states.shape[0])],
+            "states": out.states,
+            "actions": out.actions,
+            "rewards": out.rewards,
+            "return": out.discounted_return,
+        },
+        option=orjson.OPT_SERIALIZE_NUMPY,
     )

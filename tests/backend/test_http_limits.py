@@ -5,6 +5,9 @@ opening connection after connection."""
 
 from __future__ import annotations
 
+import contextlib
+import os
+import signal
 import socket
 import stat
 import threading
@@ -181,7 +184,8 @@ def test_every_answer_carries_the_security_headers(server: LabServer) -> None:
 
 def test_heavy_reads_beyond_their_slots_are_503_and_health_stays_fast(tmp_path: Path) -> None:
     """Issue 26, point 2: forty concurrent policy maps put /api/health at p50 1.3 s; now at most
-    ERLAB_HEAVY_READS (2 here) run, the rest are 503 with Retry-After at once."""
+    ERLAB_HEAVY_READS (2 here) run, in processes of their own, the rest are 503 with Retry-After at once. A
+    compute process killed costs one 503; the lab killed leaves none behind."""
     srv = start_server(tmp_path / "heavy", extra_env={"ERLAB_HEAVY_READS": "2"}, rigs=())
     try:
         with srv.client() as client:
@@ -203,5 +207,29 @@ def test_heavy_reads_beyond_their_slots_are_503_and_health_stays_fast(tmp_path: 
                 t.join(120)
         assert codes.count(200) >= 2 and codes.count(503) >= 10 and set(codes) <= {200, 503}, codes
         assert sorted(health.times)[len(health.times) // 2] < 0.2, sorted(health.times)
+        # the maps were computed in processes of their own, bound to the lab's life
+        computing = spawned_children(srv.process.pid)
+        assert computing, "no compute process"
+        os.kill(computing[0], signal.SIGKILL)
+        with srv.client() as client:
+            answers = [client.get(f"/api/sessions/{sid}/policy").status_code for _ in range(3)]
+        assert answers[-1] == 200 and set(answers) <= {200, 503}, answers  # 503 for the one that met it
+        os.kill(srv.process.pid, signal.SIGKILL)
+        left = spawned_children(srv.process.pid) + computing[1:]
+        poll_until(
+            lambda: not any(Path(f"/proc/{pid}").exists() for pid in left), 10, "compute processes gone"
+        )
     finally:
         stop_server(srv)
+
+
+def spawned_children(pid: int) -> list[int]:
+    """The processes ``pid`` started with multiprocessing's spawn (before any session: its compute pool)."""
+    found = []
+    for stat_file in Path("/proc").glob("[0-9]*/stat"):
+        with contextlib.suppress(OSError):
+            fields = stat_file.read_text().rsplit(")", 1)[1].split()
+            cmdline = (stat_file.parent / "cmdline").read_bytes()
+            if int(fields[1]) == pid and b"spawn_main" in cmdline:
+                found.append(int(stat_file.parent.name))
+    return found

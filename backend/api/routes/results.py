@@ -6,12 +6,20 @@ from __future__ import annotations
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Query
+from fastapi.responses import Response
 
 import plants
-from backend.api.deps import NUMBERS, HeavySlot, OptionalIndex, RepoDep, SessionDep, snapshot_or_404
+from backend.api.deps import (
+    NUMBERS,
+    ComputeDep,
+    HeavySlot,
+    OptionalIndex,
+    RepoDep,
+    SessionDep,
+    snapshot_or_404,
+)
 from backend.api.errors import invalid_query
-from backend.services.rollout import greedy_rollout
-from learners.qfunction import q_function
+from backend.services.rollout import rollout_answer
 
 router = APIRouter(prefix="/sessions", tags=["sessions"])
 
@@ -36,12 +44,13 @@ def rollout(
     rec: SessionDep,
     repo: RepoDep,
     _slot: HeavySlot,
+    compute: ComputeDep,
     start: Annotated[
         str, Query(pattern=NUMBERS, max_length=400, description="the start state, comma-separated")
     ],
     seconds: Annotated[float, Query(gt=0, le=120)] = 3.0,
     l: OptionalIndex = None,
-) -> dict[str, Any]:
+) -> Response:
     """The greedy policy of the snapshot at l (default: the latest) from ``start`` (comma-separated state)
     on the simulated plant: t, states, actions, rewards and the discounted return."""
     snap = snapshot_or_404(repo, rec, l)
@@ -52,18 +61,14 @@ def rollout(
         invalid_query(f"start: {spec.state_dim} comma-separated numbers, got {start!r}")
     if len(state) != spec.state_dim or not all(abs(v) < float("inf") for v in state):
         invalid_query(f"start: {spec.state_dim} finite numbers for {rec.plant}, got {start!r}")
-    try:
-        out = greedy_rollout(
-            rec.plant, snap.theta, state, seconds, q_function(spec, rec.algorithm, rec.config)
-        )
-    except ValueError as exc:
-        invalid_query(f"start: {exc}")
-    return {
-        "l": snap.l,
-        "interaction_time": snap.interaction_time,
-        "t": [i * spec.ts for i in range(out.states.shape[0])],
-        "states": out.states.tolist(),
-        "actions": out.actions.tolist(),
-        "rewards": out.rewards.tolist(),
-        "return": out.discounted_return,
-    }
+    answer = compute.run(
+        rollout_answer,
+        rec.plant,
+        rec.algorithm,
+        rec.config,
+        snap.theta,
+        header={"l": snap.l, "interaction_time": snap.interaction_time},
+        start=state,
+        seconds=seconds,
+    )
+    return Response(answer, media_type="application/json")

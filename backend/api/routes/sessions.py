@@ -15,6 +15,7 @@ import plants
 from backend.api.deps import (
     MAX_INT,
     NUMBERS,
+    ComputeDep,
     HeavySlot,
     LabDep,
     Offset,
@@ -34,12 +35,11 @@ from backend.lifecycle import lifecycle
 from backend.rigs.protocol import valid_id
 from backend.services import rig_control
 from backend.services.budget import estimate, over_budget
-from backend.services.policy_map import policy_map
+from backend.services.policy_map import policy_answer
 from backend.services.session_status import FINAL, Action, refusal
 from backend.state import LabState
 from learners import resolve
 from learners.config import ConfigError
-from learners.qfunction import q_function
 from storage import SessionRecord
 from storage.export import csv_chunks, write_npz
 from storage.records import SessionStatus
@@ -263,6 +263,7 @@ def get_policy(
     rec: SessionDep,
     repo: RepoDep,
     _slot: HeavySlot,
+    compute: ComputeDep,
     l: OptionalIndex = None,
     resolution: Annotated[int, Query(ge=2, le=400)] = 50,
     dims: Annotated[
@@ -277,22 +278,20 @@ def get_policy(
         parts = [int(d) for d in dims.split(",")]
         if len(parts) != 2:
             raise ValueError(f"dims: two comma-separated state dimensions, got {dims!r}")
-        dim_pair = (parts[0], parts[1])
-        fixed_values = None if fixed is None else [float(v) for v in fixed.split(",")]
-        out = policy_map(
+        answer = compute.run(
+            policy_answer,
             rec.plant,
+            rec.algorithm,
+            rec.config,
             snap.theta,
-            q=q_function(plants.spec(rec.plant), rec.algorithm, rec.config),
-            dims=dim_pair,
+            header={"l": snap.l, "interaction_time": snap.interaction_time},
+            dims=(parts[0], parts[1]),
             resolution=resolution,
-            fixed=fixed_values,
+            fixed=None if fixed is None else [float(v) for v in fixed.split(",")],
         )
     except ValueError as exc:
         invalid_query(str(exc))
-    # encoded by orjson: the generic encoder walked up to 400 × 400 × 5 numbers in Python, holding the
-    # interpreter (and every other request) for most of a second
-    payload = {"l": snap.l, "interaction_time": snap.interaction_time, **out}
-    return Response(orjson.dumps(payload), media_type="application/json")
+    return Response(answer, media_type="application/json")
 
 
 @router.get("/{session_id}/trajectories/{l}")
