@@ -1,12 +1,15 @@
-"""What every part of the repository stands on: the one writer, per-thread read connections, and the
-helpers their SQL shares."""
+"""What every part of the repository stands on: the one writer, a bounded pool of read connections, and
+the helpers their SQL shares."""
 
 from __future__ import annotations
 
+import contextlib
 import json
+import queue
 import sqlite3
 import threading
 import time
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -57,37 +60,69 @@ def next_id(c: sqlite3.Connection, table: str) -> int:
     return int(row[0])
 
 
+READERS = 8
+"""Read connections a repository keeps at most: a burst of 400 requests on anyio's 40 threads held one per
+thread that had ever read, freed only by the garbage collector (database descriptors 89 -> 409)."""
+
+
+class _Readers:
+    """A bounded pool of read-only connections, each borrowed for one query (a reader may wait for one)."""
+
+    def __init__(self, path: Path, busy_timeout_ms: int, size: int) -> None:
+        self.path, self.busy_timeout_ms = path, busy_timeout_ms
+        self._idle: queue.LifoQueue[sqlite3.Connection] = queue.LifoQueue()
+        self._slots = threading.BoundedSemaphore(size)
+
+    @contextlib.contextmanager
+    def borrowed(self) -> Iterator[sqlite3.Connection]:
+        with self._slots:
+            try:
+                conn = self._idle.get_nowait()
+            except queue.Empty:
+                conn = open_reader(self.path, self.busy_timeout_ms)
+            try:
+                yield conn
+            except BaseException:
+                conn.close()  # not handed out again: whatever broke may have broken it
+                raise
+            self._idle.put(conn)
+
+    def close(self) -> None:
+        while True:
+            try:
+                self._idle.get_nowait().close()
+            except queue.Empty:
+                return
+
+
 class RepositoryBase:
-    """Writes go through the single ``Writer`` thread, one transaction each; reads use read-only
-    connections, one per calling thread, and see consistent WAL snapshots while the writer writes."""
+    """Writes go through the single ``Writer`` thread, one transaction each; reads borrow read-only
+    connections from a bounded pool, and see consistent WAL snapshots while the writer writes."""
 
     def __init__(self, path: Path | str, *, busy_timeout_ms: int = BUSY_TIMEOUT_MS) -> None:
         self.path = Path(path)
         self.busy_timeout_ms = busy_timeout_ms
         self._writer = Writer(self.path, busy_timeout_ms)
-        self._local = threading.local()
+        self._readers = _Readers(self.path, busy_timeout_ms, READERS)
 
     def close(self) -> None:
         self._writer.close()
-
-    def _reader(self) -> sqlite3.Connection:
-        conn = getattr(self._local, "conn", None)
-        if conn is None:
-            conn = open_reader(self.path, self.busy_timeout_ms)
-            self._local.conn = conn
-        return conn
+        self._readers.close()
 
     def _read(self, sql: str, args: tuple[Any, ...] = ()) -> list[tuple[Any, ...]]:
         try:
-            return self._reader().execute(sql, args).fetchall()
+            with self._readers.borrowed() as conn:
+                return conn.execute(sql, args).fetchall()
         except sqlite3.OperationalError as exc:
             if "disk I/O error" not in str(exc):
                 raise translate(exc, self.path, self.busy_timeout_ms) from exc
             # Another process's last connection checkpointed and removed the WAL index under this
-            # read-only connection (it cannot recreate it): open a fresh one and read again, once.
-            self._local.conn = None
+            # read-only connection (it cannot recreate it), and under the pool's idle ones too: drop them and
+            # read again, once, on a fresh one.
+            self._readers.close()
             try:
-                return self._reader().execute(sql, args).fetchall()
+                with self._readers.borrowed() as conn:
+                    return conn.execute(sql, args).fetchall()
             except sqlite3.Error as again:
                 raise translate(again, self.path, self.busy_timeout_ms) from again
         except sqlite3.Error as exc:

@@ -19,6 +19,7 @@ import httpx
 import pytest
 
 from backend.api.security import COOKIE, _cookies
+from storage._base import READERS
 from tests.conftest import LabServer, start_server, stop_server
 from tests.polling import poll_until
 
@@ -233,3 +234,37 @@ def spawned_children(pid: int) -> list[int]:
             if int(fields[1]) == pid and b"spawn_main" in cmdline:
                 found.append(int(stat_file.parent.name))
     return found
+
+
+def database_descriptors(pid: int) -> int:
+    count = 0
+    for fd in Path(f"/proc/{pid}/fd").iterdir():
+        with contextlib.suppress(OSError):
+            count += "erlab.db" in os.readlink(fd)
+    return count
+
+
+def test_a_burst_of_reads_leaves_a_bounded_number_of_database_descriptors(server: LabServer) -> None:
+    """Issue 26, point 4: 400-request bursts took the server's database descriptors from 89 to 409 (a read
+    connection per thread, freed by the garbage collector). Reads borrow from a bounded pool now."""
+    with server.client() as client:
+        sid = client.post("/api/sessions", json={"plant": "pendulum", "algorithm": "er-q-samples"}).json()[
+            "id"
+        ]
+
+    def reads() -> None:
+        with server.client() as c:
+            for _ in range(10):
+                assert c.get(f"/api/sessions/{sid}").status_code == 200
+                assert c.get("/api/sessions").status_code == 200
+
+    most = 0
+    for _ in range(2):  # two bursts: the second must not add to the first
+        threads = [threading.Thread(target=reads) for _ in range(40)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join(120)
+        most = max(most, database_descriptors(server.process.pid))
+    # the writer and at most READERS readers, each with the database, its -wal and -shm; the lock file
+    assert most <= 3 * (1 + READERS) + 2, most
