@@ -15,6 +15,7 @@ from fastapi.responses import HTMLResponse
 from fastapi.staticfiles import StaticFiles
 
 from backend import __version__
+from backend.api.docs import install_api_docs
 from backend.api.errors import install_handlers
 from backend.api.main import api_router
 from backend.api.security import SecurityHeaders, TokenMiddleware
@@ -206,8 +207,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             repo.close()
             lock.__exit__()
 
-    app = FastAPI(title="ER Lab", version=__version__, lifespan=lifespan)
+    app = FastAPI(title="ER Lab", version=__version__, lifespan=lifespan, docs_url=None, redoc_url=None)
     install_handlers(app)
+    install_api_docs(app)
     app.state.token = token
     app.add_middleware(TokenMiddleware, token=token, body_seconds=settings.http_body_timeout)
     app.add_middleware(SecurityHeaders)  # outermost: the token's refusals carry the headers too

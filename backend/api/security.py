@@ -226,8 +226,18 @@ DASHBOARD_CSP = (
     "form-action 'self'; frame-ancestors 'self'"
 )
 """The dashboard's page and the API's answers: only this server's own scripts, connections and frames."""
-FOREIGN_PAGES = ("/api/viewer/ui", "/docs", "/redoc")
-"""Pages made by others (viser's client, Swagger UI, ReDoc) keep their own needs: framing stays limited."""
+DOCS_CSP = (
+    "default-src 'self'; script-src 'self' 'unsafe-inline'; style-src 'self' 'unsafe-inline'; "
+    "img-src 'self' data:; worker-src 'self' blob:; connect-src 'self'; object-src 'none'; base-uri 'none'; "
+    "form-action 'self'; frame-ancestors 'self'"
+)
+"""Swagger UI and ReDoc (backend/api/docs.py): their pages start them by inline scripts; nothing may come
+from anywhere but the lab."""
+
+
+FOREIGN_PAGES = ("/api/viewer/ui",)
+"""Pages made by others (viser's client) keep their own needs: framing stays limited."""
+API_DOCS = ("/docs", "/redoc")
 
 
 class SecurityHeaders:
@@ -243,7 +253,10 @@ class SecurityHeaders:
             await self.app(scope, receive, send)
             return
         path: str = scope["path"]
-        csp = "frame-ancestors 'self'" if path.startswith(FOREIGN_PAGES) else DASHBOARD_CSP
+        if path.startswith(FOREIGN_PAGES):
+            csp = "frame-ancestors 'self'"
+        else:
+            csp = DOCS_CSP if path in API_DOCS else DASHBOARD_CSP
         extra = [
             (b"x-content-type-options", b"nosniff"),
             (b"x-frame-options", b"SAMEORIGIN"),

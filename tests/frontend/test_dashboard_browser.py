@@ -766,3 +766,18 @@ def test_the_run_table_sorts_searches_keeps_its_state_in_the_url_and_compares(
     expect(diff.locator("tr[data-field=T]")).to_have_count(0)  # the same in both: not listed
     expect(diff.locator("caption")).to_contain_text("What differs")
     shot(page, "compare")
+
+
+@pytest.mark.parametrize(("path", "rendered"), [("/docs", ".opblock"), ("/redoc", ".api-content")])
+def test_the_api_docs_render_from_the_lab_alone(
+    page: Page, server: LabServer, path: str, rendered: str
+) -> None:
+    """Issue 26, point 4: /docs and /redoc loaded swagger-ui-dist@5 and redoc@2 from a CDN, with no integrity
+    hash, and showed nothing offline. Every request of the pages goes to the lab now (and the page fixture
+    fails the test on any console error: a CSP violation is one)."""
+    requested: list[str] = []
+    page.on("request", lambda request: requested.append(request.url))
+    page.goto(f"{server.url}{path}")
+    expect(page.locator(rendered).first).to_be_visible(timeout=20_000)
+    assert requested and all(url.startswith((server.url, "data:", "blob:")) for url in requested), requested
+    assert any("/vendor/" in url for url in requested), requested
