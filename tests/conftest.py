@@ -45,6 +45,8 @@ class LabServer:
     log: Path
     token: str = TOKEN
     zenoh_port: int = 0
+    viewer_port: int = 0
+    """viser's own port (loopback; the lab relays to it)."""
 
     def login(self, user: str) -> Path:
         """The credentials file a rig (its id) or the lab ("lab") logs in to this server's router with."""
@@ -114,7 +116,14 @@ def start_server(
             raise RuntimeError(f"server exited with {process.returncode}:\n{log.read_text()}")
         try:
             if httpx.get(f"{url}/api/health", timeout=1).status_code == 200:
-                return LabServer(url=url, data_dir=data_dir, process=process, log=log, zenoh_port=zenoh_port)
+                return LabServer(
+                    url=url,
+                    data_dir=data_dir,
+                    process=process,
+                    log=log,
+                    zenoh_port=zenoh_port,
+                    viewer_port=int(env["ERLAB_VIEWER_PORT"]),
+                )
         except httpx.TransportError:
             pass
         time.sleep(0.1)

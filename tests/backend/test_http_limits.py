@@ -5,6 +5,7 @@ opening connection after connection."""
 
 from __future__ import annotations
 
+import asyncio
 import contextlib
 import os
 import signal
@@ -17,6 +18,9 @@ from pathlib import Path
 
 import httpx
 import pytest
+import websockets
+from websockets.asyncio.client import connect
+from websockets.typing import Subprotocol
 
 from backend.api.security import COOKIE, _cookies
 from storage._base import READERS
@@ -268,3 +272,22 @@ def test_a_burst_of_reads_leaves_a_bounded_number_of_database_descriptors(server
         most = max(most, database_descriptors(server.process.pid))
     # the writer and at most READERS readers, each with the database, its -wal and -shm; the lock file
     assert most <= 3 * (1 + READERS) + 2, most
+
+
+def test_visers_own_port_answers_only_the_lab_s_relay(server: LabServer) -> None:
+    """Issue 26, point 4: viser's loopback port served the scene (and took its commands) from any process of
+    the host. Now it refuses what does not carry the relay's secret; through the lab, the page loads."""
+    with server.client() as client:
+        assert client.get("/api/viewer").status_code == 200  # viser starts on first use
+        page = client.get("/api/viewer/ui/")
+        assert page.status_code == 200 and "<html" in page.text.lower()
+    direct = httpx.get(f"http://127.0.0.1:{server.viewer_port}/", timeout=10)
+    assert direct.status_code == 403, direct.status_code
+    with pytest.raises(websockets.InvalidStatus) as refused:
+        asyncio.run(open_socket(f"ws://127.0.0.1:{server.viewer_port}"))
+    assert refused.value.response.status_code == 403
+
+
+async def open_socket(url: str) -> None:
+    async with connect(url, subprotocols=[Subprotocol("viser-v1")]) as ws:
+        await ws.recv()

@@ -1,7 +1,8 @@
 """The 3D view behind the lab's token: viser listens on loopback only, and the browser reaches it through
 the lab — its page at ``/api/viewer/ui/`` (the token middleware guards it like every route) and its
 WebSocket at ``/api/viewer/ui`` (token and Origin checked here, then every frame relayed both ways).
-viser itself has no authentication; this way there is no unauthenticated way to it from outside the host."""
+viser itself has no authentication: its port refuses whatever does not carry the secret this relay adds
+(backend/services/viewer/_gate.py), so no other process of the host reaches it either."""
 
 from __future__ import annotations
 
@@ -19,6 +20,7 @@ from backend.api.deps import LabDep
 from backend.api.errors import not_found
 from backend.api.routes.stream import same_origin
 from backend.api.security import presented_token, token_ok
+from backend.services.viewer import SECRET_HEADER
 from backend.state import LabState
 
 router = APIRouter(tags=["viewer"])
@@ -37,7 +39,11 @@ async def viewer_page(path: str, lab: LabDep, request: Request) -> Response:
     port = await _upstream(lab)
     try:
         async with httpx.AsyncClient(timeout=30) as client:
-            r = await client.get(f"http://127.0.0.1:{port}/{path}", params=request.query_params)
+            r = await client.get(
+                f"http://127.0.0.1:{port}/{path}",
+                params=request.query_params,
+                headers={SECRET_HEADER: lab.viewer.secret},
+            )
     except httpx.HTTPError as exc:
         raise HTTPException(
             status_code=502, detail=f"the 3D view did not answer: {type(exc).__name__}"
@@ -58,7 +64,12 @@ async def viewer_socket(ws: WebSocket) -> None:
     port = await _upstream(lab)
     protocols = [p.strip() for p in ws.headers.get("sec-websocket-protocol", "").split(",") if p.strip()]
     try:
-        upstream = await connect(f"ws://127.0.0.1:{port}", subprotocols=protocols or None, max_size=None)  # type: ignore[arg-type]
+        upstream = await connect(
+            f"ws://127.0.0.1:{port}",
+            subprotocols=protocols or None,  # type: ignore[arg-type]
+            max_size=None,
+            additional_headers={SECRET_HEADER: lab.viewer.secret},
+        )
     except (OSError, websockets.WebSocketException):
         await ws.accept()
         await ws.close(code=1011, reason="the 3D view is not running")

@@ -5,16 +5,18 @@ connects; ``show(plant, states)`` replays a trajectory or a rollout at real spee
 
 from __future__ import annotations
 
+import secrets
 import threading
 from typing import Any
 
 import numpy as np
 
 import plants
+from backend.services.viewer._gate import SECRET_HEADER, only_with
 from backend.services.viewer._player import Player
 from backend.services.viewer._scenes import CAMERAS, SCENES, Pose
 
-__all__ = ["PlantViewer"]
+__all__ = ["SECRET_HEADER", "PlantViewer"]
 
 
 class PlantViewer:
@@ -27,12 +29,15 @@ class PlantViewer:
         self._player = Player()
         self._lock = threading.Lock()
         self._following: int | None = None
+        self.secret = secrets.token_urlsafe(32)
+        """What the lab's relay adds to every request it passes to viser (``SECRET_HEADER``)."""
 
     def _ensure(self) -> Any:
         if self._server is None:
             import viser  # heavy: only when someone asks for the 3D view
 
-            self._server = viser.ViserServer(host=self._host, port=self._port, label="ER Lab")
+            with only_with(self.secret):
+                self._server = viser.ViserServer(host=self._host, port=self._port, label="ER Lab")
             # the panel holds nothing the lab uses; open it covers a third of the embedded frame (issue 19,
             # point 9): start minimized, replayed to every browser that connects later
             self._server.gui.main_panel.minimize()
