@@ -141,6 +141,19 @@ class Settings(BaseSettings):
         description="Heavy reads (policy maps, rollouts, sample pages, exports) answered at once; one more is "
         "503 with Retry-After, so health and control routes stay fast beside them.",
     )
+    max_queued_sessions: int = Field(
+        default=10_000,
+        ge=1,
+        le=10**7,
+        description="Sessions the lab's queue holds at most: an experiment or sweep that would queue more is "
+        "refused with 422 at creation, a start or resume beyond it is 503 with Retry-After.",
+    )
+    max_sweep_sessions: int = Field(
+        default=2000,
+        ge=1,
+        le=10**6,
+        description="Sessions one sweep may create (points × runs); a larger one is refused with 422.",
+    )
     compute_processes: int = Field(
         default_factory=lambda: min(4, os.cpu_count() or 1),
         ge=1,

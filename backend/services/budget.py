@@ -64,3 +64,13 @@ def _size(n: int) -> str:
         if n >= scale:
             return f"{n / scale:.1f} {unit}"
     return f"{n / 1e3:.0f} kB"
+
+
+def queue_refusal(queued: int, adding: int, *, limit: int) -> str | None:
+    """Why ``adding`` more sessions may not join a queue of ``queued`` (at most ``limit``), or None."""
+    if queued + adding <= limit:
+        return None
+    return (
+        f"the lab's queue holds {queued:,} sessions; {adding:,} more would pass its limit of {limit:,} "
+        "(ERLAB_MAX_QUEUED_SESSIONS): wait for some to run, or create them without starting"
+    )

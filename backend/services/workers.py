@@ -190,6 +190,11 @@ class WorkerPool:
         with self._lock:
             return next((sid for sid, r in self._running.items() if r.source == source), None)
 
+    def queued(self) -> int:
+        """Sessions waiting for a worker slot."""
+        with self._lock:
+            return len(self._waiting)
+
     def waiting_for(self, source: str) -> list[int]:
         """Queued sessions that will run on this rig source."""
         with self._lock:

@@ -4,10 +4,12 @@ itself. Each against the real server, over raw JSON bytes."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import httpx
 import pytest
 
-from tests.conftest import LabServer
+from tests.conftest import LabServer, start_server, stop_server
 from tests.polling import poll_until
 
 SESSION = b'{"plant": "pendulum", "algorithm": "er-q-samples", "trajectories": 2, %s}'
@@ -80,6 +82,38 @@ def test_a_session_that_would_take_the_host_is_refused_at_creation_naming_the_li
         fine = client.post("/api/sessions", json={"plant": "pendulum", "algorithm": "er-q-samples"})
         assert fine.status_code == 201
         client.delete(f"/api/sessions/{fine.json()['id']}")
+
+
+def test_the_lab_s_queue_and_a_sweep_s_size_have_budgets_named_in_their_refusals(tmp_path: Path) -> None:
+    """Issue 26, point 2: one sweep could queue 2 000 sessions and nothing bounded the queue. Now an
+    experiment or sweep that would pass ERLAB_MAX_QUEUED_SESSIONS is 422 at creation (nothing stored), a
+    start beyond it 503 with Retry-After; a sweep's size has its own ERLAB_MAX_SWEEP_SESSIONS."""
+    env = {"ERLAB_WORKERS": "1", "ERLAB_MAX_QUEUED_SESSIONS": "3", "ERLAB_MAX_SWEEP_SESSIONS": "4"}
+    srv = start_server(tmp_path / "lab", extra_env=env, rigs=())
+    long = {"plant": "pendulum", "trajectories": 200, "algorithms": ["er-q-samples"], "name": "q"}
+    try:
+        with srv.client() as client:
+            held = client.post("/api/experiments", json={**long, "runs": 3}).json()  # 1 runs, 2 wait
+            assert len(held["sessions"]) == 3
+            poll_until(lambda: client.get(f"/api/sessions/{held['sessions'][0]['id']}").json()["status"]
+                       == "running", 60, "the first running")  # fmt: skip
+            before = len(client.get("/api/sessions").json()["items"])
+            over = client.post("/api/experiments", json={**long, "runs": 2})
+            assert over.status_code == 422, over.text
+            assert "ERLAB_MAX_QUEUED_SESSIONS" in over.json()["detail"][0]["msg"]
+            assert len(client.get("/api/sessions").json()["items"]) == before  # nothing stored
+            fills = client.post("/api/experiments", json={**long, "runs": 1}).json()  # the queue is full now
+            unstarted = client.post("/api/experiments", json={**long, "runs": 1, "start": False}).json()
+            start = client.post(f"/api/sessions/{unstarted['sessions'][0]['id']}/start")
+            assert start.status_code == 503 and start.headers["retry-after"], start.text
+            sweep = {"name": "s", "plant": "pendulum", "algorithm": "er-q-samples", "runs": 5,
+                     "space": {"alpha": [0.1, 0.2]}}  # fmt: skip
+            too_big = client.post("/api/sweeps", json=sweep)
+            assert too_big.status_code == 422 and "ERLAB_MAX_SWEEP_SESSIONS" in too_big.text, too_big.text
+            for s in held["sessions"] + fills["sessions"]:
+                client.post(f"/api/sessions/{s['id']}/stop")
+    finally:
+        stop_server(srv)
 
 
 def test_racing_lifecycle_calls_and_deletes_never_answer_500(lab_server: LabServer) -> None:

@@ -14,6 +14,7 @@ from backend.api.errors import invalid
 from backend.api.routes.sessions import resolve_config, source_of
 from backend.api.schemas import CSV, ExperimentCreate, ExperimentOut, ExperimentSummaryOut
 from backend.services.aggregate import aggregate
+from backend.services.budget import queue_refusal
 from backend.state import LabState
 from storage import ExperimentRecord
 
@@ -40,6 +41,12 @@ def start_experiment(lab: LabState, body: ExperimentCreate) -> int:
         for alg in body.algorithms
     }
     sources = _sources(lab, body)
+    if body.start:
+        refused = queue_refusal(
+            lab.pool.queued(), len(body.algorithms) * body.runs, limit=lab.settings.max_queued_sessions
+        )
+        if refused is not None:
+            invalid(("runs",), refused)
     repo = lab.repo
     eid = repo.create_experiment(
         name=body.name,

@@ -8,7 +8,7 @@ from typing import Annotated, Any, Literal
 
 import numpy as np
 import orjson
-from fastapi import APIRouter, Query
+from fastapi import APIRouter, HTTPException, Query
 from fastapi.responses import Response, StreamingResponse
 
 import plants
@@ -34,7 +34,7 @@ from backend.config import Settings
 from backend.lifecycle import lifecycle
 from backend.rigs.protocol import valid_id
 from backend.services import rig_control
-from backend.services.budget import estimate, over_budget
+from backend.services.budget import estimate, over_budget, queue_refusal
 from backend.services.policy_map import policy_answer
 from backend.services.session_status import FINAL, Action, refusal
 from backend.state import LabState
@@ -188,10 +188,18 @@ def get_session(session: SessionDep, lab: LabDep) -> SessionOut:
     return session_out(lab, session)
 
 
+def room_in_queue(lab: LabState) -> None:
+    """503 with Retry-After when the lab's queue is full."""
+    refused = queue_refusal(lab.pool.queued(), 1, limit=lab.settings.max_queued_sessions)
+    if refused is not None:
+        raise HTTPException(status_code=503, detail=refused, headers={"Retry-After": "30"})
+
+
 @router.post("/{session_id}/start", response_model=SessionOut)
 def start_session(session: SessionDep, lab: LabDep) -> SessionOut:
     allow("start", session)
     allow_on_rig(lab, session)
+    room_in_queue(lab)
     lab.pool.submit(session.id)
     lifecycle("session.started", session=session.id)
     return session_out(lab, lab.repo.get_session(session.id))
@@ -201,6 +209,7 @@ def start_session(session: SessionDep, lab: LabDep) -> SessionOut:
 def resume_session(session: SessionDep, lab: LabDep) -> SessionOut:
     allow("resume", session)
     allow_on_rig(lab, session)
+    room_in_queue(lab)
     lab.pool.submit(session.id)
     lifecycle("session.resumed", session=session.id, by="user")
     return session_out(lab, lab.repo.get_session(session.id))

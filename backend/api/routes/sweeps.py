@@ -14,6 +14,7 @@ from backend.api.routes.experiments import start_experiment
 from backend.api.routes.sessions import resolve_config
 from backend.api.schemas import ExperimentCreate, SweepCreate, SweepOut, SweepPointOut, SweepScoreOut
 from backend.services import sweeps
+from backend.services.budget import queue_refusal
 from backend.services.reference import reference
 from backend.state import LabState
 from storage import SweepRecord
@@ -37,8 +38,16 @@ def create_sweep(body: SweepCreate, lab: LabDep, settings: SettingsDep) -> Sweep
         invalid(("params",), f"params: {sorted(shared)} are swept; leave them out of params")
     if body.metric == "time_to_5" and reference(body.plant, settings.data_dir)["mean_return"] is None:
         invalid(("metric",), f"metric time_to_5: the {body.plant} has no near-optimal reference")
-    if len(settings_of_points) * body.runs > 2000:
-        invalid(("runs",), f"{len(settings_of_points)} points × {body.runs} runs: at most 2000 sessions")
+    sessions, most = len(settings_of_points) * body.runs, settings.max_sweep_sessions
+    if sessions > most:
+        invalid(
+            ("runs",),
+            f"{len(settings_of_points)} points × {body.runs} runs: at most {most} sessions a sweep "
+            "(ERLAB_MAX_SWEEP_SESSIONS)",
+        )
+    refused = queue_refusal(lab.pool.queued(), sessions, limit=settings.max_queued_sessions)
+    if refused is not None:
+        invalid(("runs",), refused)
     for point in settings_of_points:  # 422 naming the field, before anything is stored
         resolve_config(body.plant, body.algorithm, {**body.params, **point}, body.trajectories, lab.settings)
     points = []
