@@ -242,20 +242,6 @@ class WorkerPool:
             running.stop_at = running.stop_at or time.monotonic()
         return True
 
-    def wait_ended(self, session_id: int, timeout: float) -> bool:
-        """Wait until a session's worker has ended and been reaped (a stopped one finishes its step first);
-        True when no worker is left for it."""
-        deadline = time.monotonic() + timeout
-        with self._lock:
-            running = self._running.get(session_id)
-        if running is not None:
-            running.process.join(timeout)
-        while self.is_active(session_id):
-            if time.monotonic() > deadline:
-                return False
-            time.sleep(0.01)
-        return True
-
     def is_active(self, session_id: int) -> bool:
         with self._lock:
             return session_id in self._running or session_id in self._waiting

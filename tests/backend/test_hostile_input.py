@@ -4,13 +4,14 @@ itself. Each against the real server, over raw JSON bytes."""
 
 from __future__ import annotations
 
+import threading
 from pathlib import Path
 
 import httpx
 import pytest
 
 from tests.conftest import LabServer, start_server, stop_server
-from tests.polling import poll_until
+from tests.polling import poll_until, wait_trajectories
 
 SESSION = b'{"plant": "pendulum", "algorithm": "er-q-samples", "trajectories": 2, %s}'
 NUMERIC = [
@@ -114,6 +115,43 @@ def test_the_lab_s_queue_and_a_sweep_s_size_have_budgets_named_in_their_refusals
                 client.post(f"/api/sessions/{s['id']}/stop")
     finally:
         stop_server(srv)
+
+
+def test_deletes_waiting_for_a_stopped_worker_hold_no_thread(lab_server: LabServer) -> None:
+    """Issue 26, point 2: a DELETE after a stop held a request thread while the worker ran on (30 s, then
+    409). A worker deep in a long stage (fitted Q-iteration, minutes of work) is ended by the lab within
+    seconds of its stop; sixty DELETEs waiting for it meanwhile leave the thread pool free: a route that
+    needs a thread answers while they all still wait, and one of them deletes the session."""
+    with lab_server.client() as client:
+        params = {"fqi_iterations": 1000, "trees": 500, "min_samples_leaf": 1, "eval_every": 100}
+        body = {"plant": "pendulum", "algorithm": "fqi-trees", "trajectories": 2, "params": params}
+        sid = client.post("/api/sessions", json=body).json()["id"]
+        other = client.post("/api/sessions", json={"plant": "pendulum", "algorithm": "er-q-samples"}).json()
+        client.post(f"/api/sessions/{sid}/start")
+        wait_trajectories(client, sid, 1, timeout=60)
+        assert client.post(f"/api/sessions/{sid}/stop").json()["status"] == "stopped"
+        codes: list[int] = []
+        sent = threading.Semaphore(0)
+
+        def delete() -> None:
+            with lab_server.client(event_hooks={"request": [lambda _: sent.release()]}) as c:
+                codes.append(c.delete(f"/api/sessions/{sid}").status_code)
+
+        deletes = [threading.Thread(target=delete) for _ in range(60)]  # more than anyio's 40 threads
+        for t in deletes:
+            t.start()
+        for _ in deletes:
+            assert sent.acquire(timeout=30)
+        assert client.get(f"/api/sessions/{other['id']}").status_code == 200  # a sync route: a thread
+        waiting = sum(t.is_alive() for t in deletes)
+        for t in deletes:
+            t.join(60)
+        assert waiting == len(deletes), (
+            f"the route waited for a thread a DELETE held ({waiting} still waited)"
+        )
+        assert codes.count(204) >= 1 and set(codes) <= {204, 404}, codes
+        assert client.get(f"/api/sessions/{sid}").status_code == 404
+        client.delete(f"/api/sessions/{other['id']}")
 
 
 def test_racing_lifecycle_calls_and_deletes_never_answer_500(lab_server: LabServer) -> None:

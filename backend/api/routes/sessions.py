@@ -2,14 +2,17 @@
 
 from __future__ import annotations
 
+import asyncio
 import dataclasses
 import io
+import time
 from typing import Annotated, Any, Literal
 
 import numpy as np
 import orjson
 from fastapi import APIRouter, HTTPException, Query
 from fastapi.responses import Response, StreamingResponse
+from starlette.concurrency import run_in_threadpool
 
 import plants
 from backend.api.deps import (
@@ -37,6 +40,7 @@ from backend.services import rig_control
 from backend.services.budget import estimate, over_budget, queue_refusal
 from backend.services.policy_map import policy_answer
 from backend.services.session_status import FINAL, Action, refusal
+from backend.services.workers import KILL_AFTER, STOP_GRACE
 from backend.state import LabState
 from learners import resolve
 from learners.config import ConfigError
@@ -237,12 +241,21 @@ def stop_session(session: SessionDep, lab: LabDep) -> SessionOut:
 
 
 @router.delete("/{session_id}", status_code=204)
-def delete_session(session: SessionDep, lab: LabDep) -> None:
+async def delete_session(session: SessionDep, lab: LabDep) -> None:
     allow("delete", session)
-    # stopped, but its worker may still be finishing a step (a learning stage): let it end first
-    if lab.pool.is_active(session.id) and not lab.pool.wait_ended(session.id, timeout=30):
-        conflict(f"session {session.id} is {session.status} but its worker has not ended yet; try again")
-    lab.repo.delete_session(session.id)
+    # Stopped, but its worker may still be finishing a step (a learning stage): it ends within the pool's
+    # stop grace and kill delay, whatever it does. Waited for without holding a thread (a DELETE held one
+    # for 30 s); the rows then go in the writer's own time.
+    deadline = time.monotonic() + STOP_GRACE + KILL_AFTER + 2.0
+    while lab.pool.is_active(session.id):
+        if time.monotonic() > deadline:
+            raise HTTPException(
+                status_code=409,
+                detail=f"session {session.id} is {session.status} but its worker has not ended yet; try again",
+                headers={"Retry-After": "2"},
+            )
+        await asyncio.sleep(0.02)
+    await run_in_threadpool(lab.repo.delete_session, session.id)
 
 
 @router.get("/{session_id}/events", response_model=list[SessionEventOut])
