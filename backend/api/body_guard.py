@@ -1,11 +1,13 @@
 """What a JSON body may hold before any route sees it: JSON as RFC 8259 defines it (no NaN or Infinity,
-which Python's parser accepts), strings that are Unicode (no lone surrogate, which SQLite cannot store and a
-response cannot echo), integers within 64 bits (SQLite's, and every id's). A body outside these is refused
-with a 422 that names the problem and never repeats the input."""
+which Python's parser accepts, and no number it reads as infinity, such as 1e400), strings that are Unicode
+(no lone surrogate, which SQLite cannot store and a response cannot echo), integers within 64 bits
+(SQLite's, and every id's). A body outside these is refused with a 422 that names the problem and never
+repeats the input."""
 
 from __future__ import annotations
 
 import json
+import math
 from typing import Any
 
 INT64 = 2**63 - 1
@@ -33,6 +35,9 @@ def _walk(value: Any, loc: tuple[str, ...], where: str) -> None:
             ) from None
     elif isinstance(value, bool):
         return
+    elif isinstance(value, float):
+        if not math.isfinite(value):  # 1e400: a JSON number, read as infinity
+            raise _BodyError(f"{where or 'the body'}: a number beyond a 64-bit float's range", loc)
     elif isinstance(value, int):
         if not -INT64 - 1 <= value <= INT64:
             raise _BodyError(f"{where or 'the body'}: an integer beyond 64 bits", loc)

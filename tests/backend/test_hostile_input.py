@@ -4,6 +4,7 @@ itself. Each against the real server, over raw JSON bytes."""
 
 from __future__ import annotations
 
+import json
 import threading
 from pathlib import Path
 
@@ -36,6 +37,68 @@ def test_non_json_numbers_and_64_bit_edges_are_422(lab_server: LabServer, field:
         message = r.json()["detail"][0]["msg"]
         assert "JSON number" in message or "64 bits" in message, message
         assert client.get("/api/health").status_code == 200
+
+
+EDGES = ["NaN", "Infinity", "-Infinity", "9223372036854775808", "-9223372036854775809", "1e400"]
+"""Literals Python's JSON reader takes and no JSON number is, and the first integers past 64 bits."""
+MINIMAL = {
+    "/api/sessions": {"plant": "pendulum", "algorithm": "er-q-samples", "trajectories": 1},
+    "/api/experiments": {"name": "x", "plant": "pendulum", "algorithms": ["er-q-samples"], "runs": 1,
+                         "start": False},
+    "/api/sweeps": {"name": "x", "plant": "pendulum", "algorithm": "er-q-samples", "space": {"alpha": [0.1]}},
+    "/api/sessions/{session_id}/view": {"what": "rollout"},
+}  # fmt: skip
+
+
+def numeric_fields(client: httpx.Client) -> list[tuple[str, list[str]]]:
+    """(route, path to the field) for every number of every JSON body in the live OpenAPI, and every numeric
+    hyperparameter an algorithm takes in ``params``."""
+    spec = client.get("/openapi.json").json()
+    schemas = spec["components"]["schemas"]
+
+    def resolved(schema: dict[str, object]) -> dict[str, object]:
+        while "$ref" in schema:
+            schema = schemas[str(schema["$ref"]).rsplit("/", 1)[1]]
+        return schema
+
+    found = []
+    for route, operations in spec["paths"].items():
+        body = operations.get("post", {}).get("requestBody")
+        if body is None:
+            continue
+        schema = resolved(body["content"]["application/json"]["schema"])
+        for name, prop in schema.get("properties", {}).items():
+            kinds = [resolved(prop), *(resolved(p) for p in resolved(prop).get("anyOf", []))]
+            if any(k.get("type") in ("integer", "number") for k in kinds):
+                found.append((route, [name]))
+    assert {route for route, _ in found} == set(MINIMAL), found  # a new body joins MINIMAL
+    for algorithm in client.get("/api/algorithms").json():
+        for hp in algorithm["hyperparameters"]["pendulum"]:
+            if hp["type"] in ("int", "float"):
+                found.append(("/api/sessions", ["params", hp["name"]]))
+    return found
+
+
+def test_every_number_of_every_body_refuses_non_json_numbers_and_64_bit_edges(lab_server: LabServer) -> None:
+    """Issue 26, point 3, over every field (not a sample of them): each numeric field of each JSON body, and
+    each numeric hyperparameter, with each of EDGES: a 4xx whose answer is JSON, never a 500."""
+    with lab_server.client() as client:
+        sid = client.post("/api/sessions", json=MINIMAL["/api/sessions"]).json()["id"]
+        fields = numeric_fields(client)
+        assert len(fields) > 30, fields
+        for route, where in fields:
+            body = json.loads(json.dumps(MINIMAL[route]))
+            target = body
+            for key in where[:-1]:
+                target = target.setdefault(key, {})
+            target[where[-1]] = "@EDGE@"
+            text = json.dumps(body)
+            for edge in EDGES:
+                r = post(client, route.format(session_id=sid), text.replace('"@EDGE@"', edge).encode())
+                assert 400 <= r.status_code < 500, (route, where, edge, r.status_code, r.text)
+                assert r.json()["detail"], r.text  # an answer JSON can carry, saying why
+        assert client.get("/api/health").status_code == 200
+        client.delete(f"/api/sessions/{sid}")
 
 
 def test_a_lone_surrogate_is_refused_and_not_echoed(lab_server: LabServer) -> None:
