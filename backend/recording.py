@@ -33,6 +33,7 @@ def to_block(traj: Trajectory) -> SampleBlock:
         u_next_index=traj.u_next_index,
         terminal=traj.terminal if traj.terminal is not None else np.zeros(traj.length, np.bool_),
         applied_differs=traj.applied_differs,
+        broken=traj.broken,
         fault=traj.fault,
     )
 
@@ -49,6 +50,7 @@ def to_trajectory(block: SampleBlock) -> Trajectory:
         u_next_index=block.u_next_index,
         terminal=block.terminal,
         applied_differs=block.applied_differs,
+        broken=block.broken,
         fault=block.fault,
     )
 

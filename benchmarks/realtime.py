@@ -27,11 +27,13 @@ from backend.rigs.emulated import serve_command
 from tests.conftest import REPO, start_server, stop_server
 
 
-def bare_loop(port: int, seconds: float) -> dict[str, float]:
+def bare_loop(port: int, seconds: float, data_dir: Path) -> dict[str, float]:
     from backend.rigs.remote import RemotePlant
+    from backend.zenoh_auth import lab_credential
     from backend.zenoh_peer import ZenohPeer
 
-    peer = ZenohPeer(connect=[f"tcp/127.0.0.1:{port}"])
+    lab = lab_credential(data_dir)  # the lab's own login: only it may command a rig
+    peer = ZenohPeer(connect=[f"tcp/127.0.0.1:{port}"], mode="client", user=lab.user, password=lab.password)
     peer.open()
     assert peer.session is not None
     plant = RemotePlant(peer.session, "bench", teleport=True)
@@ -72,9 +74,12 @@ def main() -> None:
         text=True,
     )
     with tempfile.TemporaryDirectory() as tmp:
-        srv = start_server(Path(tmp))
+        srv = start_server(Path(tmp), rigs=("bench",))
         rig = subprocess.Popen(
-            serve_command("pendulum", "bench", f"tcp/127.0.0.1:{srv.zenoh_port}"),
+            [
+                *serve_command("pendulum", "bench", f"tcp/127.0.0.1:{srv.zenoh_port}"),
+                *("--credentials", str(srv.login("bench"))),
+            ],
             cwd=REPO,
             stdout=subprocess.DEVNULL,
             stderr=subprocess.DEVNULL,
@@ -85,7 +90,7 @@ def main() -> None:
             while not any(p.get("rig") == "bench" for p in client.get("/api/plants").json()):
                 assert time.monotonic() < deadline, "rig did not come online"
                 time.sleep(0.2)
-            base = bare_loop(srv.zenoh_port, min(10.0, args.seconds))
+            base = bare_loop(srv.zenoh_port, min(10.0, args.seconds), srv.data_dir)
             body = {
                 "plant": "pendulum",
                 "algorithm": "er-q-samples",

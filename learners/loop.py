@@ -169,6 +169,7 @@ class LearningSession:
         fault: str | None = None
         verified = False
         differs = np.zeros(T, np.bool_)
+        broken = np.zeros(T, np.bool_)
         n = 0
         for tau in range(T):
             x_next, r, term, info = self.plant.step(self.actions[a])
@@ -191,6 +192,7 @@ class LearningSession:
             else:
                 U[tau] = self.actions[a]
             X[tau], R[tau], Xn[tau], ui[tau], terminal[tau] = x, r, x_next, a, term
+            broken[tau] = bool(info.get("broken"))  # a rig's word that this was not one sampling period
             if tau > 0:
                 uni[tau - 1] = a  # the action taken at x_k, as applied
             # The action at x′ is drawn now: SARSA's u′, and the next sample's u.
@@ -224,6 +226,7 @@ class LearningSession:
             timing=timing,
             fault=fault,
             applied_differs=differs[:n] if verified else None,
+            broken=broken[:n] if broken[:n].any() else None,
         )
         return traj
 

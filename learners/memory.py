@@ -46,6 +46,9 @@ class Trajectory:
     applied_differs: NDArray[np.bool_] | None = None
     """Per sample, whether the plant applied another action than the one sent; None where the plant does
     not report what it applied (simulators, protocol-1 rigs)."""
+    broken: NDArray[np.bool_] | None = None
+    """Per sample, whether the transition was not one sampling period (a rig's state missed, its period
+    off): stored, but kept out of the replay set. None: every one was."""
 
     @property
     def length(self) -> int:
@@ -101,19 +104,22 @@ class SampleMemory:
             self.traj_len = _grow(self.traj_len, 2 * self.traj_len.shape[0])
 
     def add(self, traj: Trajectory) -> None:
-        n = traj.length
+        """The trajectory's samples join the replay set, but for its broken transitions (a sample that is not
+        one sampling period is no example of x_{k+1} = f(x_k, u_k))."""
+        keep = np.arange(traj.length) if traj.broken is None else np.flatnonzero(~traj.broken)
+        n = int(keep.shape[0])
         self._ensure(n)
         s = slice(self.size, self.size + n)
-        self.k[s] = traj.first_k + np.arange(n)
+        self.k[s] = traj.first_k + keep
         self.l[s] = traj.l
-        self.tau[s] = np.arange(n)
-        self.x[s] = traj.x
-        self.u[s] = traj.u
-        self.u_index[s] = traj.u_index
-        self.x_next[s] = traj.x_next
-        self.r[s] = traj.r
-        self.u_next_index[s] = traj.u_next_index
-        self.terminal[s] = False if traj.terminal is None else traj.terminal
+        self.tau[s] = keep
+        self.x[s] = traj.x[keep]
+        self.u[s] = traj.u[keep]
+        self.u_index[s] = traj.u_index[keep]
+        self.x_next[s] = traj.x_next[keep]
+        self.r[s] = traj.r[keep]
+        self.u_next_index[s] = traj.u_next_index[keep]
+        self.terminal[s] = False if traj.terminal is None else traj.terminal[keep]
         self.traj_start[self.n_traj] = self.size
         self.traj_len[self.n_traj] = n
         self.n_traj += 1

@@ -65,7 +65,7 @@ class LearningStore(RepositoryBase):
                     actions,
                 ),
             )
-            c.execute("INSERT INTO samples VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)", row)
+            c.execute("INSERT INTO samples VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)", row)
 
         self._writer.run(job)
 
@@ -169,7 +169,7 @@ class LearningStore(RepositoryBase):
         """The sample blocks of trajectories from_l ≤ l ≤ to_l, in order."""
         rows = self._read(
             "SELECT s.l, s.first_k, s.count, s.state_dim, s.action_dim, s.x, s.u, s.x_next, s.r, s.u_index, "
-            "s.u_next_index, s.terminal, s.applied_differs, t.fault FROM samples s JOIN trajectories t "
+            "s.u_next_index, s.terminal, s.applied_differs, s.broken, t.fault FROM samples s JOIN trajectories t "
             "ON t.session_id = s.session_id AND t.l = s.l WHERE s.session_id = ? AND s.l >= ? AND s.l <= ? ORDER BY s.l",
             (session_id, from_l, to_l if to_l is not None else 2**62),
         )

@@ -21,6 +21,7 @@ SAMPLE_FIELDS = (
     "u_next_index",
     "terminal",
     "applied_differs",
+    "broken",
 )
 
 
@@ -49,13 +50,14 @@ def sample_row(session_id: int, block: SampleBlock) -> tuple[Any, ...]:
         blob(block.u_next_index, "int32"),
         blob(block.terminal, "uint8"),
         None if block.applied_differs is None else blob(block.applied_differs, "uint8"),
+        None if block.broken is None or not block.broken.any() else blob(block.broken, "uint8"),
     )
 
 
 def block_from_row(row: tuple[Any, ...]) -> SampleBlock:
     """A row of (l, first_k, count, state_dim, action_dim, x, u, x_next, r, u_index, u_next_index, terminal,
-    applied_differs, fault)."""
-    l, k0, n, sd, ad, x, u, xn, r, ui, uni, term, differs, fault = row
+    applied_differs, broken, fault)."""
+    l, k0, n, sd, ad, x, u, xn, r, ui, uni, term, differs, broken, fault = row
     return SampleBlock(
         l=int(l),
         first_k=int(k0),
@@ -67,6 +69,7 @@ def block_from_row(row: tuple[Any, ...]) -> SampleBlock:
         u_next_index=array(uni, "int32", (n,)).astype(np.int64),
         terminal=array(term, "uint8", (n,)).astype(np.bool_),
         applied_differs=None if differs is None else array(differs, "uint8", (n,)).astype(np.bool_),
+        broken=None if broken is None else array(broken, "uint8", (n,)).astype(np.bool_),
         fault=fault,
     )
 
@@ -95,5 +98,9 @@ def concatenate(blocks: list[SampleBlock]) -> dict[str, np.ndarray]:
                 else b.applied_differs.astype(np.int8)
                 for b in blocks
             ]
+        ),
+        # 1 where the transition was not one sampling period (kept out of replay)
+        "broken": np.concatenate(
+            [np.zeros(b.count, np.int8) if b.broken is None else b.broken.astype(np.int8) for b in blocks]
         ),
     }

@@ -32,6 +32,8 @@ class SampleBlock:
     """Per sample: the rig applied another action than the lab sent (None: not reported)."""
     fault: str | None = None
     """Why the trajectory is kept out of replay (its rig went safe mid-trial), or None."""
+    broken: NDArray[np.bool_] | None = None
+    """Per sample: the transition was not one sampling period (kept out of replay); None: none was."""
 
     @property
     def count(self) -> int:
@@ -45,7 +47,7 @@ class SampleBlock:
             )
         if self.u.ndim != 2 or self.u.shape[0] != n:
             raise ValueError(f"trajectory {self.l}: u must be ({n}, action_dim), got {self.u.shape}")
-        for name in ("u_index", "u_next_index", "terminal", "applied_differs"):
+        for name in ("u_index", "u_next_index", "terminal", "applied_differs", "broken"):
             value = getattr(self, name)
             if value is not None and value.shape != (n,):
                 raise ValueError(f"trajectory {self.l}: {name} must have {n} entries")

@@ -14,6 +14,7 @@ C-order BLOB:
 | u_next_index  | int32              | (count,)          | index of the action drawn at x_{k+1}       |
 | terminal      | uint8              | (count,)          | 1 where x_{k+1} ended the trial            |
 | applied_differs | uint8 or NULL    | (count,)          | 1 where a rig applied another action than the lab sent (u is the applied one); NULL where the plant does not report it |
+| broken        | uint8 or NULL      | (count,)          | 1 where the transition is not one sampling period (a state missed, the rig's period off): kept out of replay; NULL where none is |
 
 Sample τ of the block has k = first_k + τ and trajectory index l; (k, l, τ, x, u, x′, r) is the paper's
 tuple (Algorithm 1, line 8).
@@ -21,7 +22,7 @@ tuple (Algorithm 1, line 8).
 
 from __future__ import annotations
 
-SCHEMA_VERSION = 5
+SCHEMA_VERSION = 6
 
 # MIGRATIONS[i] upgrades a database at user_version i to i + 1.
 MIGRATIONS: list[str] = [
@@ -150,6 +151,10 @@ MIGRATIONS: list[str] = [
     ALTER TABLE sessions ADD COLUMN epoch INTEGER NOT NULL DEFAULT 0;
     ALTER TABLE sessions ADD COLUMN placement TEXT;
     ALTER TABLE events ADD COLUMN data TEXT;
+    """,
+    # 6: timing truth — which of a rig trial's transitions were not one sampling period (kept out of replay)
+    """
+    ALTER TABLE samples ADD COLUMN broken BLOB;
     """,
 ]
 assert len(MIGRATIONS) == SCHEMA_VERSION

@@ -317,6 +317,7 @@ class Samples(BaseModel):
     u: list[list[float]]
     x_next: list[list[float]]
     r: list[float]
+    broken: list[int] = Field(description="1 where the transition was not one sampling period (not replayed)")
 
 
 class SamplePage(BaseModel):

@@ -268,7 +268,13 @@ def _run_obligations(
     record(
         "watchdog",
         fired is not None and fired <= watchdog + 3 and safe_after and zero,
-        f"flags 4|64 after {fired} quiet samples (watchdog {watchdog}); safe and zero after: {safe_after and zero}",
+        f"flags 4|64 after {fired} quiet samples (watchdog {watchdog}); safe and zero after: {safe_after and zero}"
+        + (
+            ""
+            if zero
+            else " (the state first carrying flag 64 ends a period under the safe action: it reports "
+            "zeros as applied; docs/rig-protocol.md, Timing)"
+        ),
     )
 
     # the emergency-stop latch (protocol 2)

@@ -73,6 +73,9 @@ class EmulatedRig:
         self._outcome: str | None = None
         self.malformed = 0
         self.missed = 0
+        """Actions that answered a state of the running trial and arrived after the next state was sampled
+        (stragglers of an earlier trial do not count)."""
+        self._started_at = 0
         self.overruns = 0
         self.stalled_seconds = 0.0
         # a wake-up later than this fraction of Ts counts as the rig's own overrun
@@ -110,7 +113,7 @@ class EmulatedRig:
             self._clipped = not np.array_equal(self._u, u)
             self._action_flags = flags
             self._u_tick = self.k
-            if k < self.k:
+            if self._started_at <= k < self.k:  # late: it answered a state of this trial, now superseded
                 self.missed += 1
             elif k == self.k:
                 self._answered.set()
@@ -168,6 +171,7 @@ class EmulatedRig:
                 self.mode = "safe"
             elif name == "start":
                 self.mode = "running"
+                self._started_at = self.k
                 self._action_flags = 0
                 self._u = np.zeros(self.spec.action_dim)
                 self._u_tick = self.k

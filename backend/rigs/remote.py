@@ -28,6 +28,7 @@ from backend.rigs import protocol as p
 from backend.rigs.info import info_problem
 from backend.rigs.instances import distinct, rig_instances
 from backend.rigs.realtime import RealtimeScheduling
+from backend.rigs.timing import CounterJump, TrialTiming
 from learners.plant import Plant
 
 
@@ -63,8 +64,6 @@ SAFE_COMMANDS = ("safe", "estop", "stop", "status")
 
 class RemotePlant(Plant):
     """A rig over Zenoh as the learner loop's ``Plant``: one trial at a time, in real time."""
-
-    MISSED_TIMES_KEPT = 50  # per trial: enough to place the misses in time, bounded for the database
 
     def __init__(
         self,
@@ -140,6 +139,9 @@ class RemotePlant(Plant):
                 raise RigOffline(f"rig {rig_id} offline: no subscriber for its actions is known to this lab")
             time.sleep(0.01)
         self._k = 0
+        self._tau = 0
+        """Transitions of the running trial so far."""
+        self._rig_time = 0.0
         self._x = np.zeros(self.spec.state_dim)
         self._action_flags = 0
         self._rig_missed_at_start: Any = None
@@ -306,7 +308,7 @@ class RemotePlant(Plant):
         self._watchdog_fired = False
         self._rig_missed_at_start = reply.get("missed")
         msg = self._wait_after(max(int(reply.get("k", -1)), self._latest.k if self._latest else -1))
-        self._k, self._x = msg.k, msg.state
+        self._k, self._x, self._rig_time = msg.k, msg.state, msg.rig_time
         self._in_trial = True
         starts = self.spec.rig_start
         if starts is not None and not place:
@@ -331,28 +333,35 @@ class RemotePlant(Plant):
         reason = self._safe_reason(msg)
         if reason is not None:
             raise RigHold(f"{reason} while the lab drove it to a start")
-        self._k, self._x = msg.k, msg.state
+        self._k, self._x, self._rig_time = msg.k, msg.state, msg.rig_time
         return msg
 
     def step(self, u: np.ndarray) -> tuple[np.ndarray, float, bool, dict[str, Any]]:
-        x = self._x
+        x, rig_time = self._x, self._rig_time
         received = self._received_at
         sent = time.monotonic()
         self._publish(u)
-        self._latencies.append(sent - received)
         with self._cond:
-            if self._latest is not None and self._latest.k > self._k:
-                self._note_missed(1, self._latest.rig_time)  # the next state came before the action went out
+            newer = self._latest if self._latest is not None and self._latest.k > self._k else None
+        self._timing.answered(
+            sent - received,
+            next_state_came_first=newer is not None,
+            rig_time=0.0 if newer is None else newer.rig_time,
+        )
         msg = self._wait_after(self._k)
-        if msg.k > self._k + 1:
-            self._note_missed(msg.k - self._k - 1, msg.rig_time)
-        self._arrivals.append(self._received_at)
+        tau, self._tau = self._tau, self._tau + 1
+        jump: str | None = None
+        try:
+            broken = self._timing.transition(tau, self._k, msg.k, rig_time, msg.rig_time)
+        except CounterJump as exc:
+            broken, jump = str(exc), f"rig {self.rig_id}: {exc}"
+        self._timing.arrivals.append(self._received_at)
         if msg.flags & p.FLAG_RIG_OVERRUN:
-            self._overruns += 1
-        self._k, self._x = msg.k, msg.state
+            self._timing.overruns += 1
+        self._k, self._x, self._rig_time = msg.k, msg.state, msg.rig_time
         applied = msg.applied if msg.applied is not None else u
         if msg.applied is not None and not np.array_equal(msg.applied, u):
-            self._applied_differs += 1
+            self._timing.applied_differs += 1
         # the reward of the transition the plant really made: the action it applied, not the one sent
         reward = float(self.spec.reward(x, applied))
         terminated = bool(msg.flags & p.FLAG_TRIAL_ENDED)
@@ -363,7 +372,9 @@ class RemotePlant(Plant):
             info["ball_visible"] = bool(msg.flags & p.FLAG_BALL_VISIBLE)
         if msg.applied is not None:
             info["applied"] = msg.applied.copy()
-        fault = self._safe_reason(msg)
+        if broken is not None:
+            info["broken"] = broken  # stored, kept out of replay
+        fault = self._safe_reason(msg) or jump  # the rig's own word on why first (its watchdog fired)
         if fault is not None:
             if self._evaluating:
                 raise RigHold(f"{fault} during an evaluation rollout")
@@ -372,17 +383,10 @@ class RemotePlant(Plant):
         return msg.state.copy(), reward, terminated, info
 
     def _start_trial_stats(self) -> None:
-        self._latencies: list[float] = []
-        self._arrivals: list[float] = []
-        self._missed = 0
-        self._missed_at: list[float] = []  # rig time of the state that showed each miss
-        self._overruns = 0
-        self._applied_differs = 0
-
-    def _note_missed(self, count: int, rig_time: float) -> None:
-        self._missed += count
-        if len(self._missed_at) < self.MISSED_TIMES_KEPT:
-            self._missed_at.append(round(rig_time, 4))
+        watchdog = self.info.get("watchdog")
+        jump_limit = int(watchdog) if isinstance(watchdog, int) and watchdog >= 1 else 10
+        self._timing = TrialTiming(ts=self.spec.ts, jump_limit=max(2, jump_limit))
+        self._tau = 0
 
     def finish_trial(self) -> dict[str, Any]:
         """Put the rig in safe mode and return the trial's timing statistics."""
@@ -390,32 +394,14 @@ class RemotePlant(Plant):
         status = self.command("safe")
         if self.realtime is not None:
             self.realtime.leave()
-        lat = np.array(self._latencies) * 1000
-        periods = np.diff(np.array(self._arrivals)) * 1000 if len(self._arrivals) > 1 else np.zeros(0)
-        ts_ms = self.spec.ts * 1000
-        samples = len(self._latencies)
-        if samples and self._missed > self.missed_limit * samples:
-            what = "an evaluation rollout" if self._evaluating else "the trial"
-            self.pending_hold = (
-                f"rig {self.rig_id}: {self._missed} of {samples} deadlines missed in {what}"
-                f" ({100 * self._missed / samples:.1f}% > {100 * self.missed_limit:g}%)"
-            )
-        return {
-            "samples": samples,
-            "latency_ms_p50": float(np.percentile(lat, 50)) if lat.size else None,
-            "latency_ms_p99": float(np.percentile(lat, 99)) if lat.size else None,
-            "latency_ms_max": float(lat.max()) if lat.size else None,
-            "period_ms_mean": float(periods.mean()) if periods.size else None,
-            "jitter_ms_std": float(periods.std()) if periods.size else None,
-            "jitter_ms_max": float(np.abs(periods - ts_ms).max()) if periods.size else None,
-            "missed_deadlines": int(self._missed),
-            "missed_at_rig_time": list(self._missed_at),
-            "rig_overruns": int(self._overruns),
-            "applied_differs": int(self._applied_differs) if self.verified else None,
-            # actions that reached the rig after the state they answered had been superseded (rig's count)
-            "rig_late_actions": _delta(status.get("missed"), self._rig_missed_at_start),
-            "actions": "applied" if self.verified else "sent (protocol 1: unverified)",
-        }
+        record = self._timing.summary(
+            rig_late_actions=_delta(status.get("missed"), self._rig_missed_at_start), verified=self.verified
+        )
+        what = "an evaluation rollout" if self._evaluating else "the trial"
+        over = TrialTiming.over_limit(record, self.missed_limit, what)
+        if over is not None:
+            self.pending_hold = f"rig {self.rig_id}: {over}"
+        return record
 
     @property
     def session(self) -> zenoh.Session:

@@ -161,6 +161,8 @@ export interface TrajectoryData {
   rewards: number[];
   outcome: string | null;
   timing: Record<string, number | null> | null;
+  /** Per sample: the transition was not one sampling period (kept out of replay); null when none was. */
+  broken: boolean[] | null;
 }
 export interface TrajectorySummary {
   l: number;

@@ -9,9 +9,11 @@ import subprocess
 import sys
 import threading
 import time
+from pathlib import Path
 from typing import Any
 
 import httpx
+import numpy as np
 import zenoh
 
 from backend.rigs import protocol as p
@@ -54,6 +56,7 @@ def start_fake(
     endpoint: str | None = None,
     *,
     login: str | bool | None = True,
+    record: Path | None = None,
 ) -> subprocess.Popen[bytes]:
     """A misbehaving rig of tests/backend/fakes/rigs.py, once it says it is ready; logged in as the rig
     (``login=True``), as another user, or as nobody (``None``)."""
@@ -69,7 +72,7 @@ def start_fake(
         ],
         cwd=REPO,
         stdout=subprocess.PIPE,
-        env=login_env(server, user),
+        env={**login_env(server, user), **({} if record is None else {"ERLAB_FAKE_RECORD": str(record)})},
     )
     assert proc.stdout is not None and proc.stdout.readline().strip() == b"ready"
     return proc
@@ -87,6 +90,33 @@ def end(proc: subprocess.Popen[bytes]) -> None:
 def rig_listed(client: httpx.Client, rig_id: str) -> dict[str, Any] | None:
     r = client.get(f"/api/rigs/{rig_id}")
     return r.json() if r.status_code == 200 else None
+
+
+def check_against_the_rigs_record(client: httpx.Client, sid: int, record: Path, ts: float) -> dict[str, int]:
+    """Issue 27's measure: every stored transition that is learned from (its trial learned from, the sample
+    not marked broken) is, in the rig's own record, a state x_k, the action the rig applied over [k, k+1) and
+    the very next state it sampled, one period later by its clock. Returns the counts of learned and of
+    broken transitions."""
+    samples = client.get(f"/api/sessions/{sid}/samples", params={"limit": 100_000}).json()["samples"]
+    learned_from = {t["l"]: t["learned_from"] for t in client.get(f"/api/sessions/{sid}/trajectories").json()}
+    rec = np.load(record)
+    row_of = {tuple(s): i for i, s in enumerate(rec["state"].tolist())}
+    learned = broken = 0
+    for x, u, x_next, l, is_broken in zip(
+        samples["x"], samples["u"], samples["x_next"], samples["l"], samples["broken"], strict=True
+    ):
+        if is_broken:
+            broken += 1
+            continue
+        if not learned_from[l]:
+            continue
+        i = row_of[tuple(x)]
+        assert rec["state"][i + 1].tolist() == x_next, f"x_next is not the rig's next state after row {i}"
+        assert rec["applied"][i + 1].tolist() == u, f"u is not what the rig applied over row {i}'s period"
+        period = rec["rig_time"][i + 1] - rec["rig_time"][i]
+        assert abs(period - ts) <= 0.5 * ts, f"row {i}: a period of {1000 * period:.2f} ms"
+        learned += 1
+    return {"learned": learned, "broken": broken}
 
 
 def wait_online(

@@ -200,3 +200,44 @@ def test_a_stop_during_a_partition_is_an_alarm_and_is_delivered_when_the_link_he
     assert latched, "the rig never latched"
     print(f"latched {1000 * (latched[0] - healed_at):.1f} ms after the link healed")
     assert latched[0] - healed_at < 0.1  # the issue's bound
+
+
+def test_twenty_ms_each_way_every_late_action_is_counted_and_the_learned_data_stays_true(
+    tmp_path: Path,
+) -> None:
+    """Issue 27, point 2: with 20 ms of latency each way every action reached the rig late (288 late per 200
+    samples), the rig applied the previous one, and the lab reported 0 missed deadlines. The late actions
+    are the rig's count now, and they are missed deadlines; the transitions stay true (the rig's applied
+    action over one period). A lab of its own whose limit lets the trials be learned from, to check them;
+    at the default limit the same record pauses the session."""
+    from backend.rigs.timing import TrialTiming
+    from tests.backend.rig_support import check_against_the_rigs_record
+
+    srv = start_server(tmp_path / "lab", extra_env={"ERLAB_RIG_MISSED_LIMIT": "1.0"})
+    record = tmp_path / "lag20.npz"
+    try:
+        with toxiproxy("rig20", srv.zenoh_port) as proxy:
+            proxy.toxic("up", "latency", "upstream", latency=20)
+            proxy.toxic("down", "latency", "downstream", latency=20)
+            rig = rig_through(srv, proxy, "lag20", record)
+            try:
+                with srv.client() as client:
+                    wait_online(client, "lag20")
+                    sid = start_session(client, teleport_session("lag20", 2, T=200, eval_every=100))
+                    done = wait_status(client, sid, ("finished", "paused", "failed"), 120)
+                    assert done["status"] == "finished", (done["error"], done["paused_by"])
+                    trajectories = client.get(f"/api/sessions/{sid}/trajectories").json()
+            finally:
+                end(rig)
+        with srv.client() as client:
+            counts = check_against_the_rigs_record(client, sid, record, 0.005)
+    finally:
+        stop_server(srv)
+    assert counts["learned"] > 300, counts
+    for t in trajectories:
+        timing = t["timing"]
+        assert timing["late_actions_by"] == "rig" and timing["late_actions"] >= 0.9 * timing["samples"], (
+            timing
+        )
+        assert timing["missed_deadlines"] >= timing["late_actions"]
+        assert TrialTiming.over_limit(timing, 0.05, "the trial") is not None  # the default limit pauses

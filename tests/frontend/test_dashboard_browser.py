@@ -473,6 +473,11 @@ def test_a_rig_in_the_form_timing_on_the_page_and_the_3d_view_following_it(
             )
             assert client.get("/api/viewer").json()["playing"]["what"] == "live"
             expect(page.locator("#session-status")).to_have_text("finished", timeout=120_000)
+            # issue 27: the trial's broken transitions (not one period, not replayed), as the API lists them
+            last = client.get(f"/api/sessions/{sid}/trajectories/6").json()
+            expect(page.locator("#broken-transitions")).to_have_attribute(
+                "data-count", str(sum(last["broken"] or [])), timeout=30_000
+            )
             # the timing of every trial, drawn: one point per trial of the six
             expect(page.locator("#timing-history")).to_have_attribute("data-trials", "6", timeout=30_000)
             # milliseconds and counts in panels of their own, each axis in its unit (issue 19, point 8)

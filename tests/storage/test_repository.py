@@ -244,13 +244,14 @@ def test_a_version_1_database_is_migrated_keeping_its_data(tmp_path: Path) -> No
     conn.commit()
     conn.close()
     with Repository(path) as repo:
-        assert repo.check()["schema_version"] == SCHEMA_VERSION == 5
+        assert repo.check()["schema_version"] == SCHEMA_VERSION == 6
         assert repo.list_sweeps() == []  # schema 4's sweeps table, empty
         rec = repo.get_session(1)
         assert (rec.epoch, rec.placement) == (0, None)  # schema 5: no run has owned it yet
         assert (rec.seed, rec.status, rec.error, rec.paused_by) == (3, "paused", "rig rig1 offline", None)
         repo.add_trajectory(1, block(1, 5))
         assert repo.trajectories(1)[0]["learned_from"] and repo.blocks(1)[0].applied_differs is None
+        assert repo.blocks(1)[0].broken is None  # schema 6: no transition marked
         assert repo.set_status(1, "paused", error="rig rig1 offline", paused_by="rig_offline")
         assert [r.id for r in repo.paused_by(("rig_offline",))] == [1]
         assert not repo.set_status(1, "running", unless=("paused",))  # the guard leaves it as it is
@@ -277,7 +278,7 @@ def test_a_version_2_database_keeps_its_snapshot_counters(tmp_path: Path) -> Non
     conn.commit()
     conn.close()
     with Repository(path) as repo:
-        assert repo.check()["schema_version"] == SCHEMA_VERSION == 5
+        assert repo.check()["schema_version"] == SCHEMA_VERSION == 6
         rec = repo.get_session(1)
         assert (rec.updates, rec.exploration) == (12_000, {"epsilon": 0.95})
         snap = repo.latest_snapshot(1)

@@ -337,6 +337,8 @@ def get_trajectory(rec: SessionDep, l: TrajectoryIndex, repo: RepoDep) -> dict[s
         "learned_from": meta.get("learned_from", True),
         "action_source": meta.get("action_source"),
         "applied_differs": None if b.applied_differs is None else b.applied_differs.tolist(),
+        # per sample: not one sampling period, kept out of replay (the timing's `broken` says why)
+        "broken": None if b.broken is None else b.broken.tolist(),
     }
 
 
@@ -349,7 +351,7 @@ def get_samples(
     limit: Annotated[int, Query(ge=1, le=100_000)] = 1000,
 ) -> Response:
     total, arrays = repo.sample_page(rec.id, offset, limit)
-    cols = ("k", "l", "tau", "x", "u", "x_next", "r")
+    cols = ("k", "l", "tau", "x", "u", "x_next", "r", "broken")
     # the arrays encoded straight from numpy (orjson): the route's generic serialization turned up to
     # 100 000 × 8 numbers into Python objects and validated each (166 ms for 60 000 samples)
     payload = {

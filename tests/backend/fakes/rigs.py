@@ -6,6 +6,13 @@
   own reason that the lab must show and pause on, not fail on).
 - ``skipping``: an emulated pendulum whose states skip a sample counter value every 4 samples of a
   trial (a lossy link, deterministically): 25% missed deadlines.
+- ``dropping``: an emulated pendulum that samples every period but, while a trial runs, publishes only 3
+  of every 4 states (a lossy link or a lab that misses states, deterministically): the lab sees transitions
+  that span two periods.
+- ``jumping``: an emulated pendulum whose sample counter jumps by 1 000 once, 60 samples into its second
+  learning trial.
+- A fake saves its own record of every sampled state (k, rig time, state, applied action, flags, and
+  whether it was published) to ``ERLAB_FAKE_RECORD`` (.npz) at exit, when set.
 - ``broken``: an emulated pendulum that ignores the protocol's safety obligations — it does not clip, has no
   watchdog, no stop latch, counts no malformed action, and applies actions for any instance — for the
   conformance check to catch.
@@ -34,7 +41,7 @@ import numpy as np
 import zenoh
 
 from backend.rigs import protocol as p
-from backend.rigs.emulated import EmulatedRig
+from backend.rigs.emulated import EmulatedRig, save_record
 from backend.zenoh_auth import read_credentials
 
 
@@ -58,6 +65,37 @@ class SkippingRig(EmulatedRig):
         if self.mode == "running" and self.k % 4 == 0:
             with self._lock:
                 self.k += 1
+
+
+class DroppingRig(EmulatedRig):
+    """Samples every period; during a trial every 4th state is recorded but never published."""
+
+    def _tick(self) -> None:
+        drop = self.mode == "running" and (self.k + 1) % 4 == 0
+        if drop:
+            publisher, self._state_pub = self._state_pub, _Mute()
+        try:
+            super()._tick()
+        finally:
+            if drop:
+                self._state_pub = publisher
+        if self.record is not None:
+            self.record[-1] = (*self.record[-1][:5], not drop)
+
+
+class JumpingRig(EmulatedRig):
+    """Its counter jumps by 1 000 once: 60 samples into the second learning trial (of 200 samples; the
+    phase is the emulator's, from the lab's action flags)."""
+
+    trial_ticks = 0
+
+    def _tick(self) -> None:
+        super()._tick()
+        if self.phase == "trial":
+            self.trial_ticks += 1
+            if self.trial_ticks == 260:
+                with self._lock:
+                    self.k += 1000
 
 
 class TwinRig(EmulatedRig):
@@ -189,11 +227,14 @@ def main() -> None:
         "refusing": RefusingRig,
         "broken": BrokenRig,
         "skipping": SkippingRig,
+        "dropping": DroppingRig,
+        "jumping": JumpingRig,
         "ahead": AheadRig,
         "silent": SilentRig,
         **dict.fromkeys(LIES, LyingRig),
     }[kind]
-    rig = cls(session, plant="pendulum", rig_id=rig_id)
+    record = os.environ.get("ERLAB_FAKE_RECORD")
+    rig = cls(session, plant="pendulum", rig_id=rig_id, record=record is not None)
     signal.signal(signal.SIGTERM, lambda *_: rig.stop())
     print("ready", flush=True)
     try:
@@ -201,8 +242,19 @@ def main() -> None:
     finally:
         rig.close()
         session.close()
+        if record is not None:
+            save_own_record(rig, record)
     if isinstance(rig, TwinRig):
         print(json.dumps({"started": rig.started, "foreign": rig.foreign}), flush=True)
+
+
+def save_own_record(rig: EmulatedRig, path: str) -> None:
+    """The emulator's record (``save_record``) and, per sample, whether the fake published it."""
+    save_record(rig, path)
+    with np.load(path) as saved:
+        data = dict(saved)
+    data["published"] = np.array([r[5] if len(r) > 5 else True for r in rig.record or []], np.bool_)
+    np.savez(path, **data)
 
 
 if __name__ == "__main__":

@@ -64,6 +64,12 @@ export class TrajectoryPanel {
           { title: "samples for which the rig itself woke late" },
           `rig overruns ${String(t.timing.rig_overruns ?? 0)}`,
         ),
+        el(
+          "span",
+          { title: "actions that reached the rig after its next sample (the rig's own count)" },
+          `late actions ${String(t.timing.late_actions ?? "–")}`,
+        ),
+        brokenTransitions(t.broken),
       );
     }
     this.plantInfo ??= api.plants().then((all) => all.find((p) => p.name === this.plant));
@@ -123,4 +129,21 @@ export class TrajectoryPanel {
     this.history.hidden = false;
     this.history.dataset.trials = String(timed.length);
   }
+}
+
+/** Each transition of the trial that was not one sampling period (kept out of replay), by its sample τ. */
+function brokenTransitions(broken: boolean[] | null): HTMLElement {
+  const taus = (broken ?? []).flatMap((b, tau) => (b ? [tau] : []));
+  const shown = taus.slice(0, 20).join(", ");
+  return el(
+    "span",
+    {
+      id: "broken-transitions",
+      title: "transitions that were not one sampling period (a state missed, the rig's period off): not replayed",
+      "data-count": String(taus.length),
+    },
+    taus.length === 0
+      ? "broken transitions 0"
+      : `broken transitions ${String(taus.length)}: τ ${shown}${taus.length > 20 ? ", …" : ""}`,
+  );
 }
