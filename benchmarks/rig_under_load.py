@@ -95,6 +95,7 @@ def run_case(*, load: bool, priority: int, trials: int) -> dict[str, Any]:
     total = sum(t["samples"] for t in timings)
     return {
         "status": status["status"],
+        "error": status["error"],
         "trials": len(timings),
         "samples": total,
         "missed_states": sum(t["missed_states"] for t in timings),
@@ -128,6 +129,7 @@ def main() -> None:
             f"{name:40s} {r['samples']:5d} samples: missed states {r['missed_states']}, late actions "
             f"{r['late_actions']}, broken transitions {r['broken_transitions']}, rig overruns {r['rig_overruns']}; "
             f"latency p50 {r['latency_ms_p50']:.3f} / p99 {r['latency_ms_p99']:.3f} / max {r['latency_ms_max']:.2f} ms"
+            f" — {r['status']}{': ' + r['error'] if r['error'] else ''}"
         )
 
 

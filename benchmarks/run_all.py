@@ -13,6 +13,7 @@ for script in (
     "cli.py",
     "cluster.py",
     "realtime.py",
+    "rig_under_load.py",
     "paper_pendulum.py",
     "worker_kills.py",
     "http_attacks.py",

@@ -241,3 +241,23 @@ def test_twenty_ms_each_way_every_late_action_is_counted_and_the_learned_data_st
         )
         assert timing["missed_deadlines"] >= timing["late_actions"]
         assert TrialTiming.over_limit(timing, 0.05, "the trial") is not None  # the default limit pauses
+
+
+def test_late_actions_pause_the_session_naming_the_rig_s_count(
+    server: LabServer, proxy: Proxy, tmp_path: Path
+) -> None:
+    """Issue 27, point 2, at the lab's limit (15% here): the same 20 ms each way pauses the session at its
+    first rollout on the rig, with the late actions by the rig's own count in the reason."""
+    proxy.toxic("up", "latency", "upstream", latency=20)
+    proxy.toxic("down", "latency", "downstream", latency=20)
+    rig = rig_through(server, proxy, "lag20", tmp_path / "lag20.npz")
+    try:
+        with server.client() as client:
+            wait_online(client, "lag20")
+            sid = start_session(client, teleport_session("lag20", 2, T=200, eval_every=100))
+            paused = wait_status(client, sid, ("paused", "finished", "failed"), 60)
+            assert paused["status"] == "paused" and paused["paused_by"] == "rig", paused
+            assert "actions late by the rig's count" in paused["error"] and "> 15%" in paused["error"], paused
+            client.post(f"/api/sessions/{sid}/stop")
+    finally:
+        end(rig)
