@@ -11,7 +11,7 @@ FRONTEND_SOURCES := $(shell find frontend/src frontend/public -type f 2>/dev/nul
 	frontend/package-lock.json frontend/tsconfig.json frontend/vite.config.ts
 FRONTEND_DIST := frontend/dist/index.html
 # `long` tests (the other reproduction commands end to end, ~3 min) run with `make test-long`
-PYTEST_ARGS ?= -m "not long"
+PYTEST_ARGS ?= -m "not long" --durations=25
 
 TOXIPROXY_VERSION := v2.11.0
 TOXIPROXY := $(TOOLS)/go/bin/server

@@ -22,6 +22,7 @@ import plants
 from backend.rigs import protocol as p
 from backend.rigs.info import info_problem
 from backend.rigs.instances import distinct, rig_instances
+from backend.rigs.timing import PERIOD_TOLERANCE
 
 
 @dataclass
@@ -208,17 +209,36 @@ def _run_obligations(
         msg, n = nxt, n + 1
     running = wire.since(t_first)
     periods = np.diff([m.rig_time for m in running]) if len(running) > 2 else np.zeros(0)
+    steps = np.diff([m.k for m in running]) if len(running) > 2 else np.zeros(0)
     mean = float(periods.mean()) if periods.size else float("nan")
+    # the lab judges every transition so (backend/rigs/timing.py): k up by one, one period ± half of one
+    one_period = float(np.mean(np.abs(periods - ts) <= PERIOD_TOLERANCE * ts)) if periods.size else 0.0
     record(
         "sampling at Ts",
-        n >= 100 and abs(mean - ts) <= 0.1 * ts,
-        f"{n} states answered, rig-time period {1000 * mean:.2f} ms (Ts {1000 * ts:g} ms)",
+        n >= 100 and abs(mean - ts) <= 0.1 * ts and one_period >= 0.95 and bool(np.all(steps == 1)),
+        f"{n} states answered, rig-time period {1000 * mean:.2f} ms (Ts {1000 * ts:g} ms), "
+        f"{100 * one_period:.0f}% of periods within ±{PERIOD_TOLERANCE:g} Ts, k up by one each: {bool(np.all(steps == 1))}",
     )
     record(
         "clipping",
         clipped_ok and flags_ok,
         ("applied " if version >= 2 else "")
         + f"{'=' if clipped_ok else '≠'} the limit {u_high.tolist()} for {over.tolist()}; flag 1 {'set' if flags_ok else 'missing'}",
+    )
+
+    # a late action: the answer to a state sent only once the rig has sampled the next one
+    _, before = wire.control("status")
+    assert msg is not None
+    answered = wire.next_state(wire.latest_k())
+    if answered is not None and wire.next_state(answered.k) is not None:
+        wire.pub.put(p.encode_action(answered.k, 0.5 * u_high, version=version, instance=wire.instance))
+    time.sleep(3 * ts)
+    _, after = wire.control("status")
+    late = int(after.get("missed", 0)) - int(before.get("missed", 0))
+    record(
+        "late actions counted",
+        late >= 1,
+        f"{late} more in the control reply's missed after one action sent after its state's successor",
     )
 
     # malformed actions: ignored and counted, the last valid action held

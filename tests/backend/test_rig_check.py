@@ -55,6 +55,7 @@ OBLIGATIONS = {
     "control commands",
     "sampling at Ts",
     "clipping",
+    "late actions counted",
     "malformed actions ignored",
     "watchdog",
     "stop latch",
@@ -86,6 +87,7 @@ def test_a_rig_without_its_safety_obligations_fails_the_right_lines(server: LabS
         # and it applies an action whatever instance it names
         assert failed == {
             "clipping",
+            "late actions counted",
             "malformed actions ignored",
             "watchdog",
             "stop latch",
