@@ -29,7 +29,7 @@ TEST_RIGS = (
     *("arm1", "back1", "broken1", "busy1", "dup1", "estop1", "fake1", "good1", "keeper1", "late1"),
     *("old1", "pend1", "pend2", "pend3", "phys1", "refuse1", "stall1", "stop1", "truth1", "wd1", "wd2"),
     *("uikeeper", "uinolatch", "uirig", "uirig2", "twin1", "twin2", "twin3", "attacked1"),
-    *("lat1", "part1", "reset1", "drop1", "jump1", "lag20"),
+    *("lat1", "part1", "reset1", "drop1", "jump1", "lag20", "docrig1"),
     *("stop-trial", "stop-drive", "stop-evaluation", "stop-stage", "stop-fqi"),
     *("liar-ts", "liar-watchdog", "liar-spec", "liar-name", "somebody-else"),
 )

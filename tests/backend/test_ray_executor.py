@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -204,7 +205,16 @@ def test_a_lab_stopped_with_sessions_on_the_cluster_marks_them_interrupted(
     finally:
         stop_server(srv)  # SIGTERM: the server's own shutdown, not Ray's exit-at-once handler
     log = srv.log.read_text()
-    assert "Application shutdown complete" in log and "Traceback" not in log, log[-2000:]
+    assert "Application shutdown complete" in log and not tracebacks_of_the_lab(log), log[-2000:]
     with Repository(srv.data_dir / "erlab.db") as repo:
         rec = repo.get_session(sid)
         assert rec.status == "interrupted" and rec.trajectories >= 2  # resumable, its samples kept
+
+
+def tracebacks_of_the_lab(log: str) -> list[str]:
+    """The log's tracebacks that pass through the lab's own code. Ray's client proxier forwards its own
+    (a client server it retries on the next port under load: "Starting Ray client server failed"), which
+    say nothing of how the lab shut down."""
+    ours = re.compile(r'File "[^"]*/(backend|learners|storage|plants)/')
+    blocks = log.split("Traceback (most recent call last):")[1:]
+    return [b[:1500] for b in blocks if ours.search(b.split("\n\n", 1)[0])]

@@ -114,3 +114,23 @@ def test_the_check_fails_a_router_that_lets_anyone_in(server: LabServer) -> None
     with zenoh.open(conf):
         open_router = check_login([endpoint], "good1", "erlab/rigs")
     assert not open_router.passed and "ACCEPTS" in open_router.detail
+
+
+def test_a_rig_written_from_the_document_alone_passes_the_check(server: LabServer) -> None:
+    """Issue 27: a rig written from docs/rig-protocol.md alone failed the check on the watchdog's applied
+    action 3 of 3 times. tests/backend/fakes/doc_rig.py imports nothing of the lab (its byte layouts from the
+    document's tables, its loop the document's pseudo-code, its own physics) and passes every line."""
+    rig = subprocess.Popen(
+        [sys.executable, "-m", "tests.backend.fakes.doc_rig", "docrig1",
+         f"tcp/127.0.0.1:{server.zenoh_port}", str(server.login("docrig1"))],
+        cwd=REPO, stdout=subprocess.PIPE,
+    )  # fmt: skip
+    try:
+        assert rig.stdout is not None and rig.stdout.readline().strip() == b"ready"
+        with server.client() as client:
+            wait_online(client, "docrig1")
+        code, rows = check(server, "docrig1")
+        assert set(rows) == OBLIGATIONS and set(rows.values()) == {"pass"}, rows
+        assert code == 0
+    finally:
+        end(rig)
