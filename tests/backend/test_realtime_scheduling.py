@@ -34,20 +34,38 @@ def test_enter_switches_every_thread_and_leave_restores() -> None:
         helper.join()
 
 
-def test_only_the_given_threads() -> None:
-    me = threading.get_native_id()
-    others = [t for t in process_threads() if t != me]
-    rt = RealtimeScheduling(5, threads=[me])
-    if os.geteuid() != 0:  # without the privilege nothing changes, and enter says so
-        assert rt.enter() is False and os.sched_getscheduler(me) == os.SCHED_OTHER
-        return
-    assert rt.enter()
+def scheduler(tid: int) -> int | None:
+    """A thread's policy, or None once it has ended (threads of earlier tests come and go)."""
     try:
-        assert os.sched_getscheduler(me) == os.SCHED_FIFO
-        assert all(os.sched_getscheduler(t) == os.SCHED_OTHER for t in others)
+        return os.sched_getscheduler(tid)
+    except ProcessLookupError:
+        return None
+
+
+def test_only_the_given_threads() -> None:
+    stop = threading.Event()
+    helper = threading.Thread(target=stop.wait)  # a thread that must stay as it is
+    helper.start()
+    me = threading.get_native_id()
+    try:
+        assert helper.native_id is not None
+        others = [t for t in process_threads() if t != me]
+        assert helper.native_id in others
+        rt = RealtimeScheduling(5, threads=[me])
+        if os.geteuid() != 0:  # without the privilege nothing changes, and enter says so
+            assert rt.enter() is False and os.sched_getscheduler(me) == os.SCHED_OTHER
+            return
+        assert rt.enter()
+        try:
+            assert os.sched_getscheduler(me) == os.SCHED_FIFO
+            assert os.sched_getscheduler(helper.native_id) == os.SCHED_OTHER
+            assert all(scheduler(t) in (os.SCHED_OTHER, None) for t in others)
+        finally:
+            rt.leave()
+        assert os.sched_getscheduler(me) == os.SCHED_OTHER
     finally:
-        rt.leave()
-    assert os.sched_getscheduler(me) == os.SCHED_OTHER
+        stop.set()
+        helper.join()
 
 
 def test_priority_zero_is_off_and_out_of_range_is_refused() -> None:

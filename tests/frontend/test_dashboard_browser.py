@@ -434,6 +434,9 @@ def test_a_rig_in_the_form_timing_on_the_page_and_the_3d_view_following_it(
             str(server.login("uirig")),
             "--connect",
             f"tcp/127.0.0.1:{server.zenoh_port}",
+            # the page is under test here, not the watchdog: this VM's host stalls (up to 110 ms) once fired
+            # the default 50 ms one while the lab drove the rig to a start
+            *("--watchdog", "60"),
         ],
         cwd=REPO,
         stdout=subprocess.DEVNULL,
