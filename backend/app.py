@@ -25,6 +25,7 @@ from backend.rigs.realtime import RealtimeScheduling
 from backend.services.compute import ComputePool
 from backend.services.estop import PendingStop, StopKeeper
 from backend.services.hub import EventHub
+from backend.services.ingest import tune_collector
 from backend.services.rig_control import RigSupervisor
 from backend.services.viewer import PlantViewer
 from backend.services.worker_process import RigLink
@@ -54,6 +55,7 @@ def make_pool(settings: Settings, repo: Repository, hub: EventHub, link: RigLink
             address=settings.ray_address or None,
             size=settings.workers,
             link=link,
+            outbox_bytes=settings.ray_outbox_bytes,
         )
     return WorkerPool(settings.db_path, repo, hub, size=settings.workers, link=link)
 
@@ -190,6 +192,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             compute=compute,
         )
         supervisor = RigSupervisor(app.state.lab)
+        tune_collector()  # everything built so far lives as long as the lab
         try:
             yield
         finally:

@@ -108,6 +108,13 @@ class Settings(BaseSettings):
         "empty starts a local Ray instance on loopback. A driver address ('auto', 'host:6379') is refused: "
         "Ray ends a driver process when the node it attaches to goes, so the lab would die with the head.",
     )
+    ray_outbox_bytes: int = Field(
+        default=2 * 2**20,
+        ge=64 * 1024,
+        le=1 << 30,
+        description="With executor 'ray': bytes of steps a session's outbox on its node holds before the session "
+        "waits for the lab to commit them (backpressure: the node's memory stays bounded; nothing is dropped).",
+    )
     http_header_timeout: float = Field(
         default=10.0,
         gt=0,

@@ -19,6 +19,7 @@ from learners.events import Evaluated, Event, StageDone, TrajectoryCollected, Tr
 from learners.loop import Observer
 from learners.memory import Trajectory
 from storage import Repository, SampleBlock, Snapshot
+from storage.steps import StepRows, evaluation_row, trajectory_rows
 
 
 def to_block(traj: Trajectory) -> SampleBlock:
@@ -73,11 +74,40 @@ def snapshot_record(session: LearningSession) -> Snapshot:
     )
 
 
+def add_event_rows(rows: StepRows, event: Event) -> None:
+    """What an event of a step adds to the step's rows: a trajectory with its samples, an evaluation."""
+    match event:
+        case TrajectoryCollected(trajectory=traj):
+            actions = (
+                None if traj.timing is None else ("applied" if traj.applied_differs is not None else "sent")
+            )
+            rows.trajectory, rows.samples = trajectory_rows(
+                to_block(traj), outcome=traj.outcome, timing=traj.timing, actions=actions
+            )
+        case Evaluated():
+            extra: dict[str, Any] = {"horizon": event.horizon}
+            if event.outcomes is not None:
+                extra["outcomes"] = event.outcomes
+            if event.timing is not None:
+                extra["timing"] = event.timing
+            rows.evaluations.append(
+                evaluation_row(
+                    l=event.l,
+                    interaction_time=event.interaction_time,
+                    average_return=event.mean_return,
+                    returns=event.returns,
+                    extra=extra,
+                )
+            )
+        case StageDone() | TrialFaulted():
+            pass  # the snapshot after the step holds the stage's result; the fault is on the trajectory
+
+
 class Recorder:
     """Subscribes to a session's events and writes them: trajectories with samples and evaluations;
-    ``snapshot()`` after each whole step stores what a bit-exact resume needs (``store_snapshot`` one
-    made elsewhere: on a Ray node). Every write carries the run's ``epoch``: once another run owns the
-    session, the next write raises ``storage.FencedError`` and nothing of it is stored."""
+    ``snapshot()`` after each whole step stores what a bit-exact resume needs. Every write carries the
+    run's ``epoch``: once another run owns the session, the next write raises ``storage.FencedError`` and
+    nothing of it is stored."""
 
     def __init__(
         self,
@@ -93,45 +123,14 @@ class Recorder:
         self.epoch = epoch
 
     def __call__(self, event: Event) -> None:
-        match event:
-            case TrajectoryCollected(trajectory=traj):
-                actions = (
-                    None
-                    if traj.timing is None
-                    else ("applied" if traj.applied_differs is not None else "sent")
-                )
-                self.repo.add_trajectory(
-                    self.session_id,
-                    to_block(traj),
-                    outcome=traj.outcome,
-                    timing=traj.timing,
-                    actions=actions,
-                    epoch=self.epoch,
-                )
-            case Evaluated():
-                extra: dict[str, Any] = {"horizon": event.horizon}
-                if event.outcomes is not None:
-                    extra["outcomes"] = event.outcomes
-                if event.timing is not None:
-                    extra["timing"] = event.timing
-                self.repo.add_evaluation(
-                    self.session_id,
-                    l=event.l,
-                    interaction_time=event.interaction_time,
-                    average_return=event.mean_return,
-                    returns=event.returns,
-                    extra=extra,
-                    epoch=self.epoch,
-                )
-            case StageDone() | TrialFaulted():
-                pass  # the snapshot after the step holds the stage's result; the fault is on the trajectory
+        rows = StepRows(event.l)
+        add_event_rows(rows, event)
+        if rows.trajectory is not None or rows.evaluations:
+            self.repo.add_steps(self.session_id, [rows], epoch=self.epoch)
 
     def snapshot(self) -> None:
-        assert self.session is not None, "a recorder of a session that runs elsewhere stores its snapshots"
-        self.store_snapshot(snapshot_record(self.session))
-
-    def store_snapshot(self, snapshot: Snapshot) -> None:
-        self.repo.add_snapshot(self.session_id, snapshot, epoch=self.epoch)
+        assert self.session is not None, "a recorder of a session that runs elsewhere stores no snapshots"
+        self.repo.add_snapshot(self.session_id, snapshot_record(self.session), epoch=self.epoch)
 
 
 def new_session(

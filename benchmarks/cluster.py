@@ -94,7 +94,8 @@ def commit_rate(steps: int = 600) -> float:
                 np.zeros(300, np.int64),
             )
             recorder(_collected(traj))
-            recorder.store_snapshot(
+            recorder.repo.add_snapshot(
+                recorder.session_id,
                 Snapshot(
                     l,
                     l * 1.5,
@@ -102,7 +103,7 @@ def commit_rate(steps: int = 600) -> float:
                     {"l": l, "rng": {"s": 1}},
                     l * 3000,
                     {"epsilon": 0.5},
-                )
+                ),
             )
         return steps / (time.perf_counter() - t0)
 

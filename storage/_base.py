@@ -109,6 +109,11 @@ class RepositoryBase:
         self._writer.close()
         self._readers.close()
 
+    @property
+    def writer_queue(self) -> int:
+        """Writes waiting for the writer now."""
+        return self._writer.queued
+
     def _read(self, sql: str, args: tuple[Any, ...] = ()) -> list[tuple[Any, ...]]:
         try:
             with self._readers.borrowed() as conn:

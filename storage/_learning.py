@@ -5,14 +5,14 @@ from __future__ import annotations
 
 import json
 import sqlite3
-import time
 from typing import Any
 
 import numpy as np
 
 from storage._base import RepositoryBase, event, fence
-from storage.blobs import array, blob, block_from_row, concatenate, sample_row
+from storage.blobs import array, block_from_row, concatenate
 from storage.records import SampleBlock, Snapshot
+from storage.steps import StepRows, evaluation_row, snapshot_row, trajectory_rows
 
 _SNAPSHOT_COLUMNS = "l, interaction_time, theta, theta_shape, state, updates, exploration"
 
@@ -29,6 +29,27 @@ def _snapshot(row: tuple[Any, ...]) -> Snapshot:
     )
 
 
+_INSERT_TRAJECTORY = (
+    "INSERT INTO trajectories (session_id, l, first_k, length, start_state, outcome, timing, created_at, fault, "
+    "actions) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)"
+)
+_INSERT_SAMPLES = "INSERT INTO samples VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)"
+_INSERT_SNAPSHOT = (
+    "INSERT OR REPLACE INTO snapshots (session_id, l, interaction_time, theta, theta_shape, state, created_at, "
+    "updates, exploration) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)"
+)
+_INSERT_EVALUATION = "INSERT OR REPLACE INTO evaluations VALUES (?, ?, ?, ?, ?, ?)"
+
+
+def _insert_steps(c: sqlite3.Connection, session_id: int, steps: list[StepRows]) -> None:
+    c.executemany(
+        _INSERT_TRAJECTORY, [(session_id, *s.trajectory) for s in steps if s.trajectory is not None]
+    )
+    c.executemany(_INSERT_SAMPLES, [(session_id, *s.samples) for s in steps if s.samples is not None])
+    c.executemany(_INSERT_EVALUATION, [(session_id, *e) for s in steps for e in s.evaluations])
+    c.executemany(_INSERT_SNAPSHOT, [(session_id, *s.snapshot) for s in steps if s.snapshot is not None])
+
+
 class LearningStore(RepositoryBase):
     def add_trajectory(
         self,
@@ -43,54 +64,24 @@ class LearningStore(RepositoryBase):
         """A trajectory and all its samples, in one transaction. ``actions`` says whose word the stored
         actions are: 'applied' (the rig reported them), 'sent' (the lab's, unverified), None (a simulator).
         ``epoch``: the run's (``begin_run``); a stale run's write is refused."""
-        block.validate()
-        row = sample_row(session_id, block)
-        start = blob(block.x[0] if block.count else np.zeros(block.x.shape[1]), "float64")
-
-        def job(c: sqlite3.Connection) -> None:
-            fence(c, session_id, epoch)
-            c.execute(
-                "INSERT INTO trajectories (session_id, l, first_k, length, start_state, outcome, timing, created_at, "
-                "fault, actions) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
-                (
-                    session_id,
-                    block.l,
-                    block.first_k,
-                    block.count,
-                    start,
-                    outcome,
-                    None if timing is None else json.dumps(timing),
-                    time.time(),
-                    block.fault,
-                    actions,
-                ),
-            )
-            c.execute("INSERT INTO samples VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)", row)
-
-        self._writer.run(job)
+        trajectory, samples = trajectory_rows(block, outcome=outcome, timing=timing, actions=actions)
+        self.add_steps(session_id, [StepRows(block.l, trajectory, samples)], epoch=epoch)
 
     def add_snapshot(self, session_id: int, snapshot: Snapshot, *, epoch: int | None = None) -> None:
-        theta = np.asarray(snapshot.theta, dtype=np.float64)
+        self.add_steps(session_id, [StepRows(snapshot.l, snapshot=snapshot_row(snapshot))], epoch=epoch)
+
+    def add_steps(self, session_id: int, steps: list[StepRows], *, epoch: int | None = None) -> None:
+        """Steps made elsewhere (``storage.steps``), checked and inserted as they are, in one transaction,
+        which the writer may group with other sessions' (a group commit: each session's steps commit whole
+        or not at all, a fenced run's refused without touching the others')."""
+        for step in steps:
+            step.check()
 
         def job(c: sqlite3.Connection) -> None:
             fence(c, session_id, epoch)
-            c.execute(
-                "INSERT OR REPLACE INTO snapshots (session_id, l, interaction_time, theta, theta_shape, state, "
-                "created_at, updates, exploration) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
-                (
-                    session_id,
-                    snapshot.l,
-                    snapshot.interaction_time,
-                    blob(theta, "float64"),
-                    json.dumps(list(theta.shape)),
-                    json.dumps(snapshot.state),
-                    time.time(),
-                    int(snapshot.updates),
-                    json.dumps(snapshot.exploration),
-                ),
-            )
+            _insert_steps(c, session_id, steps)
 
-        self._writer.run(job)
+        self._writer.run(job, group=True)
 
     def latest_snapshot(self, session_id: int) -> Snapshot | None:
         rows = self._read(
@@ -121,22 +112,14 @@ class LearningStore(RepositoryBase):
             raise ValueError(
                 f"evaluation of session {session_id} at l = {l}: average return is {average_return}"
             )
-
-        def job(c: sqlite3.Connection) -> None:
-            fence(c, session_id, epoch)
-            c.execute(
-                "INSERT OR REPLACE INTO evaluations VALUES (?, ?, ?, ?, ?, ?)",
-                (
-                    session_id,
-                    l,
-                    interaction_time,
-                    average_return,
-                    json.dumps(returns),
-                    None if extra is None else json.dumps(extra),
-                ),
-            )
-
-        self._writer.run(job)
+        row = evaluation_row(
+            l=l,
+            interaction_time=interaction_time,
+            average_return=average_return,
+            returns=returns,
+            extra=extra,
+        )
+        self.add_steps(session_id, [StepRows(l, evaluations=[row])], epoch=epoch)
 
     def curve(self, session_id: int, since: int = -1) -> list[dict[str, Any]]:
         """Evaluation points with trajectory index l > since, in order."""

@@ -17,6 +17,10 @@ from storage.schema import MIGRATIONS, SCHEMA_VERSION
 
 SQLITE_HEADER = b"SQLite format 3\x00"
 BUSY_TIMEOUT_MS = 5000
+PAGE_SIZE = 16384
+"""The page size of a new database: a pendulum step's ~21 KB of sample blobs spans 2 pages instead of 6, and
+its commit costs ~25% less (benchmarks/ingest.py). A file made before keeps its 4 KiB pages (SQLite
+changes a WAL database's page size only by a rebuild)."""
 
 
 def _check_header(path: Path) -> None:
@@ -78,6 +82,8 @@ def open_writer(path: Path, busy_timeout_ms: int = BUSY_TIMEOUT_MS) -> sqlite3.C
             "upgrade ER Lab to open it (the file was not changed)"
         )
     try:
+        if version == 0:
+            conn.execute(f"PRAGMA page_size = {PAGE_SIZE}")  # a new file: before its first table
         mode = conn.execute("PRAGMA journal_mode = WAL").fetchone()[0]
         if mode != "wal":
             raise StorageError(f"{path}: could not switch to WAL (journal_mode is {mode})")

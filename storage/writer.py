@@ -1,13 +1,22 @@
 """The one writer: a thread that owns the write connection and runs queued jobs, each in its own
-``BEGIN IMMEDIATE … COMMIT`` transaction. A job either commits whole or not at all."""
+``BEGIN IMMEDIATE … COMMIT`` transaction. A job either commits whole or not at all.
+
+**Group commit.** Jobs submitted with ``group=True`` (the steps of sessions that run elsewhere) that wait
+one behind the other run in one transaction, each inside a savepoint of its own: a job that raises is
+rolled back alone and gets its exception, the others commit together, and each gets its result only once
+the transaction's COMMIT returned. With many sessions committing at once, the cost of a transaction (the
+WAL append and its sync, the lock) is shared by up to ``GROUP_MAX`` jobs instead of paid by each."""
 
 from __future__ import annotations
 
 import queue
 import sqlite3
 import threading
+import time
+from collections import deque
 from collections.abc import Callable
 from concurrent.futures import Future
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -16,7 +25,80 @@ from storage.errors import StorageError
 
 T = TypeVar("T")
 Job = Callable[[sqlite3.Connection], Any]
+GROUP_MAX = 32
+"""Jobs one group commit takes at most: its transaction stays within the writer's page cache (32 drains
+of at most 512 KiB each); 32 committed ~7% more steps a second than 256 (benchmarks/ingest.py)."""
+WRITER_CACHE_KIB = 65_536
+"""The writer connection's page cache: SQLite's default 2 MiB made a group commit spill pages to the WAL
+before its COMMIT; 64 MiB cut the writer's CPU per pendulum step by ~25% (16 and 256 MiB did less)."""
+CHECKPOINT_EVERY = 0.05
+"""Seconds between the checkpointer's passes while commits come in."""
+WAL_RESTART_FRAMES = 16_384
+"""WAL frames (pages) past which the checkpointer waits for a pause in the writes to restart the WAL (a WAL
+under unbroken load is never rewound otherwise, and would grow without bound): 64 MiB at 4 KiB pages."""
 _STOP = object()
+
+
+class _Checkpointer:
+    """Copies the WAL back into the database file on a thread and connection of its own, so that the
+    writer never does (SQLite's automatic checkpoint, off on the writer's connection, ran inside the
+    COMMIT that crossed 1 000 pages: about half of a pendulum step's commit cost). PASSIVE passes never
+    block the writer; past ``WAL_RESTART_FRAMES`` a RESTART pass lets the WAL start over."""
+
+    def __init__(self, path: Path, busy_timeout_ms: int) -> None:
+        self.path, self.busy_timeout_ms = path, busy_timeout_ms
+        self._committed = threading.Event()
+        self._closing = False
+        self.passes = 0
+        self.last_error: str | None = None
+        self._thread = threading.Thread(target=self._run, name=f"erlab-checkpoint:{path.name}", daemon=True)
+        self._thread.start()
+
+    def committed(self) -> None:
+        self._committed.set()
+
+    def _run(self) -> None:
+        conn = sqlite3.connect(self.path, isolation_level=None, check_same_thread=False)
+        try:
+            conn.execute(f"PRAGMA busy_timeout = {int(self.busy_timeout_ms)}")
+            while not self._closing:
+                self._committed.wait()
+                self._committed.clear()
+                if self._closing:
+                    break
+                try:
+                    _busy, frames, _copied = conn.execute("PRAGMA wal_checkpoint(PASSIVE)").fetchone()
+                    if frames > WAL_RESTART_FRAMES:
+                        conn.execute("PRAGMA wal_checkpoint(RESTART)")
+                    self.passes += 1
+                    self.last_error = None
+                except sqlite3.Error as exc:  # a full disk, a busy file: the next pass tries again
+                    self.last_error = str(exc)
+                time.sleep(CHECKPOINT_EVERY)
+        finally:
+            conn.close()
+
+    def close(self) -> None:
+        self._closing = True
+        self._committed.set()
+        self._thread.join()
+
+
+@dataclass
+class _Queued:
+    job: Job
+    future: Future[Any]
+    group: bool
+
+
+@dataclass
+class WriterStats:
+    """What the writer has done since it opened (read by the lab's ingest report)."""
+
+    transactions: int = 0
+    jobs: int = 0
+    busy_seconds: float = 0.0
+    """Seconds the writer spent in transactions (the rest it waited for work)."""
 
 
 class Writer:
@@ -24,48 +106,109 @@ class Writer:
         self.path = Path(path)
         self.busy_timeout_ms = busy_timeout_ms
         self._conn = open_writer(self.path, busy_timeout_ms)  # raises in the caller's thread on a bad file
-        self._jobs: queue.Queue[tuple[Job, Future[Any]] | object] = queue.Queue()
+        self._conn.execute("PRAGMA wal_autocheckpoint = 0")  # the checkpointer's job, off this thread
+        self._conn.execute(f"PRAGMA cache_size = -{WRITER_CACHE_KIB}")
+        self._checkpointer = _Checkpointer(self.path, busy_timeout_ms)
+        self._jobs: queue.Queue[_Queued | object] = queue.Queue()
+        self._held: deque[_Queued | object] = deque()  # taken from the queue while grouping, not run yet
         self._thread = threading.Thread(target=self._run, name=f"erlab-writer:{self.path.name}", daemon=True)
         self._closed = False
+        self.stats = WriterStats()
         self._thread.start()
+
+    def _next(self, block: bool) -> _Queued | object | None:
+        if self._held:
+            return self._held.popleft()
+        try:
+            return self._jobs.get(block=block)
+        except queue.Empty:
+            return None
 
     def _run(self) -> None:
         conn = self._conn
         while True:
-            item = self._jobs.get()
+            item = self._next(block=True)
             if item is _STOP:
                 break
-            assert isinstance(item, tuple)
-            job: Job = item[0]
-            future: Future[Any] = item[1]
-            if not future.set_running_or_notify_cancel():
-                continue
-            try:
-                conn.execute("BEGIN IMMEDIATE")
-                try:
-                    result = job(conn)
-                    conn.execute("COMMIT")
-                except BaseException:
-                    if conn.in_transaction:
-                        conn.execute("ROLLBACK")
-                    raise
-                future.set_result(result)
-            except sqlite3.Error as exc:
-                future.set_exception(translate(exc, self.path, self.busy_timeout_ms))
-            except BaseException as exc:
-                future.set_exception(exc)
+            assert isinstance(item, _Queued)
+            batch = [item]
+            while item.group and len(batch) < GROUP_MAX:
+                following = self._next(block=False)
+                if following is None:
+                    break
+                if not isinstance(following, _Queued) or not following.group:
+                    self._held.appendleft(following)  # runs next, alone (or ends the writer)
+                    break
+                batch.append(following)
+            batch = [q for q in batch if q.future.set_running_or_notify_cancel()]
+            if batch:
+                self._transaction(conn, batch)
         conn.close()
 
-    def submit(self, job: Callable[[sqlite3.Connection], T]) -> Future[T]:
+    def _transaction(self, conn: sqlite3.Connection, batch: list[_Queued]) -> None:
+        started = time.monotonic()
+        grouped = len(batch) > 1 or batch[0].group
+        outcomes: list[tuple[bool, Any]] = []
+        try:
+            conn.execute("BEGIN IMMEDIATE")
+            try:
+                for queued in batch:
+                    if grouped:
+                        conn.execute("SAVEPOINT job")
+                    try:
+                        result = queued.job(conn)
+                    except Exception as exc:
+                        if not grouped or not conn.in_transaction:
+                            raise  # alone, or SQLite ended the whole transaction (a full disk, an I/O error)
+                        conn.execute("ROLLBACK TO job")
+                        conn.execute("RELEASE job")
+                        outcomes.append((False, exc))
+                        continue
+                    if grouped:
+                        conn.execute("RELEASE job")
+                    outcomes.append((True, result))
+                conn.execute("COMMIT")
+                self._checkpointer.committed()
+            except BaseException:
+                if conn.in_transaction:
+                    conn.execute("ROLLBACK")
+                raise
+        except sqlite3.Error as exc:
+            failure: BaseException = translate(exc, self.path, self.busy_timeout_ms)
+            for queued in batch:
+                queued.future.set_exception(failure)
+            return
+        except BaseException as exc:
+            for queued in batch:
+                queued.future.set_exception(exc)
+            return
+        finally:
+            self.stats.transactions += 1
+            self.stats.jobs += len(batch)
+            self.stats.busy_seconds += time.monotonic() - started
+        for queued, (ok, value) in zip(batch, outcomes, strict=True):
+            if ok:
+                queued.future.set_result(value)
+            elif isinstance(value, sqlite3.Error):
+                queued.future.set_exception(translate(value, self.path, self.busy_timeout_ms))
+            else:
+                queued.future.set_exception(value)
+
+    def submit(self, job: Callable[[sqlite3.Connection], T], *, group: bool = False) -> Future[T]:
         if self._closed:
             raise StorageError(f"{self.path}: the writer is closed")
         future: Future[T] = Future()
-        self._jobs.put((job, future))
+        self._jobs.put(_Queued(job, future, group))
         return future
 
-    def run(self, job: Callable[[sqlite3.Connection], T]) -> T:
+    def run(self, job: Callable[[sqlite3.Connection], T], *, group: bool = False) -> T:
         """Submit and wait for the job's result (or its exception)."""
-        return self.submit(job).result()
+        return self.submit(job, group=group).result()
+
+    @property
+    def queued(self) -> int:
+        """Jobs waiting for the writer now."""
+        return self._jobs.qsize() + len(self._held)
 
     def close(self) -> None:
         """Finish every queued job, then close the connection."""
@@ -74,3 +217,4 @@ class Writer:
         self._closed = True
         self._jobs.put(_STOP)
         self._thread.join()
+        self._checkpointer.close()

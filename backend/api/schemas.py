@@ -126,6 +126,15 @@ class Progress(BaseModel):
     best_return: float | None = Field(description="the best evaluation's average return so far")
 
 
+class IngestOut(BaseModel):
+    lag_s: float = Field(description="seconds its latest committed step waited from being made to committed")
+    waiting_for_lab: bool = Field(
+        description="the session waits for the lab before its next step: its outbox on the node is full"
+    )
+    waited_s: float = Field(description="seconds it has waited for the lab so far, this run")
+    backlog_steps: int = Field(description="steps made on the node and not yet drained by the lab")
+
+
 class SessionOut(BaseModel):
     model_config = ConfigDict(from_attributes=True)
 
@@ -164,6 +173,11 @@ class SessionOut(BaseModel):
         description="the run epoch that owns the session: every start or resume takes the next one, and a "
         "write of an earlier run is refused (GET …/events lists them)",
     )
+    ingest: IngestOut | None = Field(
+        default=None,
+        description="a session running on a Ray node: how the lab keeps up with its steps (null for a local "
+        "worker, which writes its own)",
+    )
 
     @classmethod
     def of(
@@ -172,6 +186,7 @@ class SessionOut(BaseModel):
         placement: dict[str, Any] | None = None,
         *,
         stop_acknowledged: bool | None = None,
+        ingest: dict[str, Any] | None = None,
     ) -> SessionOut:
         """The stored session with what follows from it: its progress, the actions allowed now, where
         it runs (``WorkerPool.placement``; else where its last run went) and, on a rig, whether its rig
@@ -185,6 +200,7 @@ class SessionOut(BaseModel):
             **vars(rec),
             "placement": placement or rec.placement,
             "stop_acknowledged": stop_acknowledged,
+            "ingest": ingest,
         }
         view = SimpleNamespace(**fields, progress=progress, actions=allowed_actions(rec.status))
         return cls.model_validate(view)

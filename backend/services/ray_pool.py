@@ -27,10 +27,11 @@ from pathlib import Path
 from typing import Any
 
 from backend.lifecycle import lifecycle
-from backend.recording import Recorder, stored_job
+from backend.recording import stored_job
 from backend.services.hub import EventHub
-from backend.services.worker_process import RigLink, summarize
-from backend.services.workers import WorkerPool, _Running
+from backend.services.ingest import OUTBOX_BYTES, Ingest, drain_session
+from backend.services.worker_process import RigLink
+from backend.services.workers import BATCH, WorkerPool, _Running
 from storage import FencedError, NotFoundError, Repository
 
 log = logging.getLogger(__name__)
@@ -186,14 +187,15 @@ class RaySessionRun:
             # the session's record says where each run of it went (a resume may go to another node)
             repo.set_placement(sid, self.placement, epoch=epoch)
             self._status("running", trajectories=job.resumes_at, placement=self.placement)
-            recorder = Recorder(repo, sid, epoch=epoch)
-            while True:
-                self._commit(recorder, ray.get(actor.drain.remote(0.2)))
-                done, _ = ray.wait([result_ref], timeout=0)
-                if done:
-                    status, error = ray.get(result_ref)
-                    self._commit(recorder, ray.get(actor.drain.remote(0.0)))
-                    break
+            drain_session(
+                self.pool.ingest,
+                sid,
+                epoch,
+                lambda wait, gather: ray.get(actor.drain.remote(wait, gather)),
+                lambda: bool(ray.wait([result_ref], timeout=0)[0]),
+            )
+            status, error = ray.get(result_ref)
+            self._note_backpressure()
             reusable = status != "failed"  # a session that raised leaves its actor in a state unknown
             self._finish(status, error)
         except RayActorError as exc:
@@ -215,25 +217,21 @@ class RaySessionRun:
                     self.pool.give_back(actor)
                 else:
                     _kill(actor)
+            self.pool.ingest.forget(sid)
             self._exitcode = 0
 
-    def _commit(self, recorder: Recorder, items: list[tuple[str, Any]]) -> None:
-        events = self.pool.events
-        for kind, payload in items:
-            if kind == "event":
-                recorder(payload)
-                events.put((payload.kind, self.session_id, summarize(payload)))
-            elif kind == "snapshot":
-                recorder.store_snapshot(payload)
-                events.put(
-                    (
-                        "snapshot",
-                        self.session_id,
-                        {"l": payload.l, "interaction_time": payload.interaction_time},
-                    )
-                )
-            else:
-                events.put((kind, self.session_id, payload))
+    def _note_backpressure(self) -> None:
+        """Say in the session's log how long it waited for the lab, if it did (its live status said it
+        while it ran: ``ingest`` of the session)."""
+        load = self.pool.ingest.session(self.session_id)
+        if load is not None and load["waited_s"] > 0:
+            self.pool.repo.log_event(
+                self.session_id,
+                "warning",
+                "backpressure",
+                f"waited {load['waited_s']:.1f} s for the lab to commit its steps (the lab was behind)",
+                load,
+            )
 
     def _status(self, status: str, **data: Any) -> None:
         if self.pool.repo.set_status(self.session_id, status, unless=("stopped",), epoch=self.epoch):
@@ -281,8 +279,10 @@ class RayPool(WorkerPool):
         address: str | None,
         size: int | None = None,
         link: RigLink | None = None,
+        outbox_bytes: int = OUTBOX_BYTES,
     ) -> None:
         self.address = address
+        self.outbox_bytes = outbox_bytes
         self._cluster_cpus = 0
         self._wake = threading.Event()
         self._idle: list[tuple[Any, float]] = []
@@ -294,6 +294,8 @@ class RayPool(WorkerPool):
             connect(None, num_cpus=size or os.cpu_count() or 1)  # the lab's own instance: here, at once
             self._joined.set()
             self._refresh_cpus()
+        # before the pool starts: a session it resumes at once commits through it
+        self.ingest = Ingest(repo, lambda sid, notices: self._events.put((BATCH, sid, {"notices": notices})))
         super().__init__(db_path, repo, hub, size=size, link=link)
         # a cluster is joined by the watcher: a lab whose cluster does not answer yet starts all the same,
         # serves, queues its sessions, and joins when the cluster appears
@@ -352,11 +354,15 @@ class RayPool(WorkerPool):
             return dict(running.process.placement)
         return None if running.placement is None else dict(running.placement)
 
+    def ingest_of(self, session_id: int) -> dict[str, Any] | None:
+        return self.ingest.session(session_id)
+
     def state(self) -> dict[str, Any]:
         out = super().state()
         out["executor"] = "ray"
         out["cluster_cpus"] = self._cluster_cpus
         out["cluster"] = "joined" if self._joined.is_set() and self._cluster_cpus else "unreachable"
+        out["ingest"] = self.ingest.report()
         return out
 
     def problems(self) -> list[str]:
@@ -392,7 +398,7 @@ class RayPool(WorkerPool):
         remote = ray.remote(SessionActor).options(
             num_cpus=1, max_concurrency=4, max_restarts=0, runtime_env={"env_vars": BLAS_ONE_THREAD}
         )
-        return remote.remote()
+        return remote.remote(self.outbox_bytes)
 
     def give_back(self, actor: Any) -> None:
         with self._idle_lock:

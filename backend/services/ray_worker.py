@@ -1,7 +1,9 @@
 """What runs on a Ray node for one simulated session: Algorithm 1 step by step, exactly as a local worker
-runs it, but nothing is written there. Every event, snapshot and state message waits in the actor's outbox
-until the lab drains it (``drain``) and commits it to its SQLite file, the one writer; no node needs the
-file, nor a network file system to reach it.
+runs it, but nothing is written there. Each step is encoded here into the storage layout (its trajectory
+and samples, evaluations, the snapshot after it: ``storage.steps``) and waits in the actor's bounded outbox
+(``ingest.StepOutbox``) until the lab drains it (``drain``) and commits it to its SQLite file, the one
+writer; no node needs the file, nor a network file system to reach it. A lab that falls behind makes the
+session wait for room before its next step (backpressure: the node's memory stays bounded).
 
 The actor is threaded (``max_concurrency``): ``run`` holds one thread for the whole session while the lab's
 ``drain``, ``pause`` and ``stop`` calls take the others.
@@ -12,24 +14,29 @@ from __future__ import annotations
 import os
 import socket
 import threading
+import time
 from typing import Any
 
-from backend.recording import SessionJob, build_session, snapshot_record
-from backend.services.worker_process import StateFeed
-
-DRAIN_GATHER = 0.25
-"""Seconds a drain collects items after the first: each call costs the session's node some CPU."""
-Item = tuple[str, Any]
-"""('event', an ``learners.events`` event) | ('snapshot', a ``storage.Snapshot``) | (wire kind, message)."""
+from backend.recording import SessionJob, add_event_rows, build_session, snapshot_record
+from backend.services.ingest import (
+    DRAIN_GATHER,
+    SNAPSHOT_EVERY_SECONDS,
+    SNAPSHOT_EVERY_STEPS,
+    Drained,
+    SessionStep,
+    StepOutbox,
+)
+from backend.services.worker_process import StateFeed, summarize
+from learners import LearningSession
+from learners.events import Event
+from storage.steps import StepRows, snapshot_row
 
 
 class SessionActor:
-    def __init__(self) -> None:
-        self._items: list[Item] = []
-        self._ready = threading.Condition()
+    def __init__(self, outbox_bytes: int | None = None) -> None:
+        self._outbox = StepOutbox() if outbox_bytes is None else StepOutbox(limit_bytes=outbox_bytes)
         self._pause = threading.Event()
         self._stop = threading.Event()
-        self._ended = False
 
     # --- what the lab calls ------------------------------------------------------------------------
     def where(self) -> dict[str, Any]:
@@ -45,9 +52,7 @@ class SessionActor:
 
     def reset(self) -> None:
         """Ready for the next session (an actor runs the sessions of the lab one after another)."""
-        with self._ready:
-            self._items = []
-            self._ended = False
+        self._outbox.reset()
         self._pause.clear()
         self._stop.clear()
 
@@ -57,17 +62,9 @@ class SessionActor:
     def stop(self) -> None:
         self._stop.set()
 
-    def drain(self, wait: float, gather: float = DRAIN_GATHER) -> list[Item]:
-        """Everything produced since the last drain: waits up to ``wait`` seconds for the first item, then
-        ``gather`` seconds for more (or the end of the run), so that a session costs a few calls a second
-        however many events it makes."""
-        with self._ready:
-            if not self._items:
-                self._ready.wait(wait)
-            if self._items and not self._ended:
-                self._ready.wait_for(lambda: self._ended, gather)
-            items, self._items = self._items, []
-        return items
+    def drain(self, wait: float, gather: float = DRAIN_GATHER) -> Drained:
+        """The steps made since the last drain (bounded: ``StepOutbox.drain``)."""
+        return self._outbox.drain(wait, gather)
 
     def run(self, job: SessionJob) -> tuple[str, str | None]:
         """Run or resume the session until it finishes, or pause/stop is asked (checked between steps).
@@ -76,32 +73,48 @@ class SessionActor:
             session = build_session(
                 job,
                 observer=StateFeed(job.session_id, self),
-                progress=lambda fraction: self.put(
-                    ("stage_progress", job.session_id, {"l": session.l, "fraction": fraction})
+                progress=lambda fraction: self._outbox.put_message(
+                    "stage_progress", {"l": session.l, "fraction": fraction}
                 ),
             )
+            snapshotted = (session.l, time.monotonic())
             while not session.done:
-                if self._stop.is_set():
-                    return "stopped", None
-                if self._pause.is_set():
-                    return "paused", None
-                session.step(lambda event: self._push(("event", event)))
-                self._push(("snapshot", snapshot_record(session)))
+                if self._stop.is_set() or self._pause.is_set():
+                    if session.l != snapshotted[0]:  # what ran since the last snapshot is kept
+                        self._outbox.put_step(self._snapshot_step(session, SessionStep(StepRows(session.l))))
+                    return ("stopped" if self._stop.is_set() else "paused"), None
+                step = SessionStep(StepRows(session.l + 1))
+
+                def record(event: Event, step: SessionStep = step) -> None:
+                    add_event_rows(step.rows, event)
+                    step.notices.append((event.kind, summarize(event)))
+
+                session.step(record)
+                step.rows.l = session.l
+                if (
+                    session.done
+                    or self._stop.is_set()
+                    or self._pause.is_set()
+                    or session.l - snapshotted[0] >= SNAPSHOT_EVERY_STEPS
+                    or time.monotonic() - snapshotted[1] >= SNAPSHOT_EVERY_SECONDS
+                ):
+                    self._snapshot_step(session, step)
+                    snapshotted = (session.l, time.monotonic())
+                self._outbox.put_step(step)  # waits while the lab is behind
             return "finished", None
         except Exception as exc:  # a failing session says why, as a local worker does
             return "failed", f"{type(exc).__name__}: {exc}"
         finally:
-            with self._ready:
-                self._ended = True
-                self._ready.notify_all()
+            self._outbox.end()
 
-    # --- the outbox --------------------------------------------------------------------------------
+    @staticmethod
+    def _snapshot_step(session: LearningSession, step: SessionStep) -> SessionStep:
+        snapshot = snapshot_record(session)
+        step.rows.snapshot = snapshot_row(snapshot)
+        step.notices.append(("snapshot", {"l": snapshot.l, "interaction_time": snapshot.interaction_time}))
+        return step
+
     def put(self, message: tuple[str, int, dict[str, Any]]) -> None:
-        """A wire message (the state feed, stage progress), as a local worker's queue takes it."""
+        """A wire message of the state feed, as a local worker's queue takes it."""
         kind, _session_id, data = message
-        self._push((kind, data))
-
-    def _push(self, item: Item) -> None:
-        with self._ready:
-            self._items.append(item)
-            self._ready.notify()
+        self._outbox.put_message(kind, data)

@@ -47,6 +47,8 @@ from backend.services.worker_process import (
 from storage import NotFoundError, Repository, StorageError, reserve
 
 Message = tuple[str, int, dict[str, Any]]
+BATCH = "batch"
+"""The kind of a message that carries several: {"notices": [(kind, data), …]} of one session."""
 log = logging.getLogger(__name__)
 
 AUTO_RESUMES = 1
@@ -395,6 +397,11 @@ class WorkerPool:
             lifeline=life_write,
         )
 
+    def ingest_of(self, session_id: int) -> dict[str, Any] | None:
+        """How the lab keeps up with a session that runs elsewhere (lag, whether it waits for the lab), or
+        None: a local worker writes its own steps."""
+        return None
+
     def placement(self, session_id: int) -> dict[str, Any] | None:
         """Where a running session runs now (executor, host, and the Ray node or the local pid), or None
         (the stored ``SessionRecord.placement`` says where its last run went)."""
@@ -442,7 +449,11 @@ class WorkerPool:
         """One round: forward an event or reap ended workers. False when the pool is closed and idle."""
         try:
             kind, session_id, data = self._events.get(timeout=0.05)
-            self._publish(kind, session_id, data)
+            if kind == BATCH:  # the notices of a drain committed for a session on a node: one queue item
+                for each_kind, each in data["notices"]:
+                    self._publish(each_kind, session_id, each)
+            else:
+                self._publish(kind, session_id, data)
             return True
         except queue_mod.Empty:
             pass

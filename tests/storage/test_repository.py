@@ -190,7 +190,7 @@ def test_a_full_disk_gives_a_clear_error_and_keeps_committed_data(tmp_path: Path
     mount.mkdir()
     if (
         subprocess.run(
-            ["mount", "-t", "tmpfs", "-o", "size=600k", "tmpfs", str(mount)], capture_output=True
+            ["mount", "-t", "tmpfs", "-o", "size=2m", "tmpfs", str(mount)], capture_output=True
         ).returncode
         != 0
     ):

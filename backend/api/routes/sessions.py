@@ -58,7 +58,10 @@ INFO_WAIT = 0.25
 def session_out(lab: LabState, rec: SessionRecord) -> SessionOut:
     """A session as the API answers it: with where it runs and, on a rig, its rig's stop acknowledgement."""
     return SessionOut.of(
-        rec, lab.pool.placement(rec.id), stop_acknowledged=rig_control.stop_acknowledged(lab, rec.source)
+        rec,
+        lab.pool.placement(rec.id),
+        stop_acknowledged=rig_control.stop_acknowledged(lab, rec.source),
+        ingest=lab.pool.ingest_of(rec.id),
     )
 
 
