@@ -121,9 +121,10 @@ class RepositoryBase:
         except sqlite3.OperationalError as exc:
             if "disk I/O error" not in str(exc):
                 raise translate(exc, self.path, self.busy_timeout_ms) from exc
-            # Another process's last connection checkpointed and removed the WAL index under this
-            # read-only connection (it cannot recreate it), and under the pool's idle ones too: drop them and
-            # read again, once, on a fresh one.
+            # The WAL was removed under this read-only connection (it cannot recreate it), and under the
+            # pool's idle ones too: drop them and read again, once, on a fresh one. (The cause seen here was
+            # this process dropping its own locks by reading the file's header: no longer done, see
+            # ``connection._check_header``; kept for a WAL removed by hand or by another tool.)
             self._readers.close()
             try:
                 with self._readers.borrowed() as conn:

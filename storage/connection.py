@@ -24,6 +24,11 @@ changes a WAL database's page size only by a rebuild)."""
 
 
 def _check_header(path: Path) -> None:
+    """What the file's metadata tells before SQLite opens it. Its bytes are not read here: closing any
+    descriptor of a database file drops every POSIX lock this process holds on it — its SQLite connections'
+    shared locks too — and another process's connection, closing, then takes itself for the last one and
+    deletes the WAL that this process still writes into (its commits lost to every other reader). SQLite
+    reads the header itself (``not_a_database``)."""
     if not path.exists():
         return
     if path.is_dir():
@@ -35,12 +40,33 @@ def _check_header(path: Path) -> None:
             f"{path} is empty (0 bytes); nothing was changed: restore a backup (erlab db restore), or move it "
             "away to start a new database"
         )
-    with path.open("rb") as fh:
-        header = fh.read(16)
-    if header != SQLITE_HEADER:
-        raise NotADatabaseError(
-            f"{path} is not an SQLite database (its first bytes are {header[:16]!r}); nothing was changed"
-        )
+
+
+def not_a_database(path: Path) -> NotADatabaseError:
+    """The error for a file SQLite refused as not a database (no connection of it is open any more: its
+    first bytes can be read for the message without dropping a lock)."""
+    try:
+        with path.open("rb") as fh:
+            header = fh.read(16)
+    except OSError:
+        header = b""
+    if header == SQLITE_HEADER:
+        return NotADatabaseError(f"{path} is damaged (its SQLite header is intact); nothing was changed")
+    return NotADatabaseError(
+        f"{path} is not an SQLite database (its first bytes are {header[:16]!r}); nothing was changed"
+    )
+
+
+def _first_read(conn: sqlite3.Connection, path: Path) -> int:
+    """The schema version, the connection's first read: a file that is not a database fails here, before
+    anything is written to it."""
+    try:
+        return int(conn.execute("PRAGMA user_version").fetchone()[0])
+    except sqlite3.DatabaseError as exc:
+        if "not a database" not in str(exc):
+            raise
+        conn.close()
+        raise not_a_database(path) from None
 
 
 def translate(exc: sqlite3.Error, path: Path, busy_timeout_ms: int = BUSY_TIMEOUT_MS) -> StorageError:
@@ -70,7 +96,7 @@ def open_writer(path: Path, busy_timeout_ms: int = BUSY_TIMEOUT_MS) -> sqlite3.C
         path.parent.mkdir(parents=True, exist_ok=True)
         conn = sqlite3.connect(path, isolation_level=None, check_same_thread=False)
         _configure(conn, busy_timeout_ms)
-        version = int(conn.execute("PRAGMA user_version").fetchone()[0])
+        version = _first_read(conn, path)
     except sqlite3.Error as exc:
         raise translate(exc, path, busy_timeout_ms) from exc
     except OSError as exc:
@@ -116,7 +142,7 @@ def open_reader(path: Path, busy_timeout_ms: int = BUSY_TIMEOUT_MS) -> sqlite3.C
             f"file:{path}?mode=ro", uri=True, isolation_level=None, check_same_thread=False
         )
         _configure(conn, busy_timeout_ms)
-        version = int(conn.execute("PRAGMA user_version").fetchone()[0])
+        version = _first_read(conn, path)
     except sqlite3.Error as exc:
         raise translate(exc, path) from exc
     if version > SCHEMA_VERSION:

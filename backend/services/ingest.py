@@ -137,7 +137,12 @@ class StepOutbox:
             if not self._steps and not self._messages:
                 self._ready.wait(wait)
             if (self._steps or self._messages) and not self._ended and self._bytes < self.drain_bytes:
-                self._ready.wait_for(lambda: self._ended or self._bytes >= self.drain_bytes, gather)
+                # gather ends early when there is a drain's worth, when the session ended, or when it waits
+                # for room (a small outbox must not hold it for the whole gather)
+                self._ready.wait_for(
+                    lambda: self._ended or self._bytes >= self.drain_bytes or self._waiting_since is not None,
+                    gather,
+                )
             now = time.monotonic()
             steps: list[SessionStep] = []
             taken = 0

@@ -19,6 +19,7 @@ import queue
 import secrets
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from multiprocessing.connection import Client, Connection, Listener
 from typing import Any
@@ -184,8 +185,11 @@ def _rss_mb() -> float:
         return int(fh.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
 
 
-def run_load(repo: Repository, load: Load, *, free_port: Any) -> Result:
-    """Run ``load`` through a fresh ``Ingest`` on ``repo`` and measure the lab's side of it."""
+def run_load(
+    repo: Repository, load: Load, *, free_port: Any, during: Callable[[Ingest], None] | None = None
+) -> Result:
+    """Run ``load`` through a fresh ``Ingest`` on ``repo`` and measure the lab's side of it. ``during``: run
+    on a thread of its own while the sessions run (a fault to inject)."""
     # the lab's path for what a commit publishes: a queue, and a monitor thread that hands each message to
     # the event hub (with no subscriber: the cost of fan-out to browsers is the hub's, not the ingest's)
     hub, messages = EventHub(), queue.Queue[tuple[int, list[Notice]] | None]()
@@ -257,8 +261,13 @@ def run_load(repo: Repository, load: Load, *, free_port: Any) -> Result:
     threads = [threading.Thread(target=drive, args=(sid,), daemon=True) for sid in sids]
     for thread in threads:
         thread.start()
+    if during is not None:
+        fault = threading.Thread(target=during, args=(ingest,), daemon=True)
+        fault.start()
     for thread in threads:
         thread.join()
+    if during is not None:
+        fault.join()
     seconds, cpu = time.perf_counter() - t0, time.process_time() - cpu0
     stop.set()
     watcher.join()

@@ -23,6 +23,7 @@ from learners import LearningSession, resolve, simulated
 from storage import Repository
 from tests.conftest import LabServer, free_port, start_server, stop_server
 from tests.polling import poll_until, wait_status, wait_trajectories
+from tests.storage.helpers import hold_write_lock
 
 LOOPBACK = {"node_ip_address": "127.0.0.1"}
 
@@ -48,6 +49,9 @@ def server(cluster: Any, tmp_path_factory: pytest.TempPathFactory) -> Iterator[L
         "ERLAB_EXECUTOR": "ray",
         "ERLAB_RAY_ADDRESS": cluster.client_address,
         "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0",
+        # the smallest outbox: every session here also waits for the lab now and then (backpressure), and
+        # still stores exactly what a local worker would
+        "ERLAB_RAY_OUTBOX_BYTES": str(64 * 1024),
     }
     srv = start_server(tmp_path_factory.mktemp("ray"), extra_env=env, startup_timeout=120)
     yield srv
@@ -148,6 +152,42 @@ def test_a_lost_node_interrupts_the_session_which_resumes_on_another_bit_exact(
 def events(server: LabServer, sid: int) -> list[dict[str, Any]]:
     with Repository(server.data_dir / "erlab.db") as repo:
         return repo.events(sid)
+
+
+def test_a_lab_that_falls_behind_makes_its_session_wait_says_so_and_loses_nothing(
+    server: LabServer,
+) -> None:
+    overrides = {"trajectories": 150, "eval_every": 50}
+    with server.client() as client:
+        body = {"plant": "pendulum", "algorithm": "er-q-samples", "seed": 5, "params": overrides}
+        sid = client.post("/api/sessions", json=body).json()["id"]
+        client.post(f"/api/sessions/{sid}/start")
+        wait_trajectories(client, sid, 3, timeout=120)
+        # another process holds the file's write lock: the lab's commits wait, its session's outbox fills
+        holder = hold_write_lock(server.data_dir / "erlab.db", 2.5)
+        try:
+            behind = poll_until(
+                lambda: (
+                    (s := client.get(f"/api/sessions/{sid}").json())["ingest"]
+                    and s["ingest"]["lag_s"] >= 1.0
+                    and s
+                ),
+                30,
+                "the session's lag reported",
+            )
+            assert behind["status"] == "running" and behind["placement"]["executor"] == "ray"
+            load = client.get("/api/health").json()["workers"]["ingest"]
+            assert load["lag_s"] >= 1.0 and load["sessions"] >= 1
+        finally:
+            holder.wait()
+        done = wait_status(client, sid, ("finished", "failed"), timeout=240)
+        assert done["status"] == "finished", done
+        assert done["ingest"] is None  # its run ended: nothing of it waits in the lab
+    said = [e for e in events(server, sid) if e["kind"] == "backpressure"]
+    assert said and said[0]["data"]["waited_s"] > 0, [(e["kind"], e["message"]) for e in events(server, sid)]
+    np.testing.assert_array_equal(theta_of(server, sid), run_locally("er-q-samples", 5, overrides).theta)
+    with Repository(server.data_dir / "erlab.db") as repo:
+        assert [t["l"] for t in repo.trajectories(sid)] == list(range(1, 151))
 
 
 def test_pause_resume_and_stop_of_a_session_on_a_ray_node(server: LabServer) -> None:

@@ -24,7 +24,7 @@ from storage import (
     Snapshot,
     StorageError,
 )
-from tests.storage.helpers import block
+from tests.storage.helpers import block, hold_write_lock
 
 
 def digest(path: Path) -> str:
@@ -163,16 +163,7 @@ def test_a_locked_database_gives_a_clear_error_and_keeps_data(tmp_path: Path) ->
     with Repository(path) as repo:
         sid = repo.create_session(plant="pendulum", algorithm="x", config={}, seed=0)
         repo.add_trajectory(sid, block(1))
-    holder = subprocess.Popen(
-        [
-            sys.executable,
-            "-c",
-            f"import sqlite3,time; c=sqlite3.connect({str(path)!r}, isolation_level=None); "
-            "c.execute('BEGIN IMMEDIATE'); print('locked', flush=True); time.sleep(3)",
-        ],
-        stdout=subprocess.PIPE,
-    )
-    assert holder.stdout is not None and holder.stdout.readline().strip() == b"locked"
+    holder = hold_write_lock(path, 3)
     try:
         with Repository(path, busy_timeout_ms=200) as repo:
             with pytest.raises(DatabaseBusyError, match="locked by another writer"):
@@ -354,3 +345,27 @@ def test_a_stale_run_epoch_is_fenced_out_of_every_write(tmp_path: Path) -> None:
         with pytest.raises(FencedError):
             repo.add_trajectory(sid2, block(1), epoch=orphan)
         assert repo.get_session(sid2).status == "interrupted"
+
+
+def test_another_process_closing_the_file_leaves_this_ones_commits_visible(tmp_path: Path) -> None:
+    """Reading a database file's header with open()/close() in a process that has SQLite connections to it
+    dropped all their POSIX locks: another process's connection, closing, took itself for the last, deleted
+    the WAL — and this process went on committing into the deleted file, seen by no other reader (the
+    'disk I/O error' of read-only connections was this)."""
+    path = tmp_path / "lab.db"
+    count = "import sqlite3,sys; c=sqlite3.connect(sys.argv[1]); print(c.execute('SELECT COUNT(*) FROM trajectories').fetchone()[0])"
+    with Repository(path) as repo:
+        sid = repo.create_session(plant="pendulum", algorithm="x", config={}, seed=0)
+        repo.add_trajectory(sid, block(1))
+        assert repo.get_session(sid).trajectories == 1  # a read connection opened after the writer
+        other = subprocess.run(
+            [sys.executable, "-c", count, str(path)], capture_output=True, text=True, check=True
+        )
+        assert other.stdout.strip() == "1"
+        assert Path(f"{path}-wal").exists(), "the other process's close left the WAL in place"
+        repo.add_trajectory(sid, block(2))
+        other = subprocess.run(
+            [sys.executable, "-c", count, str(path)], capture_output=True, text=True, check=True
+        )
+        assert other.stdout.strip() == "2", "the second commit is seen by another process"
+        assert repo.get_session(sid).trajectories == 2
