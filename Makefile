@@ -10,7 +10,7 @@ PY := $(VENV)/bin/python
 FRONTEND_SOURCES := $(shell find frontend/src frontend/public -type f 2>/dev/null) frontend/index.html frontend/package.json \
 	frontend/package-lock.json frontend/tsconfig.json frontend/vite.config.ts
 FRONTEND_DIST := frontend/dist/index.html
-# `long` tests (the other reproduction commands end to end, ~3 min) run with `make test-long`
+# `long` tests (the other reproduction commands end to end, the silent rig twin, the second cluster head; ~5 min) run with `make test-long`
 PYTEST_ARGS ?= -m "not long" --durations=25
 
 TOXIPROXY_VERSION := v2.11.0

@@ -18,7 +18,6 @@ import os
 import statistics
 import sys
 import tempfile
-import time
 from pathlib import Path
 from typing import Any
 
@@ -35,6 +34,7 @@ def experiment(env: dict[str, str], runs: int, trajectories: int, data: Path) ->
     """Run the experiment on a fresh lab with ``env``; per session: algorithm, seed, waited, wall, node."""
     srv = start_server(data, extra_env=env)
     try:
+        cpu0 = lab_cpu_seconds(srv.process.pid)
         with srv.client() as client:
             body = {"name": "bench", "plant": "pendulum", "algorithms": VARIANTS, "runs": runs}
             sessions = client.post("/api/experiments", json={**body, "trajectories": trajectories}).json()[
@@ -43,6 +43,7 @@ def experiment(env: dict[str, str], runs: int, trajectories: int, data: Path) ->
             for s in sessions:
                 done = wait_status(client, s["id"], ("finished", "failed"), timeout=3600)
                 assert done["status"] == "finished", done
+        lab_cpu = lab_cpu_seconds(srv.process.pid) - cpu0
         with Repository(data / "erlab.db") as repo:
             out = []
             for s in sessions:
@@ -59,6 +60,8 @@ def experiment(env: dict[str, str], runs: int, trajectories: int, data: Path) ->
                         "node": placed[-1].get("node") if placed else None,
                         "started": rec.started_at,
                         "finished": rec.finished_at,
+                        "steps": rec.trajectories,
+                        "lab_cpu_s": lab_cpu / len(sessions),
                     }
                 )
         return out
@@ -66,54 +69,10 @@ def experiment(env: dict[str, str], runs: int, trajectories: int, data: Path) ->
         stop_server(srv)
 
 
-def commit_rate(steps: int = 600) -> float:
-    """Steps per second the lab commits for sessions that run elsewhere: per step, what a Ray session sends
-    back (a 300-sample pendulum trajectory in one transaction, then a snapshot with θ), through the same
-    Recorder, into a fresh file."""
-    import numpy as np
-
-    from backend.recording import Recorder
-    from learners.memory import Trajectory
-    from storage import Snapshot
-
-    rng = np.random.default_rng(0)
-    with tempfile.TemporaryDirectory() as tmp, Repository(Path(tmp) / "ingest.db") as repo:
-        sid = repo.create_session(plant="pendulum", algorithm="er-q-samples", config={}, seed=0)
-        recorder = Recorder(repo, sid)
-        x = rng.normal(size=(300, 2))
-        t0 = time.perf_counter()
-        for l in range(1, steps + 1):
-            traj = Trajectory(
-                l,
-                (l - 1) * 300,
-                x,
-                rng.normal(size=(300, 1)),
-                np.zeros(300, np.int64),
-                x,
-                rng.normal(size=300),
-                np.zeros(300, np.int64),
-            )
-            recorder(_collected(traj))
-            recorder.repo.add_snapshot(
-                recorder.session_id,
-                Snapshot(
-                    l,
-                    l * 1.5,
-                    rng.normal(size=(3, 121)),
-                    {"l": l, "rng": {"s": 1}},
-                    l * 3000,
-                    {"epsilon": 0.5},
-                ),
-            )
-        return steps / (time.perf_counter() - t0)
-
-
-def _collected(traj: Any) -> Any:
-    from learners.events import TrajectoryCollected
-
-    return TrajectoryCollected(
-        traj.l, traj, -100.0, traj.l * 1.5, traj.l * 300, {"epsilon": 0.5}, time.time()
-    )
+def lab_cpu_seconds(pid: int) -> float:
+    """The CPU time (user + system) a process has used, from /proc."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
 def makespan(rows: list[dict[str, Any]]) -> float:
@@ -152,7 +111,6 @@ def main() -> None:
             nodes = experiment(env, 2, min(args.trajectories, 50), Path(tmp) / "nodes")
         finally:
             cluster.shutdown()
-    ingest = statistics.median(commit_rate() for _ in range(3))
     session_steps = args.trajectories / statistics.median(r["wall"] for r in ray_rows)
     by_key = {(r["algorithm"], r["seed"]): r for r in local}
     overheads = [
@@ -177,9 +135,12 @@ def main() -> None:
         },
         "ray_overhead_per_session_median": statistics.median(overheads),
         "two_nodes": {"sessions_per_node": per_node},
-        "ingest_steps_per_s": ingest,
         "session_steps_per_s": session_steps,
-        "ingest_ceiling_sessions": ingest / session_steps,
+        # the lab's CPU per committed step through the real Ray path (polling by this script included)
+        "lab_cpu_ms_per_step": {
+            name: 1e3 * sum(r["lab_cpu_s"] for r in rows) / sum(r["steps"] for r in rows)
+            for name, rows in (("local", local), ("ray", ray_rows))
+        },
     }
     if args.json:
         print(json.dumps(out))
@@ -196,9 +157,11 @@ def main() -> None:
         f"  Ray overhead per session (median of (ray − local) / local): {100 * out['ray_overhead_per_session_median']:+.1f}%"
     )
     print(f"  two-node harness: sessions per node {list(per_node.values())} ({len(per_node)} nodes used)")
+    cpu = out["lab_cpu_ms_per_step"]
     print(
-        f"  lab ingest {ingest:.0f} steps/s (trajectory + snapshot each); a session makes {session_steps:.0f} "
-        f"steps/s: ceiling ≈ {ingest / session_steps:.0f} sessions at once"
+        f"  lab CPU per committed step: Ray {cpu['ray']:.3f} ms (the lab commits the nodes' steps), local "
+        f"{cpu['local']:.3f} ms (workers commit their own); a session makes {session_steps:.0f} steps/s "
+        "(the lab's ingest ceiling: benchmarks/ingest.py)"
     )
 
 

@@ -10,8 +10,8 @@ waited for the lab. Each configuration three times; medians.
 
 - **Ceiling**: producers as fast as the lab takes them, 1 … 200 sessions.
 - **Levers**, at 100 sessions, each turned back alone in the same run (the baseline of each figure):
-  group commit (one transaction per drain), 4 KiB pages, a snapshot with every step, the collector at its
-  default thresholds.
+  group commit (one transaction per drain), 4 KiB pages, a snapshot with every step, the start-up objects
+  not frozen out of the collector.
 - **Paper rate**: 100 sessions at 38 steps/s each (a 100-CPU cluster of paper pendulum sessions).
 - **Profile**: per step, what the parts cost in isolation (unpickling what a node sends, old and new
   form; encoding, now on the node; SQLite inserts by page size; the WAL checkpoint), and the disk's own
@@ -58,18 +58,19 @@ SCRATCH = Path(__file__).resolve().parent.parent / "var" / "bench"
 @contextlib.contextmanager
 def lever(name: str) -> Iterator[None]:
     """Turn one improvement back for the runs inside."""
-    saved = (storage.writer.GROUP_MAX, storage.connection.PAGE_SIZE, gc.get_threshold())
+    saved = (storage.writer.GROUP_MAX, storage.connection.PAGE_SIZE)
     if name == "one transaction per drain":
         storage.writer.GROUP_MAX = 1
     elif name == "4 KiB pages":
         storage.connection.PAGE_SIZE = 4096
-    elif name == "collector at default thresholds":
-        gc.set_threshold(700, 10, 10)
+    elif name == "startup objects not frozen":
+        gc.unfreeze()
     try:
         yield
     finally:
-        storage.writer.GROUP_MAX, storage.connection.PAGE_SIZE = saved[0], saved[1]
-        gc.set_threshold(*saved[2])
+        storage.writer.GROUP_MAX, storage.connection.PAGE_SIZE = saved
+        if name == "startup objects not frozen":
+            gc.freeze()
 
 
 def one_run(load: Load) -> Result:
@@ -92,6 +93,9 @@ def medians(results: list[Result]) -> dict[str, float]:
         "outbox_peak_mb": max(r.outbox_peak_bytes for r in results) / 2**20,
         "max_lag_s": statistics.median(r.max_lag_s for r in results),
         "max_waiting": max(r.max_waiting for r in results),
+        "producer_cpu_ms_per_step": statistics.median(
+            1e3 * r.producer_cpu_seconds / r.steps for r in results
+        ),
     }
 
 
@@ -185,16 +189,25 @@ def main() -> None:
     def load_of(sessions: int, **kw: Any) -> Load:
         return Load(sessions=sessions, steps=max(60, args.steps // sessions), **kw)
 
-    out: dict[str, Any] = {"ceiling": {}, "levers": {}}
+    out: dict[str, Any] = {"ceiling": {}}
     for sessions in args.sessions:
         out["ceiling"][str(sessions)] = runs(load_of(sessions))
         print(f"  {sessions:4d} sessions: {out['ceiling'][str(sessions)]}", file=sys.stderr, flush=True)
+    # the levers in interleaved rounds (the machine's speed drifts: each round runs every configuration once)
     base = load_of(100)
-    out["levers"]["all on"] = out["ceiling"].get("100") or runs(base)
-    for name in ("one transaction per drain", "4 KiB pages", "collector at default thresholds"):
-        with lever(name):
-            out["levers"][name] = runs(base)
-    out["levers"]["a snapshot with every step"] = runs(replace(base, snapshot_every=1))
+    configs = {
+        "all on": ("", base),
+        "one transaction per drain": ("one transaction per drain", base),
+        "4 KiB pages": ("4 KiB pages", base),
+        "startup objects not frozen": ("startup objects not frozen", base),
+        "a snapshot with every step": ("", replace(base, snapshot_every=1)),
+    }
+    rounds: dict[str, list[Result]] = {name: [] for name in configs}
+    for _ in range(args.repeats):
+        for name, (turned_back, load) in configs.items():
+            with lever(turned_back):
+                rounds[name].append(one_run(load))
+    out["levers"] = {name: medians(results) for name, results in rounds.items()}
     paper = Load(sessions=100, steps=380, rate=38.0)
     out["paper_rate"] = {"offered_steps_per_s": 3800.0, **runs(paper)}
     out["profile_us_per_step"] = profile()
@@ -203,18 +216,21 @@ def main() -> None:
         print(json.dumps(out))
         return
     print(f"ingest ceiling, synthetic pendulum sessions (medians of {args.repeats}; {os.cpu_count()} CPUs)")
-    print("  sessions  steps/s  lab CPU ms/step  commit p50/p99 ms  lab RSS MB  lag s  waited")
+    print(
+        "  sessions  steps/s  lab CPU ms/step  producers' ms/step  commit p50/p99 ms  lab RSS MB  lag s  waited"
+    )
     for sessions, m in out["ceiling"].items():
         print(
             f"  {sessions:>8}  {m['steps_per_s']:7.0f}  {m['cpu_ms_per_step']:15.3f}  "
-            f"{m['commit_ms_p50']:7.0f} / {m['commit_ms_p99']:5.0f}  {m['lab_rss_peak_mb']:10.0f}  "
-            f"{m['max_lag_s']:5.2f}  {m['max_waiting']:6d}"
+            f"{m['producer_cpu_ms_per_step']:18.3f}  {m['commit_ms_p50']:7.0f} / {m['commit_ms_p99']:5.0f}  "
+            f"{m['lab_rss_peak_mb']:10.0f}  {m['max_lag_s']:5.2f}  {m['max_waiting']:6d}"
         )
-    print("  levers at 100 sessions (each turned back alone):")
-    top = out["levers"]["all on"]["steps_per_s"]
+    print("  levers at 100 sessions (each turned back alone; interleaved rounds):")
+    top = out["levers"]["all on"]
     for name, m in out["levers"].items():
         print(
-            f"    {name:28s} {m['steps_per_s']:7.0f} steps/s ({m['steps_per_s'] / top:.2f}×), {m['cpu_ms_per_step']:.3f} ms CPU/step"
+            f"    {name:32s} {m['steps_per_s']:7.0f} steps/s ({m['steps_per_s'] / top['steps_per_s']:.2f}×), "
+            f"{m['cpu_ms_per_step']:.3f} ms lab CPU/step ({m['cpu_ms_per_step'] / top['cpu_ms_per_step']:.2f}×)"
         )
     p = out["paper_rate"]
     print(
@@ -224,7 +240,7 @@ def main() -> None:
     print(
         "  profile, µs per step: " + ", ".join(f"{k} {v:.1f}" for k, v in out["profile_us_per_step"].items())
     )
-    mb_per_s = top * out["profile_us_per_step"]["step_bytes"] / 2**20
+    mb_per_s = top["steps_per_s"] * out["profile_us_per_step"]["step_bytes"] / 2**20
     print(
         f"  disk: {out['disk_write_mb_s']:.0f} MB/s sequential (fsync'd); the ceiling writes {mb_per_s:.0f} MB/s of steps"
     )

@@ -8,6 +8,7 @@ here = Path(__file__).parent
 for script in (
     "replay.py",
     "storage.py",
+    "ingest.py",
     "api.py",
     "api_scale.py",
     "cli.py",

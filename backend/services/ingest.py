@@ -268,18 +268,16 @@ _tuned = False
 
 
 def tune_collector() -> None:
-    """Set the lab process's garbage collector for its ingest: what the server has built at its start is
-    frozen out of the collections (never garbage, scanned again at every full one), and the youngest
-    generation is collected every 10 000 allocations instead of 700 (a commit allocates tuples by the
-    thousand). What it is worth: benchmarks/ingest.py ("collector untuned"). Once per
-    process."""
+    """Freeze what the server has built at its start out of the garbage collector's full collections: it
+    lives as long as the lab and was scanned again at every one of them (a commit allocates tuples by the
+    thousand, so collections are frequent). What it is worth: benchmarks/ingest.py ("startup objects not
+    frozen"; the benchmark's process holds far fewer of them than the server's). Once per process."""
     global _tuned
     if _tuned:
         return
     _tuned = True
     gc.collect()
     gc.freeze()
-    gc.set_threshold(10_000, 50, 100)
 
 
 def drain_session(

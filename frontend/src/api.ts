@@ -9,7 +9,38 @@ export interface Health {
   problems?: string[];
   database?: string;
   zenoh?: Record<string, unknown>;
-  workers?: { size: number; running: number[]; queued: number[] };
+  workers?: { size: number; running: number[]; queued: number[]; ingest?: IngestLoad };
+}
+
+/** With the Ray executor: the lab's ingest of what the sessions on the cluster send. */
+export interface IngestLoad {
+  steps_per_s: number;
+  steps_total: number;
+  commit_ms_p50: number;
+  commit_ms_p99: number;
+  /** The largest lag of any session: seconds from a step made on its node to committed here. */
+  lag_s: number;
+  sessions: number;
+  /** Sessions whose outbox on the node is full: they wait for the lab before their next step. */
+  waiting_for_lab: number;
+  writer_queue: number;
+  in_flight_bytes: number;
+}
+
+/** How the lab keeps up with one session on a Ray node. */
+export interface SessionIngest {
+  lag_s: number;
+  waiting_for_lab: boolean;
+  waited_s: number;
+  backlog_steps: number;
+}
+
+/** "ingest 4 812 steps/s · lag 0.4 s · 2 sessions wait for the lab", or "" without the Ray executor. */
+export function ingestText(load: IngestLoad | undefined): string {
+  if (!load) return "";
+  const n = load.waiting_for_lab;
+  const waiting = n ? ` · ${n} ${n === 1 ? "session waits" : "sessions wait"} for the lab` : "";
+  return `ingest ${Math.round(load.steps_per_s).toLocaleString()} steps/s · lag ${load.lag_s.toFixed(1)} s${waiting}`;
 }
 
 export interface StateDim {
@@ -97,6 +128,8 @@ export interface Session {
   epoch: number;
   /** On a rig, whether its rig acknowledged its latest emergency stop (null when none was asked for). */
   stop_acknowledged: boolean | null;
+  /** How the lab keeps up with the steps of a session on a Ray node (null for a local worker). */
+  ingest: SessionIngest | null;
 }
 
 /** One line of a session's lifecycle log (``GET /api/sessions/{id}/events``). */

@@ -1,4 +1,4 @@
-import { api } from "./api";
+import { api, ingestText } from "./api";
 import { el } from "./components/dom";
 import { comparePage } from "./pages/compare";
 import { experimentPage, experimentsPage, newExperimentPage } from "./pages/experiment";
@@ -80,18 +80,27 @@ async function start(): Promise<void> {
     ),
     el("main"),
   );
+  await showHealth(status);
+  // the header follows the service: its load and problems change while a page stays open
+  window.setInterval(() => void showHealth(status), HEALTH_EVERY_MS);
+  window.addEventListener("hashchange", () => void route());
+  await route();
+}
+
+const HEALTH_EVERY_MS = 5000;
+
+async function showHealth(status: HTMLElement): Promise<void> {
   try {
     const health = await api.health();
     status.textContent =
       `service ${health.status} · v${health.version} · workers ${health.workers?.size ?? "?"}` +
+      (health.workers?.ingest ? ` · ${ingestText(health.workers.ingest)}` : "") +
       (health.problems ? ` · ${health.problems.join("; ")}` : "");
     status.dataset.state = health.status;
   } catch (error) {
     status.textContent = `service unreachable: ${String(error)}`;
     status.dataset.state = "error";
   }
-  window.addEventListener("hashchange", () => void route());
-  await route();
 }
 
 void start();

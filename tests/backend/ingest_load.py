@@ -16,6 +16,7 @@ import contextlib
 import multiprocessing as mp
 import os
 import queue
+import resource
 import secrets
 import threading
 import time
@@ -72,6 +73,8 @@ class Result:
     max_lag_s: float
     max_waiting: int
     """The most sessions the report showed waiting for the lab at once."""
+    producer_cpu_seconds: float = 0.0
+    """What the producer processes used (they share the machine with the lab)."""
     reports: list[dict[str, Any]] = field(default_factory=list)
 
     @property
@@ -256,6 +259,7 @@ def run_load(
             rss[0] = max(rss[0], _rss_mb())
 
     watcher = threading.Thread(target=watch, daemon=True)
+    children0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu0, t0 = time.process_time(), time.perf_counter()
     watcher.start()
     threads = [threading.Thread(target=drive, args=(sid,), daemon=True) for sid in sids]
@@ -277,6 +281,8 @@ def run_load(
         proc.join(10)
         if proc.is_alive():
             proc.kill()
+    children = resource.getrusage(resource.RUSAGE_CHILDREN)
+    producer_cpu = children.ru_utime + children.ru_stime - children0.ru_utime - children0.ru_stime
     if errors:
         raise errors[0]
     final = ingest.report()
@@ -293,4 +299,5 @@ def run_load(
         max_lag_s=max((r["lag_s"] for r in reports), default=final["lag_s"]),
         max_waiting=max((r["waiting_for_lab"] for r in reports), default=0),
         reports=reports,
+        producer_cpu_seconds=producer_cpu,
     )

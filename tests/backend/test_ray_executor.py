@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from playwright.sync_api import expect, sync_playwright
 from websockets.sync.client import connect
 
 # before Ray is imported: the harness's nodes on 127.0.0.1, not this machine's outward address
@@ -22,6 +23,7 @@ os.environ.setdefault("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")
 from learners import LearningSession, resolve, simulated
 from storage import Repository
 from tests.conftest import LabServer, free_port, start_server, stop_server
+from tests.frontend.browser_support import CHROMIUM, FLAGS, shot
 from tests.polling import poll_until, wait_status, wait_trajectories
 from tests.storage.helpers import hold_write_lock
 
@@ -163,6 +165,13 @@ def test_a_lab_that_falls_behind_makes_its_session_wait_says_so_and_loses_nothin
         sid = client.post("/api/sessions", json=body).json()["id"]
         client.post(f"/api/sessions/{sid}/start")
         wait_trajectories(client, sid, 3, timeout=120)
+        # the dashboard's session page open meanwhile, in headless Chromium
+        playwright = sync_playwright().start()
+        browser = playwright.chromium.launch(executable_path=CHROMIUM, args=FLAGS)
+        page = browser.new_page()
+        page.goto(f"{server.url}/?token={server.token}")  # the login URL sets the cookie
+        page.goto(f"{server.url}/#/session/{sid}")
+        expect(page.locator("#placement")).to_contain_text("ray node")
         # another process holds the file's write lock: the lab's commits wait, its session's outbox fills
         holder = hold_write_lock(server.data_dir / "erlab.db", 2.5)
         try:
@@ -180,6 +189,13 @@ def test_a_lab_that_falls_behind_makes_its_session_wait_says_so_and_loses_nothin
             assert load["lag_s"] >= 1.0 and load["sessions"] >= 1
         finally:
             holder.wait()
+        try:  # the page says it: the session waited for the lab, and the header shows the lab's ingest
+            expect(page.locator("#ingest")).to_contain_text("waited", timeout=30_000)
+            expect(page.locator("#status")).to_contain_text("steps/s", timeout=15_000)
+            shot(page, "ray-session-backpressure")
+        finally:
+            browser.close()
+            playwright.stop()
         done = wait_status(client, sid, ("finished", "failed"), timeout=240)
         assert done["status"] == "finished", done
         assert done["ingest"] is None  # its run ended: nothing of it waits in the lab

@@ -30,7 +30,11 @@ def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LabServer]:
     stop_server(srv)
 
 
-@pytest.mark.parametrize(("kind", "rig_id"), [("ahead", "twin1"), ("silent", "twin2")])
+@pytest.mark.parametrize(
+    ("kind", "rig_id"),
+    # the silent twin (~30 s) in make test-long: the one ahead is its short version in make test
+    [("ahead", "twin1"), pytest.param("silent", "twin2", marks=pytest.mark.long)],
+)
 def test_a_twin_pauses_the_session_as_a_conflict_and_never_acts(
     server: LabServer, kind: str, rig_id: str
 ) -> None:

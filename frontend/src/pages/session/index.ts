@@ -12,6 +12,8 @@ import { ViewerPanel } from "./viewer";
 
 /** A session's page: its parts (head and controls, learning curve, maps, latest trajectory, 3D view, camera),
  * each with its own update, driven by the session's live stream. */
+const INGEST_EVERY_MS = 2000;
+
 export async function sessionPage(root: HTMLElement, id: number): Promise<() => void> {
   let session: Session = await api.session(id);
   const update = (s: Session): void => {
@@ -73,6 +75,7 @@ export async function sessionPage(root: HTMLElement, id: number): Promise<() => 
     trajectory.show(session.progress.trajectories);
   }
 
+  let ingestReadAt = 0;
   const onMessage = (msg: StreamMessage) => {
     switch (msg.type) {
       case "evaluation":
@@ -91,6 +94,14 @@ export async function sessionPage(root: HTMLElement, id: number): Promise<() => 
         break;
       case "snapshot":
         maps.schedule();
+        // on a Ray node the lab's ingest (lag, waiting) changes as it runs: re-read it now and then
+        if (session.placement?.executor === "ray" && Date.now() - ingestReadAt > INGEST_EVERY_MS) {
+          ingestReadAt = Date.now();
+          void api.session(id).then((s) => {
+            session.ingest = s.ingest;
+            header.update(session);
+          });
+        }
         break;
       case "stage_progress":
         header.stageProgress(msg.fraction);

@@ -113,6 +113,17 @@ export class SessionHeader {
             ),
           ]
         : []),
+      ...(session.ingest
+        ? [
+            el(
+              "span",
+              { id: "ingest", "data-waiting": String(session.ingest.waiting_for_lab) },
+              (session.ingest.waiting_for_lab ? "waits for the lab" : "lab keeps up") +
+                ` · lag ${session.ingest.lag_s.toFixed(1)} s` +
+                (session.ingest.waited_s > 0 ? ` · waited ${session.ingest.waited_s.toFixed(1)} s` : ""),
+            ),
+          ]
+        : []),
       ...(session.error ? [el("span", { class: "error" }, session.error)] : []),
     );
     this.controls.update(session);
