@@ -25,7 +25,6 @@ from backend.rigs.realtime import RealtimeScheduling
 from backend.services.compute import ComputePool
 from backend.services.estop import PendingStop, StopKeeper
 from backend.services.hub import EventHub
-from backend.services.ingest import tune_collector
 from backend.services.rig_control import RigSupervisor
 from backend.services.viewer import PlantViewer
 from backend.services.worker_process import RigLink
@@ -192,7 +191,6 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             compute=compute,
         )
         supervisor = RigSupervisor(app.state.lab)
-        tune_collector()  # everything built so far lives as long as the lab
         try:
             yield
         finally:

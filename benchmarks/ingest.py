@@ -10,8 +10,8 @@ waited for the lab. Each configuration three times; medians.
 
 - **Ceiling**: producers as fast as the lab takes them, 1 … 200 sessions.
 - **Levers**, at 100 sessions, each turned back alone in the same run (the baseline of each figure):
-  group commit (one transaction per drain), 4 KiB pages, a snapshot with every step, the start-up objects
-  not frozen out of the collector.
+  group commit (one transaction per drain), 4 KiB pages, SQLite's checkpoints inside the writer's
+  commits, its default 2 MiB page cache, a snapshot with every step.
 - **Paper rate**: 100 sessions at 38 steps/s each (a 100-CPU cluster of paper pendulum sessions).
 - **Profile**: per step, what the parts cost in isolation (unpickling what a node sends, old and new
   form; encoding, now on the node; SQLite inserts by page size; the WAL checkpoint), and the disk's own
@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import gc
 import json
 import os
 import pickle
@@ -44,7 +43,6 @@ import numpy as np
 
 import storage.connection
 import storage.writer
-from backend.services.ingest import tune_collector
 from storage import Repository, SampleBlock, Snapshot
 from storage._learning import _insert_steps
 from storage.steps import snapshot_row, trajectory_rows
@@ -58,19 +56,29 @@ SCRATCH = Path(__file__).resolve().parent.parent / "var" / "bench"
 @contextlib.contextmanager
 def lever(name: str) -> Iterator[None]:
     """Turn one improvement back for the runs inside."""
-    saved = (storage.writer.GROUP_MAX, storage.connection.PAGE_SIZE)
+    saved = (
+        storage.writer.GROUP_MAX,
+        storage.connection.PAGE_SIZE,
+        storage.writer.CHECKPOINT_THREAD,
+        storage.writer.WRITER_CACHE_KIB,
+    )
     if name == "one transaction per drain":
         storage.writer.GROUP_MAX = 1
     elif name == "4 KiB pages":
         storage.connection.PAGE_SIZE = 4096
-    elif name == "startup objects not frozen":
-        gc.unfreeze()
+    elif name == "checkpoints in the writer's commits":
+        storage.writer.CHECKPOINT_THREAD = False
+    elif name == "2 MiB writer cache":
+        storage.writer.WRITER_CACHE_KIB = 2000  # SQLite's default
     try:
         yield
     finally:
-        storage.writer.GROUP_MAX, storage.connection.PAGE_SIZE = saved
-        if name == "startup objects not frozen":
-            gc.freeze()
+        (
+            storage.writer.GROUP_MAX,
+            storage.connection.PAGE_SIZE,
+            storage.writer.CHECKPOINT_THREAD,
+            storage.writer.WRITER_CACHE_KIB,
+        ) = saved
 
 
 def one_run(load: Load) -> Result:
@@ -181,7 +189,6 @@ def main() -> None:
     parser.add_argument("--sessions", type=int, nargs="*", default=[1, 10, 50, 100, 200])
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
-    tune_collector()  # as the lab's server does at its start
 
     def runs(load: Load) -> dict[str, float]:
         return medians([one_run(load) for _ in range(args.repeats)])
@@ -199,7 +206,8 @@ def main() -> None:
         "all on": ("", base),
         "one transaction per drain": ("one transaction per drain", base),
         "4 KiB pages": ("4 KiB pages", base),
-        "startup objects not frozen": ("startup objects not frozen", base),
+        "checkpoints in the writer's commits": ("checkpoints in the writer's commits", base),
+        "2 MiB writer cache": ("2 MiB writer cache", base),
         "a snapshot with every step": ("", replace(base, snapshot_every=1)),
     }
     rounds: dict[str, list[Result]] = {name: [] for name in configs}

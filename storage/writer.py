@@ -33,9 +33,17 @@ WRITER_CACHE_KIB = 65_536
 before its COMMIT; 64 MiB cut the writer's CPU per pendulum step by ~25% (16 and 256 MiB did less)."""
 CHECKPOINT_EVERY = 0.05
 """Seconds between the checkpointer's passes while commits come in."""
-WAL_RESTART_FRAMES = 16_384
-"""WAL frames (pages) past which the checkpointer waits for a pause in the writes to restart the WAL (a WAL
-under unbroken load is never rewound otherwise, and would grow without bound): 64 MiB at 4 KiB pages."""
+CHECKPOINT_THREAD = True
+"""False: SQLite's own checkpoint inside the writer's commits, as before (benchmarks/ingest.py measures
+the difference)."""
+WAL_RESTART_BYTES = 32 * 2**20
+"""WAL size past which the writer itself restarts the WAL between two transactions (a WAL under unbroken
+load is never rewound otherwise: a 100 MB flood left a 120 MB WAL), and to which the file is cut back
+after (``journal_size_limit``). The WAL stays within about twice this: the checkpointer sees the size at
+its next pass, and a group commit adds up to 16 MiB meanwhile. The checkpointer cannot: a writer that commits back to back starves any
+other connection of the write lock."""
+RESTART_WAIT_MS = 100
+"""How long the writer's WAL restart waits for readers still on old frames (it tries again later)."""
 _STOP = object()
 
 
@@ -43,13 +51,15 @@ class _Checkpointer:
     """Copies the WAL back into the database file on a thread and connection of its own, so that the
     writer never does (SQLite's automatic checkpoint, off on the writer's connection, ran inside the
     COMMIT that crossed 1 000 pages: about half of a pendulum step's commit cost). PASSIVE passes never
-    block the writer; past ``WAL_RESTART_FRAMES`` a RESTART pass lets the WAL start over."""
+    block the writer; past ``WAL_RESTART_BYTES`` it asks the writer to restart the WAL (``restart_wanted``),
+    which has little left to copy by then."""
 
     def __init__(self, path: Path, busy_timeout_ms: int) -> None:
         self.path, self.busy_timeout_ms = path, busy_timeout_ms
         self._committed = threading.Event()
         self._closing = False
         self.passes = 0
+        self.restart_wanted = False
         self.last_error: str | None = None
         self._thread = threading.Thread(target=self._run, name=f"erlab-checkpoint:{path.name}", daemon=True)
         self._thread.start()
@@ -61,6 +71,7 @@ class _Checkpointer:
         conn = sqlite3.connect(self.path, isolation_level=None, check_same_thread=False)
         try:
             conn.execute(f"PRAGMA busy_timeout = {int(self.busy_timeout_ms)}")
+            restart_frames = WAL_RESTART_BYTES // int(conn.execute("PRAGMA page_size").fetchone()[0])
             while not self._closing:
                 self._committed.wait()
                 self._committed.clear()
@@ -68,8 +79,8 @@ class _Checkpointer:
                     break
                 try:
                     _busy, frames, _copied = conn.execute("PRAGMA wal_checkpoint(PASSIVE)").fetchone()
-                    if frames > WAL_RESTART_FRAMES:
-                        conn.execute("PRAGMA wal_checkpoint(RESTART)")
+                    if frames > restart_frames:
+                        self.restart_wanted = True
                     self.passes += 1
                     self.last_error = None
                 except sqlite3.Error as exc:  # a full disk, a busy file: the next pass tries again
@@ -106,9 +117,12 @@ class Writer:
         self.path = Path(path)
         self.busy_timeout_ms = busy_timeout_ms
         self._conn = open_writer(self.path, busy_timeout_ms)  # raises in the caller's thread on a bad file
-        self._conn.execute("PRAGMA wal_autocheckpoint = 0")  # the checkpointer's job, off this thread
         self._conn.execute(f"PRAGMA cache_size = -{WRITER_CACHE_KIB}")
-        self._checkpointer = _Checkpointer(self.path, busy_timeout_ms)
+        self._conn.execute(f"PRAGMA journal_size_limit = {WAL_RESTART_BYTES}")
+        self._checkpointer: _Checkpointer | None = None
+        if CHECKPOINT_THREAD:
+            self._conn.execute("PRAGMA wal_autocheckpoint = 0")  # the checkpointer's job, off this thread
+            self._checkpointer = _Checkpointer(self.path, busy_timeout_ms)
         self._jobs: queue.Queue[_Queued | object] = queue.Queue()
         self._held: deque[_Queued | object] = deque()  # taken from the queue while grouping, not run yet
         self._thread = threading.Thread(target=self._run, name=f"erlab-writer:{self.path.name}", daemon=True)
@@ -168,7 +182,10 @@ class Writer:
                         conn.execute("RELEASE job")
                     outcomes.append((True, result))
                 conn.execute("COMMIT")
-                self._checkpointer.committed()
+                if self._checkpointer is not None:
+                    self._checkpointer.committed()
+                    if self._checkpointer.restart_wanted:
+                        self._restart_wal(conn)
             except BaseException:
                 if conn.in_transaction:
                     conn.execute("ROLLBACK")
@@ -194,6 +211,19 @@ class Writer:
             else:
                 queued.future.set_exception(value)
 
+    def _restart_wal(self, conn: sqlite3.Connection) -> None:
+        """Between two transactions: copy what is left of the WAL and let the next one start it over."""
+        assert self._checkpointer is not None
+        self._checkpointer.restart_wanted = False
+        # a reader on old frames (an export streaming) makes RESTART wait: briefly, not the writes' timeout
+        conn.execute(f"PRAGMA busy_timeout = {RESTART_WAIT_MS}")
+        try:
+            conn.execute("PRAGMA wal_checkpoint(RESTART)")
+        except sqlite3.Error as exc:  # readers still on old frames, a full disk: the checkpointer asks again
+            self._checkpointer.last_error = str(exc)
+        finally:
+            conn.execute(f"PRAGMA busy_timeout = {int(self.busy_timeout_ms)}")
+
     def submit(self, job: Callable[[sqlite3.Connection], T], *, group: bool = False) -> Future[T]:
         if self._closed:
             raise StorageError(f"{self.path}: the writer is closed")
@@ -217,4 +247,5 @@ class Writer:
         self._closed = True
         self._jobs.put(_STOP)
         self._thread.join()
-        self._checkpointer.close()
+        if self._checkpointer is not None:
+            self._checkpointer.close()

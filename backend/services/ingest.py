@@ -16,7 +16,6 @@ backpressure end to end and a report of the load.
 
 from __future__ import annotations
 
-import gc
 import threading
 import time
 from collections import deque
@@ -262,22 +261,6 @@ class Ingest:
             "writer_queue": self.repo.writer_queue,
             "in_flight_bytes": held,
         }
-
-
-_tuned = False
-
-
-def tune_collector() -> None:
-    """Freeze what the server has built at its start out of the garbage collector's full collections: it
-    lives as long as the lab and was scanned again at every one of them (a commit allocates tuples by the
-    thousand, so collections are frequent). What it is worth: benchmarks/ingest.py ("startup objects not
-    frozen"; the benchmark's process holds far fewer of them than the server's). Once per process."""
-    global _tuned
-    if _tuned:
-        return
-    _tuned = True
-    gc.collect()
-    gc.freeze()
 
 
 def drain_session(

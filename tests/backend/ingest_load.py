@@ -189,10 +189,16 @@ def _rss_mb() -> float:
 
 
 def run_load(
-    repo: Repository, load: Load, *, free_port: Any, during: Callable[[Ingest], None] | None = None
+    repo: Repository,
+    load: Load,
+    *,
+    free_port: Any,
+    before: Callable[[], None] | None = None,
+    during: Callable[[Ingest], None] | None = None,
 ) -> Result:
-    """Run ``load`` through a fresh ``Ingest`` on ``repo`` and measure the lab's side of it. ``during``: run
-    on a thread of its own while the sessions run (a fault to inject)."""
+    """Run ``load`` through a fresh ``Ingest`` on ``repo`` and measure the lab's side of it. ``before``:
+    called once the producers are connected, before the lab drains them (a fault to begin with);
+    ``during``: run on a thread of its own while the sessions run (to watch)."""
     # the lab's path for what a commit publishes: a queue, and a monitor thread that hands each message to
     # the event hub (with no subscriber: the cost of fan-out to browsers is the hub's, not the ingest's)
     hub, messages = EventHub(), queue.Queue[tuple[int, list[Notice]] | None]()
@@ -262,6 +268,8 @@ def run_load(
     children0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu0, t0 = time.process_time(), time.perf_counter()
     watcher.start()
+    if before is not None:
+        before()
     threads = [threading.Thread(target=drive, args=(sid,), daemon=True) for sid in sids]
     for thread in threads:
         thread.start()

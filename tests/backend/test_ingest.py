@@ -5,6 +5,7 @@ own, a real SQLite file, its write lock held by another process meanwhile)."""
 
 from __future__ import annotations
 
+import os
 import threading
 import time
 from dataclasses import asdict
@@ -26,10 +27,10 @@ from backend.services.ingest import (
 from backend.services.ray_worker import SessionActor
 from learners import LearningSession, resolve, simulated
 from storage import FencedError, Repository
+from storage.writer import WAL_RESTART_BYTES
 from tests.backend.ingest_load import Load, run_load, synthetic_step, template_step
 from tests.conftest import free_port
-from tests.polling import poll_until
-from tests.storage.helpers import hold_write_lock
+from tests.storage.helpers import WriteLockHolder
 
 
 def step(l: int) -> SessionStep:
@@ -166,28 +167,35 @@ def test_sparse_snapshots_resume_bit_exact(tmp_path: Path) -> None:
 def test_a_flood_past_the_ceiling_stays_bounded_loses_no_step_and_reports_the_lag(tmp_path: Path) -> None:
     db = tmp_path / "lab.db"
     outbox = 256 * 1024
-    load = Load(sessions=40, steps=90, rate=None, outbox_bytes=outbox)  # producers as fast as they can
+    load = Load(sessions=40, steps=120, rate=None, outbox_bytes=outbox)  # producers as fast as they can
     seen: dict[str, float] = {}
 
+    def wal_bytes() -> int:
+        return os.path.getsize(f"{db}-wal") if os.path.exists(f"{db}-wal") else 0
+
     def fault(ingest: Ingest) -> None:
-        poll_until(lambda: ingest.steps_total >= 400 or None, 120, "the first commits")
-        holder = hold_write_lock(db, 1.5)
         t0 = time.monotonic()
-        while holder.poll() is None:
+        while holder.holding():
+            seen["wal"] = max(seen.get("wal", 0), wal_bytes())
             report = ingest.report()
             seen["lag"] = max(seen.get("lag", 0.0), report["lag_s"])
             seen["waiting"] = max(seen.get("waiting", 0), report["waiting_for_lab"])
             time.sleep(0.05)
         seen["held"] = time.monotonic() - t0
+        while threading.active_count() > 3 and ingest.steps_total < 40 * 120:
+            seen["wal"] = max(seen.get("wal", 0), wal_bytes())
+            time.sleep(0.02)
 
     with Repository(db) as repo:
-        result = run_load(repo, load, free_port=free_port, during=fault)
+        holder = WriteLockHolder(db, 1.5)  # started ahead: it takes the lock the moment it is told
+        # the lock taken before the lab drains (a lab saturated by the flood starves another writer's lock)
+        result = run_load(repo, load, free_port=free_port, before=holder.take, during=fault)
         step_size = step(1).rows.nbytes
         # nothing lost: every step of every session, in order, each with its snapshot where sent
         for sid in range(1, 41):
-            assert stored_ls(repo, sid) == list(range(1, 91))
-            assert repo.latest_snapshot(sid) is not None and repo.latest_snapshot(sid).l == 90  # type: ignore[union-attr]
-        assert result.steps == 40 * 90
+            assert stored_ls(repo, sid) == list(range(1, 121))
+            assert repo.latest_snapshot(sid) is not None and repo.latest_snapshot(sid).l == 120  # type: ignore[union-attr]
+        assert result.steps == 40 * 120
         assert repo.check()["ok"]
     # bounded on both sides: each node-side outbox within its bound (plus the one step that may exceed
     # it), the lab's held drains within sessions × DRAIN_BYTES
@@ -196,3 +204,5 @@ def test_a_flood_past_the_ceiling_stays_bounded_loses_no_step_and_reports_the_la
     # and said: the lag grew with the hold, sessions were seen waiting for the lab
     assert seen["held"] >= 1.0 and seen["lag"] >= 1.0
     assert result.max_waiting >= 1 or seen["waiting"] >= 1
+    # and the WAL stays bounded although the writer never paused (it restarts it between transactions)
+    assert seen["wal"] <= 2 * WAL_RESTART_BYTES, seen["wal"]

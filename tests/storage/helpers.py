@@ -26,17 +26,35 @@ def block(l: int, n: int = 300, seed: int | None = None, state_dim: int = 2) -> 
     )
 
 
-def hold_write_lock(db: Path, seconds: float) -> subprocess.Popen[bytes]:
-    """Another process takes the database's write lock for ``seconds`` (returns once it holds it): the
-    lab's writer waits for it, up to its busy timeout."""
-    holder = subprocess.Popen(
-        [
-            sys.executable,
-            "-c",
-            f"import sqlite3,time; c=sqlite3.connect({str(db)!r}, isolation_level=None); "
-            f"c.execute('BEGIN IMMEDIATE'); print('locked', flush=True); time.sleep({seconds}); c.execute('COMMIT')",
-        ],
-        stdout=subprocess.PIPE,
-    )
-    assert holder.stdout is not None and holder.stdout.readline().strip() == b"locked"
+class WriteLockHolder:
+    """Another process that takes a database's write lock for ``seconds`` once told (``take``): started
+    ahead, so that the lock is taken within milliseconds of the moment the test chooses. The lab's writer
+    waits for it, up to its busy timeout."""
+
+    def __init__(self, db: Path, seconds: float) -> None:
+        script = (
+            f"import sqlite3,sys,time; c=sqlite3.connect({str(db)!r}, isolation_level=None); sys.stdin.readline(); "
+            f"c.execute('BEGIN IMMEDIATE'); print('locked', flush=True); time.sleep({seconds}); c.execute('COMMIT')"
+        )
+        self.process = subprocess.Popen(
+            [sys.executable, "-c", script], stdin=subprocess.PIPE, stdout=subprocess.PIPE
+        )
+
+    def take(self) -> None:
+        assert self.process.stdin is not None and self.process.stdout is not None
+        self.process.stdin.write(b"go\n")
+        self.process.stdin.flush()
+        assert self.process.stdout.readline().strip() == b"locked"
+
+    def holding(self) -> bool:
+        return self.process.poll() is None
+
+    def wait(self) -> None:
+        self.process.wait()
+
+
+def hold_write_lock(db: Path, seconds: float) -> WriteLockHolder:
+    """Another process takes the database's write lock for ``seconds`` (returns once it holds it)."""
+    holder = WriteLockHolder(db, seconds)
+    holder.take()
     return holder
