@@ -36,11 +36,14 @@ CHECKPOINT_EVERY = 0.05
 CHECKPOINT_THREAD = True
 """False: SQLite's own checkpoint inside the writer's commits, as before (benchmarks/ingest.py measures
 the difference)."""
-WAL_RESTART_BYTES = 32 * 2**20
+WAL_RESTART_BYTES = 128 * 2**20
 """WAL size past which the writer itself restarts the WAL between two transactions (a WAL under unbroken
 load is never rewound otherwise: a 100 MB flood left a 120 MB WAL), and to which the file is cut back
-after (``journal_size_limit``). The WAL stays within about twice this: the checkpointer sees the size at
-its next pass, and a group commit adds up to 16 MiB meanwhile. The checkpointer cannot: a writer that commits back to back starves any
+after (``journal_size_limit``). The WAL stays within this and ~32 MiB more: the checkpointer sees the
+size at its next pass, and group commits of up to 16 MiB each go on meanwhile. The restart makes the writer copy what the
+checkpointer has not yet: at 100 synthetic sessions 32 MiB cost 19% of the steps/s, 128 MiB 12% (3 runs
+each, benchmarks/ingest.py's load; the steps/s without a bound are not sustainable: the checkpoint falls
+behind). The checkpointer cannot: a writer that commits back to back starves any
 other connection of the write lock."""
 RESTART_WAIT_MS = 100
 """How long the writer's WAL restart waits for readers still on old frames (it tries again later)."""

@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import storage.writer
 from backend.recording import SessionJob, build_session, stored_job
 from backend.services.ingest import (
     DRAIN_BYTES,
@@ -27,7 +28,6 @@ from backend.services.ingest import (
 from backend.services.ray_worker import SessionActor
 from learners import LearningSession, resolve, simulated
 from storage import FencedError, Repository
-from storage.writer import WAL_RESTART_BYTES
 from tests.backend.ingest_load import Load, run_load, synthetic_step, template_step
 from tests.conftest import free_port
 from tests.storage.helpers import WriteLockHolder
@@ -164,8 +164,11 @@ def test_sparse_snapshots_resume_bit_exact(tmp_path: Path) -> None:
         assert session.curve == reference.curve
 
 
-def test_a_flood_past_the_ceiling_stays_bounded_loses_no_step_and_reports_the_lag(tmp_path: Path) -> None:
+def test_a_flood_past_the_ceiling_stays_bounded_loses_no_step_and_reports_the_lag(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     db = tmp_path / "lab.db"
+    monkeypatch.setattr(storage.writer, "WAL_RESTART_BYTES", 16 * 2**20)  # the flood writes ~100 MB
     outbox = 256 * 1024
     load = Load(sessions=40, steps=120, rate=None, outbox_bytes=outbox)  # producers as fast as they can
     seen: dict[str, float] = {}
@@ -205,4 +208,5 @@ def test_a_flood_past_the_ceiling_stays_bounded_loses_no_step_and_reports_the_la
     assert seen["held"] >= 1.0 and seen["lag"] >= 1.0
     assert result.max_waiting >= 1 or seen["waiting"] >= 1
     # and the WAL stays bounded although the writer never paused (it restarts it between transactions)
-    assert seen["wal"] <= 2 * WAL_RESTART_BYTES, seen["wal"]
+    # (without the restart: ~120 MB; the margin is the checkpointer's pass and the group commits meanwhile)
+    assert seen["wal"] <= storage.writer.WAL_RESTART_BYTES + 32 * 2**20, seen["wal"]
