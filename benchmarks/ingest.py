@@ -43,11 +43,12 @@ import numpy as np
 
 import storage.connection
 import storage.writer
-from storage import Repository, SampleBlock, Snapshot
+from storage import Repository, Snapshot
 from storage._learning import _insert_steps
 from storage.steps import snapshot_row, trajectory_rows
 from tests.backend.ingest_load import SAMPLES, Load, Result, run_load, synthetic_step, template_step
 from tests.conftest import free_port
+from tests.storage.helpers import block as sample_block
 
 SCRATCH = Path(__file__).resolve().parent.parent / "var" / "bench"
 """On the project's disk (not /tmp, which may be memory): the disk is part of what is measured."""
@@ -110,17 +111,7 @@ def medians(results: list[Result]) -> dict[str, float]:
 def profile(steps: int = 2000) -> dict[str, float]:
     """Microseconds per step of each part in isolation."""
     rng = np.random.default_rng(0)
-    block = SampleBlock(
-        l=1,
-        first_k=0,
-        x=rng.normal(size=(SAMPLES, 2)),
-        u=rng.normal(size=(SAMPLES, 1)),
-        x_next=rng.normal(size=(SAMPLES, 2)),
-        r=rng.normal(size=SAMPLES),
-        u_index=rng.integers(0, 3, SAMPLES),
-        u_next_index=rng.integers(0, 3, SAMPLES),
-        terminal=np.zeros(SAMPLES, np.bool_),
-    )
+    block = sample_block(1, SAMPLES)
     snap = Snapshot(1, 1.5, rng.normal(size=(3, 121)), {"l": 1, "rng": {"s": 2**120}}, 3000, {"epsilon": 0.3})
     out: dict[str, float] = {}
 

@@ -38,8 +38,9 @@ from backend.services.ingest import (
     StepOutbox,
     drain_session,
 )
-from storage import Repository, SampleBlock, Snapshot
+from storage import Repository, Snapshot
 from storage.steps import StepRows, evaluation_row, snapshot_row, trajectory_rows
+from tests.storage.helpers import block as sample_block
 
 SAMPLES = 300
 EVALUATE_EVERY = 8
@@ -87,17 +88,7 @@ class Result:
 
 
 def template_step(l: int, rng: np.random.Generator) -> tuple[StepRows, bytes]:
-    block = SampleBlock(
-        l=l,
-        first_k=(l - 1) * SAMPLES,
-        x=rng.normal(size=(SAMPLES, 2)),
-        u=rng.choice([-3.0, 0.0, 3.0], size=(SAMPLES, 1)),
-        x_next=rng.normal(size=(SAMPLES, 2)),
-        r=rng.normal(size=SAMPLES),
-        u_index=rng.integers(0, 3, SAMPLES),
-        u_next_index=rng.integers(0, 3, SAMPLES),
-        terminal=np.zeros(SAMPLES, np.bool_),
-    )
+    block = sample_block(l, SAMPLES, seed=int(rng.integers(2**31)))  # a pendulum trajectory
     trajectory, samples = trajectory_rows(block)
     state = {
         "l": l,
