@@ -177,8 +177,9 @@ def test_the_camera_marks_the_detected_ball_and_scrubs_the_latest_trajectory(
     assert 0 <= u <= 320 and 120 < v <= 240  # on the ball, on the field: below the horizon
     # once a trajectory has ended, its frames can be scrubbed
     scrub = page.locator("#camera-scrub")
-    # a trajectory seen whole (the page may join one midway; the feed is at most 30 frames a second)
-    expect(scrub).to_have_attribute("data-frames", re.compile(r"^([2-9]|\d{2,})$"), timeout=120_000)
+    # a trajectory seen whole, with its frames (the feed is at most 30 a second: a trial shorter than 33 ms
+    # of wall time sends one — seen in a CI run where every trial did; the scrub is the same then)
+    expect(scrub).to_have_attribute("data-frames", re.compile(r"^[1-9]\d*$"), timeout=120_000)
     expect(scrub).to_be_enabled()
     scrub.fill("0")
     # the first frame the feed (≤ 30 a second) sent of that trajectory
