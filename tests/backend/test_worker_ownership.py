@@ -174,9 +174,12 @@ def test_a_pool_that_cannot_start_its_workers_says_degraded_and_recovers(tmp_pat
             )
             assert "cannot start a worker" in degraded["problems"][0]
             assert "Too many open files" in degraded["problems"][0]
-            assert (
-                httpx.get(f"{srv.url}/api/health").json()["status"] == "degraded"
-            )  # no reason without the token
+            # No reason without the token. Asked over the client's open connection: at this limit the
+            # server has no descriptor to accept a new one with (a fresh connection was reset in CI).
+            anonymous = client.build_request("GET", "/api/health")
+            del anonymous.headers["authorization"]
+            public = client.send(anonymous).json()
+            assert public["status"] == "degraded" and public.get("problems") is None
             resource.prlimit(srv.process.pid, resource.RLIMIT_NOFILE, limits)
             assert wait_status(client, waiting, ("finished",), timeout=60)["progress"]["trajectories"] == 2
             assert client.get("/api/health").json()["status"] == "ok"
