@@ -46,7 +46,38 @@ def register(sub: SubParsers) -> None:
         metavar="ID",
         help="collect these stored experiments (one per part of the suite, in order) instead of running new ones",
     )
+    p.add_argument(
+        "--from",
+        dest="from_file",
+        type=Path,
+        metavar="FILE",
+        help="rewrite the report from these stored results (a report's JSON) instead of running: no lab, "
+        "judged against the near-optimal reference the lab ships now",
+    )
     p.set_defaults(handler=run)
+
+
+def rewrite(args: argparse.Namespace) -> int:
+    """The report again from stored results, against today's reference (the raw runs are not repeated)."""
+    import json
+
+    from backend.reproduction import suite, write
+    from backend.services.reference import shipped
+
+    chosen = suite(args.name)
+    try:
+        results = json.loads(args.from_file.read_text())
+    except (OSError, ValueError) as exc:
+        raise UsageError(f"--from {args.from_file}: {exc}") from None
+    if not isinstance(results, dict) or results.get("suite") != chosen.name or "experiments" not in results:
+        raise UsageError(f"--from {args.from_file}: not the stored results of {chosen.name}")
+    fine = shipped(chosen.plant)
+    if fine is not None and not chosen.realtime:  # the real-time suite's reference is from the real X0
+        results["reference"] = fine
+    command = f"erlab reproduce {chosen.name} --from {args.from_file}"
+    path = write(chosen, results, out_dir=args.out, command=command)
+    print(f"report: {path}")
+    return 0
 
 
 def run(args: argparse.Namespace) -> int:
@@ -66,6 +97,8 @@ def run(args: argparse.Namespace) -> int:
     )
     from backend.zenoh_auth import add_rig, rig_credentials_path
 
+    if args.from_file is not None:
+        return rewrite(args)
     chosen = suite(args.name)
     runs = args.runs if args.runs is not None else (chosen.quick_runs if args.quick else chosen.default_runs)
     if not 1 <= runs <= 100:

@@ -78,14 +78,29 @@ def _er_rollouts(results: Results) -> list[dict[str, Any]]:
 def _reliably_good(name: str, who: str, at60: float, at300: float) -> PaperClaim:
     def metric(results: Results) -> Figures:
         curve, ref = m.curves(results)[name], _reference(results)
-        return {"g60": m.gap(m.mean_at(curve, 60), ref), "g300": m.gap(m.mean_at(curve, 300), ref)}
+        low = curve["ci_low"][-1] if curve["time"] and curve["time"][-1] >= 300 - 1e-9 else None
+        return {
+            "g60": m.gap(m.mean_at(curve, 60), ref),
+            "g300": m.gap(m.mean_at(curve, 300), ref),
+            "g300_edge": math.nan if low is None else m.gap(float(low), ref),
+        }
+
+    def edge_note(f: Figures) -> str:
+        passes = f["g60"] <= at60 and f["g300"] <= at300
+        if passes and not f["g300_edge"] <= at300:
+            return f"the mean passes, the lower edge of its 95% CI at 300 s ({m.percent(f['g300_edge'])}) does not"
+        return ""
 
     return PaperClaim(
         f"{who} reliably performs well after 60 s of interaction (Fig. 4)",
         f"{name}: mean within {at60:.0%} of near-optimal at 60 s and {at300:.1%} at 300 s",
         metric,
-        lambda f: f"{m.percent(f['g60'])} at 60 s, {m.percent(f['g300'])} at 300 s",
+        lambda f: (
+            f"{m.percent(f['g60'])} at 60 s, {100 * f['g300']:.2f}% at 300 s "
+            f"(CI edge {m.percent(f['g300_edge'])})"
+        ),
         lambda f: f["g60"] <= at60 and f["g300"] <= at300,
+        edge_note,
     )
 
 
@@ -249,7 +264,7 @@ def _er_best(results: Results) -> float:
 
 def _good_times(results: Results) -> Figures:
     curves, best = m.curves(results), _er_best(results)
-    return {"good": {n: m.time_good_for_good(curves[n], best, 0.20) for n in ER_VARIANTS}}
+    return {"good": {n: m.time_within(curves[n], best, 0.20) for n in ER_VARIANTS}}
 
 
 def _classic(results: Results) -> Figures | None:

@@ -8,6 +8,8 @@ from typing import Any
 
 import numpy as np
 
+from backend.reproduction.stats import stays_within
+
 Curve = dict[str, Any]
 """One algorithm's aggregated curve: time, mean, min, max, ci_low, ci_high, runs (services.aggregate)."""
 Results = dict[str, Any]
@@ -35,22 +37,10 @@ def gap(value: float, reference: float) -> float:
 
 
 def time_within(curve: Curve, target: float, fraction: float) -> float | None:
-    """First evaluated interaction time at which the mean is within ``fraction`` of ``target``."""
-    for t, m in zip(curve["time"], curve["mean"], strict=True):
-        if gap(m, target) <= fraction:
-            return float(t)
-    return None
-
-
-def time_good_for_good(curve: Curve, best: float, fraction: float) -> float | None:
-    """First evaluated time after which the mean stays within ``fraction`` of ``best`` to the end."""
-    good = [gap(m, best) <= fraction for m in curve["mean"]]
-    if not good or not good[-1]:
-        return None
-    i = len(good) - 1
-    while i > 0 and good[i - 1]:
-        i -= 1
-    return float(curve["time"][i])
+    """First evaluated interaction time from which the mean stays within ``fraction`` of ``target`` to the
+    end (a first crossing that falls out again does not count); None when its last point is not within."""
+    t = stays_within(np.asarray(curve["time"], float), np.asarray(curve["mean"], float), target, fraction)
+    return t if math.isfinite(t) else None
 
 
 def dip(curve: Curve) -> float:

@@ -117,6 +117,10 @@ def run_suite(
     return results
 
 
+FRESH_SEEDS = 1000
+"""Offset of a ``best_of`` plan's seeds from the suite's (no sweep here runs 1 000 seeds)."""
+
+
 def _span(sessions: list[dict[str, Any]]) -> float:
     """Wall time of an experiment: first session start to last session end."""
     starts = [s["started_at"] for s in sessions if s.get("started_at")]
@@ -156,7 +160,9 @@ def _run_plan(
         "runs": runs,
         "params": params,
         "trajectories": trajectories,
-        "seed": seed,
+        # the best point of a sweep is re-measured on seeds the sweep never saw: on its own seeds its rank
+        # is partly luck (the winner's curse), and the report gives the shrinkage
+        "seed": seed + FRESH_SEEDS if plan.best_of is not None else seed,
     }
     if rigs:
         body["source"] = {"rig": rigs}

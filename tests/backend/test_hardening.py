@@ -288,7 +288,7 @@ def test_the_reference_is_answered_from_the_shipped_file(server: LabServer) -> N
 
     with server.client() as client:
         answer = client.get("/api/plants/pendulum/reference").json()
-    assert answer == json.loads(shipped_path("pendulum").read_text())
+    assert answer == json.loads(shipped_path("pendulum", 3201).read_text())  # the finest shipped
 
 
 def test_the_3d_view_is_behind_the_token(server: LabServer) -> None:

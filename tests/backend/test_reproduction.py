@@ -176,6 +176,9 @@ def test_claim_arithmetic() -> None:
     assert gap(-1450.0, -1384.9) == pytest.approx(65.1 / 1384.9)
     assert time_within(c, -1384.9, 0.05) == 60
     assert time_within(c, -1384.9, 0.001) is None
+    # within 5% at 60 s, out again at 120 s, back in from 180 s: it *stays* within from 180 s
+    bounce = _curve([0, 60, 120, 180, 300], [-3000.0, -1450.0, -1500.0, -1420.0, -1400.0])
+    assert time_within(bounce, -1384.9, 0.05) == 180
     # good at t = 1, drops by 30 (of |best| = 100), then recovers: a 30% dip
     assert dip(_curve([0, 1, 2, 3], [-300.0, -105.0, -135.0, -100.0])) == pytest.approx(0.30)
     assert dip(_curve([0, 1, 2], [-300.0, -120.0, -100.0])) == 0.0
