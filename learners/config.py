@@ -18,6 +18,7 @@ Exploration = Literal["epsilon", "softmax"]
 Budget = Literal["paper", "fixed"]
 Prune = Literal["none", "oldest", "prototypes"]
 Order = Literal["uniform", "backward", "prioritized"]
+PriorityWeights = Literal["mean", "max"]
 
 
 @dataclass(frozen=True)
@@ -149,8 +150,24 @@ class ERConfig(Common):
     )
     priority_correction: float = hp(
         0.4,
-        "Prioritized replay: β of the importance weight (p_min / p_s)^β (0 = none, 1 = full).",
+        "Prioritized replay: β of the importance weight (p_min / p_s)^β at the first stage (0 = none, 1 = full).",
         Range(0.0, 1.0),
+    )
+    priority_correction_end: float = hp(
+        1.0,
+        "Prioritized replay: β annealed linearly to this over priority_anneal trajectories (Schaul et al.: 1); "
+        "equal to priority_correction for a fixed β.",
+        Range(0.0, 1.0),
+    )
+    priority_anneal: int = hp(
+        200, "Prioritized replay: trajectories over which β goes from its start to its end.", Range(1, 10**9)
+    )
+    priority_weights: PriorityWeights = hp(
+        "mean",
+        "Prioritized replay: normalise the importance weights by their mean under the sampling distribution "
+        "at each stage's start (the expected step stays α, as uniform replay's) or by their 'max' (Schaul et "
+        "al.'s: every step shrinks, to ~0.08 α on the pendulum).",
+        choices=get_args(PriorityWeights),
     )
     priority_sweep: bool = hp(
         False,

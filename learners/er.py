@@ -20,6 +20,7 @@ both give the same θ to rounding.
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -34,6 +35,7 @@ from learners.replay import (
     ReplayKernel,
     from_layout,
     kernel_for,
+    mean_weight,
     to_layout,
 )
 
@@ -155,8 +157,13 @@ class ERLearner:
     ) -> dict[str, float]:
         """N·|D| prioritized updates; the priorities start from every sample's |δ| under the current θ, so
         a stage depends on (θ, D, the Generator) alone, as the others do, and a resume stays exact."""
-        rule = PriorityRule(self.cfg.priority_exponent, self.cfg.priority_correction, self.cfg.priority_sweep)
-        trees = PriorityTrees.of(kernel.priorities(th, data, rule.exponent))
+        rule = PriorityRule(
+            self.cfg.priority_exponent, self.correction(memory.n_traj), self.cfg.priority_sweep
+        )
+        priorities = kernel.priorities(th, data, rule.exponent)
+        trees = PriorityTrees.of(priorities)
+        if self.cfg.priority_weights == "mean":
+            data = replace(data, alpha=data.alpha / mean_weight(priorities, rule.correction))
         count = self.stage_size(memory)
         total_td = 0.0
         for begin in range(0, count, DRAW_CHUNK):  # uniform doubles: chunked, the very same stream
@@ -164,6 +171,14 @@ class ERLearner:
             total_td += kernel.replay_prioritized(th, part, trees, data, rule) * part.shape[0]
             self._report(begin + DRAW_CHUNK, count, DRAW_CHUNK)
         return {"updates": count, "mean_abs_td": total_td / max(count, 1)}
+
+    def correction(self, trajectories: int) -> float:
+        """β after ``trajectories`` trajectories: from priority_correction to priority_correction_end, linearly
+        over priority_anneal of them (a function of D alone, so a resumed stage is the same stage)."""
+        start, end = self.cfg.priority_correction, self.cfg.priority_correction_end
+        return start + (end - start) * min(
+            1.0, max(0, trajectories - 1) / max(1, self.cfg.priority_anneal - 1)
+        )
 
     def _report(self, done: int, total: int, chunk: int) -> None:
         if self.progress is not None and total > chunk:

@@ -109,6 +109,15 @@ class PriorityRule:
     """After an update, refresh the priority of the sample that led into its state (prioritized sweeping)."""
 
 
+def mean_weight(priorities: FloatArray, correction: float) -> float:
+    """E_P[(p_min / p_s)^β] with P(s) = p_s / Σp: the mean of the max-normalised importance weights under
+    the sampling distribution. Dividing α by it keeps the expected step at α (1 for β = 0)."""
+    p = np.asarray(priorities, np.float64)
+    if correction == 0.0 or p.size == 0:
+        return 1.0
+    return float(np.sum(p / p.sum() * (p.min() / p) ** correction))
+
+
 @dataclass
 class PriorityTrees:
     """Sum and min trees over the samples' priorities (leaves from ``len // 2``, root at 1), updated in place

@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import json
 import os
 import shlex
 import sys
 from pathlib import Path
+from typing import Any
 
 from backend.cli._common import (
     SUITE_NAMES,
@@ -54,23 +56,34 @@ def register(sub: SubParsers) -> None:
         help="rewrite the report from these stored results (a report's JSON) instead of running: no lab, "
         "judged against the near-optimal reference the lab ships now",
     )
+    p.add_argument(
+        "--only",
+        nargs="+",
+        metavar="LABEL",
+        help="run only these experiments of the suite (its plan labels); with --from, added to (or replacing "
+        "theirs in) those stored results",
+    )
     p.set_defaults(handler=run)
 
 
-def rewrite(args: argparse.Namespace) -> int:
-    """The report again from stored results, against today's reference (the raw runs are not repeated)."""
-    import json
-
-    from backend.reproduction import suite, write
-    from backend.services.reference import shipped
-
-    chosen = suite(args.name)
+def _stored(args: argparse.Namespace, name: str) -> dict[str, Any]:
+    """The stored results named by --from, checked to be the suite's."""
     try:
         results = json.loads(args.from_file.read_text())
     except (OSError, ValueError) as exc:
         raise UsageError(f"--from {args.from_file}: {exc}") from None
-    if not isinstance(results, dict) or results.get("suite") != chosen.name or "experiments" not in results:
-        raise UsageError(f"--from {args.from_file}: not the stored results of {chosen.name}")
+    if not isinstance(results, dict) or results.get("suite") != name or "experiments" not in results:
+        raise UsageError(f"--from {args.from_file}: not the stored results of {name}")
+    return results
+
+
+def rewrite(args: argparse.Namespace) -> int:
+    """The report again from stored results, against today's reference (the raw runs are not repeated)."""
+    from backend.reproduction import suite, write
+    from backend.services.reference import shipped
+
+    chosen = suite(args.name)
+    results = _stored(args, chosen.name)
     fine = shipped(chosen.plant)
     if fine is not None and not chosen.realtime:  # the real-time suite's reference is from the real X0
         results["reference"] = fine
@@ -97,7 +110,7 @@ def run(args: argparse.Namespace) -> int:
     )
     from backend.zenoh_auth import add_rig, rig_credentials_path
 
-    if args.from_file is not None:
+    if args.from_file is not None and args.only is None:
         return rewrite(args)
     chosen = suite(args.name)
     runs = args.runs if args.runs is not None else (chosen.quick_runs if args.quick else chosen.default_runs)
@@ -163,9 +176,13 @@ def run(args: argparse.Namespace) -> int:
                 rigs=rigs,
                 seed=args.seed,
                 existing=args.experiments,
+                only=args.only,
+                into=None if args.from_file is None else _stored(args, chosen.name),
             )
         except LabError as exc:
             raise UsageError(str(exc)) from None
+        if args.only is not None and args.from_file is not None:  # whose runs the report now holds
+            results["command"] = f"{results.get('command') or args.from_file} + {command}"
         path = write(chosen, results, out_dir=args.out, command=command)
     print(f"report: {path} ({results['wall_seconds'] / 60:.1f} min)")
     return 0

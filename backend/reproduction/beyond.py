@@ -42,6 +42,8 @@ REPLAY: list[Variant] = [
     ("prioritized", "er-q-samples", "prioritized (ω 0.6, β 0.4)"),
     ("sweeping", "er-q-samples", "prioritized + predecessor sweep"),
     ("prioritized-uncorrected", "er-q-samples", "prioritized, no importance correction (β 0)"),
+    ("prioritized-mean", "er-q-samples", "prioritized, weights ÷ their mean (β 0.4)"),
+    ("prioritized-annealed", "er-q-samples", "prioritized, weights ÷ their mean, β 0.4 → 1"),
 ]
 PRUNING: list[Variant] = [
     ("uniform", "er-q-samples", "no pruning (D reaches 60 000)"),
@@ -286,17 +288,16 @@ def write_beyond(suite: Suite, results: dict[str, Any], *, out_dir: Path, comman
     costs = replay_costs(n=6000 if results["quick"] else 60_000, repeats=1 if results["quick"] else 3)
     names = [v[2] for v in REPLAY]
     rows = report.rows(REPLAY)
-    order = _compared(
-        rows, [(names[1], names[0]), (names[2], names[1]), (names[3], names[0]), (names[4], names[0]),
-               (names[5], names[0])],
-    )  # fmt: skip
+    order = _compared(rows, [(names[1], names[0]), (names[2], names[1])] + [(n, names[0]) for n in names[3:]])
     cost_rows = ["| stage | µs per update |", "|---|---|"] + [f"| {k} | {v:.3f} |" for k, v in costs.items()]
     report.section(
         "Replay order: backward and prioritized",
         "Section V: would replaying samples in backward temporal order, or the most promising first "
         "(prioritized sweeping), learn faster than random order? Backward = every stored trajectory from its "
         "last sample to its first, newest first, N times per stage; prioritized = samples drawn in proportion "
-        "to (|δ| + 10⁻⁴)^0.6, importance weight (p_min/p)^0.4 normalised by the largest, priorities from every "
+        "to (|δ| + 10⁻⁴)^0.6, importance weight (p_min/p)^β normalised by the largest (Schaul et al.; the step "
+        "shrinks) or by their mean under the draw at each stage's start (the expected step stays α), β fixed or "
+        "annealed from 0.4 to 1 over the 200 trajectories; priorities from every "
         "sample's |δ| at the stage's start and each drawn sample's refreshed after its update; sweep = after "
         "each update the sample leading into its state gets its new |δ| as priority. Same N·l·T budget as the "
         "paper's.",

@@ -79,11 +79,15 @@ def run_suite(
     seed: int = 0,
     show: Callable[[str], None] | None = None,
     existing: list[int] | None = None,
+    only: list[str] | None = None,
+    into: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Every experiment of the suite, run to the end; the raw results the report is made from.
 
     ``existing`` names lab experiments already run for the suite's plans, in order: they are collected
-    (waited for, if still running) instead of created — to write a report again from stored runs."""
+    (waited for, if still running) instead of created — to write a report again from stored runs.
+    ``only`` runs just the plans of those labels, added to (or replacing theirs in) the stored results
+    ``into``: a variant added to a report without running the others again."""
     if existing is not None and len(existing) != len(suite.plans):
         raise LabError(
             f"{suite.name} has {len(suite.plans)} experiments ({', '.join(p.label for p in suite.plans)}); "
@@ -101,7 +105,15 @@ def run_suite(
         if suite.realtime
         else client.get(f"/api/plants/{suite.plant}/reference"),
     }
+    if only is not None:
+        unknown = sorted(set(only) - {p.label for p in suite.plans})
+        if unknown:
+            raise LabError(f"{suite.name} has no experiment {', '.join(unknown)}")
+        if into is not None:
+            results = {**into, "experiments": dict(into["experiments"])}
     for index, plan in enumerate(suite.plans):
+        if only is not None and plan.label not in only:
+            continue
         stored = None if existing is None else existing[index]
         if plan.sweep is not None:
             results["experiments"][plan.label] = _run_sweep(client, suite, plan, quick, seed, stored, show)
@@ -113,7 +125,10 @@ def run_suite(
         if existing is not None:
             results["runs"] = results["experiments"][plan.label]["runs"]
     spans = [e["wall_seconds"] for e in results["experiments"].values()]
-    results["wall_seconds"] = time.monotonic() - suite_started if existing is None else sum(spans)
+    elapsed = time.monotonic() - suite_started if existing is None else sum(spans)
+    results["wall_seconds"] = elapsed + (
+        into["wall_seconds"] if only is not None and into is not None else 0.0
+    )
     return results
 
 

@@ -113,6 +113,7 @@ SUITES: dict[str, Suite] = {
 }
 
 _PROTO = {"prune": "prototypes"}
+_SCHAUL_MAX = {"order": "prioritized", "priority_weights": "max", "priority_correction_end": 0.4}
 _OLDEST = {"prune": "oldest"}
 _LAMBDA = {"alpha": 0.1, "lam": 0.9}
 
@@ -125,23 +126,34 @@ SUITES["beyond"] = Suite(
         # the paper's settings, the line every variant is compared with
         Plan("uniform", ("er-q-samples", "er-q-trajectories", "er-sarsa-samples"), 200, quick_trajectories=3),
         Plan("backward", ("er-q-trajectories",), 200, {"order": "backward"}, quick_trajectories=3),
-        Plan("prioritized", ("er-q-samples",), 200, {"order": "prioritized"}, quick_trajectories=3),
+        # Schaul et al.'s weights as first measured: normalised by the largest (the least likely sample's),
+        # β fixed at 0.4 — with β > 0 every step shrinks (to ~0.08 α here)
+        Plan("prioritized", ("er-q-samples",), 200, _SCHAUL_MAX, quick_trajectories=3),
         Plan(
             "sweeping",
             ("er-q-samples",),
             200,
-            {"order": "prioritized", "priority_sweep": True},
+            {**_SCHAUL_MAX, "priority_sweep": True},
             quick_trajectories=3,
         ),
-        # the importance weights are normalised by the largest (the least likely sample's): with β > 0 they
-        # shrink every step, so the same prioritized draw without the correction tells the two apart
+        # the same draw without the correction tells the draw and the shrunken step apart
         Plan(
             "prioritized-uncorrected",
             ("er-q-samples",),
             200,
-            {"order": "prioritized", "priority_correction": 0.0},
+            {"order": "prioritized", "priority_correction": 0.0, "priority_correction_end": 0.0},
             quick_trajectories=3,
         ),
+        # the fair baseline, one change at a time: the step compensated (weights normalised by their mean,
+        # β fixed at 0.4), then also β annealed 0.4 → 1 over the run as Schaul et al. do (the lab's default)
+        Plan(
+            "prioritized-mean",
+            ("er-q-samples",),
+            200,
+            {"order": "prioritized", "priority_weights": "mean", "priority_correction_end": 0.4},
+            quick_trajectories=3,
+        ),
+        Plan("prioritized-annealed", ("er-q-samples",), 200, {"order": "prioritized"}, quick_trajectories=3),
         # pruning at 5k and 20k samples (D reaches 60 000 after 200 trajectories: a 60k cap never prunes)
         Plan("oldest-5k", ("er-q-samples",), 200, {**_OLDEST, "prune_cap": 5000}, quick_trajectories=3),
         Plan("oldest-20k", ("er-q-samples",), 200, {**_OLDEST, "prune_cap": 20000}, quick_trajectories=3),

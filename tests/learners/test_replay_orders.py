@@ -257,3 +257,35 @@ def test_a_stage_within_one_chunk_draws_the_stream_of_one_call() -> None:
         th, np.random.default_rng(9).integers(0, 300, 2100), data
     )
     np.testing.assert_array_equal(learner.theta, from_layout(th, grid.points))
+
+
+def test_mean_normalised_weights_keep_the_expected_step_at_alpha() -> None:
+    """Schaul et al.'s weights (p_min / p)^β, normalised by the largest, shrink every step; dividing α by
+    their mean under the draw keeps the expected step at α (issue 28: the handicap measured in beyond.md)."""
+    from learners.replay import mean_weight
+
+    p = np.random.default_rng(3).gamma(0.5, 1.0, 5000) + 1e-4
+    draw = p / p.sum()
+    for beta in (0.4, 1.0):
+        weights = (p.min() / p) ** beta
+        shrink = mean_weight(p, beta)
+        assert 0.0 < shrink < 0.5  # the max-normalised step: a fraction of α
+        assert float(np.sum(draw * 0.1 * weights / shrink)) == pytest.approx(0.1, rel=1e-12)
+    assert mean_weight(p, 0.0) == 1.0
+
+
+def test_the_importance_correction_is_annealed_from_its_start_to_its_end() -> None:
+    approx = Approximator(RBFGrid.for_spec(plants.spec("pendulum")), 3)
+    cfg = ERConfig(
+        order="prioritized", priority_correction=0.4, priority_correction_end=1.0, priority_anneal=201
+    )
+    learner = ERLearner(cfg, approx, 0.98, sarsa=False, trajectories=False)
+    assert [learner.correction(l) for l in (1, 101, 201, 400)] == pytest.approx([0.4, 0.7, 1.0, 1.0])
+    fixed = ERLearner(
+        ERConfig(order="prioritized", priority_correction_end=0.4),
+        approx,
+        0.98,
+        sarsa=False,
+        trajectories=False,
+    )
+    assert {fixed.correction(l) for l in (1, 50, 500)} == {0.4}
