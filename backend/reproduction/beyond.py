@@ -31,7 +31,7 @@ from backend.reproduction.comparison import (
 )
 from backend.reproduction.metrics import gap
 from backend.reproduction.replay_costs import replay_costs
-from backend.reproduction.stats import fisher, p_text
+from backend.reproduction.stats import fisher, p_text, paired_values
 from backend.reproduction.suites import Suite
 from backend.reproduction.summary import provenance, rollout_facts
 
@@ -39,8 +39,8 @@ REPLAY: list[Variant] = [
     ("uniform", "er-q-samples", "random samples (paper, Alg. 2)"),
     ("uniform", "er-q-trajectories", "random trajectories (paper, Alg. 3)"),
     ("backward", "er-q-trajectories", "backward trajectories"),
-    ("prioritized", "er-q-samples", "prioritized (ω 0.6, β 0.4)"),
-    ("sweeping", "er-q-samples", "prioritized + predecessor sweep"),
+    ("prioritized", "er-q-samples", "prioritized, weights ÷ their max (Schaul; β 0.4)"),
+    ("sweeping", "er-q-samples", "prioritized ÷ max + predecessor sweep"),
     ("prioritized-uncorrected", "er-q-samples", "prioritized, no importance correction (β 0)"),
     ("prioritized-mean", "er-q-samples", "prioritized, weights ÷ their mean (β 0.4)"),
     ("prioritized-annealed", "er-q-samples", "prioritized, weights ÷ their mean, β 0.4 → 1"),
@@ -79,11 +79,12 @@ NOTES = {
     "order": (
         "Schaul et al.'s importance weights (p_min / p)^β are normalised by the largest, that of the least "
         "likely sample, so with β = 0.4 the typical update takes a small fraction of the step α that uniform "
-        "replay takes: that is why prioritized replay *with* the correction learns later here, not the order "
-        "it draws in. Without the correction (β = 0), drawing by |δ| learns faster in the first 30 s and ends "
-        "where uniform replay ends. Each update also refreshes the drawn sample's priority with its new |δ|. "
-        "A fair prioritized baseline compensates the step (or normalises the weights by their mean) and "
-        "anneals β to 1 as Schaul et al. do: not measured yet."
+        "replay takes (the mean weight under the draw is ~0.08 here): that, not the order it draws in, is "
+        "why prioritized replay with Schaul's weights learns later. Drawing by |δ| itself learns faster early "
+        "— with the correction off, or with the weights divided by their mean so that the expected step is "
+        "α again — and ends where uniform replay ends, at about twice its cost per run. What each change to "
+        "Schaul's rule does alone is in the last two rows of the paired table. The lab's default prioritized "
+        "replay is now the compensated, annealed one."
     ),
     "pruning": (
         "A cap keeps the newest samples raw, and those come from the recent, greedier policies (ε is about 0.1 "
@@ -128,6 +129,23 @@ def _hanging_return(entry: dict[str, Any], algorithm: str) -> tuple[float, int]:
         if run and sid in mine
     ]
     return (float(np.mean(finals)) if finals else math.nan), len(finals)
+
+
+NEIGHBOURHOOD_TEXT = "25 hanging starts, the angle within ±0.2 rad of down and the velocity within ±1 rad/s"
+
+
+def _neighbourhood(entry: dict[str, Any]) -> tuple[np.ndarray, np.ndarray] | None:
+    """Each run's fraction of the neighbourhood's hanging starts from which its policy swings up and stays
+    up, with the runs' seeds; None when the suite did not roll out from a neighbourhood."""
+    facts = entry.get("neighbourhood")
+    if not facts:
+        return None
+    seed = {s["id"]: s["seed"] for s in entry["sessions"]}
+    by_run: dict[int, list[bool]] = {}
+    for f in facts:
+        by_run.setdefault(seed[f["session"]], []).append(f["settle_time"] is not None)
+    seeds = np.array(sorted(by_run))
+    return np.array([np.mean(by_run[s]) for s in seeds]), seeds
 
 
 def _rows(results: dict[str, Any], variants: list[Variant], reference: float | None) -> dict[str, Row]:
@@ -288,7 +306,11 @@ def write_beyond(suite: Suite, results: dict[str, Any], *, out_dir: Path, comman
     costs = replay_costs(n=6000 if results["quick"] else 60_000, repeats=1 if results["quick"] else 3)
     names = [v[2] for v in REPLAY]
     rows = report.rows(REPLAY)
-    order = _compared(rows, [(names[1], names[0]), (names[2], names[1])] + [(n, names[0]) for n in names[3:]])
+    against_random = [(names[1], names[0]), (names[2], names[1])] + [(n, names[0]) for n in names[3:]]
+    # what each change to Schaul et al.'s rule does alone: the step compensated, then β annealed
+    ablations = [(names[6], names[3]), (names[7], names[6])]
+    order = _compared(rows, against_random + ablations)
+    random_order = order[: len(order) - len(_compared(rows, ablations))]
     cost_rows = ["| stage | µs per update |", "|---|---|"] + [f"| {k} | {v:.3f} |" for k, v in costs.items()]
     report.section(
         "Replay order: backward and prioritized",
@@ -308,7 +330,7 @@ def write_beyond(suite: Suite, results: dict[str, Any], *, out_dir: Path, comman
         NOTES["order"],
     )
     report.verdict("Does backward or prioritized replay learn faster than random order? (V)",
-                   *_speed_answer(order[1:]))  # fmt: skip
+                   *_speed_answer(random_order[1:]))  # fmt: skip
 
     # 2. pruning
     names = [v[2] for v in PRUNING]
@@ -366,6 +388,7 @@ def write_beyond(suite: Suite, results: dict[str, Any], *, out_dir: Path, comman
             _hanging_return(exps["circular"], "er-q-samples"),
         )
         decided = _pushed_iff_up(exps["uniform"]) and _pushed_iff_up(exps["circular"])
+        around = _neighbourhood(exps["uniform"]), _neighbourhood(exps["circular"])
         extra = [
             "",
             f"- **Measured**: from hanging at [−π, 0], the greedy policy swings up and stays up (within 0.2 rad"
@@ -382,16 +405,35 @@ def write_beyond(suite: Suite, results: dict[str, Any], *, out_dir: Path, comman
             )
             + "[−π, 0] is an equilibrium where pushing is worth only slightly more than waiting, so a smooth "
             "fit can lean either way there; removing the ±π seam does not bring the swing-up back (its runs "
-            "stay down at least as often), so the seam is not the cause pendulum.md once gave. One exact start "
-            "is a knife-edge test: a neighbourhood of hanging starts is the measurement to make next.",
+            "stay down at least as often), so the seam is not the cause pendulum.md once gave.",
         ]
+        flat_near, circ_near = around
+        if flat_near is not None and circ_near is not None:
+            test = paired_values("swing-up fraction", circ_near[0], circ_near[1], flat_near[0], flat_near[1])
+            extra.append(
+                f"- **Measured** on a neighbourhood ({NEIGHBOURHOOD_TEXT}): each run's policy swings up from "
+                f"{100 * circ_near[0].mean():.0f}% of those starts with circular features against "
+                f"{100 * flat_near[0].mean():.0f}% on the paper's grid (per run: paired difference "
+                f"{100 * test.difference:+.0f} points [{100 * test.low:+.0f}, {100 * test.high:+.0f}], Wilcoxon "
+                f"{p_text(test.p)}, {test.pairs} seeds)."
+            )
+            p = test.p
+            circ_up, flat_up = round(100 * circ_near[0].mean()), round(100 * flat_near[0].mean())
+            circ_n = flat_n = 100
+        else:
+            extra.append("- One exact start is a knife-edge test: a neighbourhood of hanging starts is the "
+                         "measurement to make (`Suite.neighbourhood`; these runs predate it).")  # fmt: skip
+        near = flat_near is not None and circ_near is not None
+        unit = "% of 25 hanging starts" if near else " runs"
         report.verdict(
             "Do circular angle features bring back the swing-up from hanging? (pendulum.md)",
-            f"no: {circ_up}/{circ_n} against {flat_up}/{flat_n} swing up"
-            + (f"; X0 average final {circular[0].end()}" if circular else ""),
-            f"Fisher {p_text(p)}" + (f"; X0 average {_evidence(circular[0])}" if circular else ""),
+            f"no: {circ_up}{'' if near else f'/{circ_n}'}{unit} against {flat_up}{'' if near else f'/{flat_n}'}"
+            f"{unit} swing up" + (f"; X0 average final {circular[0].end()}" if circular else ""),
+            ("paired Wilcoxon " if near else "Fisher ")
+            + p_text(p)
+            + (f"; X0 average {_evidence(circular[0])}" if circular else ""),
             p,
-            "from one exact start",
+            "" if near else "from one exact start",
         )
     report.section(
         "Circular features for the angle",

@@ -11,6 +11,7 @@ from typing import Any
 
 from backend.reproduction.lab import LabClient, LabError
 from backend.reproduction.suites import Plan, Suite
+from backend.reproduction.summary import rollout_facts
 from backend.services.session_status import FINAL
 
 
@@ -233,6 +234,24 @@ def _run_plan(
             )
             entry["rollouts"].append({"session": s["id"], **rollout})
         entry["rollout"] = entry["rollouts"][0]
+        if plan.neighbourhood and suite.neighbourhood:
+            entry["neighbourhood"] = [
+                {
+                    "start": list(start),
+                    **rollout_facts(
+                        {
+                            "session": s["id"],
+                            **client.get(
+                                f"/api/sessions/{s['id']}/rollout",
+                                start=",".join(repr(v) for v in start),
+                                seconds=suite.rollout_seconds,
+                            ),
+                        }
+                    ),
+                }
+                for s in learned
+                for start in suite.neighbourhood
+            ]
     if plant == "goalkeeper":
         entry["evaluations"] = {
             str(s["id"]): client.get(f"/api/sessions/{s['id']}/evaluations") for s in exp["sessions"]

@@ -157,11 +157,18 @@ METRICS: dict[str, Callable[[Runs], np.ndarray]] = {
 def paired(variant: Runs, baseline: Runs, metric: str) -> Paired:
     """``metric`` of the variant against the baseline over the seeds they share."""
     statistic = METRICS[metric]
-    a, b = statistic(variant), statistic(baseline)
-    common = np.intersect1d(variant.seeds, baseline.seeds)
+    return paired_values(metric, statistic(variant), variant.seeds, statistic(baseline), baseline.seeds)
+
+
+def paired_values(
+    metric: str, a: np.ndarray, seeds_a: np.ndarray, b: np.ndarray, seeds_b: np.ndarray
+) -> Paired:
+    """Per-run values ``a`` (of runs ``seeds_a``) against ``b``: paired on the shared seeds, else Welch."""
+    a, b = np.asarray(a, np.float64), np.asarray(b, np.float64)
+    common = np.intersect1d(seeds_a, seeds_b)
     if common.size >= 2:
-        ia = np.array([np.flatnonzero(variant.seeds == s)[0] for s in common])
-        ib = np.array([np.flatnonzero(baseline.seeds == s)[0] for s in common])
+        ia = np.array([np.flatnonzero(seeds_a == s)[0] for s in common])
+        ib = np.array([np.flatnonzero(seeds_b == s)[0] for s in common])
         diff = a[ia] - b[ib]
         identical = bool(np.all(diff == 0.0))
         p = 1.0 if identical else float(scipy_stats.wilcoxon(diff).pvalue)

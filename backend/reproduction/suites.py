@@ -30,6 +30,8 @@ class Plan:
     ``metric``) and the plan's algorithm, plant, trajectories and params."""
     best_of: str | None = None
     """Run the best point (by its ``metric``) of the sweep plan with this label, with the suite's runs."""
+    neighbourhood: bool = False
+    """Also roll every run's policy out from each of the suite's ``neighbourhood`` starts."""
 
 
 @dataclass(frozen=True)
@@ -49,6 +51,9 @@ class Suite:
     """Runs against emulated rigs over Zenoh in real time instead of the simulator."""
     keep_evaluations: bool = False
     """Collect every run's evaluations (the return from each X0 state), not only the curves."""
+    neighbourhood: tuple[tuple[float, ...], ...] = ()
+    """Starts around ``rollout_start`` that a plan with ``neighbourhood`` rolls each policy out from: a
+    behaviour judged on one exact state is a knife-edge test."""
 
 
 PI = 3.141592653589793
@@ -124,7 +129,13 @@ SUITES["beyond"] = Suite(
     section="V (future work), footnote 5",
     plans=(
         # the paper's settings, the line every variant is compared with
-        Plan("uniform", ("er-q-samples", "er-q-trajectories", "er-sarsa-samples"), 200, quick_trajectories=3),
+        Plan(
+            "uniform",
+            ("er-q-samples", "er-q-trajectories", "er-sarsa-samples"),
+            200,
+            quick_trajectories=3,
+            neighbourhood=True,
+        ),
         Plan("backward", ("er-q-trajectories",), 200, {"order": "backward"}, quick_trajectories=3),
         # Schaul et al.'s weights as first measured: normalised by the largest (the least likely sample's),
         # β fixed at 0.4 — with β > 0 every step shrinks (to ~0.08 α here)
@@ -159,7 +170,14 @@ SUITES["beyond"] = Suite(
         Plan("oldest-20k", ("er-q-samples",), 200, {**_OLDEST, "prune_cap": 20000}, quick_trajectories=3),
         Plan("prototypes-5k", ("er-q-samples",), 200, {**_PROTO, "prune_cap": 5000}, quick_trajectories=3),
         Plan("prototypes-20k", ("er-q-samples",), 200, {**_PROTO, "prune_cap": 20000}, quick_trajectories=3),
-        Plan("circular", ("er-q-samples",), 200, {"circular_features": True}, quick_trajectories=3),
+        Plan(
+            "circular",
+            ("er-q-samples",),
+            200,
+            {"circular_features": True},
+            quick_trajectories=3,
+            neighbourhood=True,
+        ),
         Plan("fqi", ("fqi-trees",), 200, quick_trajectories=3),
         Plan("batch-end", ("q-lambda", "q-batch-end"), 200, _LAMBDA, quick_trajectories=3),
         # the manipulator, where pruning bites (D reaches 20 000: the 20k and 60k caps never prune)
@@ -201,6 +219,10 @@ SUITES["beyond"] = Suite(
     rollout_algorithm="er-q-samples",
     rollout_seconds=4.0,
     keep_evaluations=True,
+    # 25 hanging starts: the angle within ±0.2 rad of down, the velocity within ±1 rad/s
+    neighbourhood=tuple(
+        (-PI + da, dw) for da in (-0.2, -0.1, 0.0, 0.1, 0.2) for dw in (-1.0, -0.5, 0.0, 0.5, 1.0)
+    ),
 )
 
 RIG_REALISM = ("--friction", "0.0005", "--stiction", "0.0008", "--noise", "0.002")

@@ -41,7 +41,7 @@ def summarise(results: dict[str, Any]) -> dict[str, Any]:
             small["rollouts"] = [rollout_facts(r) for r in entry["rollouts"]]
         if "evaluations" in entry:
             small["evaluations"] = {sid: runs[-1:] for sid, runs in entry["evaluations"].items()}
-        for key in ("trials", "policy"):
+        for key in ("trials", "policy", "neighbourhood"):
             if key in entry:
                 small[key] = entry[key]
         experiments[label] = small

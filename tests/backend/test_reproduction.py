@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+from backend.reproduction import SUITES
 from backend.reproduction.metrics import catch_rates, dip, gap, mean_at, time_within
 from tests.conftest import REPO, free_port
 
@@ -150,6 +151,14 @@ def test_quick_beyond_answers_every_question_through_the_lab(tmp_path: Path) -> 
     assert "µs per update" in report and "| prioritized + sweep |" in report
     assert experiments["manipulator"]["plant"] == "manipulator"
     assert experiments["backward"]["params"] == {"order": "backward"}
+    assert experiments["prioritized"]["params"]["priority_weights"] == "max"  # Schaul's, as first measured
+    assert experiments["prioritized-annealed"]["params"] == {"order": "prioritized"}  # the lab's defaults
+    for label in ("uniform", "circular"):  # the swing-up judged from 25 hanging starts, not one
+        near = experiments[label]["neighbourhood"]
+        assert len(near) == 25 * len(experiments[label]["rollouts"])
+        assert {tuple(n["start"]) for n in near} == {tuple(s) for s in SUITES["beyond"].neighbourhood}
+    assert "Verdicts" in report and "Wilcoxon" in report and "stays within 5%" in report
+    assert (tmp_path / "out" / "beyond.json").stat().st_size < 5_000_000
     sweep = experiments["sarsa-sweep"]["sweep"]
     assert len(sweep["points"]) == 2 and sweep["finished"] == sweep["sessions"] == 2
     best = sweep["points"][sweep["ranking"][0]]["params"]
