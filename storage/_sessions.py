@@ -28,6 +28,23 @@ _NO_SUMMARY = "0, 0, NULL, NULL, NULL"
 _EVENT_COLUMNS = ("id", "at", "level", "kind", "message", "data")
 
 
+def _session_filter(
+    status: str | None, plant: str | None, algorithm: str | None, experiment_id: int | None
+) -> tuple[str, list[Any]]:
+    """The WHERE clause (and its arguments) of a sessions listing's filters."""
+    where, args = [], []
+    for column, value in (
+        ("status", status),
+        ("plant", plant),
+        ("algorithm", algorithm),
+        ("experiment_id", experiment_id),
+    ):
+        if value is not None:
+            where.append(f"{column} = ?")
+            args.append(value)
+    return (f"WHERE {' AND '.join(where)}" if where else ""), args
+
+
 def _session(row: tuple[Any, ...]) -> SessionRecord:
     rec = SessionRecord(*row[:13])
     rec.config = json.loads(row[5])
@@ -169,25 +186,30 @@ class SessionStore(RepositoryBase):
         experiment_id: int | None = None,
         offset: int = 0,
         limit: int = 100,
+        newest_first: bool = False,
     ) -> list[SessionRecord]:
         if offset < 0 or limit < 0:
             raise ValueError("offset and limit must be ≥ 0")
-        where, args = [], []
-        for column, value in (
-            ("status", status),
-            ("plant", plant),
-            ("algorithm", algorithm),
-            ("experiment_id", experiment_id),
-        ):
-            if value is not None:
-                where.append(f"{column} = ?")
-                args.append(value)
-        clause = f"WHERE {' AND '.join(where)}" if where else ""
+        clause, args = _session_filter(status, plant, algorithm, experiment_id)
+        direction = "DESC" if newest_first else "ASC"
         rows = self._read(
-            f"SELECT {_SESSION_COLUMNS}, {_SESSION_SUMMARY} FROM sessions s {clause} ORDER BY id LIMIT ? OFFSET ?",
+            f"SELECT {_SESSION_COLUMNS}, {_SESSION_SUMMARY} FROM sessions s {clause} "
+            f"ORDER BY id {direction} LIMIT ? OFFSET ?",
             (*args, limit, offset),
         )
         return [_session(r) for r in rows]
+
+    def count_sessions(
+        self,
+        *,
+        status: str | None = None,
+        plant: str | None = None,
+        algorithm: str | None = None,
+        experiment_id: int | None = None,
+    ) -> int:
+        """How many sessions ``list_sessions`` with these filters pages through."""
+        clause, args = _session_filter(status, plant, algorithm, experiment_id)
+        return int(self._read(f"SELECT COUNT(*) FROM sessions s {clause}", tuple(args))[0][0])
 
     def delete_session(self, session_id: int) -> None:
         def job(c: sqlite3.Connection) -> None:

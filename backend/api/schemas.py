@@ -225,6 +225,9 @@ class SessionPage(BaseModel):
     items: list[SessionOut]
     offset: int
     limit: int
+    total: int
+    """Sessions matching the filters, on every page: more than offset + len(items) means more pages."""
+    order: Literal["oldest", "newest"]
 
 
 class ExperimentOut(BaseModel):

@@ -161,6 +161,9 @@ export interface SessionPage {
   items: Session[];
   offset: number;
   limit: number;
+  /** Sessions matching the filters over every page. */
+  total: number;
+  order: "oldest" | "newest";
 }
 export interface CurvePoint {
   l: number;
@@ -376,7 +379,7 @@ export const api = {
   reference: (plant: string) => request<Reference>("GET", `/api/plants/${plant}/reference`),
   algorithms: () => request<AlgorithmInfo[]>("GET", "/api/algorithms"),
   sessions: (query: Record<string, string> = {}) =>
-    request<SessionPage>("GET", `/api/sessions?${new URLSearchParams({ limit: "500", ...query })}`),
+    request<SessionPage>("GET", `/api/sessions?${new URLSearchParams({ limit: "100", ...query })}`),
   session: (id: number) => request<Session>("GET", `/api/sessions/${id}`),
   createSession: (body: {
     plant: string;

@@ -421,3 +421,22 @@ def test_the_stream_carries_a_throttled_state_feed_and_goalkeeper_camera(server:
     jpeg = base64.b64decode(states[-1]["frame_jpeg"])
     assert jpeg[:2] == b"\xff\xd8"  # a JPEG frame from the goalkeeper's camera
     assert len(states[-1]["x"]) == 2
+
+
+def test_the_session_list_pages_newest_first_with_its_total(server: LabServer) -> None:
+    """Issue 29: a table that asked for 500 oldest-first never showed run 501 on. A page now says how many
+    match and can start from the newest."""
+    with server.client() as client:
+        made = [create(client, seed=700 + i, plant="manipulator")["id"] for i in range(5)]
+        mine = {"plant": "manipulator", "limit": 2}
+        first = client.get("/api/sessions", params={**mine, "order": "newest"}).json()
+        total = first["total"]
+        assert total >= 5 and first["order"] == "newest"
+        assert [s["id"] for s in first["items"]] == sorted(made, reverse=True)[:2]
+        last = client.get("/api/sessions", params={**mine, "order": "newest", "offset": total - 1}).json()
+        oldest = client.get("/api/sessions", params={**mine, "order": "oldest"}).json()
+        assert [s["id"] for s in last["items"]] == [oldest["items"][0]["id"]] and last["total"] == total
+        assert client.get("/api/sessions", params={**mine, "order": "sideways"}).status_code == 422
+        for sid in made:
+            assert client.delete(f"/api/sessions/{sid}").status_code == 204
+        assert client.get("/api/sessions", params=mine).json()["total"] == total - 5

@@ -789,3 +789,39 @@ def test_the_api_docs_render_from_the_lab_alone(
     expect(page.locator(rendered).first).to_be_visible(timeout=20_000)
     assert requested and all(url.startswith((server.url, "data:", "blob:")) for url in requested), requested
     assert any("/vendor/" in url for url in requested), requested
+
+
+def test_the_run_table_pages_from_the_newest_run_and_says_how_many_there_are(
+    page: Page, server: LabServer
+) -> None:
+    """Issue 29: past 500 runs the newest never appeared and nothing said so. The table opens on the newest,
+    counts them all and pages to the oldest; the page is in the URL."""
+    with server.client() as client:
+        made = [
+            client.post(
+                "/api/sessions", json={"plant": "pendulum", "algorithm": "er-q-samples", "seed": s}
+            ).json()["id"]
+            for s in range(105)
+        ]
+        total = client.get("/api/sessions", params={"limit": 1}).json()["total"]
+        oldest = client.get("/api/sessions", params={"limit": 1}).json()["items"][0]["id"]
+    try:
+        page.goto(f"{server.url}/#/sessions")
+        expect(page.locator(f"#sessions tr[data-session='{made[-1]}']")).to_be_visible(timeout=10_000)
+        expect(page.locator("#sessions-page")).to_contain_text(f"runs 1–100 of {total:,}, newest first")
+        expect(page.locator("#page-newer")).to_be_disabled()
+        expect(page.locator("#sessions tbody tr[data-session]")).to_have_count(100)
+        for _ in range((total - 1) // 100):
+            page.click("#page-older")
+        expect(page.locator(f"#sessions tr[data-session='{oldest}']")).to_be_visible()
+        expect(page.locator(f"#sessions tr[data-session='{made[-1]}']")).to_have_count(0)
+        expect(page.locator("#page-older")).to_be_disabled()
+        assert f"page={(total - 1) // 100 + 1}" in page.evaluate("location.hash")
+        page.reload()
+        expect(page.locator(f"#sessions tr[data-session='{oldest}']")).to_be_visible(timeout=10_000)
+        page.click("#page-newer")
+        expect(page.locator("#page-older")).to_be_enabled()
+    finally:
+        with server.client() as client:
+            for sid in made:
+                client.delete(f"/api/sessions/{sid}")

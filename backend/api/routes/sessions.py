@@ -183,11 +183,23 @@ def list_sessions(
     experiment: OptionalExperiment = None,
     offset: Offset = 0,
     limit: Annotated[int, Query(ge=1, le=1000)] = 100,
+    order: Annotated[
+        Literal["oldest", "newest"], Query(description="by id: 'oldest' first (the default) or 'newest' first")
+    ] = "oldest",
 ) -> SessionPage:
     items = repo.list_sessions(
-        status=status, plant=plant, algorithm=algorithm, experiment_id=experiment, offset=offset, limit=limit
+        status=status,
+        plant=plant,
+        algorithm=algorithm,
+        experiment_id=experiment,
+        offset=offset,
+        limit=limit,
+        newest_first=order == "newest",
     )
-    return SessionPage(items=[session_out(lab, r) for r in items], offset=offset, limit=limit)
+    total = repo.count_sessions(status=status, plant=plant, algorithm=algorithm, experiment_id=experiment)
+    return SessionPage(
+        items=[session_out(lab, r) for r in items], offset=offset, limit=limit, total=total, order=order
+    )
 
 
 @router.get("/{session_id}", response_model=SessionOut)

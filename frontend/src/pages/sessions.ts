@@ -2,6 +2,9 @@ import { api, placementText, SESSION_STATUSES, type Session } from "../api";
 import { SessionControls } from "../components/controls";
 import { el, fmt } from "../components/dom";
 
+/** Runs a page of the table shows: the newest first, older ones a click away (a sweep makes thousands). */
+const PAGE = 100;
+
 /** The run table's sortable columns: what each shows and how it orders. */
 const COLUMNS: { key: string; label: string; value: (s: Session) => number | string | null }[] = [
   { key: "id", label: "id", value: (s) => s.id },
@@ -20,6 +23,10 @@ const COLUMNS: { key: string; label: string; value: (s: Session) => number | str
   { key: "duration", label: "duration [s]", value: (s) => duration(s) },
   { key: "created", label: "created", value: (s) => s.created_at },
 ];
+
+function count(n: number): string {
+  return n.toLocaleString("en-US");
+}
 
 function duration(s: Session): number | null {
   if (s.started_at === null) return null;
@@ -163,6 +170,7 @@ export async function sessionsPage(root: HTMLElement, query = new URLSearchParam
   experiment.value = query.get("experiment") ?? "";
   search.value = query.get("q") ?? "";
   columns.value = query.get("cols") ?? "";
+  let offset = Math.max(0, (Number(query.get("page") ?? "1") || 1) - 1) * PAGE;
   let sortKey = query.get("sort") ?? "id";
   let descending = (query.get("dir") ?? "desc") === "desc";
 
@@ -197,6 +205,12 @@ export async function sessionsPage(root: HTMLElement, query = new URLSearchParam
     ),
     body,
   );
+  const pageText = el("span", { id: "sessions-page", role: "status" }, "");
+  const newer = el("button", { id: "page-newer", disabled: "" }, "← newer");
+  const older = el("button", { id: "page-older", disabled: "" }, "older →");
+  newer.onclick = () => ((offset = Math.max(0, offset - PAGE)), remember(), void refresh());
+  older.onclick = () => ((offset += PAGE), remember(), void refresh());
+  const pager = el("div", { class: "toolbar pager" }, newer, pageText, older);
   root.append(
     el("h1", {}, "Runs"),
     el(
@@ -212,6 +226,7 @@ export async function sessionsPage(root: HTMLElement, query = new URLSearchParam
       columns,
       compareButton,
     ),
+    pager,
     table,
   );
 
@@ -222,7 +237,10 @@ export async function sessionsPage(root: HTMLElement, query = new URLSearchParam
       .map((c) => c.trim())
       .filter(Boolean);
   const selected = (): number[] =>
-    [...rows.values()].filter((r) => r.select.checked && r.element.isConnected).map((r) => r.session.id);
+    [...rows.values()]
+      .filter((r) => r.select.checked && r.element.isConnected)
+      .map((r) => r.session.id)
+      .sort((a, b) => a - b);
   const remember = (): void => {
     const params = new URLSearchParams();
     const keep: [string, string][] = [
@@ -234,6 +252,7 @@ export async function sessionsPage(root: HTMLElement, query = new URLSearchParam
       ["cols", columns.value.trim()],
       ["sort", sortKey === "id" ? "" : sortKey],
       ["dir", descending ? "" : "asc"],
+      ["page", offset > 0 ? String(offset / PAGE + 1) : ""],
     ];
     for (const [k, v] of keep) if (v) params.set(k, v);
     const text = params.toString();
@@ -270,7 +289,17 @@ export async function sessionsPage(root: HTMLElement, query = new URLSearchParam
     if (plant.value) filters.plant = plant.value;
     if (algorithm.value) filters.algorithm = algorithm.value;
     if (/^\d+$/.test(experiment.value.trim())) filters.experiment = experiment.value.trim();
-    const page = await api.sessions(filters);
+    const page = await api.sessions({ ...filters, order: "newest", offset: String(offset), limit: String(PAGE) });
+    if (page.items.length === 0 && offset > 0 && page.total > 0) {
+      offset = Math.floor((page.total - 1) / PAGE) * PAGE; // the page emptied (runs deleted): its last one
+      return refresh();
+    }
+    const first = page.total === 0 ? 0 : offset + 1;
+    pageText.textContent =
+      `runs ${count(first)}–${count(offset + page.items.length)} of ${count(page.total)}, newest first` +
+      (page.total > PAGE ? " (sorted and searched within this page)" : "");
+    newer.disabled = offset === 0;
+    older.disabled = offset + page.items.length >= page.total;
     const ids = new Set(page.items.map((s) => s.id));
     for (const [id, row] of rows) {
       if (!ids.has(id)) {
@@ -291,8 +320,9 @@ export async function sessionsPage(root: HTMLElement, query = new URLSearchParam
     }
     place();
   };
-  for (const input of [status, plant, algorithm]) input.onchange = () => (remember(), void refresh());
-  experiment.onchange = () => (remember(), void refresh());
+  const filtered = (): void => ((offset = 0), remember(), void refresh());
+  for (const input of [status, plant, algorithm]) input.onchange = filtered;
+  experiment.onchange = filtered;
   search.oninput = () => (remember(), place());
   columns.onchange = () => (remember(), void refresh());
   compareButton.onclick = () => (location.hash = `#/compare?ids=${selected().join(",")}`);
