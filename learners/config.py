@@ -19,6 +19,7 @@ Budget = Literal["paper", "fixed"]
 Prune = Literal["none", "oldest", "prototypes"]
 Order = Literal["uniform", "backward", "prioritized"]
 PriorityWeights = Literal["mean", "max"]
+FQIEnsembles = Literal["per-action", "joint"]
 
 
 @dataclass(frozen=True)
@@ -185,18 +186,30 @@ class TraceConfig(Common):
 
 @dataclass(kw_only=True)
 class FQIConfig(Common):
-    """Fitted Q-iteration with extremely randomized trees (Ernst, Geurts & Wehenkel 2005), run after each
-    trajectory like LSPI: each iteration fits Q_k(x, u) to r + γ max_u′ Q_{k−1}(x′, u′) on all samples."""
+    """Fitted Q-iteration with extremely randomized trees (Ernst, Geurts & Wehenkel 2005) at their settings:
+    every fqi_every trajectories, Q-iterations on all samples (each fitting Q_k to r + γ max_u′ Q_{k−1}(x′, u′),
+    warm-started from the last fit) until the greedy policy stops changing."""
 
+    fqi_every: int = hp(20, "Refit after every this many trajectories (and not between).", Range(1, 10**6))
     fqi_iterations: int = hp(
-        1, "Q-iterations after each trajectory (each starts from the previous Q).", Range(1, 1000)
+        20, "Most Q-iterations of a refit (each starts from the previous Q).", Range(1, 1000)
     )
-    trees: int = hp(10, "Trees in the ensemble (scikit-learn's ExtraTreesRegressor).", Range(1, 500))
-    min_samples_leaf: int = hp(
-        5, "Fewest samples in a leaf (Ernst's n_min is a split threshold; this bounds it).", Range(1, 10_000)
+    fqi_plateau: float = hp(
+        0.002,
+        "A refit ends when the greedy action changes on fewer than this fraction of the stored states "
+        "between iterations (0: always run fqi_iterations).",
+        Range(0.0, 1.0),
     )
-    max_leaves: int = hp(
-        1024, "Most leaves per tree (bounds the stored forest: about 64 kB a tree).", Range(2, 1_000_000)
+    trees: int = hp(50, "Trees in each ensemble (Ernst et al.'s M = 50).", Range(1, 500))
+    n_min: int = hp(
+        2,
+        "Fewest samples a node needs to be split (Ernst et al.'s n_min = 2: trees fully grown).",
+        Range(2, 10_000),
+    )
+    fqi_ensembles: FQIEnsembles = hp(
+        "per-action",
+        "One ensemble per discrete action on the state (Ernst et al.), or one 'joint' ensemble on (x, u).",
+        choices=get_args(FQIEnsembles),
     )
 
 

@@ -1,23 +1,35 @@
 """Fitted Q-iteration with extremely randomized trees (Ernst, Geurts & Wehenkel 2005; the paper's ref. [11]),
-the non-parametric batch method its Section V asks ER to be compared with.
+the non-parametric batch method its Section V asks ER to be compared with — at Ernst et al.'s settings by
+default: M = 50 trees, n_min = 2 (fully grown), all inputs tried at each split, one ensemble per discrete
+action on the state (or one on (x, u): ``fqi_ensembles = "joint"``).
 
-After each collected trajectory (like online LSPI), ``fqi_iterations`` times:
+Every ``fqi_every`` trajectories, up to ``fqi_iterations`` Q-iterations, each from the previous Q (the first
+of a session from Q = 0, later ones warm-started from the last fit):
 
     y_s = r_s + γ max_u′ Q(x′_s, u′)   (r_s alone after a terminal sample)
-    Q ← ExtraTreesRegressor fitted to ((x_s, u_s), y_s) over all samples in D
+    Q ← the ensembles fitted to (x_s, y_s) of each action's samples (or to ((x_s, u_s), y_s))
 
-scikit-learn grows the trees; the fitted ensemble is then packed into one float64 array (``pack``) that
-plays θ's part everywhere — the learner loop's policy, evaluations, snapshots, policy maps, rollouts — and
-is read by a compiled evaluator (``forest_q``), so a greedy action costs microseconds, not a scikit-learn
-call. The trees' seeds come from the session's Generator: a run is deterministic and resumes exactly.
+stopping early once the greedy action changes on fewer than ``fqi_plateau`` of the stored states between
+iterations (the policy's plateau). Fitting the trees is what it costs: about 1 s per ensemble of 50 trees on
+20 000 samples here, so a refit of 20 iterations on the pendulum's 60 000 samples takes about a minute.
 
-Packed layout, rows of 4: row 0 = (trees, inputs, 0, 0); rows 1 … trees = (root row, 0, 0, 0); then one row
+θ is not the forest but what fits it again exactly: the last iteration's inputs, targets and seed
+(``compact``: rows of (x, u index, y) under a header). Fully grown trees are ~100× bigger than that (50 trees
+× 2 nodes a sample × 32 bytes), so snapshots, resumes and policy views keep θ, and a process that reads a θ
+it has not fitted refits it once (``forests_of``, cached by a fingerprint in the header). The fitted forests
+are packed into one float64 array each (``pack``) and read by a compiled evaluator (``forest_q``,
+``forest_values``), so a greedy action costs microseconds, not a scikit-learn call. Every seed comes from the
+session's Generator: a run is deterministic and resumes exactly.
+
+Packed forest, rows of 4: row 0 = (trees, inputs, 0, 0); rows 1 … trees = (root row, 0, 0, 0); then one row
 per node, (feature, threshold, left row, right row) — a leaf has feature −1 and its value as threshold. A
 split sends an input left when float32(input) ≤ threshold, scikit-learn's rule.
 """
 
 from __future__ import annotations
 
+from collections import OrderedDict
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numba
@@ -36,7 +48,12 @@ FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
 EMPTY = np.zeros((1, 4))
-"""The packed forest of no trees: Q = 0 everywhere (before the first fit)."""
+"""The packed forest of no trees, and the θ of no fit: Q = 0 everywhere (before the first fit)."""
+HEADER = 2
+"""Rows of a compact θ before its samples: (MAGIC, samples, seed, checksum), (joint, trees, n_min, 0)."""
+MAGIC = -28.0
+CACHED = 4
+"""Fitted Q-functions a process keeps (a session's own, plus the few its policy views ask for)."""
 
 
 @numba.njit(cache=True)
@@ -67,6 +84,30 @@ def forest_q(theta: np.ndarray, X: np.ndarray, actions: np.ndarray) -> np.ndarra
     return out
 
 
+@numba.njit(cache=True)
+def forest_values(theta: np.ndarray, X: np.ndarray) -> np.ndarray:
+    """The packed forest's prediction for every row of X: (n,)."""
+    n_trees = int(theta[0, 0])
+    out = np.zeros(X.shape[0])
+    if n_trees == 0:
+        return out
+    inputs = np.empty(X.shape[1])
+    for s in range(X.shape[0]):
+        for d in range(X.shape[1]):
+            inputs[d] = np.float32(X[s, d])
+        total = 0.0
+        for t in range(n_trees):
+            node = int(theta[1 + t, 0])
+            while theta[node, 0] >= 0.0:
+                if inputs[int(theta[node, 0])] <= theta[node, 1]:
+                    node = int(theta[node, 2])
+                else:
+                    node = int(theta[node, 3])
+            total += theta[node, 1]
+        out[s] = total / n_trees
+    return out
+
+
 def pack(model: ExtraTreesRegressor) -> FloatArray:
     """The fitted ensemble as one array (the layout in the module's docstring)."""
     trees = [estimator.tree_ for estimator in model.estimators_]
@@ -88,21 +129,129 @@ def pack(model: ExtraTreesRegressor) -> FloatArray:
     return np.concatenate([*rows, roots, *nodes])
 
 
+@dataclass(frozen=True)
+class Fit:
+    """What one Q-iteration is fitted to: enough to fit it again, bit for bit."""
+
+    x: FloatArray
+    u_index: IntArray
+    y: FloatArray
+    seed: int
+    joint: bool
+    trees: int
+    n_min: int
+
+
+def compact(fit: Fit) -> FloatArray:
+    """θ of a fit: header rows, then (x, u index, y) per sample."""
+    n, dims = fit.x.shape
+    width = max(4, dims + 2)
+    theta = np.zeros((HEADER + n, width))
+    theta[0, :4] = (MAGIC, n, fit.seed, _checksum(fit.y))
+    theta[1, :3] = (float(fit.joint), fit.trees, fit.n_min)
+    theta[HEADER:, :dims] = fit.x
+    theta[HEADER:, dims] = fit.u_index
+    theta[HEADER:, dims + 1] = fit.y
+    return theta
+
+
+def _checksum(y: FloatArray) -> float:
+    return float(np.sum(y * np.linspace(1.0, 2.0, y.shape[0]))) if y.size else 0.0
+
+
+def _fingerprint(theta: FloatArray) -> tuple[float, ...] | None:
+    if theta.shape[0] <= HEADER or theta[0, 0] != MAGIC:
+        return None
+    return tuple(float(v) for v in theta[0, 1:4]) + tuple(float(v) for v in theta[1, :3])
+
+
+def unpack(theta: FloatArray, state_dim: int) -> Fit:
+    n = int(theta[0, 1])
+    rows = theta[HEADER : HEADER + n]
+    return Fit(
+        x=np.ascontiguousarray(rows[:, :state_dim]),
+        u_index=rows[:, state_dim].astype(np.int64),
+        y=np.ascontiguousarray(rows[:, state_dim + 1]),
+        seed=int(theta[0, 2]),
+        joint=bool(theta[1, 0]),
+        trees=int(theta[1, 1]),
+        n_min=int(theta[1, 2]),
+    )
+
+
+Forests = list[FloatArray]
+"""A fitted Q: one packed forest per action, or one forest over (x, u) (``Fit.joint``)."""
+
+
+def fit_forests(fit: Fit, actions: FloatArray) -> Forests:
+    """Grow the ensembles of a fit (scikit-learn's ExtraTreesRegressor: every input tried at each split)."""
+    # imported here: scikit-learn takes a second to import, which no other algorithm should pay
+    from sklearn.ensemble import ExtraTreesRegressor
+
+    def grow(inputs: FloatArray, targets: FloatArray, seed: int) -> FloatArray:
+        if targets.size == 0:
+            return EMPTY.copy()
+        model = ExtraTreesRegressor(
+            n_estimators=fit.trees, min_samples_split=fit.n_min, random_state=seed, n_jobs=1
+        )
+        return pack(model.fit(inputs, targets))
+
+    if fit.joint:
+        return [grow(np.concatenate([fit.x, actions[fit.u_index]], axis=1), fit.y, fit.seed)]
+    return [grow(fit.x[fit.u_index == a], fit.y[fit.u_index == a], fit.seed + a) for a in range(len(actions))]
+
+
+_FITTED: OrderedDict[tuple[float, ...], Forests] = OrderedDict()
+"""The process's fitted Q-functions by θ's fingerprint, most recent last."""
+
+
+def forests_of(theta: FloatArray, state_dim: int, actions: FloatArray) -> Forests | None:
+    """The fitted forests θ stands for (fitted again if this process has not); None for Q = 0."""
+    key = _fingerprint(theta)
+    if key is None:
+        return None
+    if key in _FITTED:
+        _FITTED.move_to_end(key)
+        return _FITTED[key]
+    return remember(theta, fit_forests(unpack(theta, state_dim), actions))
+
+
+def remember(theta: FloatArray, forests: Forests) -> Forests:
+    key = _fingerprint(theta)
+    assert key is not None
+    _FITTED[key] = forests
+    while len(_FITTED) > CACHED:
+        _FITTED.popitem(last=False)
+    return forests
+
+
+def q_of(forests: Forests | None, X: FloatArray, actions: FloatArray) -> FloatArray:
+    """Q(x, u) for every row of X and every action: (n, M)."""
+    X = np.ascontiguousarray(X, dtype=np.float64)
+    if forests is None:
+        return np.zeros((X.shape[0], actions.shape[0]))
+    if len(forests) == 1 and actions.shape[0] > 1:
+        return forest_q(forests[0], X, actions)
+    return np.stack([forest_values(f, X) for f in forests], axis=1)
+
+
 class ForestQ:
-    """The Q-function a packed forest stands for, asked the questions an ``Approximator`` answers."""
+    """The Q-function a θ stands for, asked the questions an ``Approximator`` answers."""
 
     def __init__(self, spec: PlantSpec) -> None:
         self.actions = np.ascontiguousarray(spec.actions, dtype=np.float64)
         self.n_actions = self.actions.shape[0]
+        self.state_dim = spec.state_dim
 
     def zeros(self) -> FloatArray:
         return EMPTY.copy()
 
     def q_values(self, theta: FloatArray, X: FloatArray) -> FloatArray:
         X = np.asarray(X, dtype=np.float64)
+        forests = forests_of(theta, self.state_dim, self.actions)
         if X.ndim == 1:
-            return forest_q(theta, np.ascontiguousarray(X).reshape(1, -1), self.actions)[0]
-        return forest_q(theta, np.ascontiguousarray(X), self.actions)
+            return q_of(forests, X.reshape(1, -1), self.actions)[0]
+        return q_of(forests, X, self.actions)
 
     def greedy(self, theta: FloatArray, X: FloatArray) -> IntArray:
         return _greedy_rows(self.q_values(theta, np.atleast_2d(X)))
@@ -124,21 +273,28 @@ class FQILearner:
         pass
 
     def end_trajectory(self, memory: SampleMemory, rng: np.random.Generator) -> dict[str, float]:
-        # imported here: scikit-learn takes a second to import, which no other algorithm should pay
-        from sklearn.ensemble import ExtraTreesRegressor
-
+        if memory.n_traj % self.cfg.fqi_every != 0:
+            return {"updates": 0, "samples": memory.size}
         v = memory.view()
-        inputs = np.concatenate([v["x"], self.q.actions[v["u_index"]]], axis=1)
+        x, x_next, u_index = v["x"], v["x_next"], v["u_index"]
         bootstrap = self.gamma * ~v["terminal"]
+        actions = self.q.actions
+        forests = forests_of(self.theta, self.q.state_dim, actions)
+        greedy_before = _greedy_rows(q_of(forests, x, actions)) if forests is not None else None
+        done = 0
         for _ in range(self.cfg.fqi_iterations):
-            y = v["r"] + bootstrap * self.q.q_values(self.theta, v["x_next"]).max(axis=1)
-            model = ExtraTreesRegressor(
-                n_estimators=self.cfg.trees,
-                min_samples_leaf=self.cfg.min_samples_leaf,
-                max_leaf_nodes=self.cfg.max_leaves,
-                random_state=int(rng.integers(2**31 - 1)),
-                n_jobs=1,
-            )
-            model.fit(inputs, y)
-            self.theta = pack(model)
-        return {"updates": self.cfg.fqi_iterations, "samples": memory.size}
+            y = v["r"] + bootstrap * q_of(forests, x_next, actions).max(axis=1)
+            fit = Fit(
+                x=np.array(x), u_index=np.array(u_index, np.int64), y=y, seed=int(rng.integers(2**31 - 1)),
+                joint=self.cfg.fqi_ensembles == "joint", trees=self.cfg.trees, n_min=self.cfg.n_min,
+            )  # fmt: skip
+            forests = fit_forests(fit, actions)
+            self.theta = compact(fit)
+            remember(self.theta, forests)
+            done += 1
+            greedy_now = _greedy_rows(q_of(forests, x, actions))
+            changed = 1.0 if greedy_before is None else float(np.mean(greedy_now != greedy_before))
+            greedy_before = greedy_now
+            if changed < self.cfg.fqi_plateau:
+                break
+        return {"updates": done, "samples": memory.size}

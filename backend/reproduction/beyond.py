@@ -63,7 +63,8 @@ CIRCULAR: list[Variant] = [
 ]
 BATCH: list[Variant] = [
     ("uniform", "er-q-samples", "ER-Q, random samples"),
-    ("fqi", "fqi-trees", "FQI, extra-trees"),
+    ("fqi", "fqi-trees", "FQI, Ernst et al.'s settings"),
+    ("fqi-cheap", "fqi-trees", "FQI, cheap settings (first measured)"),
 ]
 FOOTNOTE: list[Variant] = [
     ("batch-end", "q-lambda", "Q(λ), policy changes every sample"),
@@ -94,10 +95,11 @@ NOTES = {
         "identical early returns in the paired table."
     ),
     "fqi": (
-        "These trees are far from Ernst et al.'s settings (about 50 fully grown trees, n_min = 2, an ensemble "
-        "per action, hundreds of iterations): an independent check refitting offline on the same stored samples "
-        "with those settings reached 3.1–4.1% below near-optimal (one data seed), so this section measures a "
-        "cheap configuration of FQI, not FQI at its best, and its gap overstates FQI's about tenfold."
+        "Fully grown trees resolve the small action gaps of a 5 ms step that the cheap configuration's wide "
+        "leaves average away, and many iterations propagate the return further back (γ^200 ≈ 0.02); "
+        "between refits FQI's policy does not improve, which costs it early in the run. An independent offline "
+        "check on the stored samples of one ER-Q run (Ernst's settings, 200–300 iterations from scratch) reached "
+        "3.1–4.1% below near-optimal."
     ),
 }
 """What the measurements suggest, by section: printed under its verdicts, labelled as a hypothesis."""
@@ -449,29 +451,38 @@ def write_beyond(suite: Suite, results: dict[str, Any], *, out_dir: Path, comman
 
     # 4. fitted Q-iteration
     names = [v[2] for v in BATCH]
-    batch = _compared(report.rows(BATCH), [(names[1], names[0])])
+    rows = report.rows(BATCH)
+    batch = _compared(rows, [(names[1], names[0]), (names[2], names[0]), (names[1], names[2])])
     extra = []
-    if batch:
-        a, b = batch[0].variant, batch[0].baseline
+    ernst = next((c for c in batch if c.variant.name == names[1] and c.baseline.name == names[0]), None)
+    if ernst is not None:
+        a, b = ernst.variant, ernst.baseline
+        runs = a.runs.returns.shape[0]
         extra = [
-            f"- A run takes {a.wall:.0f} s of wall time against {b.wall:.0f} s (median): the trees are refitted "
-            "on all of D after every trajectory."
+            f"- **Compute**: a run of FQI at Ernst's settings takes {a.wall:.0f} s of wall time against "
+            f"{b.wall:.0f} s for ER-Q (median, two runs sharing the 2 cores), {a.wall / b.wall:.0f}× — "
+            f"growing 50 fully grown trees per action is the cost; so {runs} runs here, not "
+            f"{b.runs.returns.shape[0]}."
         ]
         report.verdict(
             "Does ER beat fitted Q-iteration with trees? (V, ref. [11])",
-            f"not answered fairly: FQI at cheap settings ends {gap_text(a.gap())} below near-optimal, "
-            f"ER-Q {gap_text(b.gap())}",
-            f"final {batch[0].tests['final return'].difference:+.1f} ({p_text(batch[0].tests['final return'].p)})",
-            None,
-            "not a fair comparison: FQI is not at Ernst's settings",
+            f"FQI at Ernst's settings — {ernst.summary()}; ends {gap_text(a.gap())} below near-optimal against "
+            f"ER-Q's {gap_text(b.gap())}, at {a.wall / b.wall:.0f}× the wall time",
+            _evidence(ernst),
+            ernst.strongest_p(),
+            f"{runs} FQI runs" if runs < 10 else "",
         )
     report.section(
         "Fitted Q-iteration with extremely randomized trees",
         "Section V: compare ER with another batch method, fitted Q-iteration with a non-parametric "
-        "approximator (ref. [11], Ernst et al. 2005). `fqi-trees`: after every trajectory, one Q-iteration "
-        "(y = r + γ max Q(x′, ·)) fitted by scikit-learn's ExtraTreesRegressor (10 trees, ≥ 5 samples a leaf, "
-        "≤ 1024 leaves a tree) on all samples, inputs (x, u); like online LSPI, the policy improves once per "
-        "trajectory.",
+        "approximator (ref. [11], Ernst et al. 2005). `fqi-trees` at Ernst et al.'s settings (the lab's "
+        "defaults): 50 extremely randomized trees per discrete action on the state, fully grown (n_min = 2), "
+        "every input tried at each split; every 20 trajectories a refit of up to 20 Q-iterations on all "
+        "samples (y = r + γ max Q(x′, ·)), each warm-started from the last (200 iterations over the run, as "
+        "many as Ernst's offline runs), ended early when the greedy action changes on < 0.2% of the stored "
+        "states; between refits the policy is fixed, as an FQI user on a rig would run it. The cheap "
+        "settings first measured here (one iteration after every trajectory, 10 joint trees, ≥ 5 samples a "
+        "leaf, ≤ 1024 leaves) are kept beside it.",
         BATCH,
         "fqi",
         batch,

@@ -178,6 +178,9 @@ SUITES["beyond"] = Suite(
             quick_trajectories=3,
             neighbourhood=True,
         ),
+        # fitted Q-iteration at Ernst et al.'s settings (the lab's defaults: 50 fully grown trees per action,
+        # refits every 20 trajectories of up to 20 warm-started iterations); a refit is minutes of CPU, so
+        # the suite runs fewer of these than of the others (--runs of the suite's command, see beyond.md)
         Plan("fqi", ("fqi-trees",), 200, quick_trajectories=3),
         Plan("batch-end", ("q-lambda", "q-batch-end"), 200, _LAMBDA, quick_trajectories=3),
         # the manipulator, where pruning bites (D reaches 20 000: the 20k and 60k caps never prune)

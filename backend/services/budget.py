@@ -13,6 +13,7 @@ from typing import Any
 
 import plants
 from learners.er import DRAW_CHUNK
+from learners.fqi import CACHED
 
 FLOAT = 8
 
@@ -36,6 +37,10 @@ def estimate(plant: str, config: dict[str, Any]) -> Estimate:
     if n is not None:  # an ER stage's draws: N·|D| indices (or the fixed budget), two chunks at most held
         stage = int(config["updates_per_stage"]) if config.get("budget") == "fixed" else int(n) * samples
         memory += min(stage, 2 * DRAW_CHUNK) * FLOAT
+    trees = config.get("trees")
+    if trees is not None:  # fitted Q-iteration: fully grown forests, ~2 nodes a sample a tree, 32 B a node,
+        # for the fitted Q-functions a process keeps and the one a refit grows beside them
+        memory += (CACHED + 1) * samples * 2 * 32 * int(trees) // max(1, int(config.get("n_min", 2)) - 1)
     points = config.get("rbf_points")
     if points:
         memory += math.prod(points) * 64 * FLOAT  # θ and traces over up to 64 discrete actions

@@ -186,7 +186,7 @@ def test_deletes_waiting_for_a_stopped_worker_hold_no_thread(lab_server: LabServ
     seconds of its stop; sixty DELETEs waiting for it meanwhile leave the thread pool free: a route that
     needs a thread answers while they all still wait, and one of them deletes the session."""
     with lab_server.client() as client:
-        params = {"fqi_iterations": 1000, "trees": 500, "min_samples_leaf": 1, "eval_every": 100}
+        params = {"fqi_every": 1, "fqi_iterations": 1000, "fqi_plateau": 0.0, "trees": 500, "eval_every": 100}
         body = {"plant": "pendulum", "algorithm": "fqi-trees", "trajectories": 2, "params": params}
         sid = client.post("/api/sessions", json=body).json()["id"]
         other = client.post("/api/sessions", json={"plant": "pendulum", "algorithm": "er-q-samples"}).json()

@@ -261,7 +261,7 @@ def test_a_stop_ends_the_worker_even_in_the_middle_of_a_long_learning_stage(serv
     of 500 trees after the first trajectory, minutes of work) is terminated by the lab 5 s after the stop,
     and its session's log says so. The session is stopped from the first answer on."""
     with server.client() as client:
-        params = {"fqi_iterations": 1000, "trees": 500, "min_samples_leaf": 1, "eval_every": 100}
+        params = {"fqi_every": 1, "fqi_iterations": 1000, "fqi_plateau": 0.0, "trees": 500, "eval_every": 100}
         sid = create(client, algorithm="fqi-trees", trajectories=2, params=params)["id"]
         client.post(f"/api/sessions/{sid}/start")
         wait_trajectories(client, sid, 1, timeout=60)

@@ -147,7 +147,7 @@ def test_a_bad_sweep_is_refused_before_anything_is_stored(
 
 def test_fqi_and_the_new_orders_run_through_the_api(server: LabServer) -> None:
     runs = [
-        ("fqi-trees", {"trees": 3}),
+        ("fqi-trees", {"trees": 3, "fqi_every": 3, "fqi_iterations": 2}),  # a refit at the end
         ("q-batch-end", {}),
         ("er-q-trajectories", {"order": "backward"}),
         ("er-sarsa-samples", {"order": "prioritized", "priority_sweep": True}),
@@ -172,7 +172,8 @@ def test_fqi_and_the_new_orders_run_through_the_api(server: LabServer) -> None:
             body = wait_status(client, sid, ("finished", "failed"), timeout=180)
             assert body["status"] == "finished", body["error"]
             assert all(body["config"][k] == v for k, v in params.items())
-            # the policy views read θ as the algorithm's representation (a forest for fqi-trees)
+            # the policy views read θ as the algorithm's representation (for fqi-trees, the fit its
+            # compute process grows the forests of again)
             policy = client.get(f"/api/sessions/{sid}/policy", params={"resolution": 12})
             assert policy.status_code == 200, (algorithm, policy.text)
             assert np.array(policy.json()["action_index"]).shape == (12, 12)

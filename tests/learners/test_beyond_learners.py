@@ -8,7 +8,7 @@ import pytest
 from sklearn.ensemble import ExtraTreesRegressor
 
 import plants
-from learners import LearningSession, TrajectoryCollected, resolve, simulated
+from learners import LearningSession, TrajectoryCollected, fqi, resolve, simulated
 from learners.fqi import ForestQ, forest_q, pack
 
 
@@ -26,22 +26,29 @@ def test_the_packed_forest_predicts_what_scikit_learn_predicts() -> None:
     for a, action in enumerate(spec.actions):
         inputs = np.hstack([probe, np.repeat(action[None], 50, axis=0)])
         np.testing.assert_allclose(got[:, a], model.predict(inputs), rtol=1e-12, atol=1e-12)
+    np.testing.assert_array_equal(fqi.q_of([theta], probe, spec.actions), got)  # one joint forest
     q = ForestQ(spec)
-    np.testing.assert_array_equal(q.greedy(theta, probe), np.argmax(got, axis=1))
     np.testing.assert_array_equal(q.q_values(q.zeros(), probe), 0.0)  # no trees yet: Q = 0
 
 
-def test_fqi_learns_the_pendulum_and_resumes_exactly() -> None:
-    cfg = resolve("fqi-trees", "pendulum", {"trajectories": 8, "eval_every": 4, "trees": 5})
+def test_fqi_learns_the_pendulum_and_resumes_exactly_from_a_theta_it_refits() -> None:
+    """Refits every 4 trajectories, warm-started; θ holds the last fit's inputs, targets and seed, and a
+    session restored in a process that never fitted it (the cache emptied) grows the same forests again."""
+    params = {"trajectories": 8, "eval_every": 4, "trees": 5, "fqi_every": 4, "fqi_iterations": 6}
+    cfg = resolve("fqi-trees", "pendulum", params)
     session = LearningSession(simulated("pendulum"), "fqi-trees", cfg, seed=1)
     kept = []
     for _ in range(4):
         kept += [e.trajectory for e in session.step() if isinstance(e, TrajectoryCollected)]
     snap = session.snapshot()
+    assert snap["theta"].shape == (fqi.HEADER + session.memory.size, 4)  # the fit, not the forest
+    updates_at_4 = session.updates
+    assert 1 <= updates_at_4 <= 6
     session.run()
     first, last = session.curve[0]["return"], session.curve[-1]["return"]
-    assert last > first  # 8 trajectories of fitted Q-iteration already beat the zero Q-function
-    assert session.updates == 8  # one Q-iteration per trajectory
+    assert last > first  # two refits of fitted Q-iteration already beat the zero Q-function
+    assert updates_at_4 < session.updates <= 12
+    fqi._FITTED.clear()  # as in another process
     resumed = LearningSession(simulated("pendulum"), "fqi-trees", cfg, seed=1)
     resumed.restore(snap, kept)
     resumed.run()
@@ -49,10 +56,33 @@ def test_fqi_learns_the_pendulum_and_resumes_exactly() -> None:
     assert resumed.curve == session.curve
 
 
+def test_a_compact_theta_fits_again_to_the_same_forests() -> None:
+    spec = plants.spec("pendulum")
+    rng = np.random.default_rng(5)
+    x = rng.uniform(spec.state_low, spec.state_high, (600, 2))
+    u = rng.integers(0, 3, 600)
+    y = np.cos(x[:, 0]) * (u - 1.0)
+    for joint in (False, True):
+        fit = fqi.Fit(x=x, u_index=u, y=y, seed=11, joint=joint, trees=4, n_min=2)
+        theta = fqi.compact(fit)
+        forests = fqi.fit_forests(fit, spec.actions)
+        fqi._FITTED.clear()
+        again = fqi.forests_of(theta, 2, spec.actions)
+        assert again is not None and len(again) == (1 if joint else 3)
+        for a, b in zip(forests, again, strict=True):
+            np.testing.assert_array_equal(a, b)
+        q = fqi.q_of(again, x, spec.actions)
+        if not joint:  # fully grown trees on distinct states reproduce their own targets
+            np.testing.assert_allclose(q[np.arange(600), u], y, atol=1e-12)
+    assert fqi.forests_of(fqi.EMPTY, 2, spec.actions) is None
+
+
 def test_fqi_targets_stop_at_terminal_samples() -> None:
     """On the goalkeeper (episodic) a terminal sample's target is its reward alone: after one iteration from
     Q = 0 every target is r, so the fit predicts within the rewards' range."""
-    cfg = resolve("fqi-trees", "goalkeeper", {"trajectories": 3, "trees": 3})
+    cfg = resolve(
+        "fqi-trees", "goalkeeper", {"trajectories": 3, "trees": 3, "fqi_every": 1, "fqi_iterations": 1}
+    )
     session = LearningSession(simulated("goalkeeper"), "fqi-trees", cfg, seed=0)
     session.step()
     v = session.memory.view()

@@ -184,7 +184,8 @@ def list_sessions(
     offset: Offset = 0,
     limit: Annotated[int, Query(ge=1, le=1000)] = 100,
     order: Annotated[
-        Literal["oldest", "newest"], Query(description="by id: 'oldest' first (the default) or 'newest' first")
+        Literal["oldest", "newest"],
+        Query(description="by id: 'oldest' first (the default) or 'newest' first"),
     ] = "oldest",
 ) -> SessionPage:
     items = repo.list_sessions(
