@@ -196,8 +196,8 @@ class FQIConfig(Common):
     )
     fqi_plateau: float = hp(
         0.002,
-        "A refit ends when the greedy action changes on fewer than this fraction of the stored states "
-        "between iterations (0: always run fqi_iterations).",
+        "A refit ends when the greedy action changes on fewer than this fraction of the stored successor "
+        "states between iterations (0: always run fqi_iterations).",
         Range(0.0, 1.0),
     )
     trees: int = hp(50, "Trees in each ensemble (Ernst et al.'s M = 50).", Range(1, 500))

@@ -9,8 +9,8 @@ of a session from Q = 0, later ones warm-started from the last fit):
     y_s = r_s + γ max_u′ Q(x′_s, u′)   (r_s alone after a terminal sample)
     Q ← the ensembles fitted to (x_s, y_s) of each action's samples (or to ((x_s, u_s), y_s))
 
-stopping early once the greedy action changes on fewer than ``fqi_plateau`` of the stored states between
-iterations (the policy's plateau). Fitting the trees is what it costs: about 1 s per ensemble of 50 trees on
+stopping early once the greedy action changes on fewer than ``fqi_plateau`` of the stored successor states
+between iterations (the policy's plateau). Fitting the trees is what it costs: about 1 s per ensemble of 50 trees on
 20 000 samples here, so a refit of 20 iterations on the pendulum's 60 000 samples takes about a minute.
 
 θ is not the forest but what fits it again exactly: the last iteration's inputs, targets and seed
@@ -280,10 +280,19 @@ class FQILearner:
         bootstrap = self.gamma * ~v["terminal"]
         actions = self.q.actions
         forests = forests_of(self.theta, self.q.state_dim, actions)
-        greedy_before = _greedy_rows(q_of(forests, x, actions)) if forests is not None else None
+        greedy_before: IntArray | None = None
         done = 0
         for _ in range(self.cfg.fqi_iterations):
-            y = v["r"] + bootstrap * q_of(forests, x_next, actions).max(axis=1)
+            # Q at the successors gives the targets and, free, the greedy policy there: the plateau is
+            # judged on the stored successor states (predicting through fully grown trees costs as much
+            # as fitting them)
+            q_next = q_of(forests, x_next, actions)
+            if forests is not None:
+                greedy_now = _greedy_rows(q_next)
+                if greedy_before is not None and np.mean(greedy_now != greedy_before) < self.cfg.fqi_plateau:
+                    break
+                greedy_before = greedy_now
+            y = v["r"] + bootstrap * q_next.max(axis=1)
             fit = Fit(
                 x=np.array(x), u_index=np.array(u_index, np.int64), y=y, seed=int(rng.integers(2**31 - 1)),
                 joint=self.cfg.fqi_ensembles == "joint", trees=self.cfg.trees, n_min=self.cfg.n_min,
@@ -292,9 +301,4 @@ class FQILearner:
             self.theta = compact(fit)
             remember(self.theta, forests)
             done += 1
-            greedy_now = _greedy_rows(q_of(forests, x, actions))
-            changed = 1.0 if greedy_before is None else float(np.mean(greedy_now != greedy_before))
-            greedy_before = greedy_now
-            if changed < self.cfg.fqi_plateau:
-                break
         return {"updates": done, "samples": memory.size}

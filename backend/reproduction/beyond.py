@@ -480,7 +480,7 @@ def write_beyond(suite: Suite, results: dict[str, Any], *, out_dir: Path, comman
         "every input tried at each split; every 20 trajectories a refit of up to 20 Q-iterations on all "
         "samples (y = r + γ max Q(x′, ·)), each warm-started from the last (200 iterations over the run, as "
         "many as Ernst's offline runs), ended early when the greedy action changes on < 0.2% of the stored "
-        "states; between refits the policy is fixed, as an FQI user on a rig would run it. The cheap "
+        "successor states; between refits the policy is fixed, as an FQI user on a rig would run it. The cheap "
         "settings first measured here (one iteration after every trajectory, 10 joint trees, ≥ 5 samples a "
         "leaf, ≤ 1024 leaves) are kept beside it.",
         BATCH,

@@ -212,7 +212,13 @@ def _run_plan(
         "curves": curves["algorithms"],
         "failed": failed,
         "sessions": [
-            {k: s[k] for k in ("id", "algorithm", "seed", "status", "source", "started_at", "finished_at")}
+            {
+                **{
+                    k: s[k]
+                    for k in ("id", "algorithm", "seed", "status", "source", "started_at", "finished_at")
+                },
+                "updates": s["progress"]["updates"],  # what a run's learning cost: updates, or Q-iterations
+            }
             for s in exp["sessions"]
         ],
     }
