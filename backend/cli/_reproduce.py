@@ -113,6 +113,15 @@ def run(args: argparse.Namespace) -> int:
     if args.from_file is not None and args.only is None:
         return rewrite(args)
     chosen = suite(args.name)
+    if args.only is not None:
+        unknown = sorted(set(args.only) - {p.label for p in chosen.plans})
+        if unknown:
+            raise UsageError(
+                f"--only: {chosen.name} has no experiment {', '.join(unknown)}; "
+                f"its experiments: {', '.join(p.label for p in chosen.plans)}"
+            )
+        if args.experiments is not None:
+            raise UsageError("--only runs new experiments: leave out --experiments")
     runs = args.runs if args.runs is not None else (chosen.quick_runs if args.quick else chosen.default_runs)
     if not 1 <= runs <= 100:
         raise UsageError(f"--runs: between 1 and 100, got {runs}")
