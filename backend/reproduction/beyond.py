@@ -6,34 +6,32 @@ seeds they share — and a verdict table at the top that states each answer with
 
 from __future__ import annotations
 
-import math
 import os
 import platform
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
-import plants
-from backend.reproduction import figures
-from backend.reproduction.comparison import (
-    Comparison,
-    Row,
-    Variant,
-    compare,
-    comparison_table,
-    confidence,
-    gap_text,
-    pct,
-    row_of,
-    sentence,
-    variant_table,
+from backend.reproduction.beyond_report import (
+    Report,
+    compared,
+    evidence,
+    speed_answer,
+    sweep_table,
+    ties,
 )
+from backend.reproduction.comparison import Variant, gap_text, pct
 from backend.reproduction.metrics import gap
 from backend.reproduction.replay_costs import replay_costs
 from backend.reproduction.stats import fisher, p_text, paired_values
 from backend.reproduction.suites import Suite
-from backend.reproduction.summary import provenance, rollout_facts
+from backend.reproduction.summary import provenance
+from backend.reproduction.swing_up import (
+    NEIGHBOURHOOD_TEXT,
+    hanging_return,
+    neighbourhood,
+    pushed_iff_up,
+    swing_ups,
+)
 
 REPLAY: list[Variant] = [
     ("uniform", "er-q-samples", "random samples (paper, Alg. 2)"),
@@ -105,168 +103,7 @@ NOTES = {
 """What the measurements suggest, by section: printed under its verdicts, labelled as a hypothesis."""
 
 
-def _swing_ups(entry: dict[str, Any]) -> tuple[int, int, int]:
-    """(swung up and stayed, rollouts, rollouts whose greedy first action was to push) from [−π, 0]."""
-    facts = [rollout_facts(r) for r in entry.get("rollouts") or []]
-    up = sum(f["settle_time"] is not None for f in facts)
-    pushed = sum(bool(f["first_action"]) and any(a != 0 for a in f["first_action"]) for f in facts)
-    return up, len(facts), pushed
-
-
-def _pushed_iff_up(entry: dict[str, Any]) -> bool:
-    facts = [rollout_facts(r) for r in entry.get("rollouts") or []]
-    return all(
-        (f["settle_time"] is not None) == any(a != 0 for a in f["first_action"] or [0.0]) for f in facts
-    )
-
-
-def _hanging_return(entry: dict[str, Any], algorithm: str) -> tuple[float, int]:
-    """The mean over ``algorithm``'s runs of the final evaluation's return from X0's state [−π, 0]."""
-    x0 = plants.spec("pendulum").x0_eval
-    index = int(np.flatnonzero((np.abs(x0[:, 0] + math.pi) < 1e-9) & (x0[:, 1] == 0.0))[0])
-    mine = {str(s["id"]) for s in entry["sessions"] if s["algorithm"] == algorithm}
-    finals = [
-        run[-1]["returns"][index]
-        for sid, run in (entry.get("evaluations") or {}).items()
-        if run and sid in mine
-    ]
-    return (float(np.mean(finals)) if finals else math.nan), len(finals)
-
-
-NEIGHBOURHOOD_TEXT = "25 hanging starts, the angle within ±0.2 rad of down and the velocity within ±1 rad/s"
-
-
-def _neighbourhood(entry: dict[str, Any]) -> tuple[np.ndarray, np.ndarray] | None:
-    """Each run's fraction of the neighbourhood's hanging starts from which its policy swings up and stays
-    up, with the runs' seeds; None when the suite did not roll out from a neighbourhood."""
-    facts = entry.get("neighbourhood")
-    if not facts:
-        return None
-    seed = {s["id"]: s["seed"] for s in entry["sessions"]}
-    by_run: dict[int, list[bool]] = {}
-    for f in facts:
-        by_run.setdefault(seed[f["session"]], []).append(f["settle_time"] is not None)
-    seeds = np.array(sorted(by_run))
-    return np.array([np.mean(by_run[s]) for s in seeds]), seeds
-
-
-def _rows(results: dict[str, Any], variants: list[Variant], reference: float | None) -> dict[str, Row]:
-    rows = (row_of(results, v, reference) for v in variants)
-    return {r.name: r for r in rows if r is not None}
-
-
-def _curves(results: dict[str, Any], variants: list[Variant]) -> dict[str, Any]:
-    out = {}
-    for label, algorithm, name in variants:
-        entry = results["experiments"].get(label)
-        if entry is not None and algorithm in entry["curves"] and entry["curves"][algorithm]["time"]:
-            out[name] = entry["curves"][algorithm]
-    return out
-
-
-def _figure(
-    results: dict[str, Any], variants: list[Variant], ref: float | None, title: str, path: Path
-) -> str:
-    figures.overlaid(_curves(results, variants), reference=ref, title=title, path=path)
-    return f"![{title}]({path.name})"
-
-
-def _sweep_table(entry: dict[str, Any], reference: float) -> list[str]:
-    sweep = entry["sweep"]
-    out = [
-        "| rank | settings | runs | final mean [95% CI] | final gap |",
-        "|---|---|---|---|---|",
-    ]
-    for rank, index in enumerate(sweep["ranking"], 1):
-        point = sweep["points"][index]
-        s = point["score"]
-        settings = ", ".join(f"{k} = {v}" for k, v in point["params"].items())
-        ci = "" if s["ci_low"] is None else f" [{s['ci_low']:.1f}, {s['ci_high']:.1f}]"
-        value = "—" if s["value"] is None else f"{s['value']:.1f}{ci}"
-        g = "—" if s["value"] is None else pct(gap(s["value"], reference))
-        out.append(f"| {rank} | {settings} | {s['runs']} | {value} | {g} |")
-    return out
-
-
-def _ties(entry: dict[str, Any]) -> int:
-    """How many of the sweep's points have a final-return CI that overlaps the top point's."""
-    sweep = entry["sweep"]
-    top = sweep["points"][sweep["ranking"][0]]["score"]
-    return sum(
-        1
-        for i in sweep["ranking"][1:]
-        if (s := sweep["points"][i]["score"])["ci_high"] is not None
-        and top["ci_low"] is not None
-        and s["ci_high"] >= top["ci_low"]
-    )
-
-
-class _Report:
-    """The document as it is assembled: sections in order, the verdict table's lines collected on the way."""
-
-    def __init__(self, results: dict[str, Any], out_dir: Path) -> None:
-        self.results = results
-        self.out_dir = out_dir
-        self.reference: float | None = results["reference"].get("mean_return")
-        self.lines: list[str] = []
-        self.verdicts: list[str] = []
-
-    def rows(self, variants: list[Variant], *, judged: bool = True) -> dict[str, Row]:
-        return _rows(self.results, variants, self.reference if judged else None)
-
-    def section(
-        self,
-        title: str,
-        question: str,
-        variants: list[Variant],
-        figure: str,
-        comparisons: list[Comparison],
-        extra: list[str],
-        note: str | None = None,
-        *,
-        judged: bool = True,
-    ) -> None:
-        rows = list(self.rows(variants, judged=judged).values())
-        ref = self.reference if judged else None
-        self.lines += [f"## {title}", "", question, "", *variant_table(rows), ""]
-        self.lines += [_figure(self.results, variants, ref, title, self.out_dir / f"beyond-{figure}.png"), ""]
-        if comparisons:
-            self.lines += [*comparison_table(comparisons), ""]
-            self.lines += [f"- **Measured**: {sentence(c)}." for c in comparisons]
-        self.lines += [*extra, ""]
-        if note:
-            self.lines += [f"*Hypothesis, not measured*: {note}", ""]
-
-    def verdict(self, question: str, answer: str, evidence: str, p: float | None, caveat: str = "") -> None:
-        sure = "—" if p is None else confidence(p)
-        self.verdicts.append(
-            f"| {question} | {answer} | {evidence} | {sure}{'; ' + caveat if caveat else ''} |"
-        )
-
-
-def _compared(rows: dict[str, Row], pairs: list[tuple[str, str]]) -> list[Comparison]:
-    return [compare(rows[a], rows[b]) for a, b in pairs if a in rows and b in rows]
-
-
-def _evidence(c: Comparison) -> str:
-    """Each compared statistic's paired difference and p, tersely."""
-    short = {"return at 15 s": "15 s", "return at 30 s": "30 s", "mean return over the run (AUC)": "AUC",
-             "final return": "final"}  # fmt: skip
-    return ", ".join(
-        f"{short[m]} {t.difference:+.1f} ({p_text(t.p)})" for m, t in c.tests.items() if not t.identical
-    )
-
-
-def _speed_answer(comparisons: list[Comparison]) -> tuple[str, str, float | None]:
-    """The verdict line of a "does it learn faster" question over several variants."""
-    if not comparisons:
-        return "not measured", "", None
-    answers = [f"{c.variant.name} — {c.summary()}" for c in comparisons]
-    evidence = "; ".join(f"{c.variant.name}: {_evidence(c)}" for c in comparisons)
-    return "; ".join(answers), evidence, min(c.strongest_p() for c in comparisons)
-
-
-def _header(report: _Report, suite: Suite, command: str) -> list[str]:
+def _header(report: Report, suite: Suite, command: str) -> list[str]:
     results, ref = report.results, report.reference
     reference = results["reference"]
     residual = (
@@ -300,7 +137,7 @@ def _header(report: _Report, suite: Suite, command: str) -> list[str]:
 
 
 def write_beyond(suite: Suite, results: dict[str, Any], *, out_dir: Path, command: str) -> Path:
-    report = _Report(results, out_dir)
+    report = Report(results, out_dir)
     exps = results["experiments"]
     ref = report.reference
 
@@ -311,8 +148,8 @@ def write_beyond(suite: Suite, results: dict[str, Any], *, out_dir: Path, comman
     against_random = [(names[1], names[0]), (names[2], names[1])] + [(n, names[0]) for n in names[3:]]
     # what each change to Schaul et al.'s rule does alone: the step compensated, then β annealed
     ablations = [(names[6], names[3]), (names[7], names[6])]
-    order = _compared(rows, against_random + ablations)
-    random_order = order[: len(order) - len(_compared(rows, ablations))]
+    order = compared(rows, against_random + ablations)
+    random_order = order[: len(order) - len(compared(rows, ablations))]
     cost_rows = ["| stage | µs per update |", "|---|---|"] + [f"| {k} | {v:.3f} |" for k, v in costs.items()]
     report.section(
         "Replay order: backward and prioritized",
@@ -332,11 +169,11 @@ def write_beyond(suite: Suite, results: dict[str, Any], *, out_dir: Path, comman
         NOTES["order"],
     )
     report.verdict("Does backward or prioritized replay learn faster than random order? (V)",
-                   *_speed_answer(random_order[1:]))  # fmt: skip
+                   *speed_answer(random_order[1:]))  # fmt: skip
 
     # 2. pruning
     names = [v[2] for v in PRUNING]
-    pruning = _compared(report.rows(PRUNING), [(n, names[0]) for n in names[1:]])
+    pruning = compared(report.rows(PRUNING), [(n, names[0]) for n in names[1:]])
     report.section(
         "Database pruning",
         "Section III-A: the N·l·T budget grows with D, so a long-running rig must bound D — drop the oldest "
@@ -351,9 +188,7 @@ def write_beyond(suite: Suite, results: dict[str, Any], *, out_dir: Path, comman
         NOTES["pruning"],
     )
     names = [v[2] for v in PRUNING_MANIPULATOR]
-    manipulator = _compared(
-        report.rows(PRUNING_MANIPULATOR, judged=False), [(n, names[0]) for n in names[1:]]
-    )
+    manipulator = compared(report.rows(PRUNING_MANIPULATOR, judged=False), [(n, names[0]) for n in names[1:]])
     report.section(
         "Database pruning on the manipulator",
         "The same caps on the two-link manipulator, where D reaches 20 000 (no near-optimal reference: each "
@@ -370,7 +205,7 @@ def write_beyond(suite: Suite, results: dict[str, Any], *, out_dir: Path, comman
         "; ".join(
             f"{c.variant.name}{' (manipulator)' if c in manipulator else ''} — {c.summary()}" for c in both
         ),
-        "; ".join(f"{c.variant.name}: {_evidence(c)}" for c in both),
+        "; ".join(f"{c.variant.name}: {evidence(c)}" for c in both),
         min((c.tests["final return"].p for c in pruning), default=None),
         "the manipulator's 4 runs cannot resolve p < 0.05 (a signed-rank test of 4 pairs gives at least 0.125)"
         if manipulator
@@ -380,17 +215,17 @@ def write_beyond(suite: Suite, results: dict[str, Any], *, out_dir: Path, comman
     # 3. circular features
     extra: list[str] = []
     names = [v[2] for v in CIRCULAR]
-    circular = _compared(report.rows(CIRCULAR), [(names[1], names[0])])
+    circular = compared(report.rows(CIRCULAR), [(names[1], names[0])])
     if "uniform" in exps and "circular" in exps:
-        flat_up, flat_n, flat_push = _swing_ups(exps["uniform"])
-        circ_up, circ_n, circ_push = _swing_ups(exps["circular"])
+        flat_up, flat_n, flat_push = swing_ups(exps["uniform"])
+        circ_up, circ_n, circ_push = swing_ups(exps["circular"])
         p = fisher(circ_up, circ_n, flat_up, flat_n)
         (flat_h, flat_runs), (circ_h, circ_runs) = (
-            _hanging_return(exps["uniform"], "er-q-samples"),
-            _hanging_return(exps["circular"], "er-q-samples"),
+            hanging_return(exps["uniform"], "er-q-samples"),
+            hanging_return(exps["circular"], "er-q-samples"),
         )
-        decided = _pushed_iff_up(exps["uniform"]) and _pushed_iff_up(exps["circular"])
-        around = _neighbourhood(exps["uniform"]), _neighbourhood(exps["circular"])
+        decided = pushed_iff_up(exps["uniform"]) and pushed_iff_up(exps["circular"])
+        around = neighbourhood(exps["uniform"]), neighbourhood(exps["circular"])
         extra = [
             "",
             f"- **Measured**: from hanging at [−π, 0], the greedy policy swings up and stays up (within 0.2 rad"
@@ -433,7 +268,7 @@ def write_beyond(suite: Suite, results: dict[str, Any], *, out_dir: Path, comman
             f"{unit} swing up" + (f"; X0 average final {circular[0].end()}" if circular else ""),
             ("paired Wilcoxon " if near else "Fisher ")
             + p_text(p)
-            + (f"; X0 average {_evidence(circular[0])}" if circular else ""),
+            + (f"; X0 average {evidence(circular[0])}" if circular else ""),
             p,
             "" if near else "from one exact start",
         )
@@ -452,7 +287,7 @@ def write_beyond(suite: Suite, results: dict[str, Any], *, out_dir: Path, comman
     # 4. fitted Q-iteration
     names = [v[2] for v in BATCH]
     rows = report.rows(BATCH)
-    batch = _compared(rows, [(names[1], names[0]), (names[2], names[0]), (names[1], names[2])])
+    batch = compared(rows, [(names[1], names[0]), (names[2], names[0]), (names[1], names[2])])
     extra = []
     ernst = next((c for c in batch if c.variant.name == names[1] and c.baseline.name == names[0]), None)
     if ernst is not None:
@@ -468,7 +303,7 @@ def write_beyond(suite: Suite, results: dict[str, Any], *, out_dir: Path, comman
             "Does ER beat fitted Q-iteration with trees? (V, ref. [11])",
             f"FQI at Ernst's settings — {ernst.summary()}; ends {gap_text(a.gap())} below near-optimal against "
             f"ER-Q's {gap_text(b.gap())}, at {a.wall / b.wall:.0f}× the wall time",
-            _evidence(ernst),
+            evidence(ernst),
             ernst.strongest_p(),
             f"{runs} FQI runs" if runs < 10 else "",
         )
@@ -492,7 +327,7 @@ def write_beyond(suite: Suite, results: dict[str, Any], *, out_dir: Path, comman
 
     # 5. footnote 5
     names = [v[2] for v in FOOTNOTE]
-    footnote = _compared(report.rows(FOOTNOTE), [(names[1], names[0])])
+    footnote = compared(report.rows(FOOTNOTE), [(names[1], names[0])])
     extra = []
     if footnote and "batch-end" in exps:
         worst = {
@@ -503,7 +338,7 @@ def write_beyond(suite: Suite, results: dict[str, Any], *, out_dir: Path, comman
         report.verdict(
             "Does Q(λ) diverge because its policy changes along a trajectory? (footnote 5)",
             f"neither diverged; holding the policy to the trajectory's end — {footnote[0].summary()}",
-            _evidence(footnote[0]),
+            evidence(footnote[0]),
             footnote[0].strongest_p(),
             "over the run only" if not footnote[0].tests["final return"].resolved else "",
         )
@@ -522,7 +357,7 @@ def write_beyond(suite: Suite, results: dict[str, Any], *, out_dir: Path, comman
     # 6. the ER-SARSA sweep
     names = [v[2] for v in SARSA]
     rows = report.rows(SARSA)
-    sarsa = _compared(rows, [(names[1], names[0])])
+    sarsa = compared(rows, [(names[1], names[0])])
     extra = []
     if "sarsa-sweep" in exps and ref is not None:
         sweep = exps["sarsa-sweep"]["sweep"]
@@ -531,10 +366,10 @@ def write_beyond(suite: Suite, results: dict[str, Any], *, out_dir: Path, comman
         extra = [
             "",
             f"The screen ({per_point} runs per setting, ranked by final mean return; "
-            f"{_ties(exps['sarsa-sweep'])} of the other {len(sweep['ranking']) - 1} points' 95% CIs overlap the "
+            f"{ties(exps['sarsa-sweep'])} of the other {len(sweep['ranking']) - 1} points' 95% CIs overlap the "
             "top one's, so the ranking is mostly noise):",
             "",
-            *_sweep_table(exps["sarsa-sweep"], ref),
+            *sweep_table(exps["sarsa-sweep"], ref),
             "",
         ]
         best = rows.get(names[1])
