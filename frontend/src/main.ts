@@ -52,6 +52,9 @@ async function route(): Promise<void> {
       return;
     }
     cleanup = done;
+    // each tab says which page it is (in the tab bar, the history and a screen reader's announcement)
+    const heading = view.querySelector("h1")?.textContent?.trim();
+    document.title = heading ? `${heading} · ER Lab` : "ER Lab";
   } catch (error) {
     if (mine === generation) view.append(el("p", { class: "error" }, `could not load this page: ${String(error)}`));
   }

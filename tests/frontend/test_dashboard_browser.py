@@ -340,7 +340,7 @@ def test_a_session_page_shows_what_it_runs_with(page: Page, server: LabServer) -
         }
         sid = client.post("/api/sessions", json=body).json()["id"]
     page.goto(f"{server.url}/#/session/{sid}")
-    expect(page.locator("h2")).to_contain_text("(simulated), seed 7")
+    expect(page.locator("h1")).to_contain_text("(simulated), seed 7")
     config = page.locator("#session-config")
     expect(config.locator("summary")).to_contain_text("seed 7, simulated, 3 setting(s) not the paper's")
     expect(config.locator("tr.differs")).to_have_count(3)  # alpha, N and trajectories
@@ -630,6 +630,10 @@ def test_no_page_has_a_critical_or_serious_accessibility_violation(page: Page, s
     ):
         page.goto(f"{server.url}/{route}")
         expect(page.locator(ready).first).to_be_attached(timeout=20_000)
+        # issue 29: one <h1> a page, and the tab titled by it (every tab said "ER Lab")
+        expect(page.locator("main h1")).to_have_count(1)
+        heading = page.locator("main h1").inner_text().strip()
+        expect(page).to_have_title(f"{heading} · ER Lab")
         # evaluated by the browser's DevTools, not as a page script: the dashboard's CSP allows no inline one
         page.evaluate(AXE.read_text() + "\n;void 0")
         violations = page.evaluate(
@@ -675,7 +679,7 @@ def test_a_sweep_page_ranks_its_points_and_maps_them(page: Page, server: LabServ
     page.select_option("#sweep-y", "alpha")  # x = y: the metric against one setting instead
     expect(page.locator("#sweep-scatter circle.sweep-dot")).to_have_count(4)
     rows.first.locator("a").click()
-    expect(page.locator("h2")).to_contain_text("ui sweep")  # the point's experiment page
+    expect(page.locator("h1")).to_contain_text("ui sweep")  # the point's experiment page
 
 
 def test_experiments_are_listed_and_link_each_run(page: Page, server: LabServer) -> None:
@@ -700,7 +704,7 @@ def test_experiments_are_listed_and_link_each_run(page: Page, server: LabServer)
     expect(runs).to_have_count(4)
     first = exp["sessions"][0]["id"]
     page.click(f"#experiment-runs tr[data-session='{first}'] a")
-    expect(page.locator("h2")).to_contain_text(f"Session #{first}")
+    expect(page.locator("h1")).to_contain_text(f"Session #{first}")
 
 
 def test_the_learning_curve_takes_the_width_of_the_screen(browser: Browser, server: LabServer) -> None:

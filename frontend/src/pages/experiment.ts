@@ -107,7 +107,7 @@ export async function experimentPage(root: HTMLElement, id: number): Promise<() 
   const runs = el("div", { id: "experiment-runs-box" });
   const toolbar = new ChartToolbar("experiment", () => void redraw());
   root.append(
-    el("h2", {}, `Experiment #${id}: ${exp.name}`),
+    el("h1", {}, `Experiment #${id}: ${exp.name}`),
     el("p", {}, `${exp.plant} · ${exp.algorithms.join(", ")} · ${exp.runs} runs each`),
     statusLine,
     el("div", { class: "toolbar" }, el("label", {}, perRun, " per-run lines"), toolbar.element, csv),
@@ -231,7 +231,7 @@ export async function newExperimentPage(root: HTMLElement): Promise<() => void> 
   const form = el(
     "form",
     { id: "new-experiment" },
-    el("h2", {}, "New experiment"),
+    el("h1", {}, "New experiment"),
     el("label", {}, "Name ", name, el("span", { class: "field-error", "data-for": "name" })),
     el("label", {}, "Plant ", plant, el("span", { class: "field-error", "data-for": "plant" })),
     el(

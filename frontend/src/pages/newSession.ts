@@ -58,7 +58,7 @@ export async function newSessionPage(root: HTMLElement): Promise<() => void> {
   const form = el(
     "form",
     { id: "new-session" },
-    el("h2", {}, "New session"),
+    el("h1", {}, "New session"),
     el("label", {}, "Plant ", plant, el("span", { class: "field-error", "data-for": "plant" })),
     el("label", {}, "Algorithm ", algorithm, el("span", { class: "field-error", "data-for": "algorithm" })),
     el("label", {}, "Seed ", seed, el("span", { class: "field-error", "data-for": "seed" })),

@@ -47,7 +47,7 @@ export class SessionHeader {
         "div",
         { class: "session-head" },
         el(
-          "h2",
+          "h1",
           {},
           `Session #${session.id}: ${session.algorithm} on ${session.plant}` +
             (session.source.startsWith("rig:") ? ` (rig ${session.source.slice(4)})` : " (simulated)") +
