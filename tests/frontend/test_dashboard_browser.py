@@ -814,6 +814,10 @@ def test_the_run_table_pages_from_the_newest_run_and_says_how_many_there_are(
         expect(page.locator(f"#sessions tr[data-session='{made[-1]}']")).to_be_visible(timeout=10_000)
         expect(page.locator("#sessions-page")).to_contain_text(f"runs 1–100 of {total:,}, newest first")
         expect(page.locator("#page-newer")).to_be_disabled()
+        looks = page.eval_on_selector_all(
+            "#page-newer, #page-older", "bs => bs.map(b => getComputedStyle(b).backgroundColor)"
+        )
+        assert looks[0] != looks[1]  # issue 29: a disabled button looked like an enabled one
         expect(page.locator("#sessions tbody tr[data-session]")).to_have_count(100)
         for _ in range((total - 1) // 100):
             page.click("#page-older")
