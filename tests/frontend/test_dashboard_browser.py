@@ -634,6 +634,10 @@ def test_no_page_has_a_critical_or_serious_accessibility_violation(page: Page, s
         expect(page.locator("main h1")).to_have_count(1)
         heading = page.locator("main h1").inner_text().strip()
         expect(page).to_have_title(f"{heading} · ER Lab")
+        if route == "#/rigs":  # the hint names this lab's own address (it was a hard-coded default)
+            with server.client() as client:
+                listen = client.get("/api/health").json()["zenoh"]["listen"]
+            expect(page.locator("#rigs-empty")).to_contain_text(f"--connect {listen[0]}")
         # evaluated by the browser's DevTools, not as a page script: the dashboard's CSP allows no inline one
         page.evaluate(AXE.read_text() + "\n;void 0")
         violations = page.evaluate(

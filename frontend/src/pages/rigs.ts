@@ -90,11 +90,22 @@ class RigRow {
 export async function rigsPage(root: HTMLElement): Promise<() => void> {
   const body = el("tbody");
   const note = el("p", { id: "rig-note", role: "status" });
-  const empty = el(
-    "p",
-    { id: "rigs-empty" },
-    "No rig has been seen yet: start one with `erlab rig serve --plant pendulum --id rig1 --connect tcp/127.0.0.1:7447`.",
-  );
+  const empty = el("p", { id: "rigs-empty" }, "No rig has been seen yet.");
+  // the address a rig connects to is this lab's own (it was a hard-coded default that another lab's
+  // settings did not have)
+  void api
+    .health()
+    .then((health) => {
+      const zenoh = health.zenoh ?? {};
+      const listen = Array.isArray(zenoh.listen) ? (zenoh.listen as unknown[]).map(String) : [];
+      empty.textContent =
+        listen.length === 0
+          ? "No rig has been seen yet, and this lab's Zenoh peer listens nowhere: set ERLAB_ZENOH_LISTEN to let rigs connect."
+          : `No rig has been seen yet: admit one with \`erlab rig add --id rig1\`, then start it with ` +
+            `\`erlab rig serve --plant pendulum --id rig1 --connect ${listen[0]}\`` +
+            (zenoh.authenticated ? " and the credentials file the first command wrote." : ".");
+    })
+    .catch(() => undefined);
   const headers = [
     "rig",
     "status",
