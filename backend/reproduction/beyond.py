@@ -15,6 +15,7 @@ from backend.reproduction.beyond_report import (
     Report,
     compared,
     evidence,
+    grouped,
     speed_answer,
     sweep_table,
     ties,
@@ -202,10 +203,8 @@ def write_beyond(suite: Suite, results: dict[str, Any], *, out_dir: Path, comman
     both = pruning + manipulator
     report.verdict(
         "How does bounding D (oldest first, or prototypes) affect learning? (III-A)",
-        "; ".join(
-            f"{c.variant.name}{' (manipulator)' if c in manipulator else ''} — {c.summary()}" for c in both
-        ),
-        "; ".join(f"{c.variant.name}: {evidence(c)}" for c in both),
+        grouped(both, name=lambda c: c.variant.name + (" (manipulator)" if c in manipulator else "")),
+        "; ".join(f"{c.variant.name}: {evidence(c, decisive=True)}" for c in both),
         min((c.tests["final return"].p for c in pruning), default=None),
         "the manipulator's 4 runs cannot resolve p < 0.05 (a signed-rank test of 4 pairs gives at least 0.125)"
         if manipulator
@@ -268,7 +267,7 @@ def write_beyond(suite: Suite, results: dict[str, Any], *, out_dir: Path, comman
             f"{unit} swing up" + (f"; X0 average final {circular[0].end()}" if circular else ""),
             ("paired Wilcoxon " if near else "Fisher ")
             + p_text(p)
-            + (f"; X0 average {evidence(circular[0])}" if circular else ""),
+            + (f"; X0 average {evidence(circular[0], decisive=True)}" if circular else ""),
             p,
             "" if near else "from one exact start",
         )
@@ -303,7 +302,7 @@ def write_beyond(suite: Suite, results: dict[str, Any], *, out_dir: Path, comman
             "Does ER beat fitted Q-iteration with trees? (V, ref. [11])",
             f"FQI at Ernst's settings — {ernst.summary()}; ends {gap_text(a.gap())} below near-optimal against "
             f"ER-Q's {gap_text(b.gap())}, at {a.wall / b.wall:.0f}× the wall time",
-            evidence(ernst),
+            evidence(ernst, decisive=True),
             ernst.strongest_p(),
             f"{runs} FQI runs" if runs < 10 else "",
         )
@@ -338,7 +337,7 @@ def write_beyond(suite: Suite, results: dict[str, Any], *, out_dir: Path, comman
         report.verdict(
             "Does Q(λ) diverge because its policy changes along a trajectory? (footnote 5)",
             f"neither diverged; holding the policy to the trajectory's end — {footnote[0].summary()}",
-            evidence(footnote[0]),
+            evidence(footnote[0], decisive=True),
             footnote[0].strongest_p(),
             "over the run only" if not footnote[0].tests["final return"].resolved else "",
         )

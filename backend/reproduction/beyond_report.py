@@ -4,6 +4,7 @@ evidence the verdicts quote."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -123,19 +124,35 @@ def compared(rows: dict[str, Row], pairs: list[tuple[str, str]]) -> list[Compari
     return [compare(rows[a], rows[b]) for a, b in pairs if a in rows and b in rows]
 
 
-def evidence(c: Comparison) -> str:
-    """Each compared statistic's paired difference and p, tersely."""
-    short = {"return at 15 s": "15 s", "return at 30 s": "30 s", "mean return over the run (AUC)": "AUC",
-             "final return": "final"}  # fmt: skip
-    return ", ".join(
-        f"{short[m]} {t.difference:+.1f} ({p_text(t.p)})" for m, t in c.tests.items() if not t.identical
-    )
+SHORT = {
+    "return at 15 s": "15 s",
+    "return at 30 s": "30 s",
+    "mean return over the run (AUC)": "AUC",
+    "final return": "final",
+}
+
+
+def evidence(c: Comparison, *, decisive: bool = False) -> str:
+    """Each compared statistic's paired difference and p, tersely; ``decisive``: only the statistic with the
+    smallest p and the final one."""
+    tests = {m: t for m, t in c.tests.items() if not t.identical}
+    if decisive and tests:
+        best = min(tests, key=lambda m: tests[m].p)
+        tests = {m: t for m, t in tests.items() if m in (best, "final return")}
+    return ", ".join(f"{SHORT[m]} {t.difference:+.1f} ({p_text(t.p)})" for m, t in tests.items())
+
+
+def grouped(comparisons: list[Comparison], *, name: Callable[[Comparison], str] | None = None) -> str:
+    """The variants by what the paired tests say of them: "early: faster; …: a, b; …: c"."""
+    groups: dict[str, list[str]] = {}
+    for c in comparisons:
+        groups.setdefault(c.summary(), []).append(name(c) if name else c.variant.name)
+    return "; ".join(f"**{', '.join(names)}** — {summary}" for summary, names in groups.items())
 
 
 def speed_answer(comparisons: list[Comparison]) -> tuple[str, str, float | None]:
     """The verdict line of a "does it learn faster" question over several variants."""
     if not comparisons:
         return "not measured", "", None
-    answers = [f"{c.variant.name} — {c.summary()}" for c in comparisons]
-    shown = "; ".join(f"{c.variant.name}: {evidence(c)}" for c in comparisons)
-    return "; ".join(answers), shown, min(c.strongest_p() for c in comparisons)
+    shown = "; ".join(f"{c.variant.name}: {evidence(c, decisive=True)}" for c in comparisons)
+    return grouped(comparisons), shown, min(c.strongest_p() for c in comparisons)
