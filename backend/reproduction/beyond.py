@@ -260,11 +260,18 @@ def write_beyond(suite: Suite, results: dict[str, Any], *, out_dir: Path, comman
             extra.append("- One exact start is a knife-edge test: a neighbourhood of hanging starts is the "
                          "measurement to make (`Suite.neighbourhood`; these runs predate it).")  # fmt: skip
         near = flat_near is not None and circ_near is not None
-        unit = "% of 25 hanging starts" if near else " runs"
+        counted = (
+            f"policies swing up from {circ_up}% of 25 hanging starts with circular features against "
+            f"{flat_up}% on the paper's grid (mean over runs)"
+            if near
+            else f"{circ_up}/{circ_n} runs swing up from [−π, 0] with circular features against {flat_up}/{flat_n}"
+        )
+        better = (circ_up > flat_up) and p < 0.05
         report.verdict(
             "Do circular angle features bring back the swing-up from hanging? (pendulum.md)",
-            f"no: {circ_up}{'' if near else f'/{circ_n}'}{unit} against {flat_up}{'' if near else f'/{flat_n}'}"
-            f"{unit} swing up" + (f"; X0 average final {circular[0].end()}" if circular else ""),
+            ("yes: " if better else "no: ")
+            + counted
+            + (f"; X0 average final {circular[0].end()}" if circular else ""),
             ("paired Wilcoxon " if near else "Fisher ")
             + p_text(p)
             + (f"; X0 average {evidence(circular[0], decisive=True)}" if circular else ""),
