@@ -209,7 +209,10 @@ def forests_of(theta: FloatArray, state_dim: int, actions: FloatArray) -> Forest
     """The fitted forests θ stands for (fitted again if this process has not); None for Q = 0."""
     key = _fingerprint(theta)
     if key is None:
-        return None
+        # a θ stored before θ was the fit: the packed joint forest itself (its first row counts its trees)
+        return (
+            [theta] if theta.shape[1] == 4 and theta[0, 0] >= 1 and theta[0, 0] == int(theta[0, 0]) else None
+        )
     if key in _FITTED:
         _FITTED.move_to_end(key)
         return _FITTED[key]

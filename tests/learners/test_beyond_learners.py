@@ -27,6 +27,8 @@ def test_the_packed_forest_predicts_what_scikit_learn_predicts() -> None:
         inputs = np.hstack([probe, np.repeat(action[None], 50, axis=0)])
         np.testing.assert_allclose(got[:, a], model.predict(inputs), rtol=1e-12, atol=1e-12)
     np.testing.assert_array_equal(fqi.q_of([theta], probe, spec.actions), got)  # one joint forest
+    # a session stored before θ became the fit kept the packed forest itself: still read as its Q
+    np.testing.assert_array_equal(ForestQ(spec).q_values(theta, probe), got)
     q = ForestQ(spec)
     np.testing.assert_array_equal(q.q_values(q.zeros(), probe), 0.0)  # no trees yet: Q = 0
 
