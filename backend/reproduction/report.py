@@ -75,7 +75,9 @@ WHY_NOT = {
         "that state. Every run's first greedy action there decides it (beyond.md: all that pushed swung up, "
         "all that answered 0 stayed down): pushing is worth only slightly more than waiting there, so a smooth "
         "fit can lean either way. It is not the grid's ±π seam: circular features, which remove the seam, "
-        "stay down at least as often (beyond.md). The policies that do swing up stabilise in about 1-1.6 s, as "
+        "stay down at least as often (beyond.md). The exact state is a knife-edge: from 25 hanging starts around "
+        "it (±0.2 rad, ±1 rad/s) the same 20 policies swing up from 96% of them (beyond.md). The policies that "
+        "do swing up stabilise in about 1-1.6 s, as "
         "the paper's single run does; X0 averages over 36 states, so this one costs the mean little."
     ),
     "Replaying whole trajectories": (
