@@ -299,16 +299,24 @@ def write_beyond(suite: Suite, results: dict[str, Any], *, out_dir: Path, comman
     if ernst is not None:
         a, b = ernst.variant, ernst.baseline
         runs = a.runs.returns.shape[0]
+        walls = [
+            s["finished_at"] - s["started_at"]
+            for s in exps["fqi"]["sessions"]
+            if s.get("finished_at") and s.get("started_at")
+        ]
+        iterations = sorted({s["updates"] for s in exps["fqi"]["sessions"] if s.get("updates") is not None})
         extra = [
-            f"- **Compute**: a run of FQI at Ernst's settings takes {a.wall:.0f} s of wall time against "
-            f"{b.wall:.0f} s for ER-Q (median, two runs sharing the 2 cores), {a.wall / b.wall:.0f}× — "
-            f"growing 50 fully grown trees per action is the cost; so {runs} runs here, not "
+            f"- **Compute**: a run of FQI at Ernst's settings took {min(walls):.0f}–{max(walls):.0f} s of wall "
+            f"time ({min(walls) / b.wall:.0f}× ER-Q's {b.wall:.0f} s median; the shortest ran two to the 2 "
+            "cores as ER-Q's runs did, the longest beside other work)"
+            + (f", {'/'.join(str(i) for i in iterations)} Q-iterations a run" if iterations else "")
+            + f" — growing 50 fully grown trees per action is the cost, so {runs} runs here, not "
             f"{b.runs.returns.shape[0]}."
         ]
         report.verdict(
             "Does ER beat fitted Q-iteration with trees? (V, ref. [11])",
             f"FQI at Ernst's settings — {ernst.summary()}; ends {gap_text(a.gap())} below near-optimal against "
-            f"ER-Q's {gap_text(b.gap())}, at {a.wall / b.wall:.0f}× the wall time",
+            f"ER-Q's {gap_text(b.gap())}, at {min(walls) / b.wall:.0f}× the wall time",
             evidence(ernst, decisive=True),
             ernst.strongest_p(),
             f"{runs} FQI runs" if runs < 10 else "",
