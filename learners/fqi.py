@@ -57,6 +57,21 @@ CACHED = 4
 
 
 @numba.njit(cache=True)
+def _mean_leaf(theta: np.ndarray, inputs: np.ndarray, n_trees: int) -> float:
+    """The mean over the packed forest's trees of the leaf each sends ``inputs`` to."""
+    total = 0.0
+    for t in range(n_trees):
+        node = int(theta[1 + t, 0])
+        while theta[node, 0] >= 0.0:
+            if inputs[int(theta[node, 0])] <= theta[node, 1]:
+                node = int(theta[node, 2])
+            else:
+                node = int(theta[node, 3])
+        total += theta[node, 1]
+    return total / n_trees
+
+
+@numba.njit(cache=True)
 def forest_q(theta: np.ndarray, X: np.ndarray, actions: np.ndarray) -> np.ndarray:
     """Q(x, u) of the packed forest for every row of X and every action: (n, M)."""
     n_trees = int(theta[0, 0])
@@ -71,16 +86,7 @@ def forest_q(theta: np.ndarray, X: np.ndarray, actions: np.ndarray) -> np.ndarra
         for a in range(actions.shape[0]):
             for d in range(actions.shape[1]):
                 inputs[state_dim + d] = np.float32(actions[a, d])
-            total = 0.0
-            for t in range(n_trees):
-                node = int(theta[1 + t, 0])
-                while theta[node, 0] >= 0.0:
-                    if inputs[int(theta[node, 0])] <= theta[node, 1]:
-                        node = int(theta[node, 2])
-                    else:
-                        node = int(theta[node, 3])
-                total += theta[node, 1]
-            out[s, a] = total / n_trees
+            out[s, a] = _mean_leaf(theta, inputs, n_trees)
     return out
 
 
@@ -95,16 +101,7 @@ def forest_values(theta: np.ndarray, X: np.ndarray) -> np.ndarray:
     for s in range(X.shape[0]):
         for d in range(X.shape[1]):
             inputs[d] = np.float32(X[s, d])
-        total = 0.0
-        for t in range(n_trees):
-            node = int(theta[1 + t, 0])
-            while theta[node, 0] >= 0.0:
-                if inputs[int(theta[node, 0])] <= theta[node, 1]:
-                    node = int(theta[node, 2])
-                else:
-                    node = int(theta[node, 3])
-            total += theta[node, 1]
-        out[s] = total / n_trees
+        out[s] = _mean_leaf(theta, inputs, n_trees)
     return out
 
 
