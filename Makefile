@@ -16,12 +16,13 @@ PYTEST_ARGS ?= -m "not long" --durations=25
 TOXIPROXY_VERSION := v2.11.0
 TOXIPROXY := $(TOOLS)/go/bin/server
 
-.PHONY: help install frontend browser toxiproxy lint typecheck test test-long screenshots run bench clean
+.PHONY: help install baselines frontend browser toxiproxy lint typecheck test test-long screenshots run bench clean
 
 help:
 	@echo "make run      set up and start the lab on http://127.0.0.1:8000"
 	@echo "make test     set up and run lint, type check and the whole test suite"
 	@echo "make install  the Python environment alone (.venv from uv.lock)"
+	@echo "make baselines  add the deep-RL baselines (stable-baselines3 DQN and SAC; torch, 5.2 GB)"
 	@echo "make bench    run the benchmarks"
 	@echo "make test-long  the reproduction commands end to end (manipulator, goalkeeper, realtime, beyond)"
 	@echo "make screenshots  the README's screenshots (docs/screenshots) from the browser tests at 1440 px"
@@ -34,11 +35,19 @@ $(UV):
 # at install (site-packages and the project's own packages): these machines set PYTHONDONTWRITEBYTECODE=1,
 # and without .pyc files every `erlab` start compiled what it imported (4 s for --help instead of 0.1 s).
 $(VENV)/.synced: uv.lock pyproject.toml | $(UV)
-	$(UV) sync --frozen --python python3 --compile-bytecode
+	$(UV) sync --frozen --inexact --python python3 --compile-bytecode
 	$(PY) -m compileall -q -j 0 backend plants learners storage
 	@touch $@
 
 install: $(VENV)/.synced
+
+# the deep-RL baselines (stable-baselines3's DQN and SAC, torch: 5.2 GB) beside the default install;
+# `--inexact` above keeps a later plain sync from removing them
+$(VENV)/.baselines: $(VENV)/.synced
+	$(UV) sync --frozen --inexact --extra baselines --python python3 --compile-bytecode
+	@touch $@
+
+baselines: $(VENV)/.baselines
 
 frontend/node_modules/.package-lock.json: frontend/package-lock.json
 	cd frontend && npm ci --no-audit --no-fund
@@ -66,10 +75,10 @@ typecheck: install frontend
 	$(VENV)/bin/mypy
 	cd frontend && npm run typecheck
 
-test: install frontend browser toxiproxy lint typecheck
+test: install baselines frontend browser toxiproxy lint typecheck
 	$(VENV)/bin/pytest $(PYTEST_ARGS)
 
-test-long: install frontend browser toxiproxy
+test-long: install baselines frontend browser toxiproxy
 	$(VENV)/bin/pytest -m long
 
 # the README's screenshots (docs/screenshots), taken by the browser tests at 1440 px

@@ -70,7 +70,7 @@ def snapshot_record(session: LearningSession) -> Snapshot:
         theta=snap["theta"],
         state=_json_ready(snap),
         updates=session.updates,
-        exploration=_json_ready({"e": session.explorer.state()})["e"],
+        exploration=_json_ready({"e": session.exploration_state()})["e"],
     )
 
 
@@ -90,6 +90,8 @@ def add_event_rows(rows: StepRows, event: Event) -> None:
                 extra["outcomes"] = event.outcomes
             if event.timing is not None:
                 extra["timing"] = event.timing
+            if event.compute is not None:
+                extra["compute"] = event.compute
             rows.evaluations.append(
                 evaluation_row(
                     l=event.l,

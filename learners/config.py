@@ -13,6 +13,8 @@ from dataclasses import dataclass, field
 from typing import Any, Literal, get_args
 
 import plants
+from learners.deep_config import MAX_LAYERS, MAX_UNITS, DeepConfig, DQNConfig, SACConfig
+from learners.hp import Range, Session, doc_of, hp, range_of
 
 Exploration = Literal["epsilon", "softmax"]
 Budget = Literal["paper", "fixed"]
@@ -22,45 +24,10 @@ PriorityWeights = Literal["mean", "max"]
 FQIEnsembles = Literal["per-action", "joint"]
 
 
-@dataclass(frozen=True)
-class Range:
-    """The values a numeric hyperparameter may take."""
-
-    low: float
-    high: float
-    low_inclusive: bool = True
-    high_inclusive: bool = True
-
-    def __contains__(self, value: float) -> bool:
-        above = value >= self.low if self.low_inclusive else value > self.low
-        below = value <= self.high if self.high_inclusive else value < self.high
-        return above and below
-
-    def __str__(self) -> str:
-        left, right = "[" if self.low_inclusive else "(", "]" if self.high_inclusive else ")"
-        return f"{left}{self.low}, {self.high}{right}"
-
-
-def hp(default: Any, doc: str, valid: Range | None = None, *, choices: tuple[str, ...] = ()) -> Any:
-    """A hyperparameter field: its default, its one-line doc, and the range or choices it must lie in."""
-    return field(default=default, metadata={"doc": doc, "range": valid, "choices": choices})
-
-
-def doc_of(f: dataclasses.Field[Any]) -> str:
-    return str(f.metadata.get("doc", ""))
-
-
-def range_of(f: dataclasses.Field[Any]) -> Range | None:
-    valid = f.metadata.get("range")
-    return valid if isinstance(valid, Range) else None
-
-
 @dataclass(kw_only=True)
-class Common:
-    """Fields every algorithm has."""
+class Common(Session):
+    """Fields every algorithm of the paper's family has: its step, its exploration, its RBFs."""
 
-    T: int = hp(300, "Trajectory (trial) length in samples.", Range(1, 100_000))
-    trajectories: int = hp(200, "Number of trajectories (learning trials) in a run.", Range(1, 100_000))
     alpha: float = hp(0.1, "Learning rate α ∈ (0, 1].", Range(0.0, 1.0, low_inclusive=False))
     exploration: Exploration = hp(
         "epsilon",
@@ -92,24 +59,9 @@ class Common:
         "Dynamic exploration inertia β ∈ [0, 1]: probability of repeating the previous action.",
         Range(0.0, 1.0),
     )
-    easy_mission_steps: int = hp(
-        0,
-        "Easy missions: samples led by the heuristic controller in the first trajectory (0 = off).",
-        Range(0, 100_000),
-    )
-    easy_mission_shrink: int = hp(
-        0,
-        "Easy missions: guided samples removed after every trajectory.",
-        Range(0, 100_000),
-    )
     rbf_points: tuple[int, ...] | None = hp(
         None,
         "RBF grid points per state dimension (None = the paper's grid for the plant).",
-    )
-    eval_every: int = hp(
-        10,
-        "Evaluate the greedy policy after every this many trajectories (and after the first and last).",
-        Range(1, 100_000),
     )
     circular_features: bool = hp(
         False,
@@ -293,6 +245,19 @@ def _check_rbf_points(points: Any) -> None:
         )
 
 
+def _check_layers(layers: Any) -> None:
+    if not isinstance(layers, tuple) or len(layers) > MAX_LAYERS:
+        raise ConfigError(
+            "net_arch",
+            f"net_arch: expected a list of at most {MAX_LAYERS} layer widths, got {_shown(layers)}",
+        )
+    for width in layers:
+        if isinstance(width, bool) or not isinstance(width, int) or not 1 <= width <= MAX_UNITS:
+            raise ConfigError(
+                "net_arch", f"net_arch: each width is an integer in 1 … {MAX_UNITS}, got {_shown(width)}"
+            )
+
+
 def _check_field(f: dataclasses.Field[Any], value: Any) -> None:
     _check_type(f.name, str(f.type), value)
     valid, choices = range_of(f), f.metadata.get("choices", ())
@@ -308,7 +273,7 @@ def _check_field(f: dataclasses.Field[Any], value: Any) -> None:
         raise ConfigError(f.name, f"{f.name}: expected {allowed}, got {_shown(value)}")
 
 
-def problems(cfg: Common) -> list[ConfigError]:
+def problems(cfg: Session) -> list[ConfigError]:
     """Every field of the wrong type, outside its range or its choices."""
     found = []
     for f in dataclasses.fields(cfg):
@@ -317,9 +282,14 @@ def problems(cfg: Common) -> list[ConfigError]:
         except ConfigError as exc:
             found.append(exc)
     try:
-        _check_rbf_points(cfg.rbf_points)
+        _check_rbf_points(getattr(cfg, "rbf_points", None))
     except ConfigError as exc:
         found.append(exc)
+    if isinstance(cfg, DeepConfig):
+        try:
+            _check_layers(cfg.net_arch)
+        except ConfigError as exc:
+            found.append(exc)
     return found
 
 
@@ -330,7 +300,7 @@ def _raise(found: list[ConfigError]) -> None:
         raise MultipleConfigError(found)
 
 
-def validate(cfg: Common) -> None:
+def validate(cfg: Session) -> None:
     """Raise ConfigError naming the field of the wrong type, outside its range or its choices (MultipleConfigError
     when there are several)."""
     _raise(problems(cfg))
@@ -360,7 +330,7 @@ PLANT_DEFAULTS: dict[str, dict[str, Any]] = {
 @dataclass(frozen=True)
 class AlgorithmInfo:
     name: str
-    config: type[Common]
+    config: type[Session]
     summary: str
     defaults: dict[str, Any] = field(default_factory=dict)
 
@@ -391,10 +361,24 @@ ALGORITHMS: dict[str, AlgorithmInfo] = {
         TraceConfig,
         "Q(λ) whose policy changes only at each trajectory's end (paper footnote 5)",
     ),
+    "dqn": AlgorithmInfo(
+        "dqn",
+        DQNConfig,
+        "stable-baselines3's DQN on the discrete action set (deep-RL baseline; make baselines)",
+    ),
+    "sac": AlgorithmInfo(
+        "sac",
+        SACConfig,
+        "stable-baselines3's SAC on the continuous action range (deep-RL baseline; make baselines)",
+    ),
 }
 
 
-def _coerce(cls: type[Common], name: str, value: Any, strict: bool = False) -> Any:
+TUPLES = ("rbf_points", "net_arch")
+"""Fields that hold a list of integers (JSON lists; '11x11' or '64,64' on the command line)."""
+
+
+def _coerce(cls: type[Session], name: str, value: Any, strict: bool = False) -> Any:
     """The value as the field's type. Strings are read (the command line's ``--param T=300``) unless
     ``strict`` (JSON, where a string for a number is a mistake to report)."""
     fields = {f.name: f for f in dataclasses.fields(cls)}
@@ -403,12 +387,12 @@ def _coerce(cls: type[Common], name: str, value: Any, strict: bool = False) -> A
             name, f"unknown hyperparameter {name!r} for this algorithm; allowed: {sorted(fields)}"
         )
     default = getattr(cls(), name)
-    if name == "rbf_points" and isinstance(value, list):
+    if name in TUPLES and isinstance(value, list):
         return tuple(value)
     if not isinstance(value, str) or strict:
         return value
     try:
-        if name == "rbf_points":
+        if name in TUPLES:
             return tuple(int(p) for p in value.replace("x", ",").split(",") if p)
         if isinstance(default, bool):
             if value.lower() not in ("true", "false", "1", "0"):
@@ -425,7 +409,7 @@ def _coerce(cls: type[Common], name: str, value: Any, strict: bool = False) -> A
 
 def resolve(
     algorithm: str, plant: str, overrides: dict[str, Any] | None = None, *, strict: bool = False
-) -> Common:
+) -> Session:
     """The full configuration for (algorithm, plant) with overrides applied and validated (``strict``: no
     string is read as a number — for JSON input)."""
     if plant not in plants.names():
@@ -451,7 +435,8 @@ def resolve(
                 f"order = {cfg.order!r} replays {replays}: use er-q-{replays} or er-sarsa-{replays}",
             )
     dims = plants.spec(plant).state_dim
-    if cfg.rbf_points is not None and len(cfg.rbf_points) != dims:
+    points = getattr(cfg, "rbf_points", None)
+    if points is not None and len(points) != dims:
         raise ConfigError(
             "rbf_points", f"rbf_points: need {dims} values, one per state dimension of the {plant}"
         )

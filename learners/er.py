@@ -75,7 +75,7 @@ class ERLearner:
     def begin_trajectory(self) -> None:
         pass
 
-    def observe(self, *_args: Any) -> None:
+    def observe(self, *_args: Any, **_kwargs: Any) -> None:
         pass  # ER learns between trajectories only
 
     def stage_size(self, memory: SampleMemory) -> int:

@@ -12,6 +12,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from learners.plant import Plant
+from learners.qfunction import greedy_actions
 
 if TYPE_CHECKING:
     from learners.qfunction import QFunction
@@ -50,8 +51,7 @@ def evaluate(
         total = np.zeros(X.shape[0])
         discount = 1.0
         for _ in range(H):
-            idx = approx.greedy(theta, X)
-            U = actions[idx]
+            U = greedy_actions(approx, theta, X, actions)
             total += discount * spec.reward(X, U)
             X = plant.step_batch(X, U)
             discount *= spec.gamma
@@ -65,8 +65,7 @@ def evaluate(
         x = plant.reset(rng, np.asarray(x0, dtype=np.float64))
         discount, acc, outcome = 1.0, 0.0, None
         for _ in range(max(H, spec.trial_steps)):
-            a = int(approx.greedy(theta, x)[0])
-            x, r, terminated, info = plant.step(actions[a])
+            x, r, terminated, info = plant.step(greedy_actions(approx, theta, x[None], actions)[0])
             acc += discount * r
             discount *= spec.gamma
             if terminated:

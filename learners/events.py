@@ -68,6 +68,9 @@ class Evaluated:
     """How each episodic trial ended (the goalkeeper's caught / goal / wide)."""
     timing: list[dict[str, Any]] | None = None
     """A real-time plant's timing of each rollout."""
+    compute: dict[str, float] | None = None
+    """What learning took up to this point: ``wall`` and ``cpu`` seconds of the session's trials and learning
+    stages (its process's CPU time; evaluations and pauses not counted)."""
 
     @property
     def point(self) -> dict[str, float]:

@@ -269,7 +269,7 @@ class FQILearner:
     def begin_trajectory(self) -> None:
         pass
 
-    def observe(self, *_args: Any) -> None:
+    def observe(self, *_args: Any, **_kwargs: Any) -> None:
         pass
 
     def end_trajectory(self, memory: SampleMemory, rng: np.random.Generator) -> dict[str, float]:

@@ -17,12 +17,15 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from learners.baselines import BASELINES, BaselineLearner
 from learners.config import ALGORITHMS, Common, ERConfig, FQIConfig, LSPIConfig, TraceConfig, resolve
+from learners.deep_config import DeepConfig
 from learners.er import ERLearner
 from learners.evaluation import Evaluation, evaluate
 from learners.events import Evaluated, Event, StageDone, TrajectoryCollected, TrialFaulted
 from learners.exploration import Explorer
 from learners.fqi import ForestQ, FQILearner
+from learners.hp import Session
 from learners.lspi import LSPILearner
 from learners.memory import SampleMemory, Trajectory
 from learners.plant import Plant
@@ -32,7 +35,7 @@ from learners.rbf import Approximator
 from learners.traces import TraceLearner
 
 FloatArray = NDArray[np.float64]
-Learner = ERLearner | TraceLearner | LSPILearner | FQILearner
+Learner = ERLearner | TraceLearner | LSPILearner | FQILearner | BaselineLearner
 
 
 Observer = Callable[[int, int, FloatArray, FloatArray, float, dict[str, Any]], None]
@@ -91,7 +94,7 @@ class LearningSession:
         self,
         plant: Plant,
         algorithm: str,
-        cfg: Common | None = None,
+        cfg: Session | None = None,
         *,
         seed: int = 0,
         eval_plant: Plant | None = None,
@@ -109,9 +112,17 @@ class LearningSession:
         self.rng = np.random.default_rng(seed)
         self.actions = self.spec.validate_actions(self.spec.actions)
         self.approx = q_function(self.spec, algorithm, asdict(self.cfg))
-        self.learner = build_learner(algorithm, self.cfg, self.approx, self.spec.gamma, progress=progress)
-        self.explorer = Explorer(self.cfg)
         self.memory = SampleMemory(self.spec.state_dim, self.spec.action_dim)
+        self.learner: Learner
+        self.explorer: Explorer | None = None
+        if algorithm in BASELINES:
+            # stable-baselines3 explores by its own rules (DQN's ε schedule, SAC's stochastic actor)
+            assert isinstance(self.cfg, DeepConfig)
+            self.learner = BaselineLearner(algorithm, self.cfg, self.spec, self.memory, seed=seed)
+        else:
+            assert isinstance(self.cfg, Common)
+            self.learner = build_learner(algorithm, self.cfg, self.approx, self.spec.gamma, progress=progress)
+            self.explorer = Explorer(self.cfg)
         self.eval_plant = eval_plant if eval_plant is not None else plant
         self.eval_states = self.spec.x0_eval if eval_states is None else eval_states
         self.guide = self.spec.easy_mission_guide
@@ -120,6 +131,8 @@ class LearningSession:
         self.updates = 0
         self.curve: list[dict[str, float]] = []
         self.wall_learning = 0.0
+        self.compute = {"wall": 0.0, "cpu": 0.0}
+        """Seconds the trials and learning stages took so far (wall clock, this process's CPU)."""
         self.pruned = 0
         self.last_fault: str | None = None
         """The reason the latest trajectory was not learned from (a rig went safe), or None."""
@@ -146,10 +159,24 @@ class LearningSession:
         hits = np.flatnonzero(close)
         return int(hits[0]) if hits.size else None
 
-    def _choose(self, x: FloatArray, previous: int, guided: bool) -> tuple[int, bool]:
+    def _choose(self, x: FloatArray, previous: int, guided: bool) -> tuple[int, FloatArray, bool]:
+        """(index in the action set or −1 for a continuous action, the action, explored?) at x."""
         if guided and self.guide is not None:
-            return self._nearest_action(self.guide.action(x)), True
-        return self.explorer.choose(self.approx.q_values(self.theta, x), previous, self.rng)
+            a = self._nearest_action(self.guide.action(x))
+            return a, self.actions[a], True
+        if isinstance(self.learner, BaselineLearner):
+            u, a = self.learner.act(x)
+            return a, u, False
+        assert self.explorer is not None
+        a, explored = self.explorer.choose(self.approx.q_values(self.theta, x), previous, self.rng)
+        return a, self.actions[a], explored
+
+    def exploration_state(self) -> dict[str, float]:
+        """The exploration's strength now (ε, temperature; DQN's ε, SAC's entropy coefficient)."""
+        if isinstance(self.learner, BaselineLearner):
+            return self.learner.exploration()
+        assert self.explorer is not None
+        return self.explorer.state()
 
     def collect(self) -> Trajectory:
         """Run one trajectory of at most T samples with the current policy plus exploration."""
@@ -164,7 +191,8 @@ class LearningSession:
         # an online learner updates during the trial: keep θ to undo it if the plant faults the trial
         theta_before = self.learner.theta.copy() if self.learner.online else None
         x = self.plant.reset(self.rng)
-        a, _ = self._choose(x, -1, guided_steps > 0)
+        a, u, _ = self._choose(x, -1, guided_steps > 0)
+        continuous = a < 0
         outcome = None
         fault: str | None = None
         verified = False
@@ -172,16 +200,17 @@ class LearningSession:
         broken = np.zeros(T, np.bool_)
         n = 0
         for tau in range(T):
-            x_next, r, term, info = self.plant.step(self.actions[a])
+            x_next, r, term, info = self.plant.step(u)
             if self.observer is not None:
-                self.observer(self.l + 1, tau, x_next, self.actions[a], r, info)
+                self.observer(self.l + 1, tau, x_next, u, r, info)
             applied = info.get("applied")
             if applied is not None:
                 # a real plant's word on what it applied (after its clipping, safe mode, watchdog) is what
-                # the sample records; the index follows it when it is one of the action set
+                # the sample records; the index follows it when it is one of the action set (a continuous
+                # action has none: any value the plant applied within its range is one)
                 verified = True
-                a_applied = self._applied_index(applied)
-                differs[tau] = not np.array_equal(applied, self.actions[a])
+                a_applied = -1 if continuous else self._applied_index(applied)
+                differs[tau] = not np.array_equal(applied, u)
                 if a_applied is None:
                     fault = fault or (
                         f"the plant applied {np.asarray(applied).tolist()}, not an action of the set"
@@ -190,21 +219,22 @@ class LearningSession:
                 U[tau] = applied
                 a = a_applied
             else:
-                U[tau] = self.actions[a]
+                U[tau] = u
             X[tau], R[tau], Xn[tau], ui[tau], terminal[tau] = x, r, x_next, a, term
             broken[tau] = bool(info.get("broken"))  # a rig's word that this was not one sampling period
             if tau > 0:
                 uni[tau - 1] = a  # the action taken at x_k, as applied
             # The action at x′ is drawn now: SARSA's u′, and the next sample's u.
-            a_next, explored_next = self._choose(x_next, a, tau + 1 < guided_steps)
+            a_next, u_next, explored_next = self._choose(x_next, a, tau + 1 < guided_steps)
             uni[tau] = a_next
             n = tau + 1
             fault = fault or info.get("fault")
             if fault is not None:
                 break
             if self.learner.online:
-                self.learner.observe(x, a, r, x_next, a_next, term, explored_next)
-            x, a = x_next, a_next
+                self.learner.observe(x, a, r, x_next, a_next, term, explored_next, applied=U[tau])
+            x, a, u = x_next, a_next, u_next
+            continuous = a < 0
             if term:
                 outcome = info.get("outcome")
                 break
@@ -260,6 +290,7 @@ class LearningSession:
         events = _Emitter(on_event)
         if self.l == 0:
             events.append(self._evaluation_event())
+        started = (time.perf_counter(), time.process_time())
         traj = self.collect()
         if traj.fault is None:
             self._remember(traj)
@@ -272,7 +303,7 @@ class LearningSession:
                 discounted_return=float(np.sum(traj.r * self.spec.gamma ** np.arange(traj.length))),
                 interaction_time=self.interaction_time,
                 samples=self.memory.size,
-                exploration=self.explorer.state(),
+                exploration=self.exploration_state(),
                 ended_at=time.time(),
             )
         )
@@ -280,12 +311,15 @@ class LearningSession:
             # not learned from: no learning stage, no evaluation; the caller pauses with the reason
             self.last_fault = traj.fault
             events.append(TrialFaulted(self.l, traj.fault))
+            self._spent(started)
             return list(events)
         t0 = time.perf_counter()
         stats = self.learner.end_trajectory(self.memory, self.rng)
         self.wall_learning += time.perf_counter() - t0
         self.updates += int(stats.get("updates", 0))
-        self.explorer.end_trajectory()
+        if self.explorer is not None:
+            self.explorer.end_trajectory()
+        self._spent(started)
         events.append(
             StageDone(
                 self.l,
@@ -300,6 +334,10 @@ class LearningSession:
             events.append(self._evaluation_event())
         return list(events)
 
+    def _spent(self, started: tuple[float, float]) -> None:
+        self.compute["wall"] += time.perf_counter() - started[0]
+        self.compute["cpu"] += time.process_time() - started[1]
+
     def _evaluation_event(self) -> Evaluated:
         ev = self.evaluate()
         event = Evaluated(
@@ -310,6 +348,7 @@ class LearningSession:
             horizon=ev.horizon,
             outcomes=ev.outcomes,
             timing=ev.timing,
+            compute=dict(self.compute),
         )
         self.curve.append(event.point)
         return event
@@ -329,8 +368,9 @@ class LearningSession:
             "theta": self.theta.copy(),
             "trace": getattr(self.learner, "trace", None),
             "rng": self.rng.bit_generator.state,
-            "exploration": self.explorer.state(),
+            "exploration": self.exploration_state(),
             "curve": [dict(p) for p in self.curve],
+            "compute": dict(self.compute),
             "config": asdict(self.cfg),
         }
 
@@ -343,7 +383,10 @@ class LearningSession:
         self.l, self.k, self.updates = int(snapshot["l"]), int(snapshot["k"]), int(snapshot["updates"])
         self.learner.theta = np.array(snapshot["theta"], dtype=np.float64)
         self.rng.bit_generator.state = snapshot["rng"]
-        self.explorer.restore(snapshot["exploration"])
+        if self.explorer is not None:
+            self.explorer.restore(snapshot["exploration"])
+        # snapshots stored before compute was counted start it from zero
+        self.compute = {k: float(v) for k, v in snapshot.get("compute", {"wall": 0.0, "cpu": 0.0}).items()}
         # snapshots stored before the index was named l call it "trajectory"
         self.curve = [
             {

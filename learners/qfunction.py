@@ -1,6 +1,6 @@
 """What θ stands for: the one question every consumer of a learned policy asks — Q(x, u) for each action, and
 the greedy action — answered by the representation the session's algorithm learns (RBFs for all but
-``fqi-trees``, whose θ is a packed tree ensemble). The learner loop, evaluations, policy maps and rollouts
+``fqi-trees``, whose θ is a packed tree ensemble, and the deep baselines, whose θ is a serialized network). The learner loop, evaluations, policy maps and rollouts
 build theirs with ``q_function`` from the session's algorithm and configuration."""
 
 from __future__ import annotations
@@ -11,6 +11,7 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
+from learners.baselines import BASELINES, BaselineQ
 from learners.fqi import ForestQ
 from learners.rbf import Approximator, RBFGrid
 from plants.spec import PlantSpec
@@ -35,10 +36,23 @@ class QFunction(Protocol):
         ...
 
 
-def q_function(spec: PlantSpec, algorithm: str, config: Mapping[str, Any]) -> Approximator | ForestQ:
+def greedy_actions(q: QFunction, theta: FloatArray, X: FloatArray, action_set: FloatArray) -> FloatArray:
+    """The greedy action of each row of X as a value, (n, action_dim): a member of the discrete set, or what
+    a continuous policy (SAC's actor) chooses."""
+    act = getattr(q, "act", None)
+    if act is not None:
+        return np.asarray(act(theta, X), dtype=np.float64)
+    return np.asarray(action_set[q.greedy(theta, X)], dtype=np.float64)
+
+
+def q_function(
+    spec: PlantSpec, algorithm: str, config: Mapping[str, Any]
+) -> Approximator | ForestQ | BaselineQ:
     """The representation a session of ``algorithm`` with this (resolved or stored) configuration learns."""
     if algorithm == "fqi-trees":
         return ForestQ(spec)
+    if algorithm in BASELINES:
+        return BaselineQ(spec, algorithm)
     points = config.get("rbf_points")
     grid = RBFGrid.for_spec(
         spec,

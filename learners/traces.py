@@ -86,6 +86,7 @@ class TraceLearner:
         u_next: int,
         terminal: bool,
         explored_next: bool,
+        **_: object,
     ) -> None:
         """One online update for (x, u, r, x′) with u′ the action that will be taken at x′."""
         self._features(x, self._phi)

@@ -23,6 +23,8 @@ ALGORITHMS: list[JsonValue] = [
     "lspi-online",
     "fqi-trees",
     "q-batch-end",
+    "dqn",
+    "sac",
 ]
 """What the schema advertises (tests/backend/test_hardening.py checks them against the registries); the
 routes validate with their own messages."""

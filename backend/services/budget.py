@@ -16,6 +16,7 @@ from learners.er import DRAW_CHUNK
 from learners.fqi import CACHED
 
 FLOAT = 8
+TORCH_RUNTIME = 400 * 2**20
 
 
 @dataclass(frozen=True)
@@ -41,6 +42,11 @@ def estimate(plant: str, config: dict[str, Any]) -> Estimate:
     if trees is not None:  # fitted Q-iteration: fully grown forests, ~2 nodes a sample a tree, 32 B a node,
         # for the fitted Q-functions a process keeps and the one a refit grows beside them
         memory += (CACHED + 1) * samples * 2 * 32 * int(trees) // max(1, int(config.get("n_min", 2)) - 1)
+    buffer = config.get("buffer_size")
+    if buffer is not None:  # a deep baseline: SB3 allocates its whole replay buffer (float32 x, x′, u, r,
+        # done, timeout) at once, and torch's own runtime (~400 MB resident) comes with it; the nets are small
+        width = 2 * spec.state_dim + spec.action_dim + 3
+        memory += int(buffer) * width * 4 + TORCH_RUNTIME
     points = config.get("rbf_points")
     if points:
         memory += math.prod(points) * 64 * FLOAT  # θ and traces over up to 64 discrete actions

@@ -8,6 +8,7 @@ import numpy as np
 import orjson
 
 import plants
+from learners.baselines import BaselineQ
 from learners.qfunction import QFunction, q_function
 
 
@@ -35,10 +36,14 @@ def policy_map(
     a0, a1 = np.meshgrid(axes[0], axes[1], indexing="ij")
     X[:, dims[0]] = a0.ravel()
     X[:, dims[1]] = a1.ravel()
-    values = q.q_values(theta, X)
-    idx = np.argmax(values, axis=1)  # the first maximum: approx.greedy's tie rule, without a second pass
-    q_max = values.max(axis=1)
-    actions = spec.actions[idx]
+    if isinstance(q, BaselineQ) and q.continuous:
+        # a continuous policy: its own action and its critic's value there; the index is the nearest member
+        actions, q_max, idx = q.act(theta, X), q.value(theta, X), q.greedy(theta, X)
+    else:
+        values = q.q_values(theta, X)
+        idx = np.argmax(values, axis=1)  # the first maximum: approx.greedy's tie rule, without a second pass
+        q_max = values.max(axis=1)
+        actions = spec.actions[idx]
     return {
         "dims": list(dims),
         "names": [spec.state_names[d] for d in dims],

@@ -10,7 +10,7 @@ import numpy as np
 import orjson
 
 import plants
-from learners.qfunction import QFunction, q_function
+from learners.qfunction import QFunction, greedy_actions, q_function
 
 
 @dataclass(frozen=True)
@@ -39,10 +39,10 @@ def greedy_rollout(
     obs, _ = env.reset(seed=0, options={"state": start})
     states, actions, rewards = [obs], [], []
     for _ in range(max(1, round(seconds / spec.ts))):
-        a = int(q.greedy(theta, obs)[0])
-        obs, reward, terminated, _, _ = env.step(spec.actions[a])
+        u = greedy_actions(q, theta, np.asarray(obs)[None], spec.actions)[0]
+        obs, reward, terminated, _, _ = env.step(u)
         states.append(obs)
-        actions.append(spec.actions[a])
+        actions.append(u)
         rewards.append(float(reward))
         if terminated:
             break

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from learners import ALGORITHMS, LearningSession, resolve, simulated
+from learners.baselines import BASELINES
 from learners.evaluation import horizon
 from learners.events import TrajectoryCollected, TrialFaulted
 from learners.plant import Plant
@@ -17,8 +18,9 @@ def test_horizon_leaves_a_tail_below_a_thousandth() -> None:
         assert gamma**H <= 1e-3 < gamma ** (H - 1)
 
 
-@pytest.mark.parametrize("algorithm", list(ALGORITHMS))
+@pytest.mark.parametrize("algorithm", [a for a in ALGORITHMS if a not in BASELINES])
 def test_a_short_run_improves_over_theta_zero(algorithm: str) -> None:
+    """The paper's learners, in 20 trajectories (the deep baselines learn slower: tests/learners/test_baselines.py)."""
     cfg = resolve(algorithm, "pendulum", {"trajectories": 20, "eval_every": 20})
     session = LearningSession(simulated("pendulum"), algorithm, cfg, seed=1)
     curve = session.run()

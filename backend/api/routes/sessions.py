@@ -43,6 +43,8 @@ from backend.services.session_status import FINAL, Action, refusal
 from backend.services.workers import KILL_AFTER, STOP_GRACE
 from backend.state import LabState
 from learners import resolve
+from learners.baselines import BASELINES, INSTALL
+from learners.baselines import available as baselines_available
 from learners.config import ConfigError
 from storage import SessionRecord
 from storage.export import csv_chunks, write_npz
@@ -100,6 +102,8 @@ def resolve_config(
                 for e in exc.errors
             ]
         )
+    if algorithm in BASELINES and not baselines_available():
+        invalid(("algorithm",), f"{algorithm}: {INSTALL}")
     config = dataclasses.asdict(cfg)
     if settings is not None:
         problem = over_budget(
