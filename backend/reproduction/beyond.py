@@ -11,6 +11,7 @@ import platform
 from pathlib import Path
 from typing import Any
 
+from backend.reproduction.beyond_deep import deep_section
 from backend.reproduction.beyond_report import (
     Report,
     compared,
@@ -368,7 +369,10 @@ def write_beyond(suite: Suite, results: dict[str, Any], *, out_dir: Path, comman
         extra,
     )
 
-    # 6. the ER-SARSA sweep
+    # 6. what a user would pick instead: deep RL
+    deep_section(report)
+
+    # 7. the ER-SARSA sweep
     names = [v[2] for v in SARSA]
     rows = report.rows(SARSA)
     sarsa = compared(rows, [(names[1], names[0])])

@@ -162,3 +162,33 @@ def overlaid(
     ax.legend(loc="lower right", fontsize=8)
     ax.set_title(title)
     return _save(fig, path)
+
+
+def against_compute(
+    series: dict[str, tuple[np.ndarray, np.ndarray]], *, reference: float | None, title: str, path: Path
+) -> Path:
+    """Return against the CPU seconds learning took (log scale): for each variant, (runs × points) CPU
+    seconds and returns at its evaluations; the mean return with its 95% t-interval over runs, at the
+    median CPU time of the runs at that evaluation."""
+    from scipy import stats
+
+    fig, ax = plt.subplots(figsize=(7.5, 4.2))
+    colours = plt.get_cmap("tab10")
+    for i, (name, (cpu, returns)) in enumerate(series.items()):
+        x = np.median(cpu, axis=0)
+        keep = x > 0  # the evaluation before any learning sits at 0 s: off a log axis
+        mean = returns.mean(axis=0)
+        n = returns.shape[0]
+        half = stats.t.ppf(0.975, n - 1) * returns.std(axis=0, ddof=1) / math.sqrt(n) if n > 1 else 0 * mean
+        ax.fill_between(x[keep], (mean - half)[keep], (mean + half)[keep], color=colours(i), alpha=0.2, lw=0)
+        ax.plot(x[keep], mean[keep], color=colours(i), lw=1.8, label=f"{name} ({n})")
+    if reference is not None:
+        ax.axhline(reference, color="k", ls="--", lw=1, label="near-optimal")
+        ax.axhline(reference - 0.05 * abs(reference), color="k", ls=":", lw=0.8, label="within 5%")
+    ax.set_xscale("log")
+    ax.set_xlabel("CPU time of learning (trials and learning stages) [s], one core")
+    ax.set_ylabel("average return over X0")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(loc="lower right", fontsize=8)
+    ax.set_title(title)
+    return _save(fig, path)

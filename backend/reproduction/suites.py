@@ -215,6 +215,33 @@ SUITES["beyond"] = Suite(
             quick_trajectories=2,
         ),
         Plan("sarsa-best", ("er-sarsa-samples",), 200, best_of="sarsa-sweep", quick_trajectories=2),
+        # what a user would pick instead of ER: stable-baselines3's DQN (the discrete set) and SAC (the
+        # continuous range), the same 60 000 samples and evaluation, each at the best point of a sweep of its
+        # main settings (SAC's nets 64 × 64: at SB3's 256 × 256 a run is 16 CPU-minutes, 7 at 64)
+        # ER-Q's runs again with their compute counted (the lab counts it since the deep baselines came): the
+        # same seeds as "uniform"'s first, so the same runs bit for bit
+        Plan("er-q-timed", ("er-q-samples",), 200, quick_trajectories=2),
+        Plan(
+            "dqn-sweep",
+            ("dqn",),
+            200,
+            sweep={
+                "space": {"learning_rate": [1e-4, 1e-3], "target_update_interval": [1000, 10000]},
+                "runs": 2,
+                "metric": "final",
+            },
+            quick_trajectories=2,
+        ),
+        Plan("dqn-best", ("dqn",), 200, best_of="dqn-sweep", quick_trajectories=2),
+        Plan(
+            "sac-sweep",
+            ("sac",),
+            200,
+            {"net_arch": [64, 64]},
+            sweep={"space": {"learning_rate": [3e-4, 1e-3]}, "runs": 2, "metric": "final"},
+            quick_trajectories=2,
+        ),
+        Plan("sac-best", ("sac",), 200, {"net_arch": [64, 64]}, best_of="sac-sweep", quick_trajectories=2),
     ),
     default_runs=20,
     quick_runs=1,

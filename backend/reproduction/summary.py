@@ -28,6 +28,15 @@ def rollout_facts(rollout: dict[str, Any]) -> dict[str, Any]:
     }
 
 
+def compute_series(evaluations: dict[str, list[dict[str, Any]]]) -> dict[str, list[list[float]]]:
+    """Per run, [l, wall seconds, CPU seconds] of learning up to each evaluation (where the lab counted them)."""
+    series = {
+        sid: [[e["l"], e["compute"]["wall"], e["compute"]["cpu"]] for e in runs if e.get("compute")]
+        for sid, runs in evaluations.items()
+    }
+    return {sid: points for sid, points in series.items() if points}
+
+
 def summarise(results: dict[str, Any]) -> dict[str, Any]:
     """The results without their bulk: rollouts reduced to facts, evaluations to each run's last one."""
     experiments = {}
@@ -41,6 +50,11 @@ def summarise(results: dict[str, Any]) -> dict[str, Any]:
             small["rollouts"] = [rollout_facts(r) for r in entry["rollouts"]]
         if "evaluations" in entry:
             small["evaluations"] = {sid: runs[-1:] for sid, runs in entry["evaluations"].items()}
+            compute = compute_series(entry["evaluations"])
+            if compute:
+                small["compute"] = compute
+        elif "compute" in entry:
+            small["compute"] = entry["compute"]
         for key in ("trials", "policy", "neighbourhood"):
             if key in entry:
                 small[key] = entry[key]

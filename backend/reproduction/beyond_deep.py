@@ -1,0 +1,161 @@
+"""The beyond report's section on what a user would pick instead of ER: stable-baselines3's DQN and SAC
+through the lab, each at the best point of a sweep of its own settings, against ER-Q on the same 60 000
+samples — return against interaction time (data efficiency) and against the CPU time learning took."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from backend.reproduction import figures
+from backend.reproduction.beyond_report import Report, compared, evidence, sweep_table, ties
+from backend.reproduction.comparison import Row, Variant, gap_text
+
+DEEP: list[Variant] = [
+    ("uniform", "er-q-samples", "ER-Q, random samples"),
+    ("dqn-best", "dqn", "DQN (SB3), best of its sweep"),
+    ("sac-best", "sac", "SAC (SB3), best of its sweep"),
+]
+TIMED = {"er-q-samples": "er-q-timed", "dqn": "dqn-best", "sac": "sac-best"}
+"""Where each variant's compute was counted: ER-Q's 20 runs predate the count, so six of them (the same
+seeds, the same runs bit for bit) were run again with it."""
+SWEEPS = {"dqn": "dqn-sweep", "sac": "sac-sweep"}
+INSTALL_SIZE = (
+    "stable-baselines3 2.9.2 with torch 2.15.0 install 5.2 GB (3.0 GB of it torch's CUDA libraries, which PyPI's "
+    "Linux wheel requires even on a machine without a GPU: `import torch` fails without them); sbx-rl, the JAX "
+    "edition, depends on stable-baselines3 and so on torch as well, plus JAX — no lighter. The extra is "
+    "`make baselines`; the lab's default install stays without it."
+)
+
+
+def compute_of(results: dict[str, Any], label: str, algorithm: str) -> tuple[np.ndarray, np.ndarray] | None:
+    """(runs × evaluations) CPU seconds of learning and the returns there, for the runs that counted them."""
+    entry = results["experiments"].get(label)
+    if entry is None or "compute" not in entry or algorithm not in entry["curves"]:
+        return None
+    cpu_rows, return_rows = [], []
+    for run in entry["curves"][algorithm]["per_run"]:
+        points = {int(p[0]): p[2] for p in entry["compute"].get(str(run["session"]), [])}
+        curve = [p for p in run["curve"] if p["l"] in points]
+        if curve and len(curve) == len(run["curve"]):
+            cpu_rows.append([points[p["l"]] for p in curve])
+            return_rows.append([p["return"] for p in curve])
+    lengths = {len(r) for r in cpu_rows}
+    if not cpu_rows or len(lengths) != 1:
+        return None
+    return np.array(cpu_rows), np.array(return_rows)
+
+
+def _cpu_to_within(cpu: np.ndarray, returns: np.ndarray, reference: float) -> float:
+    """Median over runs of the CPU seconds after which the return stays within 5% (inf: never)."""
+    bound = reference - 0.05 * abs(reference)
+    times = []
+    for c, r in zip(cpu, returns, strict=True):
+        outside = np.flatnonzero(r < bound)
+        if not outside.size:
+            times.append(float(c[0]))
+        elif outside[-1] == r.shape[0] - 1:
+            times.append(math.inf)  # still outside at the end
+        else:
+            times.append(float(c[outside[-1] + 1]))
+    return float(np.median(times))
+
+
+def _compute_table(report: Report, rows: dict[str, Row]) -> list[str]:
+    lines = [
+        "| variant | runs timed | wall per run (median) | CPU of learning per run (median) | per 1 000 samples | "
+        "CPU until it stays within 5% |",
+        "|---|---|---|---|---|---|",
+    ]
+    for _, algorithm, name in DEEP:
+        timed = compute_of(report.results, TIMED[algorithm], algorithm)
+        row = rows.get(name)
+        if timed is None or row is None:
+            continue
+        cpu, returns = timed
+        total = float(np.median(cpu[:, -1]))
+        within = "—" if report.reference is None else _cpu_to_within(cpu, returns, report.reference)
+        within_text = (
+            within if isinstance(within, str) else ("never" if math.isinf(within) else f"{within:.0f} s")
+        )
+        lines.append(
+            f"| {name} | {cpu.shape[0]} | {row.wall:.0f} s | {total:.0f} s | {total / 60:.2f} s | {within_text} |"
+        )
+    return lines
+
+
+def _sweep_lines(report: Report, algorithm: str, best: Row | None) -> list[str]:
+    label = SWEEPS[algorithm]
+    entry = report.results["experiments"].get(label)
+    ref = report.reference
+    if entry is None or "sweep" not in entry or ref is None:
+        return []
+    sweep = entry["sweep"]
+    top = sweep["points"][sweep["ranking"][0]]
+    lines = [
+        "",
+        f"{algorithm.upper()}'s sweep ({sweep['spec']['runs']} runs per point, ranked by final mean return; "
+        f"{ties(entry)} of the other {len(sweep['ranking']) - 1} points' CIs overlap the top one's):",
+        "",
+        *sweep_table(entry, ref),
+        "",
+    ]
+    if best is not None and top["score"]["value"] is not None:
+        settings = ", ".join(f"{k} = {v}" for k, v in top["params"].items())
+        lines.append(
+            f"- **Measured**: {algorithm.upper()}'s top point ({settings}) scored {top['score']['value']:.1f} on "
+            f"its sweep runs; on {best.runs.returns.shape[0]} fresh seeds it ends at {best.final.value:.1f} "
+            f"({gap_text(best.gap())} below near-optimal), {top['score']['value'] - best.final.value:+.1f} "
+            "from its screen score."
+        )
+    return lines
+
+
+def deep_section(report: Report) -> None:
+    rows = report.rows(DEEP)
+    names = [v[2] for v in DEEP]
+    pairs = compared(rows, [(names[1], names[0]), (names[2], names[0]), (names[2], names[1])])
+    extra: list[str] = []
+    series = {
+        name: timed
+        for _, alg, name in DEEP
+        if (timed := compute_of(report.results, TIMED[alg], alg)) is not None
+    }
+    if series:
+        path = report.out_dir / "beyond-deep-compute.png"
+        title = "Return against the CPU time of learning"
+        figures.against_compute(series, reference=report.reference, title=title, path=path)
+        extra += ["", *_compute_table(report, rows), "", f"![{title}]({path.name})", ""]
+    for algorithm in ("dqn", "sac"):
+        extra += _sweep_lines(report, algorithm, rows.get(names[1] if algorithm == "dqn" else names[2]))
+    extra += ["", f"- **Install**: {INSTALL_SIZE}"]
+    er = rows.get(names[0])
+    for c in pairs[:2]:
+        if er is None or c.baseline.name != er.name:
+            continue
+        report.verdict(
+            f"Is ER more data-efficient than {c.variant.name.split(' ')[0]}, today's standard? (the paper's claim)",
+            f"{c.variant.name.split(',')[0]} — {c.summary()}; ends {gap_text(c.variant.gap())} below near-optimal "
+            f"against ER-Q's {gap_text(er.gap())}",
+            evidence(c, decisive=True),
+            c.strongest_p(),
+            f"{c.variant.runs.returns.shape[0]} runs, fresh seeds (Welch); the pendulum only",
+        )
+    report.section(
+        "ER against deep RL: stable-baselines3's DQN and SAC",
+        "The paper's claim is data efficiency on real rigs; today a user would reach for stable-baselines3. "
+        "`dqn` (the pendulum's three actions) and `sac` (any torque in [−3, 3] V) run through the lab like every "
+        "algorithm here — the same plant, the same 300-sample trials (200 of them: 60 000 samples, 300 s), the "
+        "same evaluation from the 36 X0 states — acting, storing and training as stable-baselines3's own loop "
+        "does (its `_sample_action`, replay buffer, `train`), with SB3's defaults but for γ (the plant's 0.98), a "
+        "buffer that keeps every sample, and the state scaled to [−1, 1]. Each is re-measured at the best point "
+        "of a sweep of its main settings on fresh seeds; SAC's nets are 64 × 64 (SB3's 256 × 256 costs 2.2× the "
+        "CPU a run).",
+        DEEP,
+        "deep",
+        pairs,
+        extra,
+        None,
+    )
