@@ -10,6 +10,7 @@ from fastapi.responses import JSONResponse
 
 from backend.api.routes import (
     algorithms,
+    bulk,
     experiments,
     health,
     plants,
@@ -47,6 +48,7 @@ for module in (
     results,
     experiments,
     sweeps,
+    bulk,
     stream,
     viewer,
     viewer_proxy,

@@ -404,3 +404,23 @@ class SweepOut(BaseModel):
     finished: int
     points: list[SweepPointOut]
     ranking: list[int] = Field(description="point indices, best first (unmeasured points last)")
+
+
+class BulkCreate(BaseModel):
+    """One action on sessions picked from the run table."""
+
+    ids: list[int] = Field(min_length=1, max_length=10_000, description="session ids, each once")
+    action: Literal["start", "pause", "resume", "stop"]
+
+
+class BulkSkipped(BaseModel):
+    session: int
+    reason: str
+
+
+class BulkOut(BaseModel):
+    """What one action on many sessions did: the sessions it applied to, and the others with why not."""
+
+    action: Literal["start", "pause", "resume", "stop"]
+    changed: list[int]
+    skipped: list[BulkSkipped]

@@ -104,6 +104,14 @@ export const SESSION_STATUSES: readonly SessionStatus[] = [
 ];
 /** What a session's status allows now; each session lists its own (``actions``). */
 export type SessionAction = "start" | "resume" | "pause" | "stop" | "delete";
+export type BulkAction = "start" | "pause" | "resume" | "stop";
+
+/** What one action on many runs did (POST /api/experiments/{id}/{action} and the like). */
+export interface BulkResult {
+  action: BulkAction;
+  changed: number[];
+  skipped: { session: number; reason: string }[];
+}
 export type ControlAction = Exclude<SessionAction, "delete">;
 
 export interface Session {
@@ -415,6 +423,10 @@ export const api = {
     params: Record<string, unknown>;
   }) => request<Experiment>("POST", "/api/experiments", body),
   experiment: (id: number) => request<Experiment>("GET", `/api/experiments/${id}`),
+  experimentAction: (id: number, action: BulkAction) => request<BulkResult>("POST", `/api/experiments/${id}/${action}`),
+  sweepAction: (id: number, action: BulkAction) => request<BulkResult>("POST", `/api/sweeps/${id}/${action}`),
+  sessionsAction: (ids: number[], action: BulkAction) =>
+    request<BulkResult>("POST", "/api/sessions/bulk", { ids, action }),
   experiments: () => request<ExperimentSummary[]>("GET", "/api/experiments?limit=500"),
   viewer: () => request<ViewerInfo>("GET", "/api/viewer"),
   rigs: () => request<Rig[]>("GET", "/api/rigs?limit=1000"),

@@ -837,3 +837,44 @@ def test_the_run_table_pages_from_the_newest_run_and_says_how_many_there_are(
         with server.client() as client:
             for sid in made:
                 client.delete(f"/api/sessions/{sid}")
+
+
+def test_runs_are_started_paused_and_stopped_together_and_a_stop_asks_first(
+    page: Page, server: LabServer
+) -> None:
+    """The experiment page acts on all its runs in one request, the run table on the selected ones; a stop of
+    a simulated run asks before it ends the run for good (a rig's emergency stop never waits)."""
+    with server.client() as client:
+        body = {"name": "together", "plant": "pendulum", "algorithms": ["er-q-samples"], "runs": 3}
+        exp = client.post("/api/experiments", json={**body, "trajectories": 400, "start": False}).json()
+    ids = [s["id"] for s in exp["sessions"]]
+    page.goto(f"{server.url}/#/experiment/{exp['id']}")
+    page.click("[data-bulk=start]")
+    expect(page.locator(".bulk-result")).to_have_text("start: 3 runs", timeout=10_000)
+    page.click("[data-bulk=pause]")
+    expect(page.locator(".bulk-result")).to_contain_text("pause: ", timeout=10_000)
+    with server.client() as client:
+        poll_until(
+            lambda: all(client.get(f"/api/sessions/{i}").json()["status"] == "paused" for i in ids) or None,
+            60,
+            "every run paused",
+        )
+    page.goto(f"{server.url}/#/sessions")
+    for sid in ids[:2]:
+        page.locator(f"#sessions tr[data-session='{sid}'] input[type=checkbox]").check()
+    page.once("dialog", lambda dialog: dialog.accept())
+    page.locator(".toolbar [data-bulk=stop]").click()
+    for sid in ids[:2]:
+        expect(page.locator(f"#sessions tr[data-session='{sid}']")).to_have_attribute(
+            "data-status", "stopped", timeout=10_000
+        )
+    expect(page.locator(f"#sessions tr[data-session='{ids[2]}']")).to_have_attribute("data-status", "paused")
+    page.goto(f"{server.url}/#/session/{ids[2]}")
+    stop = page.locator("#session-controls button[data-action=stop]")
+    expect(stop).to_have_text("stop", timeout=10_000)
+    page.once("dialog", lambda dialog: dialog.dismiss())
+    stop.click()
+    expect(page.locator("#session-status")).to_have_text("paused")  # not stopped: the user said no
+    page.once("dialog", lambda dialog: dialog.accept())
+    stop.click()
+    expect(page.locator("#session-status")).to_have_text("stopped", timeout=10_000)

@@ -5,7 +5,7 @@ const LABELS: Record<SessionAction, string> = {
   start: "start",
   resume: "resume",
   pause: "pause",
-  stop: "stop (emergency)",
+  stop: "stop",
   delete: "delete",
 };
 
@@ -31,12 +31,16 @@ export class SessionControls {
     const key = actions.join(",");
     if (key === this.shown) return;
     this.shown = key;
-    this.element.replaceChildren(...actions.map((action) => this.button(session.id, action)));
+    this.element.replaceChildren(...actions.map((action) => this.button(session, action)));
   }
 
-  private button(id: number, action: SessionAction): HTMLButtonElement {
+  private button(session: Session, action: SessionAction): HTMLButtonElement {
+    const id = session.id;
+    // a rig's stop is its emergency stop and waits for nothing; a simulated run's stop only ends it for good
+    const asked = action === "stop" && !session.source.startsWith("rig:");
     const danger = action === "stop" || action === "delete";
-    const button = el("button", { "data-action": action, class: danger ? "danger" : "" }, LABELS[action]);
+    const label = action === "stop" && !asked ? "emergency stop" : LABELS[action];
+    const button = el("button", { "data-action": action, class: danger ? "danger" : "" }, label);
     button.onclick = async () => {
       try {
         if (action === "delete") {
@@ -44,6 +48,7 @@ export class SessionControls {
           await api.deleteSession(id);
           this.onDone(null);
         } else {
+          if (asked && !confirm(`Stop session ${id} for good? A stopped run cannot be resumed (pause can).`)) return;
           this.onPress(action);
           this.onDone(await api.control(id, action));
         }

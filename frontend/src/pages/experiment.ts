@@ -1,5 +1,6 @@
 import { api, type Experiment, type ExperimentCurves, type Session } from "../api";
 import { bandChart } from "../components/charts";
+import { BulkControls } from "../components/bulkControls";
 import { ChartToolbar } from "../components/chartView";
 import { el, fmt } from "../components/dom";
 import { LiveStream } from "../components/stream";
@@ -110,6 +111,11 @@ export async function experimentPage(root: HTMLElement, id: number): Promise<() 
     el("h1", {}, `Experiment #${id}: ${exp.name}`),
     el("p", {}, `${exp.plant} · ${exp.algorithms.join(", ")} · ${exp.runs} runs each`),
     statusLine,
+    new BulkControls(
+      (action) => api.experimentAction(id, action),
+      `experiment #${id}`,
+      () => void redraw(),
+    ).element,
     el("div", { class: "toolbar" }, el("label", {}, perRun, " per-run lines"), toolbar.element, csv),
     chartBox,
     el(

@@ -1,3 +1,4 @@
+import { BulkControls } from "../components/bulkControls";
 import { api, placementText, SESSION_STATUSES, type Session } from "../api";
 import { SessionControls } from "../components/controls";
 import { el, fmt } from "../components/dom";
@@ -164,6 +165,18 @@ export async function sessionsPage(root: HTMLElement, query = new URLSearchParam
     size: "18",
   });
   const compareButton = el("button", { id: "compare-selected", disabled: "" }, "compare selected");
+  const bulk = new BulkControls(
+    (action) => api.sessionsAction(selected(), action),
+    "the selected runs",
+    () => void refresh(),
+    ["pause", "resume", "stop"],
+  );
+  bulk.enable(false);
+  const selectionChanged = (): void => {
+    const n = selected().length;
+    compareButton.disabled = n < 2;
+    bulk.enable(n > 0);
+  };
   status.value = query.get("status") ?? "";
   plant.value = query.get("plant") ?? "";
   algorithm.value = query.get("algorithm") ?? "";
@@ -225,6 +238,7 @@ export async function sessionsPage(root: HTMLElement, query = new URLSearchParam
       experiment,
       columns,
       compareButton,
+      bulk.element,
     ),
     pager,
     table,
@@ -281,7 +295,7 @@ export async function sessionsPage(root: HTMLElement, query = new URLSearchParam
       body.append(empty);
     } else empty.remove();
     table.dataset.sort = `${sortKey} ${descending ? "desc" : "asc"}`;
-    compareButton.disabled = selected().length < 2;
+    selectionChanged();
   };
   const refresh = async (): Promise<void> => {
     const filters: Record<string, string> = {};
@@ -314,7 +328,7 @@ export async function sessionsPage(root: HTMLElement, query = new URLSearchParam
       else {
         const made = new SessionRow(s, () => void refresh());
         made.update(s, names);
-        made.select.onchange = () => (compareButton.disabled = selected().length < 2);
+        made.select.onchange = selectionChanged;
         rows.set(s.id, made);
       }
     }

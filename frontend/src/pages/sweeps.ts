@@ -1,3 +1,4 @@
+import { BulkControls } from "../components/bulkControls";
 import { api, type Sweep, type SweepMetric, type SweepPoint } from "../api";
 import { el, fmt } from "../components/dom";
 
@@ -254,6 +255,7 @@ export async function sweepPage(root: HTMLElement, id: number): Promise<() => vo
       `${sweep.algorithm} on ${sweep.plant} · ${sweep.points.length} points · ${String(sweep.spec.runs)} runs each`,
     ),
     status,
+    new BulkControls((action) => api.sweepAction(id, action), `sweep #${id}`).element,
     el(
       "div",
       { class: "toolbar" },

@@ -1,0 +1,53 @@
+"""One action on many sessions: ``POST /api/experiments/{id}/{action}``, ``POST /api/sweeps/{id}/{action}``
+(every session of the experiment, of every point of the sweep) and ``POST /api/sessions/bulk`` (a selection),
+for start, pause, resume and stop (``backend.services.bulk``)."""
+
+from __future__ import annotations
+
+from fastapi import APIRouter, HTTPException
+
+from backend.api.deps import ExperimentDep, LabDep, SweepDep
+from backend.api.errors import invalid
+from backend.api.schemas import BulkCreate, BulkOut, BulkSkipped
+from backend.services import bulk
+from backend.services.bulk import BulkAction
+from backend.state import LabState
+
+router = APIRouter(tags=["bulk"])
+
+
+def _run(lab: LabState, ids: list[int], action: BulkAction) -> BulkOut:
+    try:
+        result = bulk.act(lab, ids, action)
+    except bulk.QueueFullError as exc:
+        raise HTTPException(status_code=503, detail=str(exc), headers={"Retry-After": "30"}) from None
+    return BulkOut(
+        action=result.action,
+        changed=result.changed,
+        skipped=[BulkSkipped(session=s, reason=r) for s, r in result.skipped],
+    )
+
+
+def _experiment_sessions(lab: LabState, experiment_id: int) -> list[int]:
+    return [s.id for s in lab.repo.list_sessions(experiment_id=experiment_id, limit=100_000)]
+
+
+@router.post("/experiments/{experiment_id}/{action}", response_model=BulkOut)
+def experiment_action(exp: ExperimentDep, action: BulkAction, lab: LabDep) -> BulkOut:
+    """Start, pause, resume or stop every session of the experiment the action applies to."""
+    return _run(lab, _experiment_sessions(lab, exp.id), action)
+
+
+@router.post("/sweeps/{sweep_id}/{action}", response_model=BulkOut)
+def sweep_action(sweep: SweepDep, action: BulkAction, lab: LabDep) -> BulkOut:
+    """Start, pause, resume or stop every session of every point of the sweep the action applies to."""
+    ids = [sid for point in sweep.points for sid in _experiment_sessions(lab, int(point["experiment"]))]
+    return _run(lab, ids, action)
+
+
+@router.post("/sessions/bulk", response_model=BulkOut)
+def sessions_action(body: BulkCreate, lab: LabDep) -> BulkOut:
+    """Start, pause, resume or stop each of these sessions the action applies to."""
+    if len(set(body.ids)) != len(body.ids):
+        invalid(("ids",), "each session once")
+    return _run(lab, body.ids, body.action)
