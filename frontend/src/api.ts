@@ -1,5 +1,6 @@
 // Typed client for the lab's HTTP API. The types mirror the service's OpenAPI schema
 // (tests/frontend/test_api_types.py checks the field names against /openapi.json).
+import { connection } from "./components/connection";
 
 export interface Health {
   /** "degraded" when the lab cannot do work it has room for; problems says why. */
@@ -363,15 +364,34 @@ export class ApiError extends Error {
   }
 }
 
-async function request<T>(method: string, path: string, body?: unknown): Promise<T> {
-  const response = await fetch(path, {
-    method,
-    headers:
-      body === undefined
-        ? { Accept: "application/json" }
-        : { Accept: "application/json", "Content-Type": "application/json" },
-    body: body === undefined ? undefined : JSON.stringify(body),
-  });
+/** Longest wait for an answer: a server that accepts connections but does not answer (shutting down, stopped)
+ * must show as gone, not leave the page waiting on a request that never ends. */
+const ANSWER_WITHIN_MS = 20_000;
+
+/** Where the browser goes when its token is no longer the lab's (revoked, or the lab restarted with another):
+ * the lab's log-in page. */
+export function toLogin(): void {
+  location.assign("/");
+}
+
+async function request<T>(method: string, path: string, body?: unknown, within = ANSWER_WITHIN_MS): Promise<T> {
+  let response: Response;
+  try {
+    response = await fetch(path, {
+      method,
+      headers:
+        body === undefined
+          ? { Accept: "application/json" }
+          : { Accept: "application/json", "Content-Type": "application/json" },
+      body: body === undefined ? undefined : JSON.stringify(body),
+      signal: AbortSignal.timeout(within),
+    });
+  } catch (error) {
+    connection.lose(error instanceof DOMException && error.name === "TimeoutError" ? "no answer" : "unreachable");
+    throw error;
+  }
+  connection.regain();
+  if (response.status === 401) toLogin();
   if (response.status === 204) return undefined as T;
   const payload: unknown = await response.json().catch(() => null);
   if (!response.ok) {
@@ -382,7 +402,7 @@ async function request<T>(method: string, path: string, body?: unknown): Promise
 }
 
 export const api = {
-  health: () => request<Health>("GET", "/api/health"),
+  health: () => request<Health>("GET", "/api/health", undefined, 4000),
   plants: () => request<PlantSummary[]>("GET", "/api/plants"),
   reference: (plant: string) => request<Reference>("GET", `/api/plants/${plant}/reference`),
   algorithms: () => request<AlgorithmInfo[]>("GET", "/api/algorithms"),

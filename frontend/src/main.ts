@@ -1,4 +1,5 @@
 import { api, ingestText } from "./api";
+import { connection } from "./components/connection";
 import { el } from "./components/dom";
 import { comparePage } from "./pages/compare";
 import { experimentPage, experimentsPage, newExperimentPage } from "./pages/experiment";
@@ -81,8 +82,12 @@ async function start(): Promise<void> {
       ),
       status,
     ),
+    connection.banner,
     el("main"),
   );
+  // back after an outage: the page is rebuilt from the server's state now (a run that was running may be
+  // interrupted, its buttons others, its charts further on)
+  connection.onRegained(() => void route());
   await showHealth(status);
   // the header follows the service: its load and problems change while a page stays open
   window.setInterval(() => void showHealth(status), HEALTH_EVERY_MS);
@@ -90,7 +95,7 @@ async function start(): Promise<void> {
   await route();
 }
 
-const HEALTH_EVERY_MS = 5000;
+const HEALTH_EVERY_MS = 2000;
 
 async function showHealth(status: HTMLElement): Promise<void> {
   try {
@@ -103,6 +108,7 @@ async function showHealth(status: HTMLElement): Promise<void> {
   } catch (error) {
     status.textContent = `service unreachable: ${String(error)}`;
     status.dataset.state = "error";
+    connection.lose("the service does not answer");
   }
 }
 
