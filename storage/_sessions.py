@@ -165,6 +165,13 @@ class SessionStore(RepositoryBase):
         """Where the session's run goes (executor, host, node, pid): kept after it ends, and logged."""
         self._writer.run(lambda c: _place(c, session_id, placement, epoch))
 
+    def add_to_placement(
+        self, session_id: int, fields: dict[str, Any], *, epoch: int | None = None, logged: bool = True
+    ) -> None:
+        """More of where and how the run goes (its process; what the process learns only there, logged as
+        its ``provenance``)."""
+        self._writer.run(lambda c: _add_place(c, session_id, fields, epoch, logged))
+
     def get_session(self, session_id: int) -> SessionRecord:
         rows = self._read(
             f"SELECT {_SESSION_COLUMNS}, {_SESSION_SUMMARY} FROM sessions s WHERE id = ?",
@@ -272,8 +279,25 @@ def _next_epoch(c: sqlite3.Connection, session_id: int) -> int:
     return int(row[0])
 
 
+WHERE = ("executor", "host", "node", "pid")
+
+
+def _add_place(
+    c: sqlite3.Connection, session_id: int, fields: dict[str, Any], epoch: int | None, logged: bool
+) -> None:
+    fence(c, session_id, epoch)
+    c.execute(
+        "UPDATE sessions SET placement = json_patch(COALESCE(placement, '{}'), ?) WHERE id = ?",
+        (json.dumps(fields), session_id),
+    )
+    if logged:
+        message = "computes with " + ", ".join(map(str, fields.values()))
+        event(c, session_id, "info", "provenance", message, {**fields, "epoch": epoch})
+
+
 def _place(c: sqlite3.Connection, session_id: int, placement: dict[str, Any], epoch: int | None) -> None:
     fence(c, session_id, epoch)
     c.execute("UPDATE sessions SET placement = ? WHERE id = ?", (json.dumps(placement), session_id))
-    where = ", ".join(f"{k} {v}" for k, v in placement.items() if v is not None)
+    # the log line says where; the machine and the code are in its fields (and the session's placement)
+    where = ", ".join(f"{k} {placement[k]}" for k in WHERE if placement.get(k) is not None)
     event(c, session_id, "info", "placement", f"runs on {where}", {**placement, "epoch": epoch})

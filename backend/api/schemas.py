@@ -200,7 +200,8 @@ class SessionOut(BaseModel):
         )
         fields = {
             **vars(rec),
-            "placement": placement or rec.placement,
+            # the pool knows the running process; the record what the process added (its kernels)
+            "placement": {**(rec.placement or {}), **placement} if placement else rec.placement,
             "stop_acknowledged": stop_acknowledged,
             "ingest": ingest,
         }

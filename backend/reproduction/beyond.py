@@ -11,7 +11,7 @@ import platform
 from pathlib import Path
 from typing import Any
 
-from backend.reproduction.beyond_deep import deep_section
+from backend.reproduction.beyond_deep import deep_manipulator_section, deep_section
 from backend.reproduction.beyond_report import (
     Report,
     compared,
@@ -371,6 +371,7 @@ def write_beyond(suite: Suite, results: dict[str, Any], *, out_dir: Path, comman
 
     # 6. what a user would pick instead: deep RL
     deep_section(report)
+    deep_manipulator_section(report)
 
     # 7. the ER-SARSA sweep
     names = [v[2] for v in SARSA]

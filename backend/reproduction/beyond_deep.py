@@ -18,6 +18,11 @@ DEEP: list[Variant] = [
     ("dqn-best", "dqn", "DQN (SB3), best of its sweep"),
     ("sac-best", "sac", "SAC (SB3), best of its sweep"),
 ]
+DEEP_MANIPULATOR: list[Variant] = [
+    ("manipulator", "er-q-samples", "ER-Q, random samples"),
+    ("manipulator-dqn", "dqn", "DQN (SB3), the pendulum's best settings"),
+    ("manipulator-sac", "sac", "SAC (SB3), the pendulum's best settings"),
+]
 TIMED = {"er-q-samples": "er-q-timed", "dqn": "dqn-best", "sac": "sac-best"}
 """Where each variant's compute was counted: ER-Q's 20 runs predate the count, so six of them (the same
 seeds, the same runs bit for bit) were run again with it."""
@@ -158,4 +163,31 @@ def deep_section(report: Report) -> None:
         pairs,
         extra,
         None,
+    )
+
+
+def deep_manipulator_section(report: Report) -> None:
+    rows = report.rows(DEEP_MANIPULATOR, judged=False)
+    names = [v[2] for v in DEEP_MANIPULATOR]
+    pairs = compared(rows, [(names[1], names[0]), (names[2], names[0]), (names[2], names[1])])
+    for c in pairs[:2]:
+        report.verdict(
+            f"… and on the manipulator, {c.variant.name.split(' ')[0]}?",
+            c.summary(),
+            evidence(c, decisive=True),
+            c.strongest_p(),
+            f"{c.variant.runs.returns.shape[0]} runs at the pendulum's best settings; no near-optimal reference",
+        )
+    report.section(
+        "ER against deep RL on the manipulator",
+        "The same two baselines on the two-link manipulator (its 9 torque pairs for DQN, any pair in the "
+        "torque bounds for SAC; 200 trials of 100 samples: 20 000), at the settings the pendulum's sweeps "
+        "chose — not swept here — against ER-Q with the paper's settings (no near-optimal reference: each "
+        "against ER-Q).",
+        DEEP_MANIPULATOR,
+        "deep-manipulator",
+        pairs,
+        [],
+        None,
+        judged=False,
     )

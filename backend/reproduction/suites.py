@@ -242,6 +242,19 @@ SUITES["beyond"] = Suite(
             quick_trajectories=2,
         ),
         Plan("sac-best", ("sac",), 200, {"net_arch": [64, 64]}, best_of="sac-sweep", quick_trajectories=2),
+        # the same two on the manipulator (20 000 samples), at the settings the pendulum's sweeps found
+        Plan(
+            "manipulator-dqn", ("dqn",), 200, plant="manipulator", best_of="dqn-sweep", quick_trajectories=2
+        ),
+        Plan(
+            "manipulator-sac",
+            ("sac",),
+            200,
+            {"net_arch": [64, 64]},
+            plant="manipulator",
+            best_of="sac-sweep",
+            quick_trajectories=2,
+        ),
     ),
     default_runs=20,
     quick_runs=1,

@@ -183,7 +183,7 @@ class RaySessionRun:
             if self.stop.is_set() or self.pause.is_set():
                 self.tell("stop" if self.stop.is_set() else "pause")
             result_ref = actor.run.remote(job)
-            self.placement = ray.get(actor.where.remote())
+            self.placement = ray.get(actor.where.remote(job.plant, job.algorithm, job.config))
             # the session's record says where each run of it went (a resume may go to another node)
             repo.set_placement(sid, self.placement, epoch=epoch)
             self._status("running", trajectories=job.resumes_at, placement=self.placement)

@@ -39,15 +39,22 @@ class SessionActor:
         self._stop = threading.Event()
 
     # --- what the lab calls ------------------------------------------------------------------------
-    def where(self) -> dict[str, Any]:
-        """The node, host and process this session runs in (for the status and the dashboard)."""
+    def where(self, plant: str, algorithm: str, config: dict[str, Any]) -> dict[str, Any]:
+        """The node, host and process this session runs in, the machine and code it runs on, and the kernels
+        its learning runs (for the status, the dashboard and the session's provenance)."""
         import ray
+
+        import plants
+        from backend.services.provenance import here
+        from learners.kernels import compute_backend
 
         return {
             "executor": "ray",
             "node": ray.get_runtime_context().get_node_id(),
+            **here(),
             "host": socket.gethostname(),
             "pid": os.getpid(),
+            "backend": compute_backend(algorithm, config, plants.spec(plant)),
         }
 
     def reset(self) -> None:

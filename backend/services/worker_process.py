@@ -92,6 +92,7 @@ def worker_main(job: WorkerJob, pause: MpEvent, stop: MpEvent, channel: Any, lif
     a stop also ends whatever the rig is doing at once: ``RemotePlant`` checks it before every command and
     action). ``channel`` is this worker's own pipe to the server; ``lifeline`` ends when the server does."""
     from backend.recording import Recorder, load_session
+    from learners.kernels import compute_backend
 
     session_id, epoch = job.session_id, job.epoch
     remote: Any = None
@@ -145,6 +146,9 @@ def worker_main(job: WorkerJob, pause: MpEvent, stop: MpEvent, channel: Any, lif
             eval_states=eval_states,
             observer=StateFeed(session_id, events),
             progress=progress,
+        )
+        repo.add_to_placement(
+            session_id, {"backend": compute_backend(rec.algorithm, rec.config, session.spec)}, epoch=epoch
         )
         if remote is not None:
             session.warm_up()

@@ -34,6 +34,7 @@ from pathlib import Path
 from typing import Any, Protocol
 
 from backend.lifecycle import lifecycle
+from backend.services import provenance
 from backend.services.hub import EventHub
 from backend.services.worker_link import EXIT_ORPHANED, default_death_signal, read_channel
 from backend.services.worker_process import (
@@ -367,6 +368,9 @@ class WorkerPool:
                 name=f"erlab-session-{session_id}",
                 daemon=True,
             )
+            base = {"executor": "local", **provenance.here(), "host": socket.gethostname()}
+            with contextlib.suppress(StorageError):
+                self.repo.set_placement(session_id, base, epoch=epoch)
             self._launcher.submit(process.start).result()
         except BaseException:
             for end in opened:
@@ -382,9 +386,10 @@ class WorkerPool:
             daemon=True,
         )
         channel.start()
-        placement = {"executor": "local", "host": socket.gethostname(), "pid": process.pid}
+        placement = {**base, "pid": process.pid}
         with contextlib.suppress(StorageError):
-            self.repo.set_placement(session_id, placement, epoch=epoch)
+            # after the machine and code (stored before the worker started, which adds its kernels to them)
+            self.repo.add_to_placement(session_id, {"pid": process.pid}, epoch=epoch, logged=False)
         return _Running(
             process,
             pause,

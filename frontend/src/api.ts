@@ -157,6 +157,28 @@ export interface Placement {
   host: string | null;
   node?: string | null;
   pid?: number | null;
+  /** The machine and the code a run ran on (services/provenance.py), and its learning's kernels. */
+  cpu?: string;
+  cores?: number;
+  os?: string;
+  python?: string;
+  lab_version?: string;
+  commit?: string | null;
+  backend?: string;
+}
+
+/** "Intel Xeon … (2 cores) · Linux 6.1 · Python 3.11.7 · lab 0.1.0, commit 1a2b3c · C replay kernel", or "". */
+export function provenanceText(p: Placement | null): string {
+  if (!p || !p.cpu) return "";
+  return [
+    `${p.cpu}${p.cores ? ` (${p.cores} cores)` : ""}`,
+    p.os,
+    p.python ? `Python ${p.python}` : undefined,
+    p.lab_version ? `lab ${p.lab_version}${p.commit ? `, commit ${p.commit}` : ""}` : undefined,
+    p.backend,
+  ]
+    .filter(Boolean)
+    .join(" · ");
 }
 
 /** "ray node 3bc3ca00 (host)", "local worker (host)", or "" when it does not run. */

@@ -4,13 +4,16 @@ resumes them; and the algorithm list says whether they are installed."""
 
 from __future__ import annotations
 
+import os
+import platform
+import subprocess
 from collections.abc import Iterator
 from typing import Any
 
 import httpx
 import pytest
 
-from tests.conftest import LabServer, start_server, stop_server
+from tests.conftest import REPO, LabServer, start_server, stop_server
 from tests.polling import wait_status, wait_trajectories
 
 SHORT = {"T": 100, "eval_every": 2, "learning_starts": 50, "net_arch": [16, 16]}
@@ -89,3 +92,36 @@ def test_bad_settings_of_a_baseline_are_named(server: LabServer, params: dict[st
             content = b'{"plant": "pendulum", "algorithm": "dqn", "params": {"learning_rate": 1e999}}'
         answer = client.post("/api/sessions", content=content, headers={"content-type": "application/json"})
         assert answer.status_code == 422 and text in answer.text, answer.text
+
+
+def test_every_session_keeps_the_machine_the_code_and_the_kernels_it_ran_on(server: LabServer) -> None:
+    """Provenance: where (executor, host, process), on what (CPU, cores, OS, Python), which code (the lab's
+    version, the git commit of this checkout) and which kernels its learning ran — kept after the end."""
+    commit = subprocess.run(
+        ["git", "-C", str(REPO), "rev-parse", "--short=12", "HEAD"],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout.strip()
+    with server.client() as client:
+        kernels = {}
+        for algorithm, params in (("er-q-samples", {"T": 50}), ("q-lambda", {"T": 50}), ("dqn", SHORT)):
+            payload = {"plant": "pendulum", "algorithm": algorithm, "trajectories": 2, "params": params}
+            sid = client.post("/api/sessions", json=payload).json()["id"]
+            client.post(f"/api/sessions/{sid}/start")
+            done = wait_status(client, sid, ("finished",), timeout=120)
+            where = done["placement"]
+            assert where["executor"] == "local" and where["pid"] > 0 and where["cores"] == os.cpu_count()
+            assert (
+                where["cpu"]
+                and where["os"].startswith("Linux")
+                and where["python"] == platform.python_version()
+            )
+            assert where["commit"].split("+")[0] == commit and where["lab_version"]
+            kernels[algorithm] = where["backend"]
+            logged = [
+                e for e in client.get(f"/api/sessions/{sid}/events").json() if e["kind"] == "provenance"
+            ]
+            assert [e["data"]["backend"] for e in logged] == [where["backend"]]
+    assert kernels["er-q-samples"].startswith("C replay kernel")  # cc is on this machine
+    assert kernels["q-lambda"].startswith("numba") and kernels["dqn"].startswith("torch")

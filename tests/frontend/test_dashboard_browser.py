@@ -99,6 +99,9 @@ def test_pause_and_resume_from_the_session_page(page: Page, server: LabServer) -
     page.click("button[data-action=start]")
     expect(page.locator("#session-status")).to_have_text("running", timeout=60_000)
     expect(page.locator("#placement")).to_contain_text("runs on local worker")  # where it runs, while it runs
+    # and on what: the machine, the code's commit, the kernels its learning runs
+    expect(page.locator("#provenance")).to_contain_text("cores")
+    expect(page.locator("#provenance")).to_contain_text("commit")
     status = page.locator("#session-status")
     page.click("button[data-action=pause]")
     # at once, not after the running step (issue 19, point 1): "pausing…" until the server says paused,
@@ -111,6 +114,7 @@ def test_pause_and_resume_from_the_session_page(page: Page, server: LabServer) -
     page.click("button[data-action=resume]")
     expect(status).to_have_text(re.compile(r"^(resuming…|running|queued)$"), timeout=400)
     expect(status).to_have_text("running", timeout=60_000)
+    page.once("dialog", lambda dialog: dialog.accept())  # a simulated run's stop asks first
     page.click("button[data-action=stop]")
     expect(status).to_have_text(re.compile(r"^(stopping…|stopped)$"), timeout=400)
     expect(status).to_have_text("stopped", timeout=60_000)

@@ -1,4 +1,4 @@
-import { api, placementText, type Session, type SessionAction, type SessionStatus } from "../../api";
+import { api, placementText, provenanceText, type Session, type SessionAction, type SessionStatus } from "../../api";
 import { SessionControls } from "../../components/controls";
 import { el, fmt } from "../../components/dom";
 
@@ -111,6 +111,7 @@ export class SessionHeader {
                 (session.placement.pid ? `, pid ${session.placement.pid}` : "") +
                 `, run ${session.epoch}`,
             ),
+            el("span", { id: "provenance" }, provenanceText(session.placement)),
           ]
         : []),
       ...(session.ingest
