@@ -76,6 +76,9 @@ export interface Hyperparameter {
 export interface AlgorithmInfo {
   name: string;
   summary: string;
+  /** False for the deep baselines where their optional install is missing; ``install`` says how to add it. */
+  installed: boolean;
+  install: string | null;
   hyperparameters: Record<string, Hyperparameter[]>;
 }
 

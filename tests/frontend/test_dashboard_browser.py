@@ -34,6 +34,26 @@ def test_create_a_session_from_the_form_and_watch_it_learn(page: Page, server: L
     shot(page, "session")
 
 
+def test_the_form_takes_booleans_and_layer_lists_and_can_create_without_starting(
+    page: Page, server: LabServer
+) -> None:
+    page.goto(f"{server.url}/#/new")
+    page.select_option("select[name=plant]", "pendulum")
+    page.select_option("select[name=algorithm]", "sac")
+    box = page.locator("input[name=ent_auto]")
+    expect(box).to_have_attribute("type", "checkbox")
+    expect(box).to_be_checked()
+    box.uncheck()
+    page.fill("input[name=net_arch]", "16x16")
+    page.click("#create-only")
+    expect(page.locator("#session-status")).to_have_text("created", timeout=10_000)
+    sid = int(page.url.rsplit("/", 1)[1])
+    with server.client() as client:
+        config = client.get(f"/api/sessions/{sid}").json()["config"]
+    assert config["ent_auto"] is False and config["net_arch"] == [16, 16] and config["learning_rate"] == 3e-4
+    expect(page.locator("#session-controls button[data-action=start]")).to_be_visible()
+
+
 def test_the_policy_map_changes_as_learning_goes_on(page: Page, server: LabServer) -> None:
     client = server.client()
     body = {

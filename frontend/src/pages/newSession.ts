@@ -8,8 +8,19 @@ function input(h: Hyperparameter): HTMLInputElement | HTMLSelectElement {
     select.value = String(h.default);
     return select;
   }
+  if (typeof h.default === "boolean") {
+    const box = el("input", { name: h.name, id: `param-${h.name}`, type: "checkbox" });
+    box.checked = h.default;
+    return box;
+  }
   const value = h.default === null ? "" : Array.isArray(h.default) ? h.default.join(",") : String(h.default);
   return el("input", { name: h.name, id: `param-${h.name}`, value, type: "text", size: "10" });
+}
+
+/** A list of integers as the API takes it ("11,11" or "64x64" typed), or the text when it is not one. */
+function integers(text: string): number[] | string {
+  const parts = text.split(/[,x\s]+/).filter(Boolean);
+  return parts.length > 0 && parts.every((p) => /^\d+$/.test(p)) ? parts.map(Number) : text;
 }
 
 /** The form's values that differ from the defaults, typed as the API expects them. */
@@ -18,8 +29,16 @@ function overrides(form: HTMLElement, hypers: Hyperparameter[]): Record<string, 
   for (const h of hypers) {
     const field = form.querySelector<HTMLInputElement | HTMLSelectElement>(`[name="${h.name}"]`);
     if (!field) continue;
+    if (field instanceof HTMLInputElement && field.type === "checkbox") {
+      if (field.checked !== h.default) out[h.name] = field.checked;
+      continue;
+    }
     const original = h.default === null ? "" : Array.isArray(h.default) ? h.default.join(",") : String(h.default);
     if (field.value === original) continue;
+    if (h.type.startsWith("tuple")) {
+      out[h.name] = field.value.trim() === "" ? null : integers(field.value);
+      continue;
+    }
     const numeric = typeof h.default === "number";
     out[h.name] =
       numeric && field.value.trim() !== "" && !Number.isNaN(Number(field.value)) ? Number(field.value) : field.value;
@@ -52,7 +71,14 @@ export async function newSessionPage(root: HTMLElement): Promise<() => void> {
   }
   const plantName = () => (plant.value.startsWith("rig:") ? plant.value.split(":")[2] : plant.value);
   const algorithm = el("select", { name: "algorithm" });
-  for (const a of algorithms) algorithm.append(el("option", { value: a.name }, `${a.name} — ${a.summary}`));
+  for (const a of algorithms) {
+    const option = el("option", { value: a.name }, `${a.name} — ${a.summary}`);
+    if (!a.installed) {
+      option.disabled = true; // the deep baselines need their optional install
+      option.textContent += ` (not installed: ${a.install ?? "make baselines"})`;
+    }
+    algorithm.append(option);
+  }
   const seed = el("input", { name: "seed", value: "0", size: "6" });
   const params = el("tbody", { id: "params" });
   const form = el(
@@ -82,6 +108,7 @@ export async function newSessionPage(root: HTMLElement): Promise<() => void> {
     ),
     el("p", { class: "form-error" }),
     el("button", { type: "submit", id: "create" }, "Create and start"),
+    el("button", { type: "submit", id: "create-only", class: "secondary" }, "Create without starting"),
   );
   let current: Hyperparameter[] = [];
   const fill = () => {
@@ -115,7 +142,8 @@ export async function newSessionPage(root: HTMLElement): Promise<() => void> {
         params: overrides(form, current),
         ...(rig ? { source: { rig } } : {}),
       });
-      await api.control(created.id, "start");
+      const submitter = event.submitter;
+      if (submitter?.id !== "create-only") await api.control(created.id, "start");
       location.hash = `#/session/${created.id}`;
     } catch (error) {
       showErrors(form, error);

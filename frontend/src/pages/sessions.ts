@@ -1,7 +1,7 @@
 import { BulkControls } from "../components/bulkControls";
 import { api, placementText, SESSION_STATUSES, type Session } from "../api";
 import { SessionControls } from "../components/controls";
-import { el, fmt } from "../components/dom";
+import { el, fmt, fmtReturn } from "../components/dom";
 
 /** Runs a page of the table shows: the newest first, older ones a click away (a sweep makes thousands). */
 const PAGE = 100;
@@ -91,8 +91,8 @@ class SessionRow {
     this.status.className = `status ${s.status}`;
     this.status.textContent = s.status;
     this.progress.textContent = `${p.trajectories}/${p.total_trajectories} · ${fmt(p.interaction_seconds)} s`;
-    this.latest.textContent = fmt(p.latest_return, 1);
-    this.best.textContent = fmt(p.best_return, 1);
+    this.latest.textContent = fmtReturn(p.latest_return);
+    this.best.textContent = fmtReturn(p.best_return);
     this.duration.textContent = fmt(duration(s), 0);
     this.where.textContent = placementText(s.placement);
     if (s.experiment_id !== null && !this.experiment.firstChild) {
