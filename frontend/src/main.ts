@@ -1,4 +1,5 @@
 import { api, ingestText } from "./api";
+import { destroyDetachedPlots } from "./components/charts";
 import { connection } from "./components/connection";
 import { el } from "./components/dom";
 import { comparePage } from "./pages/compare";
@@ -41,6 +42,7 @@ async function route(): Promise<void> {
   if (!main) return;
   const view = el("div", { class: "view" });
   main.replaceChildren(view);
+  destroyDetachedPlots(); // the charts of the page just replaced
   const hash = location.hash || "#/sessions";
   // "#/sessions?status=running": the page and its argument, then the query the page keeps its state in
   const [path, search = ""] = hash.split("?");

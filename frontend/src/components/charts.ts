@@ -9,6 +9,33 @@ export function color(i: number): string {
   return PALETTE[i % PALETTE.length];
 }
 
+/** The plot drawn into each box. A plot holds listeners on the window (resize, scroll, the display's pixel
+ * ratio) until it is destroyed: a box redrawn twice a second without destroying the plot it replaces leaked
+ * ~1 160 listeners and 6 000 DOM nodes a minute (issue 29, point 2). */
+const plots = new Map<HTMLElement, uPlot>();
+
+/** Destroy the plot in ``target`` (if any) and empty it, before a new one is drawn there. */
+function clear(target: HTMLElement): void {
+  plots.get(target)?.destroy();
+  plots.delete(target);
+  target.replaceChildren();
+}
+
+function keep(target: HTMLElement, plot: uPlot): uPlot {
+  plots.set(target, plot);
+  return plot;
+}
+
+/** Destroy the plots whose boxes have left the page (called when the route changes). */
+export function destroyDetachedPlots(): void {
+  for (const [target, plot] of plots) {
+    if (!target.isConnected) {
+      plot.destroy();
+      plots.delete(target);
+    }
+  }
+}
+
 /** A live learning curve: average return over X0 against interaction seconds, with the reference line,
  * smoothing and a log-scale toggle above it (issue 19, point 7). */
 export class CurveChart {
@@ -125,7 +152,7 @@ export function lineChart(
     colourOffset = 0,
   }: { xLabel?: string; height?: number; colourOffset?: number } = {},
 ): uPlot {
-  target.replaceChildren();
+  clear(target);
   const units = Array.from(new Set(lines.map((l) => l.unit)));
   const scaleOf = (unit: string) => `unit-${String(units.indexOf(unit))}`;
   const axes: uPlot.Axis[] = [{ label: xLabel }];
@@ -141,7 +168,7 @@ export function lineChart(
   target.dataset.axes = units.slice(0, 2).join(","); // uPlot draws axis labels on its canvas
   const scales: uPlot.Scales = { x: { time: false } };
   for (const unit of units) scales[scaleOf(unit)] = {};
-  return new uPlot(
+  const plot = new uPlot(
     {
       title,
       width: Math.max(320, target.clientWidth || 640),
@@ -161,6 +188,7 @@ export function lineChart(
     [t, ...lines.map((l) => l.values)] as uPlot.AlignedData,
     target,
   );
+  return keep(target, plot);
 }
 
 export interface BandSeries {
@@ -194,7 +222,7 @@ export function bandChart(
   reference: number | null,
   options: ViewOptions = { smoothing: 0, log: false },
 ): uPlot {
-  target.replaceChildren();
+  clear(target);
   const smooth = (values: (number | null)[]) => ema(values, options.smoothing);
   const xs = Array.from(new Set(bands.flatMap((b) => b.time))).sort((a, b) => a - b);
   const align = (time: number[], values: number[]) =>
@@ -280,7 +308,7 @@ export function bandChart(
   legend.replaceChildren(...groups.map((g) => legendEntry(plot, g)));
   if (referenceIndex !== null)
     legend.append(el("li", {}, el("span", { class: "swatch dashed" }), "near-optimal (simulator, the paper's X0)"));
-  return plot;
+  return keep(target, plot);
 }
 
 /** One algorithm's legend entry: its mean as a toggle, with the CI band, min/max and runs as toggles under it. */
