@@ -902,3 +902,64 @@ def test_runs_are_started_paused_and_stopped_together_and_a_stop_asks_first(
     page.once("dialog", lambda dialog: dialog.accept())
     stop.click()
     expect(page.locator("#session-status")).to_have_text("stopped", timeout=10_000)
+
+
+def test_a_live_curve_keeps_its_zoom_and_toggles_switches_axes_and_downloads(
+    page: Page, server: LabServer
+) -> None:
+    """Charts for analysis while a run is live: a zoom survives new points, the x axis can be trajectories
+    and logarithmic, the curve downloads as PNG and CSV; the experiment chart keeps a legend toggle the user
+    turned off through its redraws."""
+    with server.client() as client:
+        payload = {
+            "plant": "pendulum",
+            "algorithm": "er-q-samples",
+            "trajectories": 400,
+            "params": {"eval_every": 1},
+        }
+        sid = client.post("/api/sessions", json=payload).json()["id"]
+        client.post(f"/api/sessions/{sid}/start")
+        wait_trajectories(client, sid, 8, timeout=60)
+        page.goto(f"{server.url}/#/session/{sid}")
+        plot = page.locator("#curve .chart-box")
+        expect(plot).to_have_attribute("data-points", re.compile(r"^([89]|\d\d+)$"), timeout=15_000)
+        box = page.locator("#curve .u-over").bounding_box()
+        assert box is not None
+        page.mouse.move(box["x"] + box["width"] * 0.2, box["y"] + box["height"] / 2)
+        page.mouse.down()
+        page.mouse.move(box["x"] + box["width"] * 0.5, box["y"] + box["height"] / 2, steps=5)
+        page.mouse.up()
+        expect(plot).to_have_attribute("data-zoomed", "true")
+        zoomed = (plot.get_attribute("data-x-min"), plot.get_attribute("data-x-max"))
+        points = int(plot.get_attribute("data-points") or 0)
+        expect(plot).to_have_attribute("data-points", str(points + 2), timeout=30_000)  # new points came in
+        assert (plot.get_attribute("data-x-min"), plot.get_attribute("data-x-max")) == zoomed
+        with page.expect_download() as csv:
+            page.click("#curve-csv")
+        rows = Path(csv.value.path()).read_text().splitlines()
+        assert rows[0] == "l,interaction_time,return" and len(rows) >= points + 1
+        with page.expect_download() as png:
+            page.click("#curve-png")
+        assert Path(png.value.path()).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+        page.select_option("#curve-x", "l")
+        expect(plot).to_have_attribute("data-x", "l")
+        page.check("#curve-log-x")
+        expect(plot).to_have_attribute("data-x-log", "true")
+        client.post(f"/api/sessions/{sid}/stop")
+        exp = client.post(
+            "/api/experiments",
+            json={
+                "name": "toggles",
+                "plant": "pendulum",
+                "algorithms": ["er-q-samples"],
+                "runs": 2,
+                "trajectories": 60,
+                "params": {"eval_every": 2},
+            },
+        ).json()["id"]
+    page.goto(f"{server.url}/#/experiment/{exp}")
+    toggle = page.locator("#band-legend input[id$=-minmax]")
+    expect(toggle).to_be_checked(timeout=30_000)
+    toggle.uncheck()
+    expect(page.locator("#experiment-status")).to_have_text("2/2 sessions done", timeout=120_000)
+    expect(page.locator("#band-legend input[id$=-minmax]")).not_to_be_checked()  # through every redraw

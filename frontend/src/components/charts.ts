@@ -9,6 +9,24 @@ export function color(i: number): string {
   return PALETTE[i % PALETTE.length];
 }
 
+function slug(text: string): string {
+  return (
+    text
+      .replace(/[^a-z0-9]+/gi, "-")
+      .replace(/^-|-$/g, "")
+      .toLowerCase() || "chart"
+  );
+}
+
+/** Save ``href`` (a data: or blob: URL) as a file called ``name``. */
+function download(name: string, href: string): void {
+  const a = el("a", { href, download: name });
+  document.body.append(a);
+  a.click();
+  a.remove();
+  if (href.startsWith("blob:")) setTimeout(() => URL.revokeObjectURL(href), 10_000);
+}
+
 /** The plot drawn into each box. A plot holds listeners on the window (resize, scroll, the display's pixel
  * ratio) until it is destroyed: a box redrawn twice a second without destroying the plot it replaces leaked
  * ~1 160 listeners and 6 000 DOM nodes a minute (issue 29, point 2). */
@@ -26,6 +44,34 @@ function keep(target: HTMLElement, plot: uPlot): uPlot {
   return plot;
 }
 
+/** The x range the user zoomed each box to (dragging across it; a double click zooms out again): a box
+ * redrawn with new points keeps it. */
+const zooms = new Map<HTMLElement, [number, number]>();
+
+/** uPlot hooks that remember a zoom of ``target`` and say the x range in ``target.dataset`` (xMin, xMax). */
+function zoomMemory(target: HTMLElement, xs: () => number[]): uPlot.Hooks.Arrays {
+  return {
+    setScale: [
+      (u, key) => {
+        if (key !== "x") return;
+        const { min, max } = u.scales.x;
+        if (min === undefined || max === undefined || min === null || max === null) return;
+        target.dataset.xMin = String(min);
+        target.dataset.xMax = String(max);
+        const all = xs();
+        const whole = all.length === 0 || (min <= all[0] && max >= all[all.length - 1]);
+        if (whole) zooms.delete(target);
+        else zooms.set(target, [min, max]);
+      },
+    ],
+  };
+}
+
+/** Put a zoom remembered before the plot was drawn back on it. */
+function restoreZoom(plot: uPlot, zoom: [number, number] | undefined): void {
+  if (zoom) plot.setScale("x", { min: zoom[0], max: zoom[1] });
+}
+
 /** Destroy the plots whose boxes have left the page (called when the route changes). */
 export function destroyDetachedPlots(): void {
   for (const [target, plot] of plots) {
@@ -38,10 +84,18 @@ export function destroyDetachedPlots(): void {
 
 /** A live learning curve: average return over X0 against interaction seconds, with the reference line,
  * smoothing and a log-scale toggle above it (issue 19, point 7). */
+type CurveX = "interaction_time" | "l";
+const X_LABELS: Record<CurveX, string> = { interaction_time: "interaction time [s]", l: "trajectories" };
+
 export class CurveChart {
   private plot: uPlot;
   private xs: number[] = [];
+  private ls: number[] = [];
   private ys: number[] = [];
+  private x: CurveX = "interaction_time";
+  private logX = false;
+  private zoom: [number, number] | null = null;
+  private drawing = false;
   private reference: number | null = null;
   private readonly box = el("div", { class: "chart-box" });
   private readonly toolbar: ChartToolbar;
@@ -59,6 +113,31 @@ export class CurveChart {
       this.plot = this.build();
       this.redraw();
     });
+    const rebuild = () => {
+      this.zoom = null; // another axis: the old range means nothing on it
+      this.plot.destroy();
+      this.plot = this.build();
+      this.redraw();
+    };
+    const xPick = el("select", { id: "curve-x", "aria-label": "horizontal axis" });
+    for (const [value, label] of Object.entries(X_LABELS)) xPick.append(el("option", { value }, label));
+    xPick.onchange = () => ((this.x = xPick.value as CurveX), rebuild());
+    const logX = el("input", { type: "checkbox", id: "curve-log-x" });
+    logX.onchange = () => ((this.logX = logX.checked), rebuild());
+    const png = el("button", { id: "curve-png", type: "button" }, "PNG");
+    png.onclick = () => download(`${slug(title)}.png`, this.plot.ctx.canvas.toDataURL("image/png"));
+    const csv = el("button", { id: "curve-csv", type: "button" }, "CSV");
+    csv.onclick = () => {
+      const rows = this.xs.map((t, i) => `${String(this.ls[i])},${String(t)},${String(this.ys[i])}`);
+      const text = ["l,interaction_time,return", ...rows].join("\n") + "\n";
+      download(`${slug(title)}.csv`, URL.createObjectURL(new Blob([text], { type: "text/csv" })));
+    };
+    this.toolbar.element.append(
+      el("label", {}, "x ", xPick),
+      el("label", { class: "check" }, logX, " log x"),
+      png,
+      csv,
+    );
     target.append(this.toolbar.element, this.box);
     this.plot = this.build();
     this.resize = new ResizeObserver(() => {
@@ -84,17 +163,39 @@ export class CurveChart {
     if (smooth) series.push({ label: `smoothed (EMA ${String(smoothing)})`, stroke: color(0), width: 2.5 });
     if (this.referenceLabel !== null)
       series.push({ label: this.referenceLabel, stroke: "#888", dash: [6, 4], width: 1, points: { show: false } });
+    series[0].label = X_LABELS[this.x];
+    this.box.dataset.x = this.x;
+    this.box.dataset.xLog = String(this.logX);
     return new uPlot(
       {
         title: this.title,
         width: Math.max(320, this.target.clientWidth || 640),
         height: 300,
-        scales: { x: { time: false }, y: returnScale(this.toolbar.options) },
+        // a log x has no place for the evaluation before any learning (x = 0): asinh, linear near 0
+        scales: {
+          x: { time: false, ...(this.logX ? { distr: 4, asinh: 1 } : {}) },
+          y: returnScale(this.toolbar.options),
+        },
         axes: [
-          { label: "interaction time [s]" },
+          { label: X_LABELS[this.x] + (this.logX ? " (log)" : "") },
           { label: log ? "average return (symlog)" : "average return", size: 70 },
         ],
         series,
+        hooks: {
+          setScale: [
+            (u, key) => {
+              if (key !== "x" || this.drawing) return;
+              const { min, max } = u.scales.x;
+              if (min === undefined || max === undefined || min === null || max === null) return;
+              const xs = this.axis();
+              const whole = xs.length === 0 || (min <= xs[0] && max >= xs[xs.length - 1]);
+              this.zoom = whole ? null : [min, max];
+              this.box.dataset.xMin = String(min);
+              this.box.dataset.xMax = String(max);
+              this.box.dataset.zoomed = String(!whole);
+            },
+          ],
+        },
       },
       series.map(() => []) as unknown as uPlot.AlignedData, // no points yet: redraw() gives them
       this.box,
@@ -103,6 +204,7 @@ export class CurveChart {
 
   close(): void {
     this.resize.disconnect();
+    this.plot.destroy();
   }
 
   setReference(value: number | null): void {
@@ -110,12 +212,17 @@ export class CurveChart {
     this.redraw();
   }
 
-  add(points: { interaction_time: number; return: number }[]): void {
+  add(points: { l: number; interaction_time: number; return: number }[]): void {
     for (const p of points) {
       this.xs.push(p.interaction_time);
+      this.ls.push(p.l);
       this.ys.push(p.return);
     }
     this.redraw();
+  }
+
+  private axis(): number[] {
+    return this.x === "l" ? this.ls : this.xs;
   }
 
   get length(): number {
@@ -124,10 +231,14 @@ export class CurveChart {
 
   private redraw(): void {
     const { smoothing } = this.toolbar.options;
-    const data: (number | null)[][] = [this.xs, this.ys];
+    const data: (number | null)[][] = [this.axis(), this.ys];
     if (smoothing > 0) data.push(ema(this.ys, smoothing));
     if (this.referenceLabel !== null) data.push(this.xs.map(() => this.reference ?? null));
-    this.plot.setData(data as uPlot.AlignedData);
+    // a zoom survives new points: the scales are kept while the user looks at a part of the curve
+    this.drawing = this.zoom !== null;
+    this.plot.setData(data as uPlot.AlignedData, this.zoom === null);
+    this.drawing = false;
+    this.box.dataset.points = String(this.xs.length);
   }
 }
 
@@ -222,6 +333,7 @@ export function bandChart(
   reference: number | null,
   options: ViewOptions = { smoothing: 0, log: false },
 ): uPlot {
+  const zoom = zooms.get(target); // the new plot's first scale (all the data) would forget it
   clear(target);
   const smooth = (values: (number | null)[]) => ema(values, options.smoothing);
   const xs = Array.from(new Set(bands.flatMap((b) => b.time))).sort((a, b) => a - b);
@@ -286,6 +398,7 @@ export function bandChart(
       series,
       bands: uBands,
       hooks: {
+        ...zoomMemory(target, () => xs),
         setCursor: [
           (u) => {
             const idx = u.cursor.idx;
@@ -305,6 +418,7 @@ export function bandChart(
     data as uPlot.AlignedData,
     box,
   );
+  restoreZoom(plot, zoom);
   legend.replaceChildren(...groups.map((g) => legendEntry(plot, g)));
   if (referenceIndex !== null)
     legend.append(el("li", {}, el("span", { class: "swatch dashed" }), "near-optimal (simulator, the paper's X0)"));
@@ -312,10 +426,17 @@ export function bandChart(
 }
 
 /** One algorithm's legend entry: its mean as a toggle, with the CI band, min/max and runs as toggles under it. */
+/** Legend toggles the user turned off, by id: a chart redrawn with new points keeps them off. */
+const hidden = new Set<string>();
+
 function legendEntry(plot: uPlot, group: BandGroup): HTMLElement {
   const toggle = (text: string, indices: number[], id: string): HTMLElement => {
-    const box = el("input", { type: "checkbox", checked: "", id });
+    const box = el("input", { type: "checkbox", id });
+    box.checked = !hidden.has(id);
+    if (!box.checked) for (const i of indices) plot.setSeries(i, { show: false });
     box.onchange = () => {
+      if (box.checked) hidden.delete(id);
+      else hidden.add(id);
       for (const i of indices) plot.setSeries(i, { show: box.checked });
     };
     return el("label", {}, box, ` ${text}`);
