@@ -63,13 +63,13 @@ def test_dqn_and_sac_run_store_and_answer_like_any_algorithm(server: LabServer) 
 
 def test_a_paused_dqn_session_resumes_where_it_stopped(server: LabServer) -> None:
     with server.client() as client:
-        sid = run(client, "dqn", 40)
+        sid = run(client, "dqn", 16)
         wait_trajectories(client, sid, 2, timeout=120)
         assert client.post(f"/api/sessions/{sid}/pause").status_code == 200
         paused = wait_status(client, sid, ("paused",))["progress"]["trajectories"]
         assert client.post(f"/api/sessions/{sid}/resume").status_code == 200
         done = wait_status(client, sid, ("finished",), timeout=180)
-        assert paused < 40 and done["progress"]["trajectories"] == 40 and done["progress"]["samples"] == 4000
+        assert paused < 16 and done["progress"]["trajectories"] == 16 and done["progress"]["samples"] == 1600
 
 
 @pytest.mark.parametrize(

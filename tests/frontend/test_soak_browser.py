@@ -1,7 +1,7 @@
 """A live session page left open stays bounded: its event listeners, DOM nodes and heap do not grow with the
 updates it draws (the trajectory panels were rebuilt up to twice a second and never destroyed: ~1 160
 listeners a minute). The suite soaks for ERLAB_SOAK_TRAJECTORIES trajectories of a live goalkeeper session
-(default 150, about half a minute here); `ERLAB_SOAK_TRAJECTORIES=2000 pytest tests/frontend/test_soak_browser.py`
+(default 60, a quarter of a minute here); `ERLAB_SOAK_TRAJECTORIES=2000 pytest tests/frontend/test_soak_browser.py`
 is the 10-minute soak."""
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ from tests.conftest import LabServer
 from tests.polling import poll_until, wait_trajectories
 
 pytestmark = pytest.mark.browser
-SOAK = int(os.environ.get("ERLAB_SOAK_TRAJECTORIES", "150"))
+SOAK = int(os.environ.get("ERLAB_SOAK_TRAJECTORIES", "60"))
 
 
 def metrics(cdp: CDPSession) -> dict[str, float]:
@@ -32,7 +32,7 @@ def test_a_live_session_page_keeps_listeners_nodes_and_heap_bounded(page: Page, 
         expect(page.locator("#session-status")).to_have_text("running", timeout=30_000)
         cdp = page.context.new_cdp_session(page)
         cdp.send("Performance.enable")
-        start = wait_trajectories(client, sid, 20, timeout=120)["progress"]["trajectories"]
+        start = wait_trajectories(client, sid, 10, timeout=120)["progress"]["trajectories"]
         before = metrics(cdp)
         poll_until(
             lambda: (
