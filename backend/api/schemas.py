@@ -332,19 +332,24 @@ CSV: dict[int | str, dict[str, Any]] = {
 
 
 class Samples(BaseModel):
-    k: list[int]
-    l: list[int]
-    tau: list[int]
-    x: list[list[float]]
-    u: list[list[float]]
-    x_next: list[list[float]]
-    r: list[float]
-    broken: list[int] = Field(description="1 where the transition was not one sampling period (not replayed)")
+    """The columns asked for (``fields``; all by default)."""
+
+    k: list[int] | None = None
+    l: list[int] | None = None
+    tau: list[int] | None = None
+    x: list[list[float]] | None = None
+    u: list[list[float]] | None = None
+    x_next: list[list[float]] | None = None
+    r: list[float] | None = None
+    broken: list[int] | None = Field(
+        default=None, description="1 where the transition was not one sampling period (not replayed)"
+    )
 
 
 class SamplePage(BaseModel):
     total: int = Field(description="samples the session has")
     offset: int
+    every: int = Field(default=1, description="the page holds every this-many-th sample from offset")
     samples: Samples = Field(description="the page, column by column: (k, l, τ, x, u, x′, r)")
 
 

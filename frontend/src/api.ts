@@ -454,10 +454,11 @@ export const api = {
     ),
   trajectory: (id: number, l: number) => request<TrajectoryData>("GET", `/api/sessions/${id}/trajectories/${l}`),
   trajectoryList: (id: number) => request<TrajectorySummary[]>("GET", `/api/sessions/${id}/trajectories`),
-  samples: (id: number, offset: number, limit: number) =>
+  /** A page of the stored samples' states: every ``every``-th from ``offset``, the x column only. */
+  visitedStates: (id: number, offset: number, limit: number, every = 1) =>
     request<{ total: number; samples: { x: number[][] } }>(
       "GET",
-      `/api/sessions/${id}/samples?offset=${offset}&limit=${limit}`,
+      `/api/sessions/${id}/samples?offset=${offset}&limit=${limit}&every=${every}&fields=x`,
     ),
   createExperiment: (body: {
     name: string;

@@ -89,3 +89,18 @@ def test_a_selection_is_acted_on_and_bad_selections_are_named(server: LabServer)
             assert response.status_code == 422 and text in response.text, response.text
     stranger = httpx.post(f"{server.url}/api/sessions/bulk", json={"ids": ids, "action": "start"}, timeout=10)
     assert stranger.status_code == 401
+
+
+def test_an_experiments_csv_of_one_algorithm_holds_all_its_runs(server: LabServer) -> None:
+    with server.client() as client:
+        body = {"name": "csv", "plant": "pendulum", "algorithms": ["er-q-samples", "q-lambda"], "runs": 2}
+        exp = client.post("/api/experiments", json={**body, "trajectories": 2}).json()["id"]
+        poll_until(lambda: set(statuses(client, exp)) == {"finished"} or None, 120, "all finished")
+        rows = client.get(
+            f"/api/experiments/{exp}/export", params={"algorithm": "q-lambda"}
+        ).text.splitlines()
+        header, data = rows[0].split(","), [r.split(",") for r in rows[1:]]
+        assert {r[header.index("algorithm")] for r in data} == {"q-lambda"}
+        assert len({r[header.index("session")] for r in data}) == 2  # every run, not the first
+        answer = client.get(f"/api/experiments/{exp}/export", params={"algorithm": "dqn"})
+        assert answer.status_code == 422 and "one of the experiment's" in answer.text

@@ -440,3 +440,25 @@ def test_the_session_list_pages_newest_first_with_its_total(server: LabServer) -
         for sid in made:
             assert client.delete(f"/api/sessions/{sid}").status_code == 204
         assert client.get("/api/sessions", params=mine).json()["total"] == total - 5
+
+
+def test_a_view_takes_only_the_samples_and_columns_it_draws(server: LabServer) -> None:
+    """The visited-states dots ask for every k-th state's x, not every sample with every column."""
+    with server.client() as client:
+        sid = create(client, trajectories=2)["id"]
+        client.post(f"/api/sessions/{sid}/start")
+        wait_status(client, sid, ("finished",))
+        full = client.get(f"/api/sessions/{sid}/samples", params={"limit": 600})
+        thin = client.get(f"/api/sessions/{sid}/samples", params={"limit": 6, "every": 100, "fields": "x"})
+        assert thin.status_code == 200 and thin.json()["total"] == 600 and thin.json()["every"] == 100
+        assert set(thin.json()["samples"]) == {"x"}
+        assert thin.json()["samples"]["x"] == full.json()["samples"]["x"][::100]
+        assert len(thin.content) * 100 < len(full.content)  # 1/100 of the states, one column of eight
+        for params, text in (
+            ({"fields": "x,password"}, "fields"),
+            ({"fields": ","}, "fields"),
+            ({"limit": 100_000, "every": 1000}, "limit × every"),
+            ({"every": 0}, "every"),
+        ):
+            answer = client.get(f"/api/sessions/{sid}/samples", params=params)
+            assert answer.status_code == 422 and text in answer.text, answer.text

@@ -10,7 +10,7 @@ from fastapi import APIRouter, Query
 from fastapi.responses import StreamingResponse
 
 from backend.api.deps import ExperimentDep, LabDep, RepoDep
-from backend.api.errors import invalid
+from backend.api.errors import invalid, invalid_query
 from backend.api.routes.sessions import resolve_config, source_of
 from backend.api.schemas import CSV, ExperimentCreate, ExperimentOut, ExperimentSummaryOut
 from backend.services.aggregate import aggregate
@@ -128,10 +128,21 @@ def experiment_curves(
 
 
 @router.get("/{experiment_id}/export", response_class=StreamingResponse, responses=CSV)
-def export_experiment(exp: ExperimentDep, repo: RepoDep) -> StreamingResponse:
-    """Every run's curve as CSV: algorithm, session, seed, source, then every hyperparameter of the runs (one
-    column each, empty where an algorithm has no such setting), l, interaction_time, return."""
-    sessions = repo.list_sessions(experiment_id=exp.id, limit=10_000)
+def export_experiment(
+    exp: ExperimentDep,
+    repo: RepoDep,
+    algorithm: Annotated[str | None, Query(max_length=100, description="only this algorithm's runs")] = None,
+) -> StreamingResponse:
+    """Every run's curve as CSV (or every run of one ``algorithm``): algorithm, session, seed, source, then
+    every hyperparameter of the runs (one column each, empty where an algorithm has no such setting), l,
+    interaction_time, return."""
+    if algorithm is not None and algorithm not in exp.algorithms:
+        invalid_query(f"algorithm: one of the experiment's {exp.algorithms}, got {algorithm!r}")
+    sessions = [
+        s
+        for s in repo.list_sessions(experiment_id=exp.id, limit=10_000)
+        if algorithm is None or s.algorithm == algorithm
+    ]
     settings = sorted({k for s in sessions for k in s.config if k != "rig"})
 
     def cell(value: object) -> str:
@@ -154,5 +165,7 @@ def export_experiment(exp: ExperimentDep, repo: RepoDep) -> StreamingResponse:
     return StreamingResponse(
         rows(),
         media_type="text/csv",
-        headers={"Content-Disposition": f'attachment; filename="experiment-{exp.id}.csv"'},
+        headers={
+            "Content-Disposition": f'attachment; filename="experiment-{exp.id}{"-" + algorithm if algorithm else ""}.csv"'
+        },
     )

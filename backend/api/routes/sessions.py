@@ -362,6 +362,11 @@ def get_trajectory(rec: SessionDep, l: TrajectoryIndex, repo: RepoDep) -> dict[s
     }
 
 
+SAMPLE_COLUMNS = ("k", "l", "tau", "x", "u", "x_next", "r", "broken")
+MAX_READ = 2_000_000
+"""Most samples one page reads (limit × every): ~130 MB of columns at most, transient."""
+
+
 @router.get("/{session_id}/samples", response_model=SamplePage)
 def get_samples(
     rec: SessionDep,
@@ -369,14 +374,32 @@ def get_samples(
     _slot: HeavySlot,
     offset: Offset = 0,
     limit: Annotated[int, Query(ge=1, le=100_000)] = 1000,
+    every: Annotated[
+        int, Query(ge=1, le=1_000_000, description="every this-many-th sample from offset (a thinned view)")
+    ] = 1,
+    fields: Annotated[
+        str | None,
+        Query(max_length=60, description="comma-separated columns of k, l, tau, x, u, x_next, r, broken"),
+    ] = None,
 ) -> Response:
-    total, arrays = repo.sample_page(rec.id, offset, limit)
-    cols = ("k", "l", "tau", "x", "u", "x_next", "r", "broken")
+    """A page of the stored samples; ``every`` and ``fields`` take only what a view draws (the visited
+    states' dots: 600 states, not all 60 000 samples with every column)."""
+    cols: tuple[str, ...] = SAMPLE_COLUMNS
+    if fields is not None:
+        cols = tuple(f.strip() for f in fields.split(",") if f.strip())
+        unknown = sorted(set(cols) - set(SAMPLE_COLUMNS))
+        if unknown or not cols:
+            invalid_query(f"fields: columns of {', '.join(SAMPLE_COLUMNS)}; got {fields!r}")
+    if limit * every > MAX_READ:
+        invalid_query(f"limit × every: at most {MAX_READ} samples read a page, asked {limit * every}")
+    total, arrays = repo.sample_page(rec.id, offset, (limit - 1) * every + 1)
+    arrays = {c: a[::every] for c, a in arrays.items()}
     # the arrays encoded straight from numpy (orjson): the route's generic serialization turned up to
     # 100 000 × 8 numbers into Python objects and validated each (166 ms for 60 000 samples)
     payload = {
         "total": total,
         "offset": offset,
+        "every": every,
         "samples": {c: np.ascontiguousarray(arrays[c]) for c in cols},
     }
     return Response(orjson.dumps(payload, option=orjson.OPT_SERIALIZE_NUMPY), media_type="application/json")

@@ -182,7 +182,6 @@ export async function experimentPage(root: HTMLElement, id: number): Promise<() 
           const last = b.mean.length - 1;
           const threshold = ref === null ? null : ref - 0.05 * Math.abs(ref);
           const ttt = threshold === null ? null : timeToThreshold(b.time, b.mean, threshold);
-          const first = sessions.find((s) => s.algorithm === alg);
           return el(
             "tr",
             { "data-algorithm": alg },
@@ -196,7 +195,11 @@ export async function experimentPage(root: HTMLElement, id: number): Promise<() 
             el(
               "td",
               {},
-              first ? el("a", { href: `/api/sessions/${first.id}/export?format=csv&what=curve` }, "first run") : "",
+              el(
+                "a",
+                { href: `/api/experiments/${id}/export?algorithm=${encodeURIComponent(alg)}` },
+                `all ${String(b.runs)} runs`,
+              ),
             ),
           );
         }),

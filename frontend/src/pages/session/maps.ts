@@ -27,7 +27,6 @@ export class PolicyMaps {
   private fixed: number[] = [];
   private timer: number | undefined;
   private dirty = false;
-  private readonly samples: number[][] = [];
 
   constructor(
     private readonly sessionId: number,
@@ -184,16 +183,14 @@ export class PolicyMaps {
   /** Visited states on the map's two axes, thinned to at most MAX_MARKS (every k-th sample). */
   private async visited(map: PolicyMap): Promise<{ points: [number, number][] | undefined; note: string }> {
     try {
-      // only the samples stored since the last fetch: a session's samples are never removed
-      const page = await api.samples(this.sessionId, this.samples.length, 100_000);
-      for (const x of page.samples.x) this.samples.push(x); // (a spread of 100 000 overflows the stack)
-      const all = this.samples;
-      const stride = Math.max(1, Math.ceil(all.length / MAX_MARKS));
-      const points = all
-        .filter((_, i) => i % stride === 0)
-        .map((x): [number, number] => [x[map.dims[0]], x[map.dims[1]]]);
+      // only what the dots draw: every stride-th state, its x alone (all samples with every column were
+      // 4.35 MB for 36 000 to draw at most 600 dots)
+      const { total } = await api.visitedStates(this.sessionId, 0, 1);
+      const stride = Math.max(1, Math.ceil(total / MAX_MARKS));
+      const page = await api.visitedStates(this.sessionId, 0, MAX_MARKS, stride);
+      const points = page.samples.x.map((x): [number, number] => [x[map.dims[0]], x[map.dims[1]]]);
       this.maps.dataset.marks = String(points.length);
-      return { points, note: `; dots: 1 in ${String(stride)} of ${String(all.length)} visited states` };
+      return { points, note: `; dots: 1 in ${String(stride)} of ${String(total)} visited states` };
     } catch {
       return { points: undefined, note: "" };
     }
