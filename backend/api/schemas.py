@@ -410,6 +410,11 @@ class SweepOut(BaseModel):
     finished: int
     points: list[SweepPointOut]
     ranking: list[int] = Field(description="point indices, best first (unmeasured points last)")
+    importance: dict[str, float] | None = Field(
+        default=None,
+        description="each swept setting's share (summing to 1) of the score's variation explained by an "
+        "extra-trees fit on the measured points; null below 4 measured points or with one setting",
+    )
 
 
 class BulkCreate(BaseModel):

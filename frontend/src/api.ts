@@ -311,6 +311,8 @@ export interface Sweep {
   finished: number;
   points: SweepPoint[];
   ranking: number[];
+  /** Each swept setting's share of the score's variation (an extra-trees fit), or null with too few points. */
+  importance: Record<string, number> | null;
 }
 
 export interface RigState {
@@ -482,6 +484,17 @@ export const api = {
     body: { what: "trajectory" | "rollout" | "live" | "scene"; l?: number; state?: number[]; seconds?: number },
   ) => request<Record<string, unknown>>("POST", `/api/sessions/${id}/view`, body),
   sweeps: () => request<Sweep[]>("GET", "/api/sweeps?limit=100"),
+  createSweep: (body: {
+    name: string;
+    plant: string;
+    algorithm: string;
+    method: "grid" | "random";
+    space: Record<string, unknown>;
+    runs: number;
+    metric: SweepMetric;
+    samples?: number;
+    trajectories?: number;
+  }) => request<Sweep>("POST", "/api/sweeps", body),
   sweep: (id: number, metric?: SweepMetric) =>
     request<Sweep>("GET", `/api/sweeps/${id}` + (metric ? `?metric=${metric}` : "")),
   experimentCurves: (id: number, perRun = false) =>

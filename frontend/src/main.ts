@@ -8,6 +8,7 @@ import { newSessionPage } from "./pages/newSession";
 import { rigsPage } from "./pages/rigs";
 import { sessionPage } from "./pages/session/index";
 import { sessionsPage } from "./pages/sessions";
+import { newSweepPage } from "./pages/newSweep";
 import { sweepPage, sweepsPage } from "./pages/sweeps";
 import "./style.css";
 
@@ -27,6 +28,7 @@ async function render(
   if (page === "new-experiment") return newExperimentPage(view);
   if (page === "rigs") return rigsPage(view);
   if (page === "sweeps") return sweepsPage(view);
+  if (page === "new-sweep") return newSweepPage(view);
   if (page === "sweep" && arg) return sweepPage(view, Number(arg));
   if (page === "compare") return comparePage(view, query);
   return sessionsPage(view, query);

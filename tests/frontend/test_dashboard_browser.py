@@ -963,3 +963,42 @@ def test_a_live_curve_keeps_its_zoom_and_toggles_switches_axes_and_downloads(
     toggle.uncheck()
     expect(page.locator("#experiment-status")).to_have_text("2/2 sessions done", timeout=120_000)
     expect(page.locator("#band-legend input[id$=-minmax]")).not_to_be_checked()  # through every redraw
+
+
+def test_a_sweep_is_created_watched_read_and_stopped_from_the_dashboard_alone(
+    page: Page, server: LabServer
+) -> None:
+    def create(name: str, values: dict[str, str], trajectories: str) -> int:
+        page.goto(f"{server.url}/#/sweeps")
+        page.click("#new-sweep")
+        page.fill("input[name=name]", name)
+        page.select_option("select[name=plant]", "pendulum")
+        page.select_option("select[name=algorithm]", "er-q-samples")
+        page.fill("input[name=runs]", "1")
+        page.fill("input[name=trajectories]", trajectories)
+        for i, (setting, text) in enumerate(values.items()):
+            if i > 0:
+                page.click("#add-dimension")
+            row = page.locator("#sweep-dimensions .dimension").nth(i)
+            row.locator("select").select_option(setting)
+            row.locator(".dimension-values").fill(text)
+        page.click("#create-sweep")
+        expect(page.locator("h1")).to_contain_text(name, timeout=10_000)
+        return int(page.url.rsplit("/", 1)[1])
+
+    create("form sweep", {"alpha": "0.1, 0.3", "N": "5, 10"}, "4")
+    expect(page.locator("#sweep-status")).to_contain_text("4/4 runs finished", timeout=120_000)
+    expect(page.locator("#sweep-parallel path.parallel-line")).to_have_count(4)
+    expect(page.locator("#sweep-importance li")).to_have_count(2)  # alpha and N, shares summing to 1
+    shares = page.locator("#sweep-importance li").evaluate_all("ls => ls.map(l => Number(l.dataset.share))")
+    assert abs(sum(shares) - 1) < 0.01
+    expect(page.locator("#sweep-heatmap rect[data-mark=best]")).to_have_count(1)
+    long = create("stopped sweep", {"alpha": "0.1, 0.2"}, "400")
+    page.once("dialog", lambda dialog: dialog.accept())
+    page.click("[data-bulk=stop]")
+    expect(page.locator(".bulk-result")).to_contain_text("stop: 2 runs", timeout=10_000)
+    with server.client() as client:
+        points = client.get(f"/api/sweeps/{long}").json()["points"]
+        for point in points:
+            runs = client.get(f"/api/experiments/{point['experiment']}").json()["sessions"]
+            assert {s["status"] for s in runs} == {"stopped"}

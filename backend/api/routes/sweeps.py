@@ -16,6 +16,7 @@ from backend.api.schemas import ExperimentCreate, SweepCreate, SweepOut, SweepPo
 from backend.services import sweeps
 from backend.services.budget import queue_refusal
 from backend.services.reference import reference
+from backend.services.sweep_importance import importance
 from backend.state import LabState
 from storage import SweepRecord
 
@@ -131,4 +132,5 @@ def _out(lab: LabState, sweep: SweepRecord, metric: sweeps.Metric, data_dir: Pat
         finished=finished,
         points=points,
         ranking=sweeps.rank(scores, metric),
+        importance=importance([(p.params, p.score.value) for p in points]),
     )

@@ -1,6 +1,7 @@
 import { BulkControls } from "../components/bulkControls";
 import { api, type Sweep, type SweepMetric, type SweepPoint } from "../api";
 import { el, fmt } from "../components/dom";
+import { colour, importanceList, parallelCoordinates } from "./sweepViews";
 
 const SVG = "http://www.w3.org/2000/svg";
 const METRIC_NAMES: Record<SweepMetric, string> = {
@@ -28,10 +29,12 @@ function betterOf(metric: SweepMetric, a: number, b: number): number {
   return metric === "time_to_5" ? Math.min(a, b) : Math.max(a, b);
 }
 
-/** A colour from red (worst) through yellow to green (best) for t in [0, 1]. */
-function colour(t: number): string {
-  const hue = Math.round(120 * Math.min(1, Math.max(0, t)));
-  return `hsl(${hue} 60% 62%)`;
+/** Whether a point's 95% CI overlaps the best point's: the data cannot tell the two apart. */
+function tiedWithBest(sweep: Sweep, point: SweepPoint): boolean {
+  const best = sweep.points[sweep.ranking[0]]?.score;
+  const s = point.score;
+  if (!best || best.ci_low === null || best.ci_high === null || s.ci_low === null || s.ci_high === null) return false;
+  return s.ci_high >= best.ci_low && s.ci_low <= best.ci_high;
 }
 
 /** The metric over two swept settings: one cell per pair of values, showing the best value over the other
@@ -74,20 +77,34 @@ function heatMap(sweep: Sweep, xName: string, yName: string): SVGSVGElement {
         "data-y": y,
         "data-value": cell === undefined ? "" : String(cell.value),
       });
-      rect.append(svg("title", {}, `${xName} = ${x}, ${yName} = ${y}: ${cell ? fmt(cell.value, 1) : "no value yet"}`));
+      const score = cell?.point.score;
+      const ci =
+        score && score.ci_low !== null && score.ci_high !== null
+          ? ` [${fmt(score.ci_low, 0)}, ${fmt(score.ci_high, 0)}]`
+          : "";
+      const best = cell !== undefined && sweep.ranking[0] === cell.point.index;
+      const tied = cell !== undefined && !best && tiedWithBest(sweep, cell.point);
+      if (cell !== undefined) rect.dataset.mark = best ? "best" : tied ? "tied" : "";
+      rect.append(
+        svg(
+          "title",
+          {},
+          `${xName} = ${x}, ${yName} = ${y}: ${cell ? `${fmt(cell.value, 1)}${ci}` : "no value yet"}` +
+            (best ? " — the best point" : tied ? " — its CI overlaps the best's: not told apart" : ""),
+        ),
+      );
+      const cx = left + i * cw + cw / 2 - 1;
+      const cy = top + (ys.length - 1 - j) * ch;
+      // dark text on the light (good) end of the scale, white on the dark end
+      const ink = good > 0.55 ? "#111" : "#fff";
       root.append(
         rect,
         svg(
           "text",
-          {
-            x: left + i * cw + cw / 2 - 1,
-            y: top + (ys.length - 1 - j) * ch + ch / 2 + 4,
-            "text-anchor": "middle",
-            fill: "#111",
-            "font-size": 12,
-          },
-          cell === undefined ? "–" : fmt(cell.value, 0),
+          { x: cx, y: cy + 17, "text-anchor": "middle", fill: cell ? ink : "#111", "font-size": 12 },
+          cell === undefined ? "–" : `${fmt(cell.value, 0)}${best ? " ★" : tied ? " ≈" : ""}`,
         ),
+        svg("text", { x: cx, y: cy + 33, "text-anchor": "middle", fill: ink, "font-size": 10 }, ci.trim()),
       );
     });
   });
@@ -119,6 +136,7 @@ function heatMap(sweep: Sweep, xName: string, yName: string): SVGSVGElement {
   root.append(
     svg("text", { x: barX + 22, y: top + 10, "font-size": 12 }, `best ${fmt(best, 1)}`),
     svg("text", { x: barX + 22, y: top + ys.length * ch, "font-size": 12 }, `worst ${fmt(worst, 1)}`),
+    svg("text", { x: barX + 22, y: top + (ys.length * ch) / 2, "font-size": 11 }, "★ best, ≈ CI overlaps it"),
   );
   return root;
 }
@@ -172,9 +190,11 @@ export async function sweepsPage(root: HTMLElement): Promise<() => void> {
     el(
       "p",
       {},
-      "Searches over an algorithm's settings, each point an experiment of several runs. Start one with ",
+      "Searches over an algorithm's settings, each point an experiment of several runs. ",
+      el("a", { href: "#/new-sweep", class: "button", id: "new-sweep" }, "New sweep"),
+      " (or ",
       el("code", {}, "erlab sweep"),
-      " or POST /api/sweeps.",
+      ", or POST /api/sweeps)",
     ),
     el(
       "table",
@@ -244,6 +264,7 @@ export async function sweepPage(root: HTMLElement, id: number): Promise<() => vo
   xPick.value = names[0] ?? "";
   const status = el("p", { id: "sweep-status", role: "status" });
   const chart = el("div", { id: "sweep-chart" });
+  const views = el("div", { id: "sweep-views" });
   const body = el("tbody");
   const head = el("tr", {}, ...["rank", ...names, "runs", "value", "95% CI", "experiment"].map((h) => el("th", {}, h)));
   const table = el("table", { id: "sweep-ranking" }, el("thead", {}, head), body);
@@ -264,6 +285,7 @@ export async function sweepPage(root: HTMLElement, id: number): Promise<() => vo
       names.length > 1 ? el("label", {}, "y ", yPick) : "",
     ),
     chart,
+    views,
     table,
   );
   const draw = (): void => {
@@ -296,6 +318,7 @@ export async function sweepPage(root: HTMLElement, id: number): Promise<() => vo
           ? heatMap(sweep, xPick.value, yPick.value)
           : scatter(sweep, xPick.value),
     );
+    views.replaceChildren(...(measured ? [parallelCoordinates(sweep, names), importanceList(sweep)] : []));
   };
   const reload = async (): Promise<void> => {
     sweep = await api.sweep(id, metric.value as SweepMetric);
