@@ -42,7 +42,8 @@ async function route(): Promise<void> {
   cleanup = () => undefined;
   const main = document.querySelector<HTMLElement>("main");
   if (!main) return;
-  const view = el("div", { class: "view" });
+  // a region that may scroll sideways is reachable by keyboard (axe: scrollable-region-focusable)
+  const view = el("div", { class: "view", tabindex: "0", role: "region", "aria-label": "page" });
   main.replaceChildren(view);
   destroyDetachedPlots(); // the charts of the page just replaced
   const hash = location.hash || "#/sessions";

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import re
 import time
 from pathlib import Path
@@ -640,7 +641,7 @@ def test_no_page_has_a_critical_or_serious_accessibility_violation(page: Page, s
         }
         swid = client.post("/api/sweeps", json=sweep).json()["id"]
     found = {}
-    for route, ready in (
+    routes = (
         ("#/sessions", f"#sessions tr[data-session='{sid}']"),
         ("#/new", "input[name=alpha]"),
         ("#/new-experiment", "select"),
@@ -651,7 +652,12 @@ def test_no_page_has_a_critical_or_serious_accessibility_violation(page: Page, s
         (f"#/compare?ids={sid},{sid}", "#compare-diff"),
         ("#/sweeps", f"#sweeps-table tr[data-sweep='{swid}']"),
         (f"#/sweep/{swid}", "#sweep-ranking tr[data-point]"),
-    ):
+        ("#/new-sweep", "#sweep-dimensions select"),
+    )
+    # issue 29: at a phone's 390 px the navigation spilled out of the header (white on light); every page
+    # at the three widths the researcher used
+    for (route, ready), width in itertools.product(routes, (1440, 1920, 390)):
+        page.set_viewport_size({"width": width, "height": 900})
         page.goto(f"{server.url}/{route}")
         expect(page.locator(ready).first).to_be_attached(timeout=20_000)
         # issue 29: one <h1> a page, and the tab titled by it (every tab said "ER Lab")
@@ -670,7 +676,13 @@ def test_no_page_has_a_critical_or_serious_accessibility_violation(page: Page, s
             ".map(v => `${v.id}: ${v.nodes.map(n => n.target.join(' ')).slice(0, 3).join(', ')}`)"
         )
         if violations:
-            found[route] = violations
+            found[f"{route} at {width} px"] = violations
+        # nothing wider than the window at desktop widths (the run table was 1 529 px at 1 440, its
+        # buttons cut off): a wide table scrolls inside its own box
+        if width >= 1440:
+            wide = page.evaluate("document.documentElement.scrollWidth - window.innerWidth")
+            if wide > 0:
+                found[f"{route} at {width} px"] = [f"the page is {wide} px wider than the window"]
     assert found == {}, found
 
 
