@@ -47,6 +47,7 @@ def test_session_types_match_the_schema() -> None:
     assert ts_fields("Sweep") == schema_fields("SweepOut")
     assert ts_fields("SweepPoint") == schema_fields("SweepPointOut")
     assert ts_fields("SweepScore") == schema_fields("SweepScoreOut")
+    assert ts_fields("BulkResult") == schema_fields("BulkOut")
 
 
 def test_every_route_the_client_calls_exists() -> None:
@@ -58,6 +59,11 @@ def test_every_route_the_client_calls_exists() -> None:
     }
     normalized = {re.sub(r"\{[^}]+\}", "{x}", p) for p in paths}
     for path in called:
+        # an action in the path is a route per action (…/sessions/{id}/start) or one with the action as a
+        # parameter (…/experiments/{id}/{action})
+        generic = re.sub(r"/start$", "/{x}", path)
+        if re.sub(r"\{[^}]+\}", "{x}", generic) in normalized:
+            continue
         assert re.sub(r"\{[^}]+\}", "{x}", path) in normalized, (
             f"api.ts calls {path}, which the service does not serve"
         )
