@@ -944,7 +944,9 @@ def test_a_live_curve_keeps_its_zoom_and_toggles_switches_axes_and_downloads(
         expect(plot).to_have_attribute("data-zoomed", "true")
         zoomed = (plot.get_attribute("data-x-min"), plot.get_attribute("data-x-max"))
         points = int(plot.get_attribute("data-points") or 0)
-        expect(plot).to_have_attribute("data-points", str(points + 2), timeout=30_000)  # new points came in
+        poll_until(
+            lambda: int(plot.get_attribute("data-points") or 0) >= points + 2 or None, 30, "new points drawn", 0.2
+        )
         assert (plot.get_attribute("data-x-min"), plot.get_attribute("data-x-max")) == zoomed
         with page.expect_download() as csv:
             page.click("#curve-csv")

@@ -182,17 +182,36 @@ export class CurveChart {
         ],
         series,
         hooks: {
+          // the user's zoom is what they drag across (and a double click undoes); any other change of the x
+          // scale (new points, a resize) is put back to it while it holds
+          setSelect: [
+            (u) => {
+              if (u.select.width <= 0) return;
+              this.zoom = [u.posToVal(u.select.left, "x"), u.posToVal(u.select.left + u.select.width, "x")];
+            },
+          ],
+          ready: [
+            (u) => {
+              u.over.addEventListener("dblclick", () => {
+                this.zoom = null;
+              });
+            },
+          ],
           setScale: [
             (u, key) => {
-              if (key !== "x" || this.drawing) return;
+              if (key !== "x") return;
               const { min, max } = u.scales.x;
               if (min === undefined || max === undefined || min === null || max === null) return;
-              const xs = this.axis();
-              const whole = xs.length === 0 || (min <= xs[0] && max >= xs[xs.length - 1]);
-              this.zoom = whole ? null : [min, max];
+              const zoom = this.zoom;
+              if (zoom && !this.drawing && (Math.abs(min - zoom[0]) > 1e-9 || Math.abs(max - zoom[1]) > 1e-9)) {
+                this.drawing = true;
+                u.setScale("x", { min: zoom[0], max: zoom[1] });
+                this.drawing = false;
+                return;
+              }
               this.box.dataset.xMin = String(min);
               this.box.dataset.xMax = String(max);
-              this.box.dataset.zoomed = String(!whole);
+              this.box.dataset.zoomed = String(zoom !== null);
             },
           ],
         },
@@ -235,9 +254,7 @@ export class CurveChart {
     if (smoothing > 0) data.push(ema(this.ys, smoothing));
     if (this.referenceLabel !== null) data.push(this.xs.map(() => this.reference ?? null));
     // a zoom survives new points: the scales are kept while the user looks at a part of the curve
-    this.drawing = this.zoom !== null;
     this.plot.setData(data as uPlot.AlignedData, this.zoom === null);
-    this.drawing = false;
     this.box.dataset.points = String(this.xs.length);
   }
 }
