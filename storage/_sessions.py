@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import json
+import re
 import sqlite3
 import time
+from dataclasses import dataclass
 from typing import Any
 
 from storage._base import RepositoryBase, event, fence, next_id
@@ -13,7 +15,7 @@ from storage.records import PAUSE_CAUSES, SESSION_STATUSES, SessionRecord
 
 _SESSION_COLUMNS = (
     "id, experiment_id, plant, source, algorithm, config, seed, status, created_at, started_at, finished_at, "
-    "error, paused_by, epoch, placement"
+    "error, paused_by, epoch, placement, name, tags, notes"
 )
 # what a session's summary needs beyond its row, each an indexed lookup (no curve or snapshot is loaded):
 # trajectories, samples, the latest evaluation's return, the latest snapshot's updates and exploration
@@ -28,21 +30,58 @@ _NO_SUMMARY = "0, 0, NULL, NULL, NULL"
 _EVENT_COLUMNS = ("id", "at", "level", "kind", "message", "data")
 
 
-def _session_filter(
-    status: str | None, plant: str | None, algorithm: str | None, experiment_id: int | None
-) -> tuple[str, list[Any]]:
-    """The WHERE clause (and its arguments) of a sessions listing's filters."""
-    where, args = [], []
-    for column, value in (
-        ("status", status),
-        ("plant", plant),
-        ("algorithm", algorithm),
-        ("experiment_id", experiment_id),
-    ):
-        if value is not None:
-            where.append(f"{column} = ?")
-            args.append(value)
-    return (f"WHERE {' AND '.join(where)}" if where else ""), args
+class Unset:
+    """A field ``annotate`` leaves as it is (None is a value: no name)."""
+
+
+UNSET = Unset()
+
+
+@dataclass(frozen=True)
+class SessionFilter:
+    """What a sessions listing keeps: equal columns, a tag the session carries, words in its name, tags,
+    notes, algorithm or plant (each word somewhere, case-insensitive)."""
+
+    status: str | None = None
+    plant: str | None = None
+    algorithm: str | None = None
+    experiment_id: int | None = None
+    tag: str | None = None
+    search: str | None = None
+
+    def clause(self) -> tuple[str, list[Any]]:
+        """The WHERE clause and its arguments."""
+        where: list[str] = []
+        args: list[Any] = []
+        for column, value in (
+            ("status", self.status),
+            ("plant", self.plant),
+            ("algorithm", self.algorithm),
+            ("experiment_id", self.experiment_id),
+        ):
+            if value is not None:
+                where.append(f"{column} = ?")
+                args.append(value)
+        if self.tag is not None:
+            where.append("EXISTS (SELECT 1 FROM json_each(s.tags) WHERE value = ?)")
+            args.append(self.tag)
+        for word in (self.search or "").split():
+            key, equals, value = word.partition("=")
+            if equals and SETTING.fullmatch(key):
+                # alpha=0.1: the setting's stored value, as SQLite writes it (true is 1)
+                where.append(f"CAST(json_extract(config, '$.\"{key}\"') AS TEXT) = ?")
+                args.append({"true": "1", "false": "0"}.get(value.lower(), value))
+                continue
+            like = "%" + word.replace("\\", "\\\\").replace("%", "\\%").replace("_", "\\_") + "%"
+            where.append("(" + " OR ".join(f"{c} LIKE ? ESCAPE '\\'" for c in SEARCHED) + ")")
+            args += [like] * len(SEARCHED)
+        return (f"WHERE {' AND '.join(where)}" if where else ""), args
+
+
+SEARCHED = ("COALESCE(name, '')", "tags", "notes", "algorithm", "plant", "source", "status")
+"""What a search word is looked for in (case-insensitive for ASCII, as SQLite's LIKE is)."""
+SETTING = re.compile(r"[A-Za-z_][A-Za-z0-9_]{0,63}")
+"""A setting's name in a search word ``name=value`` (spliced into the JSON path: nothing else may be)."""
 
 
 def _session(row: tuple[Any, ...]) -> SessionRecord:
@@ -50,13 +89,14 @@ def _session(row: tuple[Any, ...]) -> SessionRecord:
     rec.config = json.loads(row[5])
     rec.epoch = int(row[13])
     rec.placement = None if row[14] is None else json.loads(row[14])
-    rec.trajectories, rec.samples = int(row[15] or 0), int(row[16] or 0)
-    rec.latest_return = None if row[17] is None else float(row[17])
-    if row[18] is not None:
-        updates, _, exploration = str(row[18]).partition(" ")
+    rec.name, rec.tags, rec.notes = row[15], json.loads(row[16] or "[]"), row[17] or ""
+    rec.trajectories, rec.samples = int(row[18] or 0), int(row[19] or 0)
+    rec.latest_return = None if row[20] is None else float(row[20])
+    if row[21] is not None:
+        updates, _, exploration = str(row[21]).partition(" ")
         rec.updates = int(float(updates or 0))
         rec.exploration = json.loads(exploration or "{}")
-    rec.best_return = None if row[19] is None else float(row[19])
+    rec.best_return = None if row[22] is None else float(row[22])
     return rec
 
 
@@ -191,13 +231,15 @@ class SessionStore(RepositoryBase):
         plant: str | None = None,
         algorithm: str | None = None,
         experiment_id: int | None = None,
+        tag: str | None = None,
+        search: str | None = None,
         offset: int = 0,
         limit: int = 100,
         newest_first: bool = False,
     ) -> list[SessionRecord]:
         if offset < 0 or limit < 0:
             raise ValueError("offset and limit must be ≥ 0")
-        clause, args = _session_filter(status, plant, algorithm, experiment_id)
+        clause, args = SessionFilter(status, plant, algorithm, experiment_id, tag, search).clause()
         direction = "DESC" if newest_first else "ASC"
         rows = self._read(
             f"SELECT {_SESSION_COLUMNS}, {_SESSION_SUMMARY} FROM sessions s {clause} "
@@ -213,10 +255,38 @@ class SessionStore(RepositoryBase):
         plant: str | None = None,
         algorithm: str | None = None,
         experiment_id: int | None = None,
+        tag: str | None = None,
+        search: str | None = None,
     ) -> int:
         """How many sessions ``list_sessions`` with these filters pages through."""
-        clause, args = _session_filter(status, plant, algorithm, experiment_id)
+        clause, args = SessionFilter(status, plant, algorithm, experiment_id, tag, search).clause()
         return int(self._read(f"SELECT COUNT(*) FROM sessions s {clause}", tuple(args))[0][0])
+
+    def annotate(
+        self,
+        session_id: int,
+        *,
+        name: str | Unset | None = UNSET,
+        tags: list[str] | Unset = UNSET,
+        notes: str | Unset = UNSET,
+    ) -> None:
+        """Set the user's name, tags or notes of a session (those given; any status: they are not the run's)."""
+        changes = {
+            k: json.dumps(v) if k == "tags" else v
+            for k, v in (("name", name), ("tags", tags), ("notes", notes))
+            if not isinstance(v, Unset)
+        }
+
+        def job(c: sqlite3.Connection) -> None:
+            if changes:
+                sets = ", ".join(f"{k} = ?" for k in changes)
+                found = c.execute(f"UPDATE sessions SET {sets} WHERE id = ?", (*changes.values(), session_id))
+            else:
+                found = c.execute("SELECT 1 FROM sessions WHERE id = ?", (session_id,))
+            if found.rowcount == 0 or (not changes and found.fetchone() is None):
+                raise NotFoundError(f"session {session_id} does not exist")
+
+        self._writer.run(job)
 
     def delete_session(self, session_id: int) -> None:
         def job(c: sqlite3.Connection) -> None:

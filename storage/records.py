@@ -77,6 +77,10 @@ class SessionRecord:
     """The run epoch that owns the session: taken anew by every start or resume (fencing)."""
     placement: dict[str, Any] | None = None
     """Where its latest run went (executor, host, node, pid), kept after it ended."""
+    name: str | None = None
+    """The user's name for it (None: none given)."""
+    tags: list[str] = field(default_factory=list)
+    notes: str = ""
     trajectories: int = 0
     samples: int = 0
     latest_return: float | None = None

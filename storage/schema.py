@@ -22,7 +22,7 @@ tuple (Algorithm 1, line 8).
 
 from __future__ import annotations
 
-SCHEMA_VERSION = 6
+SCHEMA_VERSION = 7
 
 # MIGRATIONS[i] upgrades a database at user_version i to i + 1.
 MIGRATIONS: list[str] = [
@@ -155,6 +155,12 @@ MIGRATIONS: list[str] = [
     # 6: timing truth — which of a rig trial's transitions were not one sampling period (kept out of replay)
     """
     ALTER TABLE samples ADD COLUMN broken BLOB;
+    """,
+    # 7: runs a researcher can organise — a name, tags and notes on each session, the user's own words
+    """
+    ALTER TABLE sessions ADD COLUMN name TEXT;
+    ALTER TABLE sessions ADD COLUMN tags TEXT NOT NULL DEFAULT '[]';
+    ALTER TABLE sessions ADD COLUMN notes TEXT NOT NULL DEFAULT '';
     """,
 ]
 assert len(MIGRATIONS) == SCHEMA_VERSION

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from types import SimpleNamespace
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, JsonValue
+from pydantic import BaseModel, ConfigDict, Field, JsonValue, StringConstraints
 
 import plants
 from backend.services.session_status import Action, allowed_actions
@@ -180,6 +180,9 @@ class SessionOut(BaseModel):
         description="a session running on a Ray node: how the lab keeps up with its steps (null for a local "
         "worker, which writes its own)",
     )
+    name: str | None = Field(default=None, description="the user's name for the run (PATCH to set)")
+    tags: list[str] = Field(default_factory=list, description="the user's tags (PATCH to set)")
+    notes: str = Field(default="", description="the user's notes (PATCH to set)")
 
     @classmethod
     def of(
@@ -207,6 +210,22 @@ class SessionOut(BaseModel):
         }
         view = SimpleNamespace(**fields, progress=progress, actions=allowed_actions(rec.status))
         return cls.model_validate(view)
+
+
+TAG = r"^[\w.:+/-][\w .:+/-]{0,39}$"
+"""A tag: 1 to 40 letters, digits, spaces (not first) and . : + / - _ (no commas: a list reads as one)."""
+
+
+class SessionPatch(BaseModel):
+    """The user's words on a run; fields left out stay as they are."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    name: str | None = Field(default=None, max_length=200, description="null or empty: no name")
+    tags: list[Annotated[str, StringConstraints(pattern=TAG)]] | None = Field(
+        default=None, max_length=20, description="the whole list (≤ 20), each 1–40 characters"
+    )
+    notes: str | None = Field(default=None, max_length=10_000)
 
 
 class SessionEventOut(BaseModel):

@@ -142,6 +142,10 @@ export interface Session {
   stop_acknowledged: boolean | null;
   /** How the lab keeps up with the steps of a session on a Ray node (null for a local worker). */
   ingest: SessionIngest | null;
+  /** The user's name, tags and notes (PATCH /api/sessions/{id}). */
+  name: string | null;
+  tags: string[];
+  notes: string;
 }
 
 /** One line of a session's lifecycle log (``GET /api/sessions/{id}/events``). */
@@ -446,6 +450,8 @@ export const api = {
   }) => request<Session>("POST", "/api/sessions", body),
   control: (id: number, action: ControlAction) => request<Session>("POST", `/api/sessions/${id}/${action}`),
   deleteSession: (id: number) => request<void>("DELETE", `/api/sessions/${id}`),
+  annotate: (id: number, body: { name?: string; tags?: string[]; notes?: string }) =>
+    request<Session>("PATCH", `/api/sessions/${id}`, body),
   curve: (id: number, since = -1) => request<CurvePoint[]>("GET", `/api/sessions/${id}/curve?since=${since}`),
   events: (id: number, since = 0) => request<SessionEvent[]>("GET", `/api/sessions/${id}/events?since=${since}`),
   policy: (id: number, resolution = 60, dims: [number, number] = [0, 1], fixed: number[] | null = null) =>

@@ -945,7 +945,10 @@ def test_a_live_curve_keeps_its_zoom_and_toggles_switches_axes_and_downloads(
         zoomed = (plot.get_attribute("data-x-min"), plot.get_attribute("data-x-max"))
         points = int(plot.get_attribute("data-points") or 0)
         poll_until(
-            lambda: int(plot.get_attribute("data-points") or 0) >= points + 2 or None, 30, "new points drawn", 0.2
+            lambda: int(plot.get_attribute("data-points") or 0) >= points + 2 or None,
+            30,
+            "new points drawn",
+            0.2,
         )
         assert (plot.get_attribute("data-x-min"), plot.get_attribute("data-x-max")) == zoomed
         with page.expect_download() as csv:
@@ -1016,3 +1019,38 @@ def test_a_sweep_is_created_watched_read_and_stopped_from_the_dashboard_alone(
         for point in points:
             runs = client.get(f"/api/experiments/{point['experiment']}").json()["sessions"]
             assert {s["status"] for s in runs} == {"stopped"}
+
+
+def test_a_run_is_named_and_tagged_on_its_page_and_found_by_its_tag_in_the_table(
+    page: Page, server: LabServer
+) -> None:
+    with server.client() as client:
+        sid = client.post(
+            "/api/sessions", json={"plant": "pendulum", "algorithm": "er-q-samples", "trajectories": 2}
+        ).json()["id"]
+    page.allowed_status = {422}  # type: ignore[attr-defined]  # the too-long tag's answer, asked for below
+    page.goto(f"{server.url}/#/session/{sid}")
+    page.click("#run-notes-panel summary")
+    page.fill("#run-name", "first try")
+    page.fill("#run-tags", "ablation, keep")
+    page.fill("#run-notes", "the paper's grid")
+    page.click("#run-notes-save")
+    expect(page.locator("#run-notes-said")).to_have_text("saved")
+    page.fill("#run-tags", "x" * 41)
+    page.click("#run-notes-save")
+    expect(page.locator("#run-notes-said")).to_have_class("error")
+    page.goto(f"{server.url}/#/sessions")
+    page.fill("#search", "ablation")
+    rows = page.locator("#sessions tbody tr[data-session]")
+    expect(rows).to_have_count(1, timeout=10_000)
+    row = rows.first
+    expect(row).to_have_attribute("data-session", str(sid))
+    expect(row.locator("td.run-label")).to_contain_text("first try")
+    expect(row.locator("span.tag")).to_have_count(2)
+    with server.client() as client:
+        stored = client.get(f"/api/sessions/{sid}").json()
+    assert (stored["name"], stored["tags"], stored["notes"]) == (
+        "first try",
+        ["ablation", "keep"],
+        "the paper's grid",
+    )

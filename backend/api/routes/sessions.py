@@ -32,7 +32,15 @@ from backend.api.deps import (
     snapshot_or_404,
 )
 from backend.api.errors import conflict, invalid, invalid_all, invalid_query, not_found
-from backend.api.schemas import CSV, SamplePage, SessionCreate, SessionEventOut, SessionOut, SessionPage
+from backend.api.schemas import (
+    CSV,
+    SamplePage,
+    SessionCreate,
+    SessionEventOut,
+    SessionOut,
+    SessionPage,
+    SessionPatch,
+)
 from backend.config import Settings
 from backend.lifecycle import lifecycle
 from backend.rigs.protocol import valid_id
@@ -191,17 +199,28 @@ def list_sessions(
         Literal["oldest", "newest"],
         Query(description="by id: 'oldest' first (the default) or 'newest' first"),
     ] = "oldest",
+    tag: Annotated[str | None, Query(max_length=40, description="only runs with this tag")] = None,
+    q: Annotated[
+        str | None,
+        Query(
+            max_length=200, description="words each found in the run's name, tags, notes, algorithm or plant"
+        ),
+    ] = None,
 ) -> SessionPage:
     items = repo.list_sessions(
         status=status,
         plant=plant,
         algorithm=algorithm,
         experiment_id=experiment,
+        tag=tag,
+        search=q,
         offset=offset,
         limit=limit,
         newest_first=order == "newest",
     )
-    total = repo.count_sessions(status=status, plant=plant, algorithm=algorithm, experiment_id=experiment)
+    total = repo.count_sessions(
+        status=status, plant=plant, algorithm=algorithm, experiment_id=experiment, tag=tag, search=q
+    )
     return SessionPage(
         items=[session_out(lab, r) for r in items], offset=offset, limit=limit, total=total, order=order
     )
@@ -217,6 +236,21 @@ def room_in_queue(lab: LabState) -> None:
     refused = queue_refusal(lab.pool.queued(), 1, limit=lab.settings.max_queued_sessions)
     if refused is not None:
         raise HTTPException(status_code=503, detail=refused, headers={"Retry-After": "30"})
+
+
+@router.patch("/{session_id}", response_model=SessionOut)
+def annotate_session(session: SessionDep, body: SessionPatch, lab: LabDep) -> SessionOut:
+    """Name, tag or annotate a run, in any status (the user's words, not the run's data)."""
+    given = body.model_dump(exclude_unset=True)
+    for field, empty in (("tags", "[]"), ("notes", '""')):
+        if field in given and given[field] is None:
+            invalid((field,), f"{field}: not null ({empty} clears it, leaving it out keeps it)")
+    if "tags" in given:
+        given["tags"] = list(dict.fromkeys(t.strip() for t in given["tags"]))  # each once, in order
+    if "name" in given:
+        given["name"] = (given["name"] or "").strip() or None
+    lab.repo.annotate(session.id, **given)
+    return session_out(lab, lab.repo.get_session(session.id))
 
 
 @router.post("/{session_id}/start", response_model=SessionOut)

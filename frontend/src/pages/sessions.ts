@@ -9,6 +9,7 @@ const PAGE = 100;
 /** The run table's sortable columns: what each shows and how it orders. */
 const COLUMNS: { key: string; label: string; value: (s: Session) => number | string | null }[] = [
   { key: "id", label: "id", value: (s) => s.id },
+  { key: "name", label: "name · tags", value: (s) => s.name ?? "" },
   { key: "plant", label: "plant", value: (s) => s.plant },
   { key: "algorithm", label: "algorithm", value: (s) => s.algorithm },
   { key: "source", label: "source", value: (s) => s.source },
@@ -46,6 +47,7 @@ class SessionRow {
   readonly element: HTMLTableRowElement;
   readonly select = el("input", { type: "checkbox", class: "select-run" });
   private readonly status = el("td");
+  private readonly label = el("td", { class: "run-label" });
   private readonly progress = el("td");
   private readonly latest = el("td");
   private readonly best = el("td");
@@ -66,6 +68,7 @@ class SessionRow {
       { "data-session": String(session.id) },
       el("td", {}, this.select),
       el("td", {}, el("a", { href: `#/session/${session.id}` }, `#${session.id}`)),
+      this.label,
       el("td", {}, session.plant),
       el("td", {}, session.algorithm),
       el("td", {}, session.source),
@@ -90,6 +93,11 @@ class SessionRow {
     this.element.dataset.status = s.status;
     this.status.className = `status ${s.status}`;
     this.status.textContent = s.status;
+    const label = `${s.name ?? ""}|${s.tags.join(",")}`;
+    if (this.label.dataset.shown !== label) {
+      this.label.dataset.shown = label;
+      this.label.replaceChildren(s.name ?? "", ...s.tags.map((t) => el("span", { class: "tag", "data-tag": t }, t)));
+    }
     this.progress.textContent = `${p.trajectories}/${p.total_trajectories} · ${fmt(p.interaction_seconds)} s`;
     this.latest.textContent = fmtReturn(p.latest_return);
     this.best.textContent = fmtReturn(p.best_return);
@@ -101,23 +109,6 @@ class SessionRow {
     const text = shownSettings.map((k) => `${k}=${settingText(s.config[k])}`).join(" · ");
     if (this.settings.textContent !== text) this.settings.textContent = text;
     this.controls.update(s);
-  }
-
-  /** The words a search matches: id, plant, algorithm, source, status, experiment and every setting. */
-  matches(words: string[]): boolean {
-    const s = this.session;
-    const haystack = [
-      `#${s.id}`,
-      s.plant,
-      s.algorithm,
-      s.source,
-      s.status,
-      s.experiment_id === null ? "" : `exp ${s.experiment_id}`,
-      ...Object.entries(s.config).map(([k, v]) => `${k}=${settingText(v)}`),
-    ]
-      .join(" ")
-      .toLowerCase();
-    return words.every((w) => haystack.includes(w));
   }
 }
 
@@ -156,7 +147,7 @@ export async function sessionsPage(root: HTMLElement, query = new URLSearchParam
     id: "search",
     type: "search",
     "aria-label": "search runs",
-    placeholder: "search: alpha=0.1, rig, failed…",
+    placeholder: "search: a name, a tag, alpha=0.1, failed…",
   });
   const columns = el("input", {
     id: "setting-columns",
@@ -272,19 +263,16 @@ export async function sessionsPage(root: HTMLElement, query = new URLSearchParam
     const text = params.toString();
     history.replaceState(null, "", `#/sessions${text ? `?${text}` : ""}`);
   };
-  /** Order and show the rows: search and sort on the client, moving only rows that are out of place. */
+  /** Order and show the rows: sort the page on the client, moving only rows that are out of place. */
   const place = (): void => {
     const column = COLUMNS.find((c) => c.key === sortKey) ?? COLUMNS[0];
     heads.forEach((h, i) =>
       h.setAttribute("aria-sort", COLUMNS[i].key === sortKey ? (descending ? "descending" : "ascending") : "none"),
     );
-    const words = search.value.toLowerCase().split(/\s+/).filter(Boolean);
-    const shown = [...rows.values()]
-      .filter((r) => r.matches(words))
-      .sort((a, b) => {
-        const order = compare(column.value(a.session), column.value(b.session));
-        return (descending ? -order : order) || b.session.id - a.session.id;
-      });
+    const shown = [...rows.values()].sort((a, b) => {
+      const order = compare(column.value(a.session), column.value(b.session));
+      return (descending ? -order : order) || b.session.id - a.session.id;
+    });
     for (const r of rows.values()) if (!shown.includes(r)) r.element.remove();
     shown.forEach((r, i) => {
       if (body.children[i] !== r.element) body.insertBefore(r.element, body.children[i] ?? null);
@@ -303,6 +291,9 @@ export async function sessionsPage(root: HTMLElement, query = new URLSearchParam
     if (plant.value) filters.plant = plant.value;
     if (algorithm.value) filters.algorithm = algorithm.value;
     if (/^\d+$/.test(experiment.value.trim())) filters.experiment = experiment.value.trim();
+    // the search runs on the server, over every page: names, tags, notes, algorithm, plant, source, status,
+    // and setting=value words
+    if (search.value.trim()) filters.q = search.value.trim();
     const page = await api.sessions({ ...filters, order: "newest", offset: String(offset), limit: String(PAGE) });
     if (page.items.length === 0 && offset > 0 && page.total > 0) {
       offset = Math.floor((page.total - 1) / PAGE) * PAGE; // the page emptied (runs deleted): its last one
@@ -311,7 +302,7 @@ export async function sessionsPage(root: HTMLElement, query = new URLSearchParam
     const first = page.total === 0 ? 0 : offset + 1;
     pageText.textContent =
       `runs ${count(first)}–${count(offset + page.items.length)} of ${count(page.total)}, newest first` +
-      (page.total > PAGE ? " (sorted and searched within this page)" : "");
+      (page.total > PAGE ? " (sorted within this page)" : "");
     newer.disabled = offset === 0;
     older.disabled = offset + page.items.length >= page.total;
     const ids = new Set(page.items.map((s) => s.id));
@@ -337,7 +328,11 @@ export async function sessionsPage(root: HTMLElement, query = new URLSearchParam
   const filtered = (): void => ((offset = 0), remember(), void refresh());
   for (const input of [status, plant, algorithm]) input.onchange = filtered;
   experiment.onchange = filtered;
-  search.oninput = () => (remember(), place());
+  let typing = 0;
+  search.oninput = () => {
+    window.clearTimeout(typing);
+    typing = window.setTimeout(filtered, 250); // one request when the typing pauses, not one a key
+  };
   columns.onchange = () => (remember(), void refresh());
   compareButton.onclick = () => (location.hash = `#/compare?ids=${selected().join(",")}`);
   await refresh();

@@ -6,6 +6,7 @@ import { CameraPanel } from "./camera";
 import { ConfigPanel } from "./config";
 import { EventLog } from "./events";
 import { PolicyMaps } from "./maps";
+import { RunNotes } from "./notes";
 import { SessionHeader } from "./stats";
 import { TrajectoryPanel } from "./trajectory";
 import { ViewerPanel } from "./viewer";
@@ -37,6 +38,7 @@ export async function sessionPage(root: HTMLElement, id: number): Promise<() => 
   viewer.element.classList.add("wide");
   root.append(
     header.element,
+    new RunNotes(id, session).element,
     config.element,
     events.element,
     el("div", { class: "session-grid" }, curveRow, maps.element, trajectory.element, viewer.element),
