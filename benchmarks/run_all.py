@@ -11,6 +11,7 @@ for script in (
     "ingest.py",
     "api.py",
     "api_scale.py",
+    "run_table.py",
     "cli.py",
     "cluster.py",
     "realtime.py",

@@ -286,6 +286,7 @@ export async function sessionsPage(root: HTMLElement, query = new URLSearchParam
     selectionChanged();
   };
   const refresh = async (): Promise<void> => {
+    const began = performance.now();
     const filters: Record<string, string> = {};
     if (status.value) filters.status = status.value;
     if (plant.value) filters.plant = plant.value;
@@ -324,6 +325,8 @@ export async function sessionsPage(root: HTMLElement, query = new URLSearchParam
       }
     }
     place();
+    // what one update of the table cost (the request and the rows' changes), for benchmarks/run_table.py
+    table.dataset.refreshMs = (performance.now() - began).toFixed(1);
   };
   const filtered = (): void => ((offset = 0), remember(), void refresh());
   for (const input of [status, plant, algorithm]) input.onchange = filtered;

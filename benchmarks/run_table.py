@@ -1,0 +1,95 @@
+"""The run table at scale (issue 29): 10 000 sessions in the database, the dashboard's Runs page in headless
+Chromium. Measures the first paint (from navigation to the newest 100 rows on screen, a fresh page each
+time) and the cost of one live update (the page's own measure of a refresh: the request for its page of
+100 and the rows' changes, ``data-refresh-ms``), beside the baseline in the same run: a page's fetch of
+``/api/health`` (a route that reads nothing) timed inside the same browser. A real server on loopback.
+
+    .venv/bin/python benchmarks/run_table.py [--sessions 10000] [--repeats 7] [--json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from playwright.sync_api import sync_playwright
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+from benchmarks.api_scale import build
+from tests.conftest import start_server, stop_server
+from tests.frontend.browser_support import CHROMIUM, FLAGS, VIEWPORT
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--sessions", type=int, default=10_000)
+    parser.add_argument("--repeats", type=int, default=7)
+    parser.add_argument("--json", action="store_true")
+    args = parser.parse_args()
+    with tempfile.TemporaryDirectory() as tmp:
+        data = Path(tmp) / "lab"
+        data.mkdir()
+        t0 = time.perf_counter()
+        build(data / "erlab.db", args.sessions, 0, 0)
+        built = time.perf_counter() - t0
+        server = start_server(data)
+        try:
+            with sync_playwright() as p:
+                browser = p.chromium.launch(executable_path=CHROMIUM, args=FLAGS)
+                page = browser.new_context(viewport=VIEWPORT).new_page()
+                page.goto(f"{server.url}/?token={server.token}")
+                rows = page.locator("#sessions tbody tr[data-session]")
+                paints = []
+                for _ in range(args.repeats):
+                    page.goto("about:blank")
+                    start = time.perf_counter()
+                    page.goto(f"{server.url}/#/sessions")
+                    rows.nth(99).wait_for(state="attached", timeout=30_000)
+                    paints.append(1000 * (time.perf_counter() - start))
+                updates: list[float] = []
+                seen = ""
+                deadline = time.monotonic() + 60
+                while len(updates) < args.repeats * 3 and time.monotonic() < deadline:
+                    value = page.locator("#sessions").get_attribute("data-refresh-ms") or ""
+                    if value and value != seen:
+                        seen = value
+                        updates.append(float(value))
+                    page.wait_for_timeout(200)
+                health = page.evaluate(
+                    """async (n) => { const ms = [];
+                       for (let i = 0; i < n; i++) { const t = performance.now();
+                         await (await fetch('/api/health')).json(); ms.push(performance.now() - t); }
+                       return ms; }""",
+                    args.repeats * 3,
+                )
+                total = page.locator("#sessions-page").inner_text()
+                browser.close()
+        finally:
+            stop_server(server)
+    result = {
+        "sessions": args.sessions,
+        "database_built_s": round(built, 1),
+        "first_paint_ms_median": round(statistics.median(paints), 1),
+        "first_paint_ms": [round(v, 1) for v in paints],
+        "update_ms_median": round(statistics.median(updates), 1),
+        "updates_measured": len(updates),
+        "baseline_health_fetch_ms_median": round(statistics.median(health), 1),
+        "update_over_baseline": round(statistics.median(updates) / statistics.median(health), 1),
+        "page_says": total,
+    }
+    if args.json:
+        print(json.dumps(result))
+    else:
+        for k, v in result.items():
+            print(f"{k:34} {v}")
+
+
+if __name__ == "__main__":
+    main()
