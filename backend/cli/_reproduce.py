@@ -63,6 +63,12 @@ def register(sub: SubParsers) -> None:
         help="run only these experiments of the suite (its plan labels); with --from, added to (or replacing "
         "theirs in) those stored results",
     )
+    p.add_argument(
+        "--append",
+        action="store_true",
+        help="with --from and --only: the new runs join those experiments' stored runs (more seeds: give "
+        "--seed past the stored ones) instead of replacing them",
+    )
     p.set_defaults(handler=run)
 
 
@@ -105,6 +111,7 @@ def run(args: argparse.Namespace) -> int:
         emulated_rigs,
         rig_ids,
         run_suite,
+        seeds_taken,
         suite,
         write,
     )
@@ -122,11 +129,17 @@ def run(args: argparse.Namespace) -> int:
             )
         if args.experiments is not None:
             raise UsageError("--only runs new experiments: leave out --experiments")
+    if args.append and (args.only is None or args.from_file is None):
+        raise UsageError("--append adds runs to stored experiments: give --from FILE and --only LABEL")
     runs = args.runs if args.runs is not None else (chosen.quick_runs if args.quick else chosen.default_runs)
     if not 1 <= runs <= 100:
         raise UsageError(f"--runs: between 1 and 100, got {runs}")
     if not 1 <= args.rigs <= 8:
         raise UsageError(f"--rigs: between 1 and 8, got {args.rigs}")
+    if args.append:
+        clashes = seeds_taken(_stored(args, chosen.name), chosen, args.only, runs=runs, seed=args.seed)
+        if clashes:
+            raise UsageError("--append: " + "; ".join(clashes) + " — give --seed past them")
     overrides: dict[str, object] = {
         k: v for k, v in {"port": args.port, "data_dir": args.data_dir}.items() if v is not None
     }
@@ -187,6 +200,7 @@ def run(args: argparse.Namespace) -> int:
                 existing=args.experiments,
                 only=args.only,
                 into=None if args.from_file is None else _stored(args, chosen.name),
+                append=args.append,
             )
         except LabError as exc:
             raise UsageError(str(exc)) from None

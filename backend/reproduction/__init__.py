@@ -6,7 +6,7 @@ REST API), ``write`` (the report), ``embedded_lab`` / ``emulated_rigs`` / ``LabC
 
 from backend.reproduction.lab import LabClient, LabError, embedded_lab, emulated_rigs, rig_ids
 from backend.reproduction.report import write
-from backend.reproduction.runner import run_suite
+from backend.reproduction.runner import run_suite, seeds_taken
 from backend.reproduction.suites import RIG_REALISM, SUITES, Suite, suite
 
 __all__ = [
@@ -19,6 +19,7 @@ __all__ = [
     "emulated_rigs",
     "rig_ids",
     "run_suite",
+    "seeds_taken",
     "suite",
     "write",
 ]

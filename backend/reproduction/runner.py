@@ -10,6 +10,7 @@ from collections.abc import Callable
 from typing import Any
 
 from backend.reproduction.lab import LabClient, LabError
+from backend.reproduction.merge import append_runs
 from backend.reproduction.suites import Plan, Suite
 from backend.reproduction.summary import rollout_facts
 from backend.services.session_status import FINAL
@@ -82,13 +83,15 @@ def run_suite(
     existing: list[int] | None = None,
     only: list[str] | None = None,
     into: dict[str, Any] | None = None,
+    append: bool = False,
 ) -> dict[str, Any]:
     """Every experiment of the suite, run to the end; the raw results the report is made from.
 
     ``existing`` names lab experiments already run for the suite's plans, in order: they are collected
     (waited for, if still running) instead of created — to write a report again from stored runs.
     ``only`` runs just the plans of those labels, added to (or replacing theirs in) the stored results
-    ``into``: a variant added to a report without running the others again."""
+    ``into``: a variant added to a report without running the others again; with ``append``, their new
+    runs join the stored ones instead (``merge.append_runs``)."""
     if existing is not None and len(existing) != len(suite.plans):
         raise LabError(
             f"{suite.name} has {len(suite.plans)} experiments ({', '.join(p.label for p in suite.plans)}); "
@@ -119,10 +122,13 @@ def run_suite(
         if plan.sweep is not None:
             results["experiments"][plan.label] = _run_sweep(client, suite, plan, quick, seed, stored, show)
             continue
-        results["experiments"][plan.label] = _run_plan(
+        entry = _run_plan(
             client, suite, plan, runs=runs, quick=quick, rigs=rigs, seed=seed, stored=stored, show=show,
             results=results,
         )  # fmt: skip
+        if append and into is not None and plan.label in into["experiments"]:
+            entry = append_runs(into["experiments"][plan.label], entry)
+        results["experiments"][plan.label] = entry
         if existing is not None:
             results["runs"] = results["experiments"][plan.label]["runs"]
     spans = [e["wall_seconds"] for e in results["experiments"].values()]
@@ -131,6 +137,20 @@ def run_suite(
         into["wall_seconds"] if only is not None and into is not None else 0.0
     )
     return results
+
+
+def seeds_taken(into: dict[str, Any], suite: Suite, only: list[str], *, runs: int, seed: int) -> list[str]:
+    """What --append would run again: per plan, the stored seeds the new runs' seeds would repeat."""
+    clashes = []
+    for plan in suite.plans:
+        if plan.label not in only or plan.label not in into["experiments"]:
+            continue
+        first = seed + FRESH_SEEDS if plan.best_of is not None else seed
+        stored = {s["seed"] for s in into["experiments"][plan.label]["sessions"]}
+        again = sorted(stored & set(range(first, first + runs)))
+        if again:
+            clashes.append(f"{plan.label}: seeds {again} ran already (stored: {min(stored)}–{max(stored)})")
+    return clashes
 
 
 FRESH_SEEDS = 1000
