@@ -222,10 +222,10 @@ class SessionPatch(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     name: str | None = Field(default=None, max_length=200, description="null or empty: no name")
-    tags: list[Annotated[str, StringConstraints(pattern=TAG)]] | None = Field(
-        default=None, max_length=20, description="the whole list (≤ 20), each 1–40 characters"
+    tags: list[Annotated[str, StringConstraints(pattern=TAG)]] = Field(
+        default_factory=list, max_length=20, description="the whole list (≤ 20), each 1–40 characters"
     )
-    notes: str | None = Field(default=None, max_length=10_000)
+    notes: str = Field(default="", max_length=10_000)
 
 
 class SessionEventOut(BaseModel):

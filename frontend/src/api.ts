@@ -480,7 +480,7 @@ export const api = {
   experimentAction: (id: number, action: BulkAction) => request<BulkResult>("POST", `/api/experiments/${id}/${action}`),
   sweepAction: (id: number, action: BulkAction) => request<BulkResult>("POST", `/api/sweeps/${id}/${action}`),
   sessionsAction: (ids: number[], action: BulkAction) =>
-    request<BulkResult>("POST", "/api/sessions/bulk", { ids, action }),
+    request<BulkResult>("POST", "/api/session-actions", { ids, action }),
   experiments: () => request<ExperimentSummary[]>("GET", "/api/experiments?limit=500"),
   viewer: () => request<ViewerInfo>("GET", "/api/viewer"),
   rigs: () => request<Rig[]>("GET", "/api/rigs?limit=1000"),

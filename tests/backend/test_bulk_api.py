@@ -46,7 +46,7 @@ def test_an_experiment_is_started_paused_resumed_and_stopped_in_one_call_each(se
         assert len(client.post(f"/api/experiments/{exp}/resume").json()["changed"]) == 4
         stopped = client.post(f"/api/experiments/{exp}/stop").json()
         assert len(stopped["changed"]) == 4 and set(statuses(client, exp)) == {"stopped"}
-        assert client.post(f"/api/experiments/{exp}/jump").status_code == 422
+        assert client.post(f"/api/experiments/{exp}/jump").status_code == 404  # no such action: no such route
         assert client.post("/api/experiments/999999/stop").status_code == 404
         assert client.get("/api/health").json()["status"] == "ok"
 
@@ -76,7 +76,7 @@ def test_a_selection_is_acted_on_and_bad_selections_are_named(server: LabServer)
     with server.client() as client:
         payload = {"plant": "pendulum", "algorithm": "er-q-samples", "trajectories": 2}
         ids = [client.post("/api/sessions", json=payload).json()["id"] for _ in range(3)]
-        answer = client.post("/api/sessions/bulk", json={"ids": [*ids, 999999], "action": "stop"}).json()
+        answer = client.post("/api/session-actions", json={"ids": [*ids, 999999], "action": "stop"}).json()
         assert answer["changed"] == ids
         assert answer["skipped"] == [{"session": 999999, "reason": "session 999999 does not exist"}]
         for bad, text in (
@@ -85,9 +85,11 @@ def test_a_selection_is_acted_on_and_bad_selections_are_named(server: LabServer)
             ({"ids": ids, "action": "explode"}, "action"),
             ({"ids": list(range(10_001)), "action": "stop"}, "ids"),
         ):
-            response = client.post("/api/sessions/bulk", json=bad)
+            response = client.post("/api/session-actions", json=bad)
             assert response.status_code == 422 and text in response.text, response.text
-    stranger = httpx.post(f"{server.url}/api/sessions/bulk", json={"ids": ids, "action": "start"}, timeout=10)
+    stranger = httpx.post(
+        f"{server.url}/api/session-actions", json={"ids": ids, "action": "start"}, timeout=10
+    )
     assert stranger.status_code == 401
 
 

@@ -1,8 +1,10 @@
 """One action on many sessions: ``POST /api/experiments/{id}/{action}``, ``POST /api/sweeps/{id}/{action}``
-(every session of the experiment, of every point of the sweep) and ``POST /api/sessions/bulk`` (a selection),
+(every session of the experiment, of every point of the sweep) and ``POST /api/session-actions`` (a selection),
 for start, pause, resume and stop (``backend.services.bulk``)."""
 
 from __future__ import annotations
+
+from typing import get_args
 
 from fastapi import APIRouter, HTTPException
 
@@ -32,20 +34,34 @@ def _experiment_sessions(lab: LabState, experiment_id: int) -> list[int]:
     return [s.id for s in lab.repo.list_sessions(experiment_id=experiment_id, limit=100_000)]
 
 
-@router.post("/experiments/{experiment_id}/{action}", response_model=BulkOut)
-def experiment_action(exp: ExperimentDep, action: BulkAction, lab: LabDep) -> BulkOut:
-    """Start, pause, resume or stop every session of the experiment the action applies to."""
-    return _run(lab, _experiment_sessions(lab, exp.id), action)
+def _experiment_route(action: BulkAction) -> None:
+    def experiment_action(exp: ExperimentDep, lab: LabDep) -> BulkOut:
+        return _run(lab, _experiment_sessions(lab, exp.id), action)
+
+    experiment_action.__doc__ = f"{action.capitalize()} every session of the experiment that allows it."
+    router.post(
+        f"/experiments/{{experiment_id}}/{action}", response_model=BulkOut, name=f"experiment_{action}"
+    )(experiment_action)
 
 
-@router.post("/sweeps/{sweep_id}/{action}", response_model=BulkOut)
-def sweep_action(sweep: SweepDep, action: BulkAction, lab: LabDep) -> BulkOut:
-    """Start, pause, resume or stop every session of every point of the sweep the action applies to."""
-    ids = [sid for point in sweep.points for sid in _experiment_sessions(lab, int(point["experiment"]))]
-    return _run(lab, ids, action)
+def _sweep_route(action: BulkAction) -> None:
+    def sweep_action(sweep: SweepDep, lab: LabDep) -> BulkOut:
+        ids = [sid for point in sweep.points for sid in _experiment_sessions(lab, int(point["experiment"]))]
+        return _run(lab, ids, action)
+
+    sweep_action.__doc__ = f"{action.capitalize()} every session of every point of the sweep that allows it."
+    router.post(f"/sweeps/{{sweep_id}}/{action}", response_model=BulkOut, name=f"sweep_{action}")(
+        sweep_action
+    )
 
 
-@router.post("/sessions/bulk", response_model=BulkOut)
+# a route per action (not an {action} parameter: that would take POST …/curves as an action to refuse)
+for _action in get_args(BulkAction):
+    _experiment_route(_action)
+    _sweep_route(_action)
+
+
+@router.post("/session-actions", response_model=BulkOut)
 def sessions_action(body: BulkCreate, lab: LabDep) -> BulkOut:
     """Start, pause, resume or stop each of these sessions the action applies to."""
     if len(set(body.ids)) != len(body.ids):

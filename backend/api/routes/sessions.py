@@ -242,9 +242,6 @@ def room_in_queue(lab: LabState) -> None:
 def annotate_session(session: SessionDep, body: SessionPatch, lab: LabDep) -> SessionOut:
     """Name, tag or annotate a run, in any status (the user's words, not the run's data)."""
     given = body.model_dump(exclude_unset=True)
-    for field, empty in (("tags", "[]"), ("notes", '""')):
-        if field in given and given[field] is None:
-            invalid((field,), f"{field}: not null ({empty} clears it, leaving it out keeps it)")
     if "tags" in given:
         given["tags"] = list(dict.fromkeys(t.strip() for t in given["tags"]))  # each once, in order
     if "name" in given:
