@@ -439,7 +439,9 @@ class SweepOut(BaseModel):
 class BulkCreate(BaseModel):
     """One action on sessions picked from the run table."""
 
-    ids: list[int] = Field(min_length=1, max_length=10_000, description="session ids, each once")
+    ids: list[Annotated[int, Field(strict=True, ge=0, le=2**63 - 1)]] = Field(
+        min_length=1, max_length=10_000, description="session ids, each once"
+    )
     action: Literal["start", "pause", "resume", "stop"]
 
 

@@ -107,6 +107,12 @@ def _sweep_lines(report: Report, algorithm: str, best: Row | None) -> list[str]:
         *sweep_table(entry, ref),
         "",
     ]
+    edges = at_edge(sweep)
+    if edges:
+        lines.append(
+            f"- The top point lies at the edge of the grid ({', '.join(edges)}): a wider sweep may find a better "
+            f"{algorithm.upper()} than the one measured here."
+        )
     if best is not None and top["score"]["value"] is not None:
         settings = ", ".join(f"{k} = {v}" for k, v in top["params"].items())
         lines.append(
@@ -116,6 +122,19 @@ def _sweep_lines(report: Report, algorithm: str, best: Row | None) -> list[str]:
             "from its screen score."
         )
     return lines
+
+
+def at_edge(sweep: dict[str, Any]) -> list[str]:
+    """The numeric settings whose top value is the grid's smallest or largest (with more than one value)."""
+    top = sweep["points"][sweep["ranking"][0]]["params"]
+    edges = []
+    for name, value in top.items():
+        values = sorted(
+            {p["params"][name] for p in sweep["points"] if isinstance(p["params"][name], int | float)}
+        )
+        if len(values) > 1 and value in (values[0], values[-1]):
+            edges.append(f"{name} = {value}, the {'largest' if value == values[-1] else 'smallest'} tried")
+    return edges
 
 
 def deep_section(report: Report) -> None:

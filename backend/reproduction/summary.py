@@ -50,11 +50,10 @@ def summarise(results: dict[str, Any]) -> dict[str, Any]:
             small["rollouts"] = [rollout_facts(r) for r in entry["rollouts"]]
         if "evaluations" in entry:
             small["evaluations"] = {sid: runs[-1:] for sid, runs in entry["evaluations"].items()}
-            compute = compute_series(entry["evaluations"])
-            if compute:
-                small["compute"] = compute
-        elif "compute" in entry:
-            small["compute"] = entry["compute"]
+        # a summary's own series stands (its evaluations are each run's last only: idempotent)
+        compute = entry.get("compute") or compute_series(entry.get("evaluations", {}))
+        if compute:
+            small["compute"] = compute
         for key in ("trials", "policy", "neighbourhood"):
             if key in entry:
                 small[key] = entry[key]

@@ -259,7 +259,7 @@ def test_a_wrong_method_is_405_with_every_method_the_path_takes(server: LabServe
     with server.client() as client:
         for method, path, allowed in (
             ("PUT", "/api/sessions", "GET, HEAD, POST"),
-            ("PATCH", "/api/sessions/1", "DELETE, GET, HEAD"),
+            ("PUT", "/api/sessions/1", "DELETE, GET, HEAD, PATCH"),
             ("GET", "/api/sessions/1/start", "POST"),
         ):
             r = client.request(method, path)
