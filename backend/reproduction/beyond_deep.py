@@ -35,6 +35,19 @@ INSTALL_SIZE = (
 )
 
 
+NOTE = (
+    "ER-Q replays every stored sample N·l times with a linear RBF update that costs ~0.2 µs; SAC takes one "
+    "minibatch gradient step of three networks per sample, ~6 ms of CPU per 1 000 samples for 64 × 64 nets — "
+    "so on the same 60 000 samples SAC can end where ER-Q ends, at ~40× the compute, and its stochastic actor "
+    "reaches usable swing-ups earlier than ER-Q's ε-greedy at ε ≈ 1 in the first trajectories. DQN's ε falls "
+    "to 0.05 within the first 10% of the run and its network must separate actions whose Q-values differ by "
+    "little over a 5 ms step (the action gap) from returns in the thousands: its best point lies at the edge "
+    "of its grid (the largest step, the most frequent target copy), so a larger learning rate or a "
+    "normalised reward may do better than measured here."
+)
+"""What the measurements suggest (printed under the section, labelled as a hypothesis)."""
+
+
 def compute_of(results: dict[str, Any], label: str, algorithm: str) -> tuple[np.ndarray, np.ndarray] | None:
     """(runs × evaluations) CPU seconds of learning and the returns there, for the runs that counted them."""
     entry = results["experiments"].get(label)
@@ -181,7 +194,7 @@ def deep_section(report: Report) -> None:
         "deep",
         pairs,
         extra,
-        None,
+        NOTE,
     )
 
 

@@ -294,7 +294,7 @@ def worker_pid(client: httpx.Client, session_id: int) -> int:
             ["body", "plant"],
             "unknown plant 'cartpole'",
         ),
-        ({"plant": "pendulum", "algorithm": "dqn"}, 422, ["body", "algorithm"], "unknown algorithm 'dqn'"),
+        ({"plant": "pendulum", "algorithm": "ppo"}, 422, ["body", "algorithm"], "unknown algorithm 'ppo'"),
         (
             {"plant": "pendulum", "algorithm": "er-q-samples", "params": {"alpha": 5}},
             422,
