@@ -94,8 +94,8 @@ def test_bad_hyperparameters_name_the_field(overrides: dict[str, float], field: 
 def test_bad_lambda_and_unknown_names() -> None:
     with pytest.raises(ValueError, match=r"^lam"):
         resolve("sarsa-lambda", "pendulum", {"lam": 1.0})
-    with pytest.raises(ValueError, match="unknown algorithm 'dqn'"):
-        resolve("dqn", "pendulum")
+    with pytest.raises(ValueError, match="unknown algorithm 'ppo'"):
+        resolve("ppo", "pendulum")
     with pytest.raises(ValueError, match="unknown hyperparameter 'lam'"):
         resolve("er-q-samples", "pendulum", {"lam": 0.5})
     with pytest.raises(ValueError, match="rbf_points"):
