@@ -38,7 +38,7 @@ INSTALL_SIZE = (
 NOTE = (
     "ER-Q replays every stored sample N·l times with a linear RBF update that costs ~0.2 µs; SAC takes one "
     "minibatch gradient step of three networks per sample, ~6 ms of CPU per 1 000 samples for 64 × 64 nets — "
-    "so on the same 60 000 samples SAC can end where ER-Q ends, at ~40× the compute, and its stochastic actor "
+    "so on the same 60 000 samples SAC can end where ER-Q ends, at ~50× the compute, and its stochastic actor "
     "reaches usable swing-ups earlier than ER-Q's ε-greedy at ε ≈ 1 in the first trajectories. DQN's ε falls "
     "to 0.05 within the first 10% of the run and its network must separate actions whose Q-values differ by "
     "little over a 5 ms step (the action gap) from returns in the thousands: its best point lies at the edge "
@@ -46,6 +46,12 @@ NOTE = (
     "normalised reward may do better than measured here."
 )
 """What the measurements suggest (printed under the section, labelled as a hypothesis)."""
+NOTE_MANIPULATOR = (
+    "ER-Q's Q-function here is linear in the paper's RBF grid over the four-dimensional state, fixed before "
+    "learning; the networks choose their own features, so where the grid is coarse for the task they can "
+    "represent a better policy from the same 20 000 samples — at settings tuned on another plant, and against "
+    "ER-Q's paper settings, not ER-Q's best."
+)
 
 
 def compute_of(results: dict[str, Any], label: str, algorithm: str) -> tuple[np.ndarray, np.ndarray] | None:
@@ -178,7 +184,7 @@ def deep_section(report: Report) -> None:
             f"against ER-Q's {gap_text(er.gap())}",
             evidence(c, decisive=True),
             c.strongest_p(),
-            f"{c.variant.runs.returns.shape[0]} runs, fresh seeds (Welch); the pendulum only",
+            f"{c.variant.runs.returns.shape[0]} runs, fresh seeds (Welch); the pendulum (the manipulator below)",
         )
     report.section(
         "ER against deep RL: stable-baselines3's DQN and SAC",
@@ -202,13 +208,16 @@ def deep_manipulator_section(report: Report) -> None:
     rows = report.rows(DEEP_MANIPULATOR, judged=False)
     names = [v[2] for v in DEEP_MANIPULATOR]
     pairs = compared(rows, [(names[1], names[0]), (names[2], names[0]), (names[2], names[1])])
+    er = rows.get(names[0])
+    against = "" if er is None else f" against ER-Q's {er.runs.returns.shape[0]}"
     for c in pairs[:2]:
         report.verdict(
             f"… and on the manipulator, {c.variant.name.split(' ')[0]}?",
             c.summary(),
             evidence(c, decisive=True),
             c.strongest_p(),
-            f"{c.variant.runs.returns.shape[0]} runs at the pendulum's best settings; no near-optimal reference",
+            f"{c.variant.runs.returns.shape[0]} runs at the pendulum's best settings{against}; no near-optimal "
+            "reference",
         )
     report.section(
         "ER against deep RL on the manipulator",
@@ -220,6 +229,6 @@ def deep_manipulator_section(report: Report) -> None:
         "deep-manipulator",
         pairs,
         [],
-        None,
+        NOTE_MANIPULATOR,
         judged=False,
     )
