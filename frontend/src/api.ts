@@ -402,7 +402,9 @@ const ANSWER_WITHIN_MS = 20_000;
 /** Where the browser goes when its token is no longer the lab's (revoked, or the lab restarted with another):
  * the lab's log-in page. */
 export function toLogin(): void {
-  location.assign("/");
+  // a URL the browser has not cached: "/" itself may come from its cache (the dashboard again, whose
+  // requests fail again), where the lab answers an unknown token with its log-in page
+  location.assign(`/?login=${String(Date.now())}`);
 }
 
 async function request<T>(method: string, path: string, body?: unknown, within = ANSWER_WITHIN_MS): Promise<T> {

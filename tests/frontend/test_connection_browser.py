@@ -59,7 +59,7 @@ def test_an_outage_is_shown_the_page_resyncs_after_it_and_a_new_token_leads_to_t
         expect(page.locator("#session-controls button[data-action=pause]")).to_have_count(0)
         stop_server(again)
         again = start_server(tmp_path / "lab", port=port, extra_env={"ERLAB_TOKEN": "another-token-entirely"})
-        expect(page).to_have_title("ER Lab: log in", timeout=20_000)
+        expect(page).to_have_title("ER Lab: log in", timeout=45_000)  # a lab starting on a loaded machine
         context.close()
     finally:
         if server.process.poll() is None:

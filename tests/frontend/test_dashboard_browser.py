@@ -373,7 +373,9 @@ def test_a_session_page_shows_what_it_runs_with(page: Page, server: LabServer) -
     expect(config.locator("tr[data-field=alpha] td").nth(1)).to_have_text("0.1")
     expect(config.locator("tr[data-field=T]:not(.differs) td").first).to_have_text("300")
     page.goto(f"{server.url}/#/sessions")
-    expect(page.locator(f"#sessions tr[data-session='{sid}'] td").nth(5)).to_have_text("7")
+    expect(page.locator(f"#sessions tr[data-session='{sid}'] td").nth(6)).to_have_text(
+        "7"
+    )  # after id and name
 
 
 def test_a_session_page_shows_its_lifecycle_and_where_it_ran(page: Page, server: LabServer) -> None:
