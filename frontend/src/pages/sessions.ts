@@ -26,6 +26,14 @@ const COLUMNS: { key: string; label: string; value: (s: Session) => number | str
   { key: "created", label: "created", value: (s) => s.created_at },
 ];
 
+/** "20:45" today, "Dec 18 20:45" before (the full date and time in the cell's title). */
+function created(at: number): string {
+  const date = new Date(at * 1000);
+  const time = date.toLocaleTimeString("en-GB", { hour: "2-digit", minute: "2-digit" });
+  if (date.toDateString() === new Date().toDateString()) return time;
+  return `${date.toLocaleDateString("en-US", { month: "short", day: "numeric" })} ${time}`;
+}
+
 function count(n: number): string {
   return n.toLocaleString("en-US");
 }
@@ -78,7 +86,7 @@ class SessionRow {
       this.latest,
       this.best,
       this.duration,
-      el("td", {}, new Date(session.created_at * 1000).toLocaleString()),
+      el("td", { title: new Date(session.created_at * 1000).toLocaleString() }, created(session.created_at)),
       this.where,
       this.experiment,
       this.settings,
