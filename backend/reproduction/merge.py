@@ -1,8 +1,8 @@
 """More runs of a stored experiment, from another lab (``erlab reproduce NAME --from FILE --only LABEL
 --append --seed S``): the new runs join the stored ones as if one experiment had run them all — the
 sessions, every per-session record (rollouts, evaluations, compute) and the curves, re-aggregated over all
-runs. A lab numbers its sessions from 1, so the new lab's are kept apart by an offset (100 000 per lab
-appended); runs on seeds the stored ones already used are refused (they would be the same runs twice)."""
+runs. A lab numbers its sessions from 1, so the new lab's are kept apart by an offset past every stored id
+(the next multiple of 100 000); runs on seeds the stored ones already used are refused (they would be the same runs twice)."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ from typing import Any
 from backend.services.aggregate import aggregate
 
 LAB_OFFSET = 100_000
-"""Added to the session ids of each appended lab (its k-th: k × LAB_OFFSET)."""
+"""The new lab's session ids move to the first multiple of this past the stored ones."""
 
 
 class MergeError(ValueError):
@@ -34,9 +34,10 @@ def append_runs(stored: dict[str, Any], new: dict[str, Any]) -> dict[str, Any]:
         again = sorted(seeds & {s["seed"] for s in new["sessions"] if s["algorithm"] == algorithm})
         if again:
             raise MergeError(f"{algorithm}: seeds {again} ran already; --seed past {max(seeds)}")
-    labs = int(stored.get("appended_labs", 0)) + 1
-    offset = labs * LAB_OFFSET
-    merged = {**stored, "appended_labs": labs}
+    # past every id stored (those of earlier appended labs too): the k-th lab's ids from k × LAB_OFFSET
+    highest = max([s["id"] for s in stored["sessions"]], default=0)
+    offset = LAB_OFFSET * (1 + highest // LAB_OFFSET)
+    merged = dict(stored)
     merged["sessions"] = stored["sessions"] + [_moved(s, offset, "id") for s in new["sessions"]]
     merged["failed"] = stored.get("failed", []) + [
         _moved(f, offset, "session") for f in new.get("failed", [])
