@@ -1,13 +1,6 @@
 import { ApiError, type BulkAction, type BulkResult } from "../api";
 import { el } from "./dom";
 
-const LABELS: Record<BulkAction, string> = {
-  start: "start all",
-  pause: "pause all",
-  resume: "resume all",
-  stop: "stop all",
-};
-
 /** Buttons that act on every run of an experiment or a sweep (or a selection) in one request, and a line
  * that says what each did: how many runs it applied to, how many it skipped and why (the first reason). */
 export class BulkControls {
@@ -19,6 +12,8 @@ export class BulkControls {
     private readonly what: string,
     private readonly onDone: () => void = () => undefined,
     actions: readonly BulkAction[] = ["start", "pause", "resume", "stop"],
+    /** What the buttons act on: "all" (an experiment's or a sweep's runs) or "selected". */
+    private readonly which = "all",
   ) {
     this.element = el("div", { class: "controls bulk" });
     this.element.append(...actions.map((a) => this.button(a)), this.said);
@@ -30,7 +25,11 @@ export class BulkControls {
   }
 
   private button(action: BulkAction): HTMLButtonElement {
-    const button = el("button", { "data-bulk": action, class: action === "stop" ? "danger" : "" }, LABELS[action]);
+    const button = el(
+      "button",
+      { "data-bulk": action, class: action === "stop" ? "danger" : "" },
+      `${action} ${this.which}`,
+    );
     button.onclick = async () => {
       // stopping is for good (a stopped run is not resumed): asked once for the whole set
       if (action === "stop" && !confirm(`Stop every run of ${this.what} for good?`)) return;

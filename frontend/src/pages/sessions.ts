@@ -169,6 +169,7 @@ export async function sessionsPage(root: HTMLElement, query = new URLSearchParam
     "the selected runs",
     () => void refresh(),
     ["pause", "resume", "stop"],
+    "selected",
   );
   bulk.enable(false);
   const selectionChanged = (): void => {
