@@ -43,7 +43,8 @@ def test_two_halves_merged_are_the_whole() -> None:
     # (the stored file kept the evaluations of its first lab only: its second was merged by hand)
     assert {int(k) for k in merged["evaluations"]} == {int(k) for k in STORED["evaluations"]}
     again = append_runs(merged, half(STORED, {99}, 0) | {"sessions": [{**merged["sessions"][0], "seed": 99}]})
-    assert min(s["id"] for s in again["sessions"][len(merged["sessions"]) :]) > max(ids)  # a third lab: past both
+    third = again["sessions"][len(merged["sessions"]) :]
+    assert min(s["id"] for s in third) > max(ids)  # a third lab: past both
 
 
 def test_runs_on_seeds_already_run_or_of_another_experiment_do_not_join() -> None:
