@@ -16,13 +16,14 @@ PYTEST_ARGS ?= -m "not long" --durations=25
 TOXIPROXY_VERSION := v2.11.0
 TOXIPROXY := $(TOOLS)/go/bin/server
 
-.PHONY: help install baselines frontend browser toxiproxy lint typecheck test test-long screenshots run bench clean
+.PHONY: help install baselines beyond frontend browser toxiproxy lint typecheck test test-long screenshots run bench clean
 
 help:
 	@echo "make run      set up and start the lab on http://127.0.0.1:8000"
 	@echo "make test     set up and run lint, type check and the whole test suite"
 	@echo "make install  the Python environment alone (.venv from uv.lock)"
 	@echo "make baselines  add the deep-RL baselines (stable-baselines3 DQN and SAC; torch, 5.2 GB)"
+	@echo "make beyond   the beyond-the-paper report's runs (docs/reproduction/beyond.md; hours)"
 	@echo "make bench    run the benchmarks"
 	@echo "make test-long  the reproduction commands end to end (manipulator, goalkeeper, realtime, beyond)"
 	@echo "make screenshots  the README's screenshots (docs/screenshots) from the browser tests at 1440 px"
@@ -77,6 +78,10 @@ typecheck: install frontend
 
 test: install baselines frontend browser toxiproxy lint typecheck
 	$(VENV)/bin/pytest $(PYTEST_ARGS)
+
+# beyond.md's runs (about 6 h on 2 cores), the deep-RL baselines among them: the extra installed first
+beyond: install baselines
+	$(VENV)/bin/erlab reproduce beyond
 
 test-long: install baselines frontend browser toxiproxy
 	$(VENV)/bin/pytest -m long

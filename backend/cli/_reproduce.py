@@ -72,6 +72,20 @@ def register(sub: SubParsers) -> None:
     p.set_defaults(handler=run)
 
 
+def missing_baselines(chosen: Any, only: list[str] | None) -> list[str]:
+    """The suite's experiments (those asked for) that need the deep-RL baselines where they are not installed:
+    refused before a lab starts, not hours into a run."""
+    from learners.baselines import BASELINES, available
+
+    if available():
+        return []
+    return [
+        p.label
+        for p in chosen.plans
+        if (only is None or p.label in only) and any(a in BASELINES for a in p.algorithms)
+    ]
+
+
 def _stored(args: argparse.Namespace, name: str) -> dict[str, Any]:
     """The stored results named by --from, checked to be the suite's."""
     try:
@@ -131,6 +145,12 @@ def run(args: argparse.Namespace) -> int:
             raise UsageError("--only runs new experiments: leave out --experiments")
     if args.append and (args.only is None or args.from_file is None):
         raise UsageError("--append adds runs to stored experiments: give --from FILE and --only LABEL")
+    needs = missing_baselines(chosen, args.only)
+    if needs:
+        raise UsageError(
+            f"{', '.join(needs)} run stable-baselines3, an optional install: `make baselines` adds it "
+            f"(`make beyond` adds it and runs this suite), or leave them out with --only"
+        )
     runs = args.runs if args.runs is not None else (chosen.quick_runs if args.quick else chosen.default_runs)
     if not 1 <= runs <= 100:
         raise UsageError(f"--runs: between 1 and 100, got {runs}")

@@ -98,11 +98,19 @@ def test_a_theta_cut_short_or_altered_is_refused_not_misread() -> None:
 def test_without_the_optional_install_the_lab_says_how_to_add_it() -> None:
     """The default install has no torch: asking for dqn there is a clear refusal naming `make baselines`."""
     code = (
-        "import sys; sys.modules['stable_baselines3'] = None; sys.modules['torch'] = None\n"
-        "from fastapi.testclient import TestClient\n"
+        # (torch stays: scipy looks into sys.modules for it, and stable-baselines3 missing is enough)
+        "import sys; sys.modules['stable_baselines3'] = None\n"
         "from learners.baselines import available, require\n"
         "assert not available()\n"
         "try:\n    require()\nexcept RuntimeError as exc:\n    print(exc)\n"
+        # `erlab reproduce beyond` refuses before a lab starts, naming the experiments that need them
+        "from backend.cli._reproduce import missing_baselines\n"
+        "from backend.reproduction import suite\n"
+        "print(missing_baselines(suite('beyond'), None), missing_baselines(suite('beyond'), ['fqi']))\n"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60, check=True)
     assert "make baselines" in out.stdout
+    assert (
+        "'dqn-sweep', 'dqn-best', 'sac-sweep', 'sac-best', 'manipulator-dqn', 'manipulator-sac'] []"
+        in out.stdout
+    )
