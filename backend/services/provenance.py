@@ -5,6 +5,7 @@ runs the session (``learners.kernels``)."""
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import os
 import platform
@@ -19,13 +20,12 @@ REPO = Path(__file__).resolve().parents[2]
 
 
 def _cpu() -> str:
-    try:
+    """The CPU's model name (/proc/cpuinfo on Linux; the platform's word elsewhere)."""
+    with contextlib.suppress(OSError):
         for line in Path("/proc/cpuinfo").read_text().splitlines():
             name, _, value = line.partition(":")
             if name.strip() == "model name":
                 return value.strip()
-    except OSError:
-        pass
     return platform.processor() or platform.machine()
 
 

@@ -3,7 +3,8 @@ import { el, fmt } from "../components/dom";
 
 const SVG = "http://www.w3.org/2000/svg";
 
-function svg<K extends keyof SVGElementTagNameMap>(
+/** An SVG element with its attributes (and text). */
+export function svg<K extends keyof SVGElementTagNameMap>(
   tag: K,
   attrs: Record<string, string | number>,
   text?: string,

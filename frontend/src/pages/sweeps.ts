@@ -1,25 +1,13 @@
 import { BulkControls } from "../components/bulkControls";
 import { api, type Sweep, type SweepMetric, type SweepPoint } from "../api";
 import { el, fmt } from "../components/dom";
-import { colour, importanceList, parallelCoordinates } from "./sweepViews";
+import { colour, importanceList, parallelCoordinates, svg } from "./sweepViews";
 
-const SVG = "http://www.w3.org/2000/svg";
 const METRIC_NAMES: Record<SweepMetric, string> = {
   final: "final mean return",
   auc: "mean return over the run (area under the curve per second)",
   time_to_5: "time to within 5% of near-optimal [s]",
 };
-
-function svg<K extends keyof SVGElementTagNameMap>(
-  tag: K,
-  attrs: Record<string, string | number>,
-  text?: string,
-): SVGElementTagNameMap[K] {
-  const node = document.createElementNS(SVG, tag);
-  for (const [k, v] of Object.entries(attrs)) node.setAttribute(k, String(v));
-  if (text !== undefined) node.textContent = text;
-  return node;
-}
 
 function settingsOf(sweep: Sweep): string[] {
   return Object.keys(sweep.points[0]?.params ?? {});
