@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 
+import httpx
 import pytest
 
 from tests.conftest import LabServer, start_server, stop_server
@@ -45,6 +46,12 @@ def test_a_run_is_named_tagged_and_annotated_and_found_by_them(server: LabServer
         assert cleared["name"] is None and cleared["tags"] == [] and cleared["notes"] == "50% ε"
         client.post(f"/api/sessions/{ids[2]}/start")
         assert client.patch(f"/api/sessions/{ids[2]}", json={"name": "while it runs"}).status_code == 200
+    # a stranger can neither rename a run nor read its words
+    stranger = httpx.patch(f"{server.url}/api/sessions/{ids[1]}", json={"name": "mine"}, timeout=10)
+    assert stranger.status_code == 401
+    assert httpx.get(f"{server.url}/api/sessions", params={"q": "kept"}, timeout=10).status_code == 401
+    with server.client() as client:
+        assert client.get(f"/api/sessions/{ids[1]}").json()["name"] is None
 
 
 @pytest.mark.parametrize(
