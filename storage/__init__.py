@@ -11,6 +11,7 @@ Public face::
 The layout of the sample blobs is documented in ``storage/schema.py``.
 """
 
+from storage._listing import ListingError, SessionFilter, SessionGroup
 from storage.errors import (
     DatabaseBusyError,
     DiskFullError,
@@ -39,12 +40,15 @@ __all__ = [
     "DiskFullError",
     "ExperimentRecord",
     "FencedError",
+    "ListingError",
     "NewerSchemaError",
     "NotADatabaseError",
     "NotFoundError",
     "ReadOnlyError",
     "Repository",
     "SampleBlock",
+    "SessionFilter",
+    "SessionGroup",
     "SessionRecord",
     "Snapshot",
     "StorageError",

@@ -3,30 +3,32 @@
 from __future__ import annotations
 
 import json
-import re
 import sqlite3
 import time
-from dataclasses import dataclass
 from typing import Any
 
 from storage._base import RepositoryBase, event, fence, next_id
 from storage.errors import NotFoundError
 from storage.records import PAUSE_CAUSES, SESSION_STATUSES, SessionRecord
 
-_SESSION_COLUMNS = (
+SESSION_COLUMNS = (
     "id, experiment_id, plant, source, algorithm, config, seed, status, created_at, started_at, finished_at, "
     "error, paused_by, epoch, placement, name, tags, notes"
 )
 # what a session's summary needs beyond its row, each an indexed lookup (no curve or snapshot is loaded):
 # trajectories, samples, the latest evaluation's return, the latest snapshot's updates and exploration
-_SESSION_SUMMARY = (
+SESSION_SUMMARY = (
     "(SELECT COUNT(*) FROM trajectories t WHERE t.session_id = s.id), "
     "(SELECT SUM(length) FROM trajectories t WHERE t.session_id = s.id), "
     "(SELECT average_return FROM evaluations e WHERE e.session_id = s.id ORDER BY l DESC LIMIT 1), "
     "(SELECT updates || ' ' || exploration FROM snapshots p WHERE p.session_id = s.id ORDER BY l DESC LIMIT 1), "
-    "(SELECT MAX(average_return) FROM evaluations e WHERE e.session_id = s.id)"
+    "(SELECT MAX(average_return) FROM evaluations e WHERE e.session_id = s.id), "
+    # what the run belongs to, by name: an experiment's, and the sweep whose point that experiment is
+    "(SELECT name FROM experiments x WHERE x.id = s.experiment_id), "
+    "CASE WHEN s.experiment_id IS NULL THEN NULL ELSE (SELECT w.id FROM sweeps w, json_each(w.points) p "
+    "WHERE json_extract(p.value, '$.experiment') = s.experiment_id LIMIT 1) END"
 )
-_NO_SUMMARY = "0, 0, NULL, NULL, NULL"
+_NO_SUMMARY = "0, 0, NULL, NULL, NULL, NULL, NULL"
 _EVENT_COLUMNS = ("id", "at", "level", "kind", "message", "data")
 
 
@@ -37,54 +39,7 @@ class Unset:
 UNSET = Unset()
 
 
-@dataclass(frozen=True)
-class SessionFilter:
-    """What a sessions listing keeps: equal columns, a tag the session carries, words in its name, tags,
-    notes, algorithm or plant (each word somewhere, case-insensitive)."""
-
-    status: str | None = None
-    plant: str | None = None
-    algorithm: str | None = None
-    experiment_id: int | None = None
-    tag: str | None = None
-    search: str | None = None
-
-    def clause(self) -> tuple[str, list[Any]]:
-        """The WHERE clause and its arguments."""
-        where: list[str] = []
-        args: list[Any] = []
-        for column, value in (
-            ("status", self.status),
-            ("plant", self.plant),
-            ("algorithm", self.algorithm),
-            ("experiment_id", self.experiment_id),
-        ):
-            if value is not None:
-                where.append(f"{column} = ?")
-                args.append(value)
-        if self.tag is not None:
-            where.append("EXISTS (SELECT 1 FROM json_each(s.tags) WHERE value = ?)")
-            args.append(self.tag)
-        for word in (self.search or "").split():
-            key, equals, value = word.partition("=")
-            if equals and SETTING.fullmatch(key):
-                # alpha=0.1: the setting's stored value, as SQLite writes it (true is 1)
-                where.append(f"CAST(json_extract(config, '$.\"{key}\"') AS TEXT) = ?")
-                args.append({"true": "1", "false": "0"}.get(value.lower(), value))
-                continue
-            like = "%" + word.replace("\\", "\\\\").replace("%", "\\%").replace("_", "\\_") + "%"
-            where.append("(" + " OR ".join(f"{c} LIKE ? ESCAPE '\\'" for c in SEARCHED) + ")")
-            args += [like] * len(SEARCHED)
-        return (f"WHERE {' AND '.join(where)}" if where else ""), args
-
-
-SEARCHED = ("COALESCE(name, '')", "tags", "notes", "algorithm", "plant", "source", "status")
-"""What a search word is looked for in (case-insensitive for ASCII, as SQLite's LIKE is)."""
-SETTING = re.compile(r"[A-Za-z_][A-Za-z0-9_]{0,63}")
-"""A setting's name in a search word ``name=value`` (spliced into the JSON path: nothing else may be)."""
-
-
-def _session(row: tuple[Any, ...]) -> SessionRecord:
+def session_from_row(row: tuple[Any, ...]) -> SessionRecord:
     rec = SessionRecord(*row[:13])
     rec.config = json.loads(row[5])
     rec.epoch = int(row[13])
@@ -97,6 +52,8 @@ def _session(row: tuple[Any, ...]) -> SessionRecord:
         rec.updates = int(float(updates or 0))
         rec.exploration = json.loads(exploration or "{}")
     rec.best_return = None if row[22] is None else float(row[22])
+    rec.experiment_name = row[23]
+    rec.sweep_id = None if row[24] is None else int(row[24])
     return rec
 
 
@@ -214,53 +171,15 @@ class SessionStore(RepositoryBase):
 
     def get_session(self, session_id: int) -> SessionRecord:
         rows = self._read(
-            f"SELECT {_SESSION_COLUMNS}, {_SESSION_SUMMARY} FROM sessions s WHERE id = ?",
+            f"SELECT {SESSION_COLUMNS}, {SESSION_SUMMARY} FROM sessions s WHERE id = ?",
             (session_id,),
         )
         if not rows:
             raise NotFoundError(f"session {session_id} does not exist")
-        return _session(rows[0])
+        return session_from_row(rows[0])
 
     def session_exists(self, session_id: int) -> bool:
         return bool(self._read("SELECT 1 FROM sessions WHERE id = ?", (session_id,)))
-
-    def list_sessions(
-        self,
-        *,
-        status: str | None = None,
-        plant: str | None = None,
-        algorithm: str | None = None,
-        experiment_id: int | None = None,
-        tag: str | None = None,
-        search: str | None = None,
-        offset: int = 0,
-        limit: int = 100,
-        newest_first: bool = False,
-    ) -> list[SessionRecord]:
-        if offset < 0 or limit < 0:
-            raise ValueError("offset and limit must be ≥ 0")
-        clause, args = SessionFilter(status, plant, algorithm, experiment_id, tag, search).clause()
-        direction = "DESC" if newest_first else "ASC"
-        rows = self._read(
-            f"SELECT {_SESSION_COLUMNS}, {_SESSION_SUMMARY} FROM sessions s {clause} "
-            f"ORDER BY id {direction} LIMIT ? OFFSET ?",
-            (*args, limit, offset),
-        )
-        return [_session(r) for r in rows]
-
-    def count_sessions(
-        self,
-        *,
-        status: str | None = None,
-        plant: str | None = None,
-        algorithm: str | None = None,
-        experiment_id: int | None = None,
-        tag: str | None = None,
-        search: str | None = None,
-    ) -> int:
-        """How many sessions ``list_sessions`` with these filters pages through."""
-        clause, args = SessionFilter(status, plant, algorithm, experiment_id, tag, search).clause()
-        return int(self._read(f"SELECT COUNT(*) FROM sessions s {clause}", tuple(args))[0][0])
 
     def annotate(
         self,
@@ -298,11 +217,11 @@ class SessionStore(RepositoryBase):
     def paused_by(self, causes: tuple[str, ...]) -> list[SessionRecord]:
         """Paused sessions whose pause has one of these causes (indexed)."""
         rows = self._read(
-            f"SELECT {_SESSION_COLUMNS}, {_NO_SUMMARY} FROM sessions WHERE status = 'paused' AND paused_by IN "
+            f"SELECT {SESSION_COLUMNS}, {_NO_SUMMARY} FROM sessions WHERE status = 'paused' AND paused_by IN "
             f"({', '.join('?' * len(causes))}) ORDER BY id",
             causes,
         )
-        return [_session(r) for r in rows]
+        return [session_from_row(r) for r in rows]
 
     def interrupt_running(self) -> list[int]:
         """Sessions left running or queued by a server that died: mark them interrupted (resumable) and

@@ -91,6 +91,10 @@ class SessionRecord:
     """Updates done, as of the latest snapshot."""
     exploration: dict[str, Any] = field(default_factory=dict)
     """The explorer's state (ε, temperature), as of the latest snapshot."""
+    experiment_name: str | None = None
+    """The name of the experiment it belongs to (a sweep's point: "<sweep>: <its settings>")."""
+    sweep_id: int | None = None
+    """The sweep whose point its experiment is, if any."""
 
 
 @dataclass

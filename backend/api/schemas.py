@@ -183,6 +183,10 @@ class SessionOut(BaseModel):
     name: str | None = Field(default=None, description="the user's name for the run (PATCH to set)")
     tags: list[str] = Field(default_factory=list, description="the user's tags (PATCH to set)")
     notes: str = Field(default="", description="the user's notes (PATCH to set)")
+    experiment_name: str | None = Field(
+        default=None, description="the name of its experiment (a sweep point's: '<sweep>: <its settings>')"
+    )
+    sweep_id: int | None = Field(default=None, description="the sweep whose point its experiment is")
 
     @classmethod
     def of(
@@ -250,6 +254,28 @@ class SessionPage(BaseModel):
     total: int
     """Sessions matching the filters, on every page: more than offset + len(items) means more pages."""
     order: Literal["oldest", "newest"]
+    sort: str = Field(default="id", description="what the page is sorted by (id, a column, setting.<name>)")
+    descending: bool = False
+
+
+class SessionGroupOut(BaseModel):
+    """The runs sharing one value of the grouping key (``GET /api/sessions/groups``) and what they reached."""
+
+    model_config = ConfigDict(from_attributes=True)
+
+    value: Any = Field(description="the shared value; null: runs without one (no tag, the setting unset)")
+    runs: int
+    statuses: dict[str, int] = Field(description="how many of its runs are in each status")
+    evaluated: int = Field(description="runs with an evaluation: the means are over these")
+    latest_mean: float | None = Field(description="mean of each run's latest average return")
+    latest_sd: float | None = Field(description="their standard deviation (n − 1; null below 2 runs)")
+    best_mean: float | None = Field(description="mean of each run's best average return")
+
+
+class SessionGroups(BaseModel):
+    by: str
+    groups: list[SessionGroupOut]
+    total: int = Field(description="runs the filters keep (a run with several tags counts once here)")
 
 
 class ExperimentOut(BaseModel):
@@ -442,7 +468,10 @@ class BulkCreate(BaseModel):
     ids: list[Annotated[int, Field(strict=True, ge=0, le=2**63 - 1)]] = Field(
         min_length=1, max_length=10_000, description="session ids, each once"
     )
-    action: Literal["start", "pause", "resume", "stop"]
+    action: Literal["start", "pause", "resume", "stop", "delete", "tag", "untag"]
+    tag: Annotated[str, StringConstraints(pattern=TAG)] | None = Field(
+        default=None, description="the tag to add (tag) or remove (untag); only with those actions"
+    )
 
 
 class BulkSkipped(BaseModel):
@@ -453,6 +482,6 @@ class BulkSkipped(BaseModel):
 class BulkOut(BaseModel):
     """What one action on many sessions did: the sessions it applied to, and the others with why not."""
 
-    action: Literal["start", "pause", "resume", "stop"]
+    action: Literal["start", "pause", "resume", "stop", "delete", "tag", "untag"]
     changed: list[int]
     skipped: list[BulkSkipped]

@@ -51,6 +51,9 @@ Message = tuple[str, int, dict[str, Any]]
 BATCH = "batch"
 """The kind of a message that carries several: {"notices": [(kind, data), …]} of one session."""
 log = logging.getLogger(__name__)
+ROW_CHANGES = ("status", "trajectory", "evaluation")
+"""The kinds of message that change a session's row in the run table: each is also published, as the
+session's id, on the lab-wide topic ``sessions`` (the table's stream, backend/api/routes/stream.py)."""
 
 AUTO_RESUMES = 1
 """How many times in a row the pool resumes a session by itself after its worker died for a cause outside
@@ -429,6 +432,8 @@ class WorkerPool:
                 self.on_state(session_id, data["x"])
         message = {"type": kind, "session": session_id, **data}
         self.hub.publish(f"session:{session_id}", message)
+        if kind in ROW_CHANGES:
+            self.hub.publish("sessions", {"type": "changed", "ids": [session_id]})
         with self._lock:
             running = self._running.get(session_id)
             if running is not None and kind == "status" and data.get("status") != "running":

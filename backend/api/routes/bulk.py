@@ -1,6 +1,6 @@
 """One action on many sessions: ``POST /api/experiments/{id}/{action}``, ``POST /api/sweeps/{id}/{action}``
 (every session of the experiment, of every point of the sweep) and ``POST /api/session-actions`` (a selection),
-for start, pause, resume and stop (``backend.services.bulk``)."""
+for start, pause, resume and stop; a selection also for delete, tag and untag (``backend.services.bulk``)."""
 
 from __future__ import annotations
 
@@ -12,15 +12,15 @@ from backend.api.deps import ExperimentDep, LabDep, SweepDep
 from backend.api.errors import invalid
 from backend.api.schemas import BulkCreate, BulkOut, BulkSkipped
 from backend.services import bulk
-from backend.services.bulk import BulkAction
+from backend.services.bulk import BulkAction, SelectionAction
 from backend.state import LabState
 
 router = APIRouter(tags=["bulk"])
 
 
-def _run(lab: LabState, ids: list[int], action: BulkAction) -> BulkOut:
+def _run(lab: LabState, ids: list[int], action: SelectionAction, tag: str | None = None) -> BulkOut:
     try:
-        result = bulk.act(lab, ids, action)
+        result = bulk.act_on_selection(lab, ids, action, tag)
     except bulk.QueueFullError as exc:
         raise HTTPException(status_code=503, detail=str(exc), headers={"Retry-After": "30"}) from None
     return BulkOut(
@@ -63,7 +63,14 @@ for _action in get_args(BulkAction):
 
 @router.post("/session-actions", response_model=BulkOut)
 def sessions_action(body: BulkCreate, lab: LabDep) -> BulkOut:
-    """Start, pause, resume or stop each of these sessions the action applies to."""
+    """Start, pause, resume, stop or delete each of these sessions the action applies to, or add (tag) or
+    remove (untag) a tag on each."""
     if len(set(body.ids)) != len(body.ids):
         invalid(("ids",), "each session once")
-    return _run(lab, body.ids, body.action)
+    tag = body.tag.strip() if body.tag is not None else None
+    if (body.action in ("tag", "untag")) != (tag is not None):
+        invalid(("tag",), "tag and untag take a tag; the other actions none")
+    result = _run(lab, body.ids, body.action, tag)
+    if result.changed:
+        lab.hub.publish("sessions", {"type": "changed", "ids": result.changed})
+    return result

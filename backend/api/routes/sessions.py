@@ -22,7 +22,6 @@ from backend.api.deps import (
     HeavySlot,
     LabDep,
     Offset,
-    OptionalExperiment,
     OptionalIndex,
     RepoDep,
     SessionDep,
@@ -38,7 +37,6 @@ from backend.api.schemas import (
     SessionCreate,
     SessionEventOut,
     SessionOut,
-    SessionPage,
     SessionPatch,
 )
 from backend.config import Settings
@@ -56,7 +54,6 @@ from learners.baselines import available as baselines_available
 from learners.config import ConfigError
 from storage import SessionRecord
 from storage.export import csv_chunks, write_npz
-from storage.records import SessionStatus
 
 router = APIRouter(prefix="/sessions", tags=["sessions"])
 
@@ -185,47 +182,6 @@ def create_session(body: SessionCreate, lab: LabDep) -> SessionOut:
     return session_out(lab, repo.get_session(sid))
 
 
-@router.get("", response_model=SessionPage)
-def list_sessions(
-    repo: RepoDep,
-    lab: LabDep,
-    status: SessionStatus | None = None,
-    plant: str | None = None,
-    algorithm: str | None = None,
-    experiment: OptionalExperiment = None,
-    offset: Offset = 0,
-    limit: Annotated[int, Query(ge=1, le=1000)] = 100,
-    order: Annotated[
-        Literal["oldest", "newest"],
-        Query(description="by id: 'oldest' first (the default) or 'newest' first"),
-    ] = "oldest",
-    tag: Annotated[str | None, Query(max_length=40, description="only runs with this tag")] = None,
-    q: Annotated[
-        str | None,
-        Query(
-            max_length=200, description="words each found in the run's name, tags, notes, algorithm or plant"
-        ),
-    ] = None,
-) -> SessionPage:
-    items = repo.list_sessions(
-        status=status,
-        plant=plant,
-        algorithm=algorithm,
-        experiment_id=experiment,
-        tag=tag,
-        search=q,
-        offset=offset,
-        limit=limit,
-        newest_first=order == "newest",
-    )
-    total = repo.count_sessions(
-        status=status, plant=plant, algorithm=algorithm, experiment_id=experiment, tag=tag, search=q
-    )
-    return SessionPage(
-        items=[session_out(lab, r) for r in items], offset=offset, limit=limit, total=total, order=order
-    )
-
-
 @router.get("/{session_id}", response_model=SessionOut)
 def get_session(session: SessionDep, lab: LabDep) -> SessionOut:
     return session_out(lab, session)
@@ -247,6 +203,7 @@ def annotate_session(session: SessionDep, body: SessionPatch, lab: LabDep) -> Se
     if "name" in given:
         given["name"] = (given["name"] or "").strip() or None
     lab.repo.annotate(session.id, **given)
+    lab.hub.publish("sessions", {"type": "changed", "ids": [session.id]})  # other pages' run tables
     return session_out(lab, lab.repo.get_session(session.id))
 
 

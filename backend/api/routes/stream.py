@@ -4,6 +4,7 @@ order. A client that reconnects passes ``?since=<last l it has>`` and gets only 
 from __future__ import annotations
 
 import asyncio
+from collections.abc import Awaitable, Callable
 from typing import Any
 from urllib.parse import urlsplit
 
@@ -29,6 +30,18 @@ def same_origin(ws: WebSocket) -> bool:
 
 
 async def _authorized(ws: WebSocket, object_id: int) -> LabState | None:
+    lab = await _admitted(ws)
+    if lab is None:
+        return None
+    if not 1 <= object_id <= MAX_INT:
+        await ws.accept()
+        await ws.close(code=4404, reason=f"no such id {object_id}")
+        return None
+    return lab
+
+
+async def _admitted(ws: WebSocket) -> LabState | None:
+    """The lab, for a client with its token on a page of this server; else the socket is closed."""
     lab: LabState = ws.app.state.lab
     # accept, then close with a code a browser can read (a refused handshake is an anonymous 403)
     if not token_ok(presented_token(ws.headers, ws.cookies, ws.query_params), lab.token):
@@ -39,17 +52,11 @@ async def _authorized(ws: WebSocket, object_id: int) -> LabState | None:
         await ws.accept()
         await ws.close(code=4403, reason="a stream is served to pages of this server only")
         return None
-    if not 1 <= object_id <= MAX_INT:
-        await ws.accept()
-        await ws.close(code=4404, reason=f"no such id {object_id}")
-        return None
     return lab
 
 
 async def _pump(ws: WebSocket, queue: asyncio.Queue[dict[str, Any]], sent: dict[int, int]) -> None:
-    """Forward live messages, dropping evaluation points already sent from history, until the client goes:
-    a receiver runs beside the sender, so a client that disconnects ends the task at once instead of
-    leaving it parked on a queue that may never get another message."""
+    """Forward live messages, dropping evaluation points already sent from history, until the client goes."""
 
     async def send() -> None:
         while True:
@@ -60,6 +67,13 @@ async def _pump(ws: WebSocket, queue: asyncio.Queue[dict[str, Any]], sent: dict[
                     continue
                 sent[sid] = message["l"]
             await ws.send_json(message)
+
+    await _until_gone(ws, send)
+
+
+async def _until_gone(ws: WebSocket, send: Callable[[], Awaitable[None]]) -> None:
+    """Run ``send`` until the client goes: a receiver runs beside the sender, so a client that disconnects
+    ends the task at once instead of leaving it parked on a queue that may never get another message."""
 
     async def receive() -> None:
         while (await ws.receive())["type"] != "websocket.disconnect":
@@ -146,3 +160,43 @@ async def experiment_stream(ws: WebSocket, experiment_id: int) -> None:
         pass
     finally:
         lab.hub.unsubscribe(topic, queue)
+
+
+TABLE_TICK = 0.5
+"""Seconds between two messages of the run table's stream at most: changes within one are sent as one."""
+
+
+@router.websocket("/sessions/stream")
+async def sessions_stream(ws: WebSocket) -> None:
+    """The run table's live updates: ``{"type": "changed", "ids": [...]}`` for sessions whose row changed
+    (status, a trajectory, an evaluation, a bulk action), at most one message every ``TABLE_TICK``, and
+    ``{"type": "membership", "newest": id, "count": n}`` when sessions were created or deleted (by any
+    path: the API, the CLI, an experiment or a sweep), so a page re-reads only what it shows."""
+    lab = await _admitted(ws)
+    if lab is None:
+        return
+    queue = lab.hub.subscribe("sessions")
+    try:
+        await ws.accept()
+        membership = lab.repo.session_membership()
+        await ws.send_json({"type": "membership", "newest": membership[0], "count": membership[1]})
+
+        async def send() -> None:
+            nonlocal membership
+            while True:
+                await asyncio.sleep(TABLE_TICK)
+                changed: set[int] = set()
+                while not queue.empty():
+                    changed.update(queue.get_nowait().get("ids", ()))
+                if changed:
+                    await ws.send_json({"type": "changed", "ids": sorted(changed)})
+                now = lab.repo.session_membership()  # two indexed aggregates: cheap on the loop
+                if now != membership:
+                    membership = now
+                    await ws.send_json({"type": "membership", "newest": now[0], "count": now[1]})
+
+        await _until_gone(ws, send)
+    except WebSocketDisconnect:
+        pass
+    finally:
+        lab.hub.unsubscribe("sessions", queue)
