@@ -1,7 +1,9 @@
 """The run table at scale (issue 29): 10 000 sessions in the database, the dashboard's Runs page in headless
-Chromium. Measures the first paint (from navigation to the newest 100 rows on screen, a fresh page each
-time) and the cost of one live update (the page's own measure of a refresh: the request for its page of
-100 and the rows' changes, ``data-refresh-ms``), beside the baseline in the same run: a page's fetch of
+Chromium. Measures the first paint (from navigation to the 100 rows of the first page on screen, a fresh
+page each time), newest first and sorted by latest return (the server's sort over all 10 000), and one live
+update: a run's name changed through the REST API until its row shows it (the lab's stream names the row,
+the page reads it alone: ``data-update-ms`` is the page's own cost of that read and the row's change, the
+end-to-end time includes the stream's half-second batching). Baseline in the same run: a page's fetch of
 ``/api/health`` (a route that reads nothing) timed inside the same browser. A real server on loopback.
 
     .venv/bin/python benchmarks/run_table.py [--sessions 10000] [--repeats 7] [--json]
@@ -17,12 +19,25 @@ import tempfile
 import time
 from pathlib import Path
 
-from playwright.sync_api import sync_playwright
+from playwright.sync_api import Page, sync_playwright
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from benchmarks.api_scale import build
 from tests.conftest import start_server, stop_server
 from tests.frontend.browser_support import CHROMIUM, FLAGS, VIEWPORT
+
+
+def first_paints(page: Page, url: str, repeats: int) -> list[float]:
+    """Milliseconds from navigating to ``url`` until its 100th row is on the page, a fresh page each time."""
+    rows = page.locator("#sessions tbody tr[data-session]")
+    paints = []
+    for _ in range(repeats):
+        page.goto("about:blank")
+        start = time.perf_counter()
+        page.goto(url)
+        rows.nth(99).wait_for(state="attached", timeout=30_000)
+        paints.append(1000 * (time.perf_counter() - start))
+    return paints
 
 
 def main() -> None:
@@ -46,22 +61,23 @@ def main() -> None:
                 page = browser.new_context(viewport=VIEWPORT).new_page()
                 page.goto(f"{server.url}/?token={server.token}")
                 rows = page.locator("#sessions tbody tr[data-session]")
-                paints = []
-                for _ in range(args.repeats):
-                    page.goto("about:blank")
-                    start = time.perf_counter()
-                    page.goto(f"{server.url}/#/sessions")
-                    rows.nth(99).wait_for(state="attached", timeout=30_000)
-                    paints.append(1000 * (time.perf_counter() - start))
+                paints = first_paints(page, f"{server.url}/#/sessions", args.repeats)
+                sorted_paints = first_paints(page, f"{server.url}/#/sessions?sort=latest", args.repeats)
+                page.goto(f"{server.url}/#/sessions")
+                rows.nth(99).wait_for(state="attached", timeout=30_000)
+                shown = [int(v) for v in rows.evaluate_all("rs => rs.map(r => r.dataset.session)")]
+                table = page.locator("#sessions")
                 updates: list[float] = []
-                seen = ""
-                deadline = time.monotonic() + 60
-                while len(updates) < args.repeats * 3 and time.monotonic() < deadline:
-                    value = page.locator("#sessions").get_attribute("data-refresh-ms") or ""
-                    if value and value != seen:
-                        seen = value
-                        updates.append(float(value))
-                    page.wait_for_timeout(200)
+                end_to_end: list[float] = []
+                with server.client() as client:
+                    for i in range(args.repeats * 3):
+                        sid = shown[i % len(shown)]
+                        start = time.perf_counter()
+                        client.patch(f"/api/sessions/{sid}", json={"name": f"bench {i}"})
+                        label = page.locator(f"#sessions tr[data-session='{sid}'] td.run-label")
+                        label.filter(has_text=f"bench {i}").wait_for(timeout=10_000)
+                        end_to_end.append(1000 * (time.perf_counter() - start))
+                        updates.append(float(table.get_attribute("data-update-ms") or "nan"))
                 health = page.evaluate(
                     """async (n) => { const ms = [];
                        for (let i = 0; i < n; i++) { const t = performance.now();
@@ -78,7 +94,9 @@ def main() -> None:
         "database_built_s": round(built, 1),
         "first_paint_ms_median": round(statistics.median(paints), 1),
         "first_paint_ms": [round(v, 1) for v in paints],
+        "first_paint_sorted_by_latest_ms_median": round(statistics.median(sorted_paints), 1),
         "update_ms_median": round(statistics.median(updates), 1),
+        "update_end_to_end_ms_median": round(statistics.median(end_to_end), 1),
         "updates_measured": len(updates),
         "baseline_health_fetch_ms_median": round(statistics.median(health), 1),
         "update_over_baseline": round(statistics.median(updates) / statistics.median(health), 1),

@@ -36,7 +36,9 @@ SORTS: dict[str, str] = {
     "latest": _LATEST,
     "best": _BEST,
     "progress": f"CAST({_TRAJECTORIES} AS REAL) / MAX(1, COALESCE(json_extract(s.config, '$.trajectories'), 1))",
-    "duration": "(COALESCE(s.finished_at, {now}) - s.started_at)",
+    # to its end, or to now while it runs; none while paused or interrupted (as the table shows it)
+    "duration": "(CASE WHEN s.finished_at IS NOT NULL THEN s.finished_at - s.started_at "
+    "WHEN s.status IN ('running', 'queued') THEN {now} - s.started_at END)",
 }
 """What the run table sorts by (besides ``setting.<name>``): the SQL each orders by."""
 

@@ -109,10 +109,12 @@ export const SESSION_STATUSES: readonly SessionStatus[] = [
 /** What a session's status allows now; each session lists its own (``actions``). */
 export type SessionAction = "start" | "resume" | "pause" | "stop" | "delete";
 export type BulkAction = "start" | "pause" | "resume" | "stop";
+/** What one call does to runs picked in the run table (tag and untag carry the tag). */
+export type SelectionAction = BulkAction | "delete" | "tag" | "untag";
 
 /** What one action on many runs did (POST /api/experiments/{id}/{action} and the like). */
 export interface BulkResult {
-  action: BulkAction;
+  action: SelectionAction;
   changed: number[];
   skipped: { session: number; reason: string }[];
 }
@@ -146,6 +148,9 @@ export interface Session {
   name: string | null;
   tags: string[];
   notes: string;
+  /** Its experiment's name (a sweep point's is "sweep name: its settings") and the sweep, if any. */
+  experiment_name: string | null;
+  sweep_id: number | null;
 }
 
 /** One line of a session's lifecycle log (``GET /api/sessions/{id}/events``). */
@@ -202,7 +207,30 @@ export interface SessionPage {
   /** Sessions matching the filters over every page. */
   total: number;
   order: "oldest" | "newest";
+  /** What the page is sorted by on the server (id, a column, setting.name). */
+  sort: string;
+  descending: boolean;
 }
+
+/** The runs sharing one value of a grouping key (``GET /api/sessions/groups``). */
+export interface SessionGroup {
+  value: unknown;
+  runs: number;
+  statuses: Record<string, number>;
+  /** Runs with an evaluation (the means are over these). */
+  evaluated: number;
+  latest_mean: number | null;
+  latest_sd: number | null;
+  best_mean: number | null;
+}
+export interface SessionGroups {
+  by: string;
+  groups: SessionGroup[];
+  total: number;
+}
+
+/** The run table's stream: rows that changed, and the newest id and count when runs came or went. */
+export type TableMessage = { type: "changed"; ids: number[] } | { type: "membership"; newest: number; count: number };
 export interface CurvePoint {
   l: number;
   interaction_time: number;
@@ -371,7 +399,9 @@ export interface RigSafe {
 export interface ViewerInfo {
   url: string;
   port: number;
+  /** Clients showing this viewer's view, and the lab's in all. */
   clients: number;
+  all_clients: number;
   plant: string | null;
   playing: Record<string, unknown>;
 }
@@ -481,15 +511,25 @@ export const api = {
   experiment: (id: number) => request<Experiment>("GET", `/api/experiments/${id}`),
   experimentAction: (id: number, action: BulkAction) => request<BulkResult>("POST", `/api/experiments/${id}/${action}`),
   sweepAction: (id: number, action: BulkAction) => request<BulkResult>("POST", `/api/sweeps/${id}/${action}`),
-  sessionsAction: (ids: number[], action: BulkAction) =>
-    request<BulkResult>("POST", "/api/session-actions", { ids, action }),
+  sessionGroups: (query: Record<string, string>) =>
+    request<SessionGroups>("GET", `/api/sessions/groups?${new URLSearchParams(query)}`),
+  sessionsAction: (ids: number[], action: SelectionAction, tag?: string) =>
+    request<BulkResult>("POST", "/api/session-actions", tag === undefined ? { ids, action } : { ids, action, tag }),
   experiments: () => request<ExperimentSummary[]>("GET", "/api/experiments?limit=500"),
-  viewer: () => request<ViewerInfo>("GET", "/api/viewer"),
+  viewer: (key?: string) =>
+    request<ViewerInfo>("GET", `/api/viewer${key === undefined ? "" : `?viewer=${encodeURIComponent(key)}`}`),
   rigs: () => request<Rig[]>("GET", "/api/rigs?limit=1000"),
   rigSafe: (id: string) => request<RigSafe>("POST", `/api/rigs/${encodeURIComponent(id)}/safe`),
   view: (
     id: number,
-    body: { what: "trajectory" | "rollout" | "live" | "scene"; l?: number; state?: number[]; seconds?: number },
+    body: {
+      what: "trajectory" | "rollout" | "live" | "scene";
+      l?: number;
+      state?: number[];
+      seconds?: number;
+      /** The tab's own view (its key); none: the shared one. */
+      viewer?: string;
+    },
   ) => request<Record<string, unknown>>("POST", `/api/sessions/${id}/view`, body),
   sweeps: () => request<Sweep[]>("GET", "/api/sweeps?limit=100"),
   createSweep: (body: {

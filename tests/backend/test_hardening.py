@@ -310,3 +310,42 @@ def test_the_3d_view_is_behind_the_token(server: LabServer) -> None:
     with connect(url, subprotocols=[f"viser-v{viser.__version__}"]) as ws:  # type: ignore[list-item]
         assert ws.subprotocol == f"viser-v{viser.__version__}"
         assert ws.recv(timeout=10)  # viser's first scene message, relayed
+
+
+def test_a_viewers_key_is_checked_everywhere_it_is_taken(server: LabServer) -> None:
+    """A tab's own 3D view (issue 29, point 8) is named by a key the tab makes up: it reaches a JSON path,
+    a URL and a header, so anything but 8–64 letters, digits, - and _ is refused, and a stranger with a
+    good key still has no token."""
+    import viser
+
+    key = "a1b2c3d4e5f6a7b8"
+    with server.client() as client:
+        sid = client.post("/api/sessions", json={"plant": "pendulum", "algorithm": "er-q-samples"}).json()[
+            "id"
+        ]
+        for bad in ("../../etc", "short", "x" * 65, "a b c d e f", "key\u00e9key1"):
+            answer = client.post(f"/api/sessions/{sid}/view", json={"what": "scene", "viewer": bad})
+            assert answer.status_code == 422 and "viewer" in answer.text, answer.text
+            assert client.get("/api/viewer", params={"viewer": bad}).status_code == 422
+        held = client.post(f"/api/sessions/{sid}/view", json={"what": "scene", "viewer": key})
+        assert held.status_code == 200 and held.json()["what"] == "scene"
+        info = client.get("/api/viewer", params={"viewer": key}).json()
+        assert info["plant"] == "pendulum" and info["url"] == f"/api/viewer/ui/v/{key}/"
+        assert "<html" in client.get(info["url"]).text.lower()  # the same page, under the view's path
+        assert client.get("/api/health").json()["status"] in ("ok", "degraded")
+    assert httpx.get(f"{server.url}/api/viewer/ui/v/{key}/").status_code == 401
+    protocol = [f"viser-v{viser.__version__}"]
+    with (
+        connect(f"{server.ws_url}/api/viewer/ui/v/{key}", subprotocols=protocol) as ws,  # type: ignore[arg-type]
+        pytest.raises(ConnectionClosed) as closed,
+    ):
+        ws.recv(timeout=10)
+    assert closed.value.rcvd is not None and closed.value.rcvd.code == 4401
+    with (
+        connect(f"{server.ws_url}/api/viewer/ui/v/bad!key?token={server.token}", subprotocols=protocol) as ws,  # type: ignore[arg-type]
+        pytest.raises(ConnectionClosed) as closed,
+    ):
+        ws.recv(timeout=10)
+    assert closed.value.rcvd is not None and closed.value.rcvd.code == 4404
+    with connect(f"{server.ws_url}/api/viewer/ui/v/{key}?token={server.token}", subprotocols=protocol) as ws:  # type: ignore[arg-type]
+        assert ws.recv(timeout=10)  # viser's first message, relayed as this view

@@ -5,7 +5,6 @@ instead of the page polling the list. Bad keys are refused with the parameter na
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import statistics
 from collections.abc import Iterator
@@ -14,31 +13,17 @@ import httpx
 import pytest
 from websockets.sync.client import connect
 
-from learners import resolve
-from storage import Repository
 from tests.conftest import TOKEN, LabServer, start_server, stop_server
+from tests.run_table_data import ALPHAS, latest_return, write_finished_runs
 
-ALPHAS = (0.1, 0.2, 0.3, 0.5)
 RUNS = 30  # 30 runs: a page of 10 holds a third of them, so a sort has to be the server's
 
 
 @pytest.fixture(scope="module")
 def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LabServer]:
-    """A lab on a database that already holds 30 finished pendulum runs, each with evaluations: α cycles
-    through ALPHAS, run i's latest return is −1000 + 10·i, every third run is tagged ``paper``."""
+    """A lab on a database that already holds 30 finished runs (tests/run_table_data.py)."""
     data_dir = tmp_path_factory.mktemp("run_table")
-    with Repository(data_dir / "erlab.db") as repo:
-        for i in range(RUNS):
-            alpha = ALPHAS[i % len(ALPHAS)]
-            config = dataclasses.asdict(
-                resolve("er-q-samples", "pendulum", {"alpha": alpha, "trajectories": 2})
-            )
-            sid = repo.create_session(plant="pendulum", algorithm="er-q-samples", config=config, seed=i)
-            for l, value in ((0, -1500.0 + i), (1, -1000.0 + 10 * i)):
-                repo.add_evaluation(sid, l=l, interaction_time=3.0 * l, average_return=value, returns=[value])
-            repo.set_status(sid, "finished")
-            if i % 3 == 0:
-                repo.annotate(sid, tags=["paper"])
+    write_finished_runs(data_dir / "erlab.db", RUNS)
     srv = start_server(data_dir)
     yield srv
     stop_server(srv)
@@ -86,7 +71,7 @@ def test_bad_sort_keys_and_ids_are_refused_by_name(
 
 
 def test_groups_by_a_setting_or_a_tag_carry_their_means(server: LabServer) -> None:
-    latest = {i + 1: -1000.0 + 10 * i for i in range(RUNS)}
+    latest = {i + 1: latest_return(i) for i in range(RUNS)}
     with server.client() as client:
         answer = client.get("/api/sessions/groups", params={"by": "setting.alpha"})
         assert answer.status_code == 200, answer.text

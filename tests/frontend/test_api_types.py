@@ -38,6 +38,8 @@ def test_session_types_match_the_schema() -> None:
     assert ts_fields("Session") == schema_fields("SessionOut")
     assert ts_fields("Progress") == schema_fields("Progress")
     assert ts_fields("SessionPage") == schema_fields("SessionPage")
+    assert ts_fields("SessionGroup") == schema_fields("SessionGroupOut")
+    assert ts_fields("SessionGroups") == schema_fields("SessionGroups")
     assert ts_fields("Experiment") == schema_fields("ExperimentOut")
     assert ts_fields("Health") == schema_fields("Health")
     assert ts_fields("Rig") == schema_fields("RigOut")

@@ -233,9 +233,10 @@ def test_the_3d_view_connects_and_replays(page: Page, server: LabServer) -> None
     page.click("#view-open")
     expect(page.locator("#viewer")).to_be_visible()
     page.locator("#viewer").scroll_into_view_if_needed()  # Chromium loads an iframe once it is in view
+    mine = {"viewer": page.locator("#viewer").get_attribute("data-viewer")}  # this tab's own view
     with server.client() as client:
         poll_until(
-            lambda: client.get("/api/viewer").json()["clients"] >= 1,
+            lambda: client.get("/api/viewer", params=mine).json()["clients"] >= 1,
             60,
             "the embedded viser page connected",
             0.25,
@@ -245,7 +246,7 @@ def test_the_3d_view_connects_and_replays(page: Page, server: LabServer) -> None
     page.click("#view-rollout")
     expect(page.locator("#viewer-note")).to_have_attribute("data-playing", "rollout", timeout=10_000)
     with server.client() as client:
-        info = client.get("/api/viewer").json()
+        info = client.get("/api/viewer", params=mine).json()
     assert (
         info["plant"] == "pendulum"
         and info["playing"]["what"] == "rollout"
@@ -495,13 +496,14 @@ def test_a_rig_in_the_form_timing_on_the_page_and_the_3d_view_following_it(
             expect(page.locator("#session-status")).to_have_text("running", timeout=60_000)
             page.click("#view-live")
             expect(page.locator("#missed-deadlines")).to_be_visible(timeout=60_000)
+            mine = {"viewer": page.locator("#viewer").get_attribute("data-viewer")}
             poll_until(
-                lambda: client.get("/api/viewer").json()["playing"].get("frames", 0) >= 5,
+                lambda: client.get("/api/viewer", params=mine).json()["playing"].get("frames", 0) >= 5,
                 30,
                 "poses from the live feed",
                 0.2,
             )
-            assert client.get("/api/viewer").json()["playing"]["what"] == "live"
+            assert client.get("/api/viewer", params=mine).json()["playing"]["what"] == "live"
             expect(page.locator("#session-status")).to_have_text("finished", timeout=120_000)
             # issue 27: the trial's broken transitions (not one period, not replayed), as the API lists them
             last = client.get(f"/api/sessions/{sid}/trajectories/6").json()
@@ -794,8 +796,8 @@ def test_the_run_table_sorts_searches_keeps_its_state_in_the_url_and_compares(
     )
     page.goto(f"{server.url}/#/sessions?algorithm=er-q-samples&cols=alpha")
     rows = page.locator("#sessions tbody tr[data-session]")
-    expect(page.locator(f"#sessions tr[data-session='{ids[1]}'] td.settings")).to_have_text(
-        "alpha=0.3", timeout=10_000
+    expect(page.locator(f"#sessions tr[data-session='{ids[1]}'] td[data-setting=alpha]")).to_have_text(
+        "0.3", timeout=10_000
     )
     page.click("button.sort[data-sort=best]")  # best return, highest first
     expect(page.locator("#sessions")).to_have_attribute("data-sort", "best desc")

@@ -164,9 +164,13 @@ def test_the_camera_marks_the_detected_ball_and_scrubs_the_latest_trajectory(
     page.goto(f"{server.url}/#/session/{sid}")
     expect(page.locator("#camera-waiting")).to_be_visible()  # an empty state, not a broken image
     # the scene is the goalkeeper's from the start, before anything plays (point 9)
+    mine = {"viewer": page.locator("#viewer").get_attribute("data-viewer")}  # this tab's own view
     with server.client() as client:
         poll_until(
-            lambda: client.get("/api/viewer").json()["plant"] == "goalkeeper", 20, "the goalkeeper scene", 0.2
+            lambda: client.get("/api/viewer", params=mine).json()["plant"] == "goalkeeper",
+            20,
+            "the goalkeeper scene",
+            0.2,
         )
     page.click("button[data-action=start]")
     overlay = page.locator("#camera-overlay")
@@ -227,3 +231,50 @@ def test_a_goalkeeper_rig_session_shows_the_rigs_camera_frames(page: Page, serve
     finally:
         rig.terminate()
         rig.wait(10)
+
+
+def test_each_tab_has_its_own_3d_view(page: Page, server: LabServer) -> None:
+    """Issue 29, point 8: tab 1's pendulum became the goalkeeper when tab 2 opened a goalkeeper session (one
+    scene for every tab and user). Each tab's view is its own now (viser's per-client scenes): the second
+    tab's plant and its rollout never reach the first."""
+    with server.client() as client:
+        pendulum, goalkeeper = (
+            client.post(
+                "/api/sessions", json={"plant": plant, "algorithm": "er-q-samples", "trajectories": 2}
+            ).json()["id"]
+            for plant in ("pendulum", "goalkeeper")
+        )
+        client.post(f"/api/sessions/{goalkeeper}/start")
+        wait_status(client, goalkeeper, ("finished",), timeout=120)
+    second = page.context.new_page()
+    tabs = ((page, pendulum, "pendulum"), (second, goalkeeper, "goalkeeper"))
+    keys = []
+    for tab, sid, _ in tabs:
+        tab.goto(f"{server.url}/#/session/{sid}")
+        tab.click("#view-open")
+        tab.locator("#viewer").scroll_into_view_if_needed()  # Chromium loads an iframe once it is in view
+        keys.append(tab.locator("#viewer").get_attribute("data-viewer"))
+    assert keys[0] != keys[1]
+    with server.client() as client:
+
+        def view(key: str | None) -> dict[str, object]:
+            return client.get("/api/viewer", params={"viewer": key}).json()  # type: ignore[no-any-return]
+
+        for key, (_, _, plant) in zip(keys, tabs, strict=True):
+            poll_until(
+                lambda key=key, plant=plant: view(key)["clients"] == 1 and view(key)["plant"] == plant,  # type: ignore[misc]
+                60,
+                f"the {plant} tab's own view connected",
+                0.25,
+            )
+        second.click("#view-rollout")
+        expect(second.locator("#viewer-note")).to_have_attribute("data-playing", "rollout", timeout=20_000)
+        first = view(keys[0])
+        assert first["plant"] == "pendulum" and first["playing"] == {**first["playing"], "what": "scene"}, (
+            first
+        )  # type: ignore[dict-item]
+        assert view(keys[1])["playing"] == {**view(keys[1])["playing"], "what": "rollout"}  # type: ignore[dict-item]
+        assert int(first["all_clients"]) >= 2  # type: ignore[call-overload]
+    # a page's title names it (every tab read "ER Lab")
+    assert page.title() != second.title() and page.title().endswith("· ER Lab")
+    second.close()

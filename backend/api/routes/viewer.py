@@ -1,11 +1,12 @@
-"""The viser 3D view: where it is, and what it plays (a stored trajectory or a greedy rollout)."""
+"""The viser 3D view: where it is, and what it plays (a stored trajectory or a greedy rollout), in the view
+of the viewer (a browser tab) that asks."""
 
 from __future__ import annotations
 
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 import numpy as np
-from fastapi import APIRouter
+from fastapi import APIRouter, Query
 from pydantic import BaseModel, ConfigDict, Field
 from starlette.concurrency import run_in_threadpool
 
@@ -13,6 +14,7 @@ import plants
 from backend.api.deps import LabDep, SessionDep, snapshot_or_404
 from backend.api.errors import invalid, not_found
 from backend.services.rollout import greedy_rollout
+from backend.services.viewer import VIEWER_KEY
 from learners.qfunction import q_function
 
 router = APIRouter(tags=["viewer"])
@@ -31,23 +33,39 @@ class ViewRequest(BaseModel):
         default=None, description="rollout start state (default: the plant's first X0 state)"
     )
     seconds: float = Field(default=3.0, gt=0, le=30)
+    viewer: str | None = Field(
+        default=None,
+        pattern=f"^{VIEWER_KEY.pattern}$",
+        description="the viewer (a browser tab's own key, 8–64 letters, digits, - or _) whose view plays it; "
+        "none: the shared view",
+    )
+
+
+ViewerKey = Annotated[
+    str | None,
+    Query(
+        pattern=f"^{VIEWER_KEY.pattern}$", description="a viewer's key: its own view (none: the shared one)"
+    ),
+]
 
 
 @router.get("/viewer")
-async def viewer_info(lab: LabDep) -> dict[str, Any]:
-    info = await run_in_threadpool(lab.viewer.info)
+async def viewer_info(lab: LabDep, viewer: ViewerKey = None) -> dict[str, Any]:
+    """Where the viewer's view is served, its plant, its connected clients and what it plays."""
+    info = await run_in_threadpool(lab.viewer.info, viewer or "")
     # the 3D view is served through the lab (backend/api/routes/viewer_proxy.py), behind its token
-    return {**info, "url": lab.settings.viewer_url or "/api/viewer/ui/"}
+    url = lab.settings.viewer_url or ("/api/viewer/ui/" if viewer is None else f"/api/viewer/ui/v/{viewer}/")
+    return {**info, "url": url}
 
 
 @router.post("/sessions/{session_id}/view")
 def view_session(rec: SessionDep, body: ViewRequest, lab: LabDep) -> dict[str, Any]:
-    session_id = rec.id
+    session_id, viewer = rec.id, body.viewer or ""
     if body.what == "live":
-        return lab.viewer.follow(rec.plant, session_id)
+        return lab.viewer.follow(rec.plant, session_id, viewer=viewer)
     if body.what == "scene":
         start = plants.spec(rec.plant).x0_eval[0]
-        return lab.viewer.pose(rec.plant, start, {"session": session_id, "what": "scene"})
+        return lab.viewer.pose(rec.plant, start, {"session": session_id, "what": "scene"}, viewer=viewer)
     if body.what == "trajectory":
         l = body.l if body.l is not None else rec.trajectories
         blocks = lab.repo.blocks(session_id, from_l=l, to_l=l)
@@ -55,7 +73,8 @@ def view_session(rec: SessionDep, body: ViewRequest, lab: LabDep) -> dict[str, A
             not_found(f"session {session_id} has no trajectory {l}")
         b = blocks[0]
         replay = np.vstack([b.x, b.x_next[-1:]])
-        return lab.viewer.show(rec.plant, replay, {"session": session_id, "what": "trajectory", "l": l})
+        label = {"session": session_id, "what": "trajectory", "l": l}
+        return lab.viewer.show(rec.plant, replay, label, viewer=viewer)
     snap = snapshot_or_404(lab.repo, rec)
     spec = plants.spec(rec.plant)
     start = body.state if body.state is not None else spec.x0_eval[0].tolist()
@@ -67,6 +86,5 @@ def view_session(rec: SessionDep, body: ViewRequest, lab: LabDep) -> dict[str, A
         )
     except ValueError as exc:
         invalid(("state",), str(exc))
-    return lab.viewer.show(
-        rec.plant, rollout.states, {"session": session_id, "what": "rollout", "l": snap.l, "start": start}
-    )
+    label = {"session": session_id, "what": "rollout", "l": snap.l, "start": start}
+    return lab.viewer.show(rec.plant, rollout.states, label, viewer=viewer)

@@ -20,7 +20,7 @@ from backend.api.deps import LabDep
 from backend.api.errors import not_found
 from backend.api.routes.stream import same_origin
 from backend.api.security import presented_token, token_ok
-from backend.services.viewer import SECRET_HEADER
+from backend.services.viewer import SECRET_HEADER, VIEWER_HEADER, VIEWER_KEY
 from backend.state import LabState
 
 router = APIRouter(tags=["viewer"])
@@ -36,6 +36,10 @@ async def _upstream(lab: LabState) -> int:
 async def viewer_page(path: str, lab: LabDep, request: Request) -> Response:
     if any(ord(c) < 0x20 or ord(c) == 0x7F for c in path):
         not_found("no such file of the 3D view")  # a control character is in no file's name
+    # a viewer's own view, /v/<key>/…: the same page (it opens its socket at /v/<key>, relayed as that view)
+    parts = path.split("/", 2)
+    if len(parts) >= 2 and parts[0] == "v" and VIEWER_KEY.fullmatch(parts[1]):
+        path = parts[2] if len(parts) == 3 else ""
     port = await _upstream(lab)
     try:
         async with httpx.AsyncClient(timeout=30) as client:
@@ -54,6 +58,20 @@ async def viewer_page(path: str, lab: LabDep, request: Request) -> Response:
 
 @router.websocket(PREFIX)
 async def viewer_socket(ws: WebSocket) -> None:
+    await _relay(ws, "")
+
+
+@router.websocket(PREFIX + "/v/{key}")
+async def own_viewer_socket(ws: WebSocket, key: str) -> None:
+    """A viewer's own view: viser is told the key with the connection (``VIEWER_HEADER``)."""
+    if not VIEWER_KEY.fullmatch(key):
+        await ws.accept()
+        await ws.close(code=4404, reason="a viewer's key is 8–64 letters, digits, - or _")
+        return
+    await _relay(ws, key)
+
+
+async def _relay(ws: WebSocket, key: str) -> None:
     lab: LabState = ws.app.state.lab
     if not token_ok(presented_token(ws.headers, ws.cookies, ws.query_params), lab.token) or not same_origin(
         ws
@@ -68,7 +86,7 @@ async def viewer_socket(ws: WebSocket) -> None:
             f"ws://127.0.0.1:{port}",
             subprotocols=protocols or None,  # type: ignore[arg-type]
             max_size=None,
-            additional_headers={SECRET_HEADER: lab.viewer.secret},
+            additional_headers={SECRET_HEADER: lab.viewer.secret, VIEWER_HEADER: key},
         )
     except (OSError, websockets.WebSocketException):
         await ws.accept()

@@ -1,17 +1,17 @@
-import { ApiError, type BulkAction, type BulkResult } from "../api";
+import { ApiError, type BulkAction, type BulkResult, type SelectionAction } from "../api";
 import { el } from "./dom";
 
 /** Buttons that act on every run of an experiment or a sweep (or a selection) in one request, and a line
  * that says what each did: how many runs it applied to, how many it skipped and why (the first reason). */
-export class BulkControls {
+export class BulkControls<Action extends SelectionAction = BulkAction> {
   readonly element: HTMLElement;
   private readonly said = el("span", { class: "bulk-result", role: "status" });
 
   constructor(
-    private readonly send: (action: BulkAction) => Promise<BulkResult>,
+    private readonly send: (action: Action) => Promise<BulkResult>,
     private readonly what: string,
     private readonly onDone: () => void = () => undefined,
-    actions: readonly BulkAction[] = ["start", "pause", "resume", "stop"],
+    actions: readonly Action[] = ["start", "pause", "resume", "stop"] as Action[],
     /** What the buttons act on: "all" (an experiment's or a sweep's runs) or "selected". */
     private readonly which = "all",
   ) {
@@ -24,15 +24,16 @@ export class BulkControls {
     for (const b of this.element.querySelectorAll("button")) b.disabled = !on;
   }
 
-  private button(action: BulkAction): HTMLButtonElement {
+  private button(action: Action): HTMLButtonElement {
     const button = el(
       "button",
-      { "data-bulk": action, class: action === "stop" ? "danger" : "" },
+      { "data-bulk": action, class: action === "stop" || action === "delete" ? "danger" : "" },
       `${action} ${this.which}`,
     );
     button.onclick = async () => {
-      // stopping is for good (a stopped run is not resumed): asked once for the whole set
+      // stopping is for good (a stopped run is not resumed), deleting more so: asked once for the whole set
       if (action === "stop" && !confirm(`Stop every run of ${this.what} for good?`)) return;
+      if (action === "delete" && !confirm(`Delete ${this.what} with all their data?`)) return;
       this.said.className = "bulk-result";
       try {
         const result = await this.send(action);

@@ -2,7 +2,7 @@ import { type StreamMessage, toLogin } from "../api";
 import { connection } from "./connection";
 
 /** A WebSocket that reconnects after a server restart and resumes from the last evaluation it saw. */
-export class LiveStream {
+export class LiveStream<Message extends { type: string } = StreamMessage> {
   private socket: WebSocket | null = null;
   private closed = false;
   private retry = 500;
@@ -10,7 +10,7 @@ export class LiveStream {
 
   constructor(
     private readonly path: string,
-    private readonly onMessage: (msg: StreamMessage) => void,
+    private readonly onMessage: (msg: Message) => void,
     private readonly onState: (state: "open" | "reconnecting") => void = () => undefined,
     private since = -1,
   ) {
@@ -30,8 +30,8 @@ export class LiveStream {
       this.dropped = false;
     };
     socket.onmessage = (event) => {
-      const msg = JSON.parse(String(event.data)) as StreamMessage;
-      if (msg.type === "evaluation") this.since = Math.max(this.since, msg.l);
+      const msg = JSON.parse(String(event.data)) as Message;
+      if (msg.type === "evaluation") this.since = Math.max(this.since, (msg as { l?: number }).l ?? -1);
       this.onMessage(msg);
     };
     socket.onclose = (event) => {

@@ -1,134 +1,20 @@
+import { api, type SelectionAction, type Session, SESSION_STATUSES, type TableMessage } from "../api";
 import { BulkControls } from "../components/bulkControls";
-import { api, placementText, SESSION_STATUSES, type Session } from "../api";
-import { SessionControls } from "../components/controls";
-import { el, fmt, fmtReturn } from "../components/dom";
+import { el } from "../components/dom";
+import { LiveStream } from "../components/stream";
+import { GROUP_KEYS, GroupsPanel, type Narrow } from "./runs/groups";
+import { type Column, COLUMNS, compare, SessionRow, settingColumn } from "./runs/row";
 
 /** Runs a page of the table shows: the newest first, older ones a click away (a sweep makes thousands). */
 const PAGE = 100;
-
-/** The run table's sortable columns: what each shows and how it orders. */
-const COLUMNS: { key: string; label: string; value: (s: Session) => number | string | null }[] = [
-  { key: "id", label: "id", value: (s) => s.id },
-  { key: "name", label: "name · tags", value: (s) => s.name ?? "" },
-  { key: "plant", label: "plant", value: (s) => s.plant },
-  { key: "algorithm", label: "algorithm", value: (s) => s.algorithm },
-  { key: "source", label: "source", value: (s) => s.source },
-  { key: "seed", label: "seed", value: (s) => s.seed },
-  { key: "status", label: "status", value: (s) => s.status },
-  {
-    key: "progress",
-    label: "progress",
-    value: (s) => s.progress.trajectories / Math.max(1, s.progress.total_trajectories),
-  },
-  { key: "latest", label: "latest return", value: (s) => s.progress.latest_return },
-  { key: "best", label: "best return", value: (s) => s.progress.best_return },
-  { key: "duration", label: "duration [s]", value: (s) => duration(s) },
-  { key: "created", label: "created", value: (s) => s.created_at },
-];
-
-/** "20:45" today, "Dec 18 20:45" before (the full date and time in the cell's title). */
-function created(at: number): string {
-  const date = new Date(at * 1000);
-  const time = date.toLocaleTimeString("en-GB", { hour: "2-digit", minute: "2-digit" });
-  if (date.toDateString() === new Date().toDateString()) return time;
-  return `${date.toLocaleDateString("en-US", { month: "short", day: "numeric" })} ${time}`;
-}
 
 function count(n: number): string {
   return n.toLocaleString("en-US");
 }
 
-function duration(s: Session): number | null {
-  if (s.started_at === null) return null;
-  return (s.finished_at ?? Date.now() / 1000) - s.started_at;
-}
-
-function settingText(value: unknown): string {
-  if (value === undefined || value === null) return "";
-  if (Array.isArray(value)) return value.join("×");
-  if (typeof value === "number" || typeof value === "boolean" || typeof value === "string") return String(value);
-  return JSON.stringify(value);
-}
-
-/** One session's row; ``update`` changes its cells in place (the row and its buttons stay the same nodes). */
-class SessionRow {
-  readonly element: HTMLTableRowElement;
-  readonly select = el("input", { type: "checkbox", class: "select-run" });
-  private readonly status = el("td");
-  private readonly label = el("td", { class: "run-label" });
-  private readonly progress = el("td");
-  private readonly latest = el("td");
-  private readonly best = el("td");
-  private readonly duration = el("td");
-  private readonly experiment = el("td");
-  private readonly where = el("td", { class: "placement" });
-  private readonly settings = el("td", { class: "settings" });
-  private readonly controls: SessionControls;
-  session: Session;
-
-  constructor(session: Session, refresh: () => void) {
-    this.session = session;
-    this.select.setAttribute("aria-label", `select session ${session.id}`);
-    this.select.dataset.session = String(session.id);
-    this.controls = new SessionControls(() => refresh(), undefined, "td");
-    this.element = el(
-      "tr",
-      { "data-session": String(session.id) },
-      el("td", {}, this.select),
-      el("td", {}, el("a", { href: `#/session/${session.id}` }, `#${session.id}`)),
-      this.label,
-      el("td", {}, session.plant),
-      el("td", {}, session.algorithm),
-      el("td", {}, session.source),
-      el("td", {}, String(session.seed)),
-      this.status,
-      this.progress,
-      this.latest,
-      this.best,
-      this.duration,
-      el("td", { title: new Date(session.created_at * 1000).toLocaleString() }, created(session.created_at)),
-      this.where,
-      this.experiment,
-      this.settings,
-      this.controls.element,
-    );
-    this.update(session, []);
-  }
-
-  update(s: Session, shownSettings: string[]): void {
-    this.session = s;
-    const p = s.progress;
-    this.element.dataset.status = s.status;
-    this.status.className = `status ${s.status}`;
-    this.status.textContent = s.status;
-    const label = `${s.name ?? ""}|${s.tags.join(",")}`;
-    if (this.label.dataset.shown !== label) {
-      this.label.dataset.shown = label;
-      this.label.replaceChildren(s.name ?? "", ...s.tags.map((t) => el("span", { class: "tag", "data-tag": t }, t)));
-    }
-    this.progress.textContent = `${p.trajectories}/${p.total_trajectories} · ${fmt(p.interaction_seconds)} s`;
-    this.latest.textContent = fmtReturn(p.latest_return);
-    this.best.textContent = fmtReturn(p.best_return);
-    this.duration.textContent = fmt(duration(s), 0);
-    this.where.textContent = placementText(s.placement);
-    if (s.experiment_id !== null && !this.experiment.firstChild) {
-      this.experiment.append(el("a", { href: `#/experiment/${s.experiment_id}` }, `exp ${s.experiment_id}`));
-    }
-    const text = shownSettings.map((k) => `${k}=${settingText(s.config[k])}`).join(" · ");
-    if (this.settings.textContent !== text) this.settings.textContent = text;
-    this.controls.update(s);
-  }
-}
-
-function compare(a: number | string | null, b: number | string | null): number {
-  if (a === null && b === null) return 0;
-  if (a === null) return 1; // no value: last, whichever the direction
-  if (b === null) return -1;
-  return typeof a === "number" && typeof b === "number" ? a - b : String(a).localeCompare(String(b));
-}
-
-/** The run table (issue 19): sortable, searchable, filters (status, plant, algorithm, experiment) and the
- * optional setting columns kept in the URL; several runs selected → the compare view. */
+/** The run table (issues 19 and 29): filtered, searched, sorted (by any column or picked setting) and paged
+ * by the server, grouped with each group's means, kept in the URL; rows change in place as the lab's
+ * stream names them (nothing is polled); a selection is compared, paused, stopped, deleted or tagged. */
 export async function sessionsPage(root: HTMLElement, query = new URLSearchParams()): Promise<() => void> {
   const [plants, algorithms] = await Promise.all([api.plants(), api.algorithms()]);
   const select = (id: string, label: string, any: string, values: string[]): HTMLSelectElement => {
@@ -159,16 +45,28 @@ export async function sessionsPage(root: HTMLElement, query = new URLSearchParam
   });
   const columns = el("input", {
     id: "setting-columns",
-    "aria-label": "settings shown as a column (comma-separated)",
+    "aria-label": "settings shown as columns (comma-separated)",
     placeholder: "setting columns: alpha,N",
     size: "18",
   });
+  const groupBy = el("select", { id: "group-by", "aria-label": "group runs by" });
+  const tagInput = el("input", {
+    id: "bulk-tag",
+    "aria-label": "tag to add to or remove from the selected runs",
+    placeholder: "tag",
+    size: "10",
+  });
   const compareButton = el("button", { id: "compare-selected", disabled: "" }, "compare selected");
-  const bulk = new BulkControls(
-    (action) => api.sessionsAction(selected(), action),
+  const bulk = new BulkControls<SelectionAction>(
+    (action) => {
+      if (action !== "tag" && action !== "untag") return api.sessionsAction(selected(), action);
+      const tag = tagInput.value.trim();
+      if (!tag) return Promise.reject(new Error("type the tag to add or remove first"));
+      return api.sessionsAction(selected(), action, tag);
+    },
     "the selected runs",
     () => void refresh(),
-    ["pause", "resume", "stop"],
+    ["pause", "resume", "stop", "delete", "tag", "untag"],
     "selected",
   );
   bulk.enable(false);
@@ -187,37 +85,38 @@ export async function sessionsPage(root: HTMLElement, query = new URLSearchParam
   let sortKey = query.get("sort") ?? "id";
   let descending = (query.get("dir") ?? "desc") === "desc";
 
-  const body = el("tbody");
-  const empty = el("tr", { class: "empty" }, el("td", { colspan: String(COLUMNS.length + 5) }, ""));
-  const heads = COLUMNS.map((c) => {
-    const button = el("button", { class: "sort", "data-sort": c.key }, c.label);
-    button.onclick = () => {
-      descending = sortKey === c.key ? !descending : c.key !== "plant" && c.key !== "algorithm";
-      sortKey = c.key;
-      remember();
-      place();
-    };
-    return el("th", { "aria-sort": "none" }, button);
-  });
-  const table = el(
-    "table",
-    { id: "sessions" },
-    el(
-      "thead",
-      {},
-      el(
-        "tr",
-        {},
-        el("th", {}, "select"),
-        ...heads,
-        el("th", {}, "runs on"),
-        el("th", {}, "experiment"),
-        el("th", {}, "settings"),
-        el("th", {}, "actions"),
-      ),
+  const settingNames = (): string[] => [
+    ...new Set(
+      columns.value
+        .split(",")
+        .map((c) => c.trim())
+        .filter((c) => /^[A-Za-z_][A-Za-z0-9_]{0,63}$/.test(c)),
     ),
-    body,
-  );
+  ];
+  let shownSettings: Column[] = [];
+  const shown = (): Column[] => [...COLUMNS, ...shownSettings];
+  const groupOptions = (): void => {
+    const keep = groupBy.value || (query.get("group") ?? "");
+    groupBy.replaceChildren(
+      el("option", { value: "" }, "no grouping"),
+      ...GROUP_KEYS.map((k) => el("option", { value: k }, `group by ${k}`)),
+      ...shownSettings.map((c) => el("option", { value: c.key }, `group by ${c.label}`)),
+    );
+    groupBy.value = [...groupBy.options].some((o) => o.value === keep) ? keep : "";
+  };
+
+  const body = el("tbody");
+  const head = el("tr");
+  const empty = el("tr", { class: "empty" }, el("td", {}, ""));
+  const table = el("table", { id: "sessions" }, el("thead", {}, head), body);
+  const groups = new GroupsPanel((narrow: Narrow) => {
+    if ("filter" in narrow) {
+      const input = { plant, algorithm, status, experiment }[narrow.filter];
+      input.value = narrow.value;
+    } else search.value = [search.value.trim(), narrow.search].filter(Boolean).join(" ");
+    groupBy.value = "";
+    filtered();
+  });
   const pageText = el("span", { id: "sessions-page", role: "status" }, "");
   const newer = el("button", { id: "page-newer", disabled: "" }, "← newer");
   const older = el("button", { id: "page-older", disabled: "" }, "older →");
@@ -237,19 +136,15 @@ export async function sessionsPage(root: HTMLElement, query = new URLSearchParam
       algorithm,
       experiment,
       columns,
-      compareButton,
-      bulk.element,
+      groupBy,
     ),
+    el("div", { class: "toolbar wrap" }, compareButton, tagInput, bulk.element),
+    groups.element,
     pager,
     table,
   );
 
   const rows = new Map<number, SessionRow>();
-  const settingNames = (): string[] =>
-    columns.value
-      .split(",")
-      .map((c) => c.trim())
-      .filter(Boolean);
   const selected = (): number[] =>
     [...rows.values()]
       .filter((r) => r.select.checked && r.element.isConnected)
@@ -264,6 +159,7 @@ export async function sessionsPage(root: HTMLElement, query = new URLSearchParam
       ["experiment", experiment.value.trim()],
       ["q", search.value.trim()],
       ["cols", columns.value.trim()],
+      ["group", groupBy.value],
       ["sort", sortKey === "id" ? "" : sortKey],
       ["dir", descending ? "" : "asc"],
       ["page", offset > 0 ? String(offset / PAGE + 1) : ""],
@@ -272,47 +168,90 @@ export async function sessionsPage(root: HTMLElement, query = new URLSearchParam
     const text = params.toString();
     history.replaceState(null, "", `#/sessions${text ? `?${text}` : ""}`);
   };
-  /** Order and show the rows: sort the page on the client, moving only rows that are out of place. */
-  const place = (): void => {
-    const column = COLUMNS.find((c) => c.key === sortKey) ?? COLUMNS[0];
-    heads.forEach((h, i) =>
-      h.setAttribute("aria-sort", COLUMNS[i].key === sortKey ? (descending ? "descending" : "ascending") : "none"),
+  /** The header: a sort button per column (the server sorts, over every page), the picked settings too. */
+  const buildHead = (): void => {
+    shownSettings = settingNames().map(settingColumn);
+    if (!shown().some((c) => c.key === sortKey)) sortKey = "id";
+    const sortHead = (c: Column): HTMLElement => {
+      const button = el("button", { class: "sort", "data-sort": c.key }, c.label);
+      button.onclick = () => {
+        descending = sortKey === c.key ? !descending : c.key !== "plant" && c.key !== "algorithm";
+        sortKey = c.key;
+        offset = 0;
+        remember();
+        void refresh();
+      };
+      const sorted = c.key === sortKey ? (descending ? "descending" : "ascending") : "none";
+      return el("th", { "aria-sort": sorted }, button);
+    };
+    const [fixed, settings] = [COLUMNS.map(sortHead), shownSettings.map(sortHead)];
+    head.replaceChildren(
+      el("th", {}, "select"),
+      ...fixed,
+      ...settings,
+      el("th", {}, "runs on"),
+      el("th", {}, "actions"),
     );
-    const shown = [...rows.values()].sort((a, b) => {
+    (empty.firstChild as HTMLElement).setAttribute("colspan", String(head.children.length));
+    for (const row of rows.values()) row.element.remove();
+    rows.clear(); // rows have a cell per shown setting: made anew
+    groupOptions();
+  };
+  const filters = (): Record<string, string> => {
+    const f: Record<string, string> = {};
+    if (status.value) f.status = status.value;
+    if (plant.value) f.plant = plant.value;
+    if (algorithm.value) f.algorithm = algorithm.value;
+    if (/^\d+$/.test(experiment.value.trim())) f.experiment = experiment.value.trim();
+    // the search runs on the server, over every page: names, tags, notes, algorithm, plant, source, status,
+    // and setting=value words
+    if (search.value.trim()) f.q = search.value.trim();
+    return f;
+  };
+  const newRow = (s: Session): SessionRow => {
+    const made = new SessionRow(s, shownSettings, () => void refresh());
+    made.select.onchange = selectionChanged;
+    rows.set(s.id, made);
+    return made;
+  };
+  /** Keep the page's order after rows changed in place (the server's order: value, no value last, then
+   * newest first). */
+  const place = (): void => {
+    const column = shown().find((c) => c.key === sortKey) ?? COLUMNS[0];
+    const ordered = [...rows.values()].sort((a, b) => {
       const order = compare(column.value(a.session), column.value(b.session));
-      return (descending ? -order : order) || b.session.id - a.session.id;
+      const nulls = column.value(a.session) === null || column.value(b.session) === null;
+      return (descending && !nulls ? -order : order) || b.session.id - a.session.id;
     });
-    for (const r of rows.values()) if (!shown.includes(r)) r.element.remove();
-    shown.forEach((r, i) => {
+    ordered.forEach((r, i) => {
       if (body.children[i] !== r.element) body.insertBefore(r.element, body.children[i] ?? null);
     });
-    if (shown.length === 0) {
-      (empty.firstChild as HTMLElement).textContent =
-        rows.size === 0 ? "No runs yet: start one under New session or New experiment." : "No run matches.";
-      body.append(empty);
-    } else empty.remove();
+    if (ordered.length === 0) body.append(empty);
+    else empty.remove();
     table.dataset.sort = `${sortKey} ${descending ? "desc" : "asc"}`;
     selectionChanged();
   };
+  /** The whole page from the server: on opening, a filter, a sort, a page, or runs that came or went. */
   const refresh = async (): Promise<void> => {
     const began = performance.now();
-    const filters: Record<string, string> = {};
-    if (status.value) filters.status = status.value;
-    if (plant.value) filters.plant = plant.value;
-    if (algorithm.value) filters.algorithm = algorithm.value;
-    if (/^\d+$/.test(experiment.value.trim())) filters.experiment = experiment.value.trim();
-    // the search runs on the server, over every page: names, tags, notes, algorithm, plant, source, status,
-    // and setting=value words
-    if (search.value.trim()) filters.q = search.value.trim();
-    const page = await api.sessions({ ...filters, order: "newest", offset: String(offset), limit: String(PAGE) });
+    const [page] = await Promise.all([
+      api.sessions({
+        ...filters(),
+        sort: sortKey,
+        dir: descending ? "desc" : "asc",
+        offset: String(offset),
+        limit: String(PAGE),
+      }),
+      groups.show(groupBy.value, filters()),
+    ]);
     if (page.items.length === 0 && offset > 0 && page.total > 0) {
       offset = Math.floor((page.total - 1) / PAGE) * PAGE; // the page emptied (runs deleted): its last one
       return refresh();
     }
     const first = page.total === 0 ? 0 : offset + 1;
-    pageText.textContent =
-      `runs ${count(first)}–${count(offset + page.items.length)} of ${count(page.total)}, newest first` +
-      (page.total > PAGE ? " (sorted within this page)" : "");
+    const order =
+      sortKey === "id" ? (descending ? "newest first" : "oldest first") : `by ${sortKey.replace(/^setting\./, "")}`;
+    pageText.textContent = `runs ${count(first)}–${count(offset + page.items.length)} of ${count(page.total)}, ${order}`;
     newer.disabled = offset === 0;
     older.disabled = offset + page.items.length >= page.total;
     const ids = new Set(page.items.map((s) => s.id));
@@ -322,32 +261,81 @@ export async function sessionsPage(root: HTMLElement, query = new URLSearchParam
         rows.delete(id);
       }
     }
-    const names = settingNames();
     for (const s of page.items) {
       const row = rows.get(s.id);
-      if (row) row.update(s, names);
-      else {
-        const made = new SessionRow(s, () => void refresh());
-        made.update(s, names);
-        made.select.onchange = selectionChanged;
-        rows.set(s.id, made);
-      }
+      if (row) row.update(s);
+      else newRow(s);
     }
+    (empty.firstChild as HTMLElement).textContent =
+      page.total === 0 && Object.keys(filters()).length === 0
+        ? "No runs yet: start one under New session or New experiment."
+        : "No run matches.";
     place();
     // what one update of the table cost (the request and the rows' changes), for benchmarks/run_table.py
     table.dataset.refreshMs = (performance.now() - began).toFixed(1);
   };
+  /** Only the rows the stream named, read by id (a page of the default table: newest first, unfiltered). */
+  const updateRows = async (ids: number[]): Promise<void> => {
+    const began = performance.now();
+    const page = await api.sessions({ ids: ids.join(","), limit: String(ids.length) });
+    for (const s of page.items) rows.get(s.id)?.update(s);
+    place();
+    table.dataset.updateMs = (performance.now() - began).toFixed(1);
+    table.dataset.updates = String(Number(table.dataset.updates ?? "0") + 1);
+  };
+  // one read at a time; what arrives meanwhile is read once the one in flight is done
+  let reading: Promise<void> | null = null;
+  let wholePage = false;
+  const named = new Set<number>();
+  const drain = async (): Promise<void> => {
+    while (wholePage || named.size > 0) {
+      const whole = wholePage;
+      const ids = [...named];
+      wholePage = false;
+      named.clear();
+      // a read that fails (the lab is gone) leaves the page to the connection banner and its re-sync
+      await (whole ? refresh() : updateRows(ids)).catch(() => undefined);
+    }
+  };
+  const read = (): void => {
+    if (reading) return;
+    reading = drain().finally(() => {
+      reading = null;
+      if (wholePage || named.size > 0) read(); // named after the loop's last check
+    });
+  };
+  let membership: string | null = null;
+  const onTable = (msg: TableMessage): void => {
+    if (msg.type === "membership") {
+      const now = `${msg.newest}/${msg.count}`;
+      if (membership !== null && now !== membership) wholePage = true; // runs came or went
+      membership = now;
+    } else {
+      const plain = Object.keys(filters()).length === 0 && sortKey === "id" && !groupBy.value;
+      const mine = msg.ids.filter((id) => rows.has(id));
+      // a changed run may enter or leave a filtered, sorted or grouped page: that page is read again
+      if (!plain) wholePage = true;
+      else for (const id of mine) named.add(id);
+    }
+    read();
+  };
   const filtered = (): void => ((offset = 0), remember(), void refresh());
   for (const input of [status, plant, algorithm]) input.onchange = filtered;
   experiment.onchange = filtered;
+  groupBy.onchange = () => (remember(), void refresh());
   let typing = 0;
   search.oninput = () => {
     window.clearTimeout(typing);
     typing = window.setTimeout(filtered, 250); // one request when the typing pauses, not one a key
   };
-  columns.onchange = () => (remember(), void refresh());
+  columns.onchange = () => (buildHead(), remember(), void refresh());
   compareButton.onclick = () => (location.hash = `#/compare?ids=${selected().join(",")}`);
+  buildHead();
   await refresh();
-  const timer = setInterval(() => void refresh(), 1500);
-  return () => clearInterval(timer);
+  const stream = new LiveStream<TableMessage>("/api/sessions/stream", onTable);
+  // a running row's duration counts on between the stream's updates
+  const clock = setInterval(() => {
+    for (const row of rows.values()) if (row.session.status === "running") row.update(row.session);
+  }, 1000);
+  return () => (stream.close(), clearInterval(clock));
 }

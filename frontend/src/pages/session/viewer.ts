@@ -3,10 +3,18 @@ import { el } from "../../components/dom";
 
 type Playable = "trajectory" | "rollout" | "live";
 
+/** A key of this tab's own: 16 random bytes, URL-safe (``crypto.randomUUID`` needs a secure context, and a
+ * lab on a LAN address is not one). */
+function viewerKey(): string {
+  const bytes = crypto.getRandomValues(new Uint8Array(16));
+  return Array.from(bytes, (b) => b.toString(16).padStart(2, "0")).join("");
+}
+
 /** The viser 3D view (relayed by the lab) and what it plays: the latest trajectory, a greedy rollout, or
  * the running trial. The view opens on demand (its button, or any of the play buttons): without a GPU its
  * software WebGL took the page's main thread for seconds at a time, and the page's own controls with it. The
- * scene is set to this session's plant from the start (point 9), so it is right whenever it opens. */
+ * scene is set to this session's plant from the start (point 9), so it is right whenever it opens. Each
+ * page has a view of its own (issue 29, point 8): another tab on another session changes nothing here. */
 export class ViewerPanel {
   readonly element: HTMLElement;
   private readonly frame = el("iframe", { id: "viewer", height: "460", title: "3D view of the plant" });
@@ -14,8 +22,10 @@ export class ViewerPanel {
   private readonly live = el("button", { id: "view-live" }, "follow the running trial");
   private readonly open = el("button", { id: "view-open" }, "open the 3D view");
   private url: Promise<string>;
+  private readonly key = viewerKey();
 
   constructor(private readonly sessionId: number) {
+    this.frame.dataset.viewer = this.key;
     const replay = el("button", { id: "view-trajectory" }, "replay latest trajectory");
     const rollout = el("button", { id: "view-rollout" }, "greedy rollout from the first X0 state");
     const live = this.live;
@@ -32,8 +42,8 @@ export class ViewerPanel {
       this.frame,
     );
     this.url = api
-      .view(sessionId, { what: "scene" })
-      .then(() => api.viewer())
+      .view(sessionId, { what: "scene", viewer: this.key })
+      .then(() => api.viewer(this.key))
       .then((info) => {
         this.frame.dataset.plant = String(info.plant);
         return info.url;
@@ -59,7 +69,7 @@ export class ViewerPanel {
   private async play(what: Playable): Promise<void> {
     try {
       await this.show();
-      const out = await api.view(this.sessionId, { what, seconds: 4 });
+      const out = await api.view(this.sessionId, { what, seconds: 4, viewer: this.key });
       this.note.textContent = `playing ${what} (${String(out.frames)} frames, ${Number(out.seconds).toFixed(1)} s)`;
       this.note.dataset.playing = what;
     } catch (error) {
