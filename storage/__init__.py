@@ -12,6 +12,7 @@ The layout of the sample blobs is documented in ``storage/schema.py``.
 """
 
 from storage._listing import ListingError, SessionFilter, SessionGroup
+from storage._media import MAX_CAMERA_FRAMES
 from storage.errors import (
     DatabaseBusyError,
     DiskFullError,
@@ -34,6 +35,7 @@ from storage.repository import Repository
 from storage.schema import SCHEMA_VERSION
 
 __all__ = [
+    "MAX_CAMERA_FRAMES",
     "SCHEMA_VERSION",
     "SESSION_STATUSES",
     "DatabaseBusyError",

@@ -22,7 +22,7 @@ tuple (Algorithm 1, line 8).
 
 from __future__ import annotations
 
-SCHEMA_VERSION = 7
+SCHEMA_VERSION = 8
 
 # MIGRATIONS[i] upgrades a database at user_version i to i + 1.
 MIGRATIONS: list[str] = [
@@ -161,6 +161,17 @@ MIGRATIONS: list[str] = [
     ALTER TABLE sessions ADD COLUMN name TEXT;
     ALTER TABLE sessions ADD COLUMN tags TEXT NOT NULL DEFAULT '[]';
     ALTER TABLE sessions ADD COLUMN notes TEXT NOT NULL DEFAULT '';
+    """,
+    # 8: the camera's frames of each trajectory as the live view showed them (≤ 30 a second, JPEG), so a
+    # finished trajectory can be replayed: one row a trajectory, the frames a JSON list
+    """
+    CREATE TABLE camera_frames (
+        session_id  INTEGER NOT NULL REFERENCES sessions(id) ON DELETE CASCADE,
+        l           INTEGER NOT NULL,
+        frames      BLOB NOT NULL,           -- zlib-compressed JSON: [{tau, jpeg, visible, pixel, theta_b}]
+        count       INTEGER NOT NULL,
+        PRIMARY KEY (session_id, l)
+    ) WITHOUT ROWID;
     """,
 ]
 assert len(MIGRATIONS) == SCHEMA_VERSION

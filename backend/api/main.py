@@ -11,6 +11,7 @@ from fastapi.responses import JSONResponse
 from backend.api.routes import (
     algorithms,
     bulk,
+    camera,
     experiments,
     health,
     plants,
@@ -47,6 +48,7 @@ for module in (
     algorithms,
     run_table,
     sessions,
+    camera,
     results,
     experiments,
     sweeps,

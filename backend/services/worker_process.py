@@ -272,6 +272,12 @@ class StateFeed:
         self.last = 0.0
 
     def __call__(self, l: int, tau: int, x: Any, u: Any, r: float, info: dict[str, Any]) -> None:
+        frame = info.get("frame_jpeg", info.get("frame"))
+        jpeg = None if frame is None else jpeg_base64(frame)
+        if jpeg is not None:
+            # every sample's frame, for the trajectory's replay (the plant's own rate: 25 a second for the
+            # goalkeeper, however fast the simulation runs; the live feed below is wall-clock throttled)
+            self.events.put(("camera_frame", self.session_id, camera_frame(l, tau, x, jpeg, info)))
         now = time.monotonic()
         if now - self.last < 1.0 / self.FEED_HZ:
             return
@@ -285,10 +291,22 @@ class StateFeed:
             "t": time.time(),
         }
         # a simulator's rendered frame, or a rig's JPEG as it sent it
-        frame = info.get("frame_jpeg", info.get("frame"))
-        if frame is not None:
-            message["frame_jpeg"] = jpeg_base64(frame)
+        if jpeg is not None:
+            message["frame_jpeg"] = jpeg
             message["ball_visible"] = bool(info.get("ball_visible", False))
             if info.get("ball_pixel") is not None:
                 message["ball_pixel"] = list(info["ball_pixel"])
         self.events.put(("state", self.session_id, message))
+
+
+def camera_frame(l: int, tau: int, x: Any, jpeg: str, info: dict[str, Any]) -> dict[str, Any]:
+    """One sample's camera frame as the lab keeps it (backend/services/camera_log.py)."""
+    pixel = info.get("ball_pixel")
+    return {
+        "l": l,
+        "tau": tau,
+        "jpeg": jpeg,
+        "visible": bool(info.get("ball_visible", False)),
+        "pixel": None if pixel is None else [float(v) for v in pixel],
+        "theta_b": float(x[0]),
+    }

@@ -35,6 +35,7 @@ from typing import Any, Protocol
 
 from backend.lifecycle import lifecycle
 from backend.services import provenance
+from backend.services.camera_log import CameraLog
 from backend.services.hub import EventHub
 from backend.services.worker_link import EXIT_ORPHANED, default_death_signal, read_channel
 from backend.services.worker_process import (
@@ -149,6 +150,7 @@ class WorkerPool:
         self._launch_error: str | None = None
         self._stalled_since: float | None = None
         self.on_state: Callable[[int, list[float]], None] | None = None
+        self.camera_log = CameraLog(repo)
         self._lock = threading.Lock()
         self._closing = False
         # Every worker is started from this one long-lived thread: Linux's parent-death signal follows the
@@ -418,6 +420,11 @@ class WorkerPool:
             return None if running is None or running.placement is None else dict(running.placement)
 
     def _publish(self, kind: str, session_id: int, data: dict[str, Any]) -> None:
+        if kind in ("camera_frame", "trajectory", "status"):
+            with contextlib.suppress(Exception):  # the camera's log keeps media, never the samples' way
+                self.camera_log.note(kind, session_id, data)
+        if kind == "camera_frame":
+            return  # kept for replays; the live view has the state feed's frames
         if kind == "status":
             lifecycle(
                 f"session.{data.get('status')}",

@@ -255,6 +255,12 @@ export interface PolicyMap {
   action_index: number[][];
   q_max: number[][];
 }
+/** A trajectory's camera frames as the lab kept them (``GET /api/sessions/{id}/camera/{l}``). */
+export interface CameraReplay {
+  session: number;
+  l: number;
+  frames: { tau: number; jpeg: string; visible: boolean; pixel: [number, number] | null; theta_b: number }[];
+}
 export interface TrajectoryData {
   l: number;
   t: number[];
@@ -486,12 +492,22 @@ export const api = {
     request<Session>("PATCH", `/api/sessions/${id}`, body),
   curve: (id: number, since = -1) => request<CurvePoint[]>("GET", `/api/sessions/${id}/curve?since=${since}`),
   events: (id: number, since = 0) => request<SessionEvent[]>("GET", `/api/sessions/${id}/events?since=${since}`),
-  policy: (id: number, resolution = 60, dims: [number, number] = [0, 1], fixed: number[] | null = null) =>
+  /** The greedy policy and max-Q of the snapshot after trajectory ``l`` (null: the latest). */
+  policy: (
+    id: number,
+    resolution = 60,
+    dims: [number, number] = [0, 1],
+    fixed: number[] | null = null,
+    l: number | null = null,
+  ) =>
     request<PolicyMap>(
       "GET",
       `/api/sessions/${id}/policy?resolution=${resolution}&dims=${dims.join(",")}` +
-        (fixed ? `&fixed=${fixed.join(",")}` : ""),
+        (fixed ? `&fixed=${fixed.join(",")}` : "") +
+        (l !== null ? `&l=${l}` : ""),
     ),
+  cameraTrajectories: (id: number) => request<{ l: number; frames: number }[]>("GET", `/api/sessions/${id}/camera`),
+  cameraReplay: (id: number, l: number) => request<CameraReplay>("GET", `/api/sessions/${id}/camera/${l}`),
   trajectory: (id: number, l: number) => request<TrajectoryData>("GET", `/api/sessions/${id}/trajectories/${l}`),
   trajectoryList: (id: number) => request<TrajectorySummary[]>("GET", `/api/sessions/${id}/trajectories`),
   /** A page of the stored samples' states: every ``every``-th from ``offset``, the x column only. */

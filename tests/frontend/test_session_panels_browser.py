@@ -278,3 +278,46 @@ def test_each_tab_has_its_own_3d_view(page: Page, server: LabServer) -> None:
     # a page's title names it (every tab read "ER Lab")
     assert page.title() != second.title() and page.title().endswith("· ER Lab")
     second.close()
+
+
+def test_a_finished_session_opens_any_stored_trajectory_snapshot_and_camera_replay(
+    page: Page, server: LabServer
+) -> None:
+    """Issue 29, point 10: the camera was live only (a finished goalkeeper session showed a blank panel) and
+    earlier trajectories and policy snapshots could not be opened though the API had them."""
+    with server.client() as client:
+        body = {"plant": "goalkeeper", "algorithm": "er-sarsa-samples", "trajectories": 3}
+        sid = client.post("/api/sessions", json=body).json()["id"]
+        client.post(f"/api/sessions/{sid}/start")
+        wait_status(client, sid, ("finished",), timeout=120)
+        kept = {t["l"]: t["frames"] for t in client.get(f"/api/sessions/{sid}/camera").json()}
+    page.goto(f"{server.url}/#/session/{sid}")
+    scrub = page.locator("#camera-scrub")
+    expect(scrub).to_have_attribute("data-trajectory", str(max(kept)), timeout=15_000)  # not blank
+    expect(page.locator("#camera")).to_be_visible()
+    assert scrub.get_attribute("data-frames") == str(kept[max(kept)])
+    page.fill("#camera-l", "1")
+    page.click("#camera-replay")
+    expect(page.locator("#camera-caption")).to_contain_text("trajectory 1")
+    expect(page.locator("#camera")).not_to_have_attribute("data-replaying", "1", timeout=15_000)  # played out
+    last_tau = int(page.locator("#camera").get_attribute("data-tau") or "0")
+    assert last_tau > 5, last_tau  # it went through the trial's frames, not one
+    page.fill("#camera-l", "9")
+    page.click("#camera-replay")
+    expect(page.locator("#camera-caption")).to_contain_text("no camera frames of trajectory 9")
+    page.allowed_status = {404}  # type: ignore[attr-defined]
+
+    page.fill("#trajectory-l", "1")
+    page.locator("#trajectory-l").dispatch_event("change")
+    expect(page.locator("#trajectory")).to_have_attribute("data-l", "1")
+    expect(page.locator("#trajectory-follow")).not_to_be_checked()
+    page.check("#trajectory-follow")
+    expect(page.locator("#trajectory")).to_have_attribute("data-l", "3")
+
+    page.fill("#map-snapshot", "1")
+    page.locator("#map-snapshot").dispatch_event("change")
+    expect(page.locator("#policy-map")).to_have_attribute("data-l", "1")
+    expect(page.locator("#map-caption")).to_contain_text("after trajectory 1")
+    page.fill("#map-snapshot", "99")
+    page.locator("#map-snapshot").dispatch_event("change")
+    expect(page.locator("#map-error")).to_have_text("No snapshot after trajectory 99.")

@@ -1,3 +1,4 @@
+import { api } from "../../api";
 import { el } from "../../components/dom";
 
 /** One camera frame as the live stream sent it. */
@@ -15,8 +16,9 @@ interface Frame {
 const KEPT = 400;
 
 /** The goalkeeper's camera (simulated or a rig's `camera` messages): the latest frame with the detection
- * drawn over it (a ring on the detected ball and its bearing θ_b, or "not seen"), and a scrub bar over the
- * frames of the latest trajectory. */
+ * drawn over it (a ring on the detected ball and its bearing θ_b, or "not seen"), a scrub bar over the
+ * frames of the latest trajectory, and a replay of any finished trajectory from the frames the lab kept
+ * (issue 29, point 10: a finished session's panel was blank). */
 export class CameraPanel {
   readonly element: HTMLElement;
   private readonly image = el("img", {
@@ -48,6 +50,16 @@ export class CameraPanel {
   });
   private readonly live = el("button", { id: "camera-live", disabled: "" }, "live");
   private readonly caption = el("span", { class: "caption", id: "camera-caption" }, "");
+  private readonly stored = el("input", {
+    id: "camera-l",
+    type: "number",
+    min: "1",
+    step: "1",
+    size: "6",
+    "aria-label": "stored trajectory to replay",
+  });
+  private readonly replay = el("button", { id: "camera-replay" }, "replay");
+  private playing: number | undefined;
   /** The frames of the trajectory being run, and of the one before it once a new one starts. */
   private current: Frame[] = [];
   private latest: Frame[] = [];
@@ -55,16 +67,23 @@ export class CameraPanel {
   private scrubbed: Frame[] = [];
   private scrubbing = false;
 
-  constructor() {
+  constructor(
+    private readonly sessionId: number,
+    /** Seconds between two samples of the plant: a replay plays at the trial's own speed. */
+    private readonly ts: number,
+  ) {
     this.image.hidden = true;
     this.scrub.oninput = () => {
+      this.stopReplay();
       if (!this.scrubbing) this.scrubbed = this.latest;
       this.scrubbing = true;
       this.live.disabled = false;
       const frame = this.scrubbed[Number(this.scrub.value)];
       if (frame) this.show(frame);
     };
+    this.replay.onclick = () => void this.open(Number(this.stored.value), true);
     this.live.onclick = () => {
+      this.stopReplay();
       this.scrubbing = false;
       this.live.disabled = true;
       this.resetScrub();
@@ -78,7 +97,73 @@ export class CameraPanel {
       this.waiting,
       el("div", { class: "camera-stack" }, this.image, this.overlay),
       el("div", { class: "controls" }, el("label", {}, "latest trajectory ", this.scrub), this.live, this.caption),
+      el("div", { class: "controls" }, el("label", {}, "stored trajectory ", this.stored), this.replay),
     );
+  }
+
+  /** The latest trajectory with kept frames, shown at its first frame (a finished session's panel). */
+  async openLatest(): Promise<void> {
+    const kept = await api.cameraTrajectories(this.sessionId);
+    const last = kept.at(-1);
+    if (last && this.current.length === 0) await this.open(last.l, false);
+  }
+
+  /** Trajectory l's kept frames on the scrub bar; ``play``: played at the trial's speed. */
+  private async open(l: number, play: boolean): Promise<void> {
+    if (!Number.isInteger(l) || l < 1) return;
+    this.stopReplay();
+    let frames: Frame[];
+    try {
+      const replay = await api.cameraReplay(this.sessionId, l);
+      frames = replay.frames.map((f) => ({
+        l,
+        tau: f.tau,
+        jpeg: f.jpeg,
+        thetaB: f.theta_b,
+        visible: f.visible,
+        pixel: f.pixel ?? undefined,
+      }));
+    } catch (error) {
+      this.caption.textContent = `trajectory ${String(l)}: ${error instanceof Error ? error.message : String(error)}`;
+      return;
+    }
+    if (frames.length === 0) return;
+    this.stored.value = String(l);
+    this.scrubbed = frames;
+    this.scrubbing = true;
+    this.live.disabled = false;
+    this.scrub.max = String(frames.length - 1);
+    this.scrub.value = "0";
+    this.scrub.disabled = false;
+    this.scrub.dataset.frames = String(frames.length);
+    this.scrub.dataset.trajectory = String(l);
+    this.show(frames[0]);
+    if (!play) return;
+    this.image.dataset.replaying = String(l);
+    const began = performance.now();
+    const tick = (): void => {
+      // the frame whose sample time has come (taus apart by whole sampling periods)
+      const elapsed = (performance.now() - began) / 1000;
+      let due = 0;
+      while (due + 1 < frames.length && (frames[due + 1].tau - frames[0].tau) * this.ts <= elapsed) due++;
+      if (String(due) !== this.scrub.value) {
+        this.scrub.value = String(due);
+        this.show(frames[due]);
+      }
+      if (due >= frames.length - 1) return this.stopReplay();
+      this.playing = window.setTimeout(tick, (this.ts * 1000) / 2);
+    };
+    tick();
+  }
+
+  private stopReplay(): void {
+    window.clearTimeout(this.playing);
+    this.playing = undefined;
+    delete this.image.dataset.replaying;
+  }
+
+  close(): void {
+    this.stopReplay();
   }
 
   frame(l: number, tau: number, jpegBase64: string, thetaB: number, visible: boolean, pixel?: [number, number]): void {
@@ -109,7 +194,9 @@ export class CameraPanel {
     this.image.alt = `goalkeeper camera, trajectory ${String(frame.l)}, sample ${String(frame.tau)}`;
     this.overlay.dataset.visible = String(frame.visible);
     drawDetection(this.overlay, frame);
-    this.caption.textContent = `trajectory ${String(frame.l)}, τ = ${String(frame.tau)}${this.scrubbing ? " (scrubbing)" : ""}`;
+    const how = this.playing !== undefined ? " (replay)" : this.scrubbing ? " (scrubbing)" : "";
+    this.caption.textContent = `trajectory ${String(frame.l)}, τ = ${String(frame.tau)}${how}`;
+    this.image.dataset.tau = String(frame.tau);
   }
 }
 

@@ -27,14 +27,18 @@ export async function sessionPage(root: HTMLElement, id: number): Promise<() => 
   const maps = new PolicyMaps(id, session.plant);
   const trajectory = new TrajectoryPanel(id, session.plant);
   const viewer = new ViewerPanel(id);
-  const camera = new CameraPanel();
+  const plantInfo = (await api.plants()).find((p) => p.name === session.plant);
+  const camera = new CameraPanel(id, plantInfo?.ts ?? 0.04);
   const config = new ConfigPanel(session);
   void config.load();
   const events = new EventLog(id);
   void events.refresh();
   // the camera sits beside the curve (point 5); the panels share the screen's width (point 7)
   const curveRow = el("div", { class: "curve-row wide" }, curveBox);
-  if (session.plant === "goalkeeper") curveRow.append(camera.element);
+  if (session.plant === "goalkeeper") {
+    curveRow.append(camera.element);
+    if (session.status !== "running") void camera.openLatest().catch(() => undefined);
+  }
   viewer.element.classList.add("wide");
   root.append(
     header.element,
@@ -131,6 +135,7 @@ export async function sessionPage(root: HTMLElement, id: number): Promise<() => 
     stream.close();
     maps.close();
     trajectory.close();
+    camera.close();
     header.close();
     chart.close();
   };

@@ -1,4 +1,4 @@
-import { api, type PlantSummary, type PolicyMap } from "../../api";
+import { api, ApiError, type PlantSummary, type PolicyMap } from "../../api";
 import { el } from "../../components/dom";
 import { drawMap } from "../../components/mapPlot";
 
@@ -8,7 +8,8 @@ const MAX_MARKS = 600;
 
 const label = (name: string, unit: string) => (unit ? `${name} [${unit}]` : name);
 
-/** The greedy policy (one map per action component) and max-Q of the latest snapshot (paper Fig. 13) over
+/** The greedy policy (one map per action component) and max-Q of the latest snapshot, or any stored one
+ * (paper Fig. 13) over
  * two chosen state dimensions, the others held at values one sets, with the visited states thinned and
  * toggleable. Redrawn at most twice a second. */
 export class PolicyMaps {
@@ -22,6 +23,16 @@ export class PolicyMaps {
   private readonly label = el("p", { class: "caption", id: "map-caption" }, "");
   private readonly showVisited = el("input", { type: "checkbox", id: "map-visited", checked: "" });
   private readonly held = el("span", { class: "map-held" });
+  /** Which snapshot: empty for the latest (followed as new ones come), or the trajectory it was taken after. */
+  private readonly snapshot = el("input", {
+    id: "map-snapshot",
+    type: "number",
+    min: "0",
+    step: "1",
+    placeholder: "latest",
+    size: "6",
+    "aria-label": "policy snapshot after trajectory (empty: the latest)",
+  });
   private plant: PlantSummary | undefined;
   private dims: [number, number] = [0, 1];
   private fixed: number[] = [];
@@ -33,10 +44,12 @@ export class PolicyMaps {
     private readonly plantName: string,
   ) {
     this.showVisited.onchange = () => void this.refresh();
+    this.snapshot.onchange = () => void this.refresh();
     this.element = el(
       "div",
       { class: "policy-maps" },
       el("h3", {}, "Policy and value"),
+      el("div", { class: "controls" }, el("label", {}, "snapshot after trajectory ", this.snapshot)),
       this.pickers,
       this.maps,
       this.label,
@@ -114,12 +127,19 @@ export class PolicyMaps {
   async refresh(): Promise<void> {
     const plant = await this.controls().catch(() => undefined);
     let map: PolicyMap;
+    const pinned = this.snapshot.value.trim() === "" ? null : Number(this.snapshot.value);
     try {
-      map = await api.policy(this.sessionId, 60, this.dims, this.fixed.length > 0 ? this.fixed : null);
-    } catch {
-      this.maps.replaceChildren(
-        el("p", { class: "empty" }, "No policy yet: the first snapshot comes after the first trajectory."),
-      );
+      map = await api.policy(this.sessionId, 60, this.dims, this.fixed.length > 0 ? this.fixed : null, pinned);
+    } catch (error) {
+      // "no policy yet" only when there is none; anything else is an error and says so (issue 29, point 4)
+      const none = error instanceof ApiError && error.status === 404;
+      const text =
+        none && pinned !== null
+          ? `No snapshot after trajectory ${String(pinned)}.`
+          : none
+            ? "No policy yet: the first snapshot comes after the first trajectory."
+            : `The policy could not be loaded: ${error instanceof Error ? error.message : String(error)}`;
+      this.maps.replaceChildren(el("p", { class: none ? "empty" : "error", id: "map-error" }, text));
       return;
     }
     const visited = this.showVisited.checked ? await this.visited(map) : { points: undefined, note: "" };
@@ -198,6 +218,7 @@ export class PolicyMaps {
 
   /** A new snapshot was stored: redraw soon, once for any number of snapshots in half a second. */
   schedule(): void {
+    if (this.snapshot.value.trim() !== "") return; // a snapshot picked by the user stays on screen
     this.dirty = true;
     if (this.timer !== undefined) return;
     this.timer = window.setTimeout(() => {

@@ -2,7 +2,8 @@ import { api, type PlantSummary, type TrajectorySummary } from "../../api";
 import { lineChart } from "../../components/charts";
 import { el } from "../../components/dom";
 
-/** The latest trajectory's states, actions and rewards, and a rig's timing: of that trial and per trial. */
+/** The latest trajectory's (or any stored one's) states, actions and rewards, and a rig's timing: of that
+ * trial and per trial. */
 export class TrajectoryPanel {
   readonly element: HTMLElement;
   private readonly timing = el("div", { id: "rig-timing", class: "stats" });
@@ -18,18 +19,55 @@ export class TrajectoryPanel {
   private timer: number | undefined;
   private plantInfo: Promise<PlantSummary | undefined> | undefined;
 
+  /** The trajectory shown: the latest (followed as trajectories end) unless the user opens another. */
+  private readonly pick = el("input", {
+    id: "trajectory-l",
+    type: "number",
+    min: "1",
+    step: "1",
+    size: "6",
+    "aria-label": "trajectory to show",
+  });
+  private readonly follow = el("input", { type: "checkbox", id: "trajectory-follow", checked: "" });
+  private readonly heading = el("h3", {}, "Latest trajectory");
+
   constructor(
     private readonly sessionId: number,
     private readonly plant: string,
   ) {
-    this.element = el("div", {}, this.history, el("h3", {}, "Latest trajectory"), this.timing, this.chart);
+    this.pick.onchange = () => {
+      const l = Number(this.pick.value);
+      if (!Number.isInteger(l) || l < 1) return;
+      this.follow.checked = false;
+      void this.draw(l, true);
+    };
+    this.follow.onchange = () => {
+      if (this.follow.checked) void this.draw(this.wanted, true);
+    };
+    this.element = el(
+      "div",
+      {},
+      this.history,
+      this.heading,
+      el(
+        "div",
+        { class: "controls" },
+        el("label", {}, "trajectory ", this.pick),
+        el("label", { class: "check" }, this.follow, " follow the latest"),
+      ),
+      this.timing,
+      this.chart,
+    );
     this.history.hidden = true;
   }
 
   /** Show trajectory l soon: at most twice a second, the newest asked for (a fast session ends several
-   * trajectories a second, and three panels rebuilt for each kept the page's main thread busy). */
+   * trajectories a second, and three panels rebuilt for each kept the page's main thread busy); not while
+   * the user looks at one they opened. */
   show(l: number): void {
     this.wanted = Math.max(this.wanted, l);
+    this.pick.max = String(this.wanted);
+    if (!this.follow.checked) return;
     if (this.timer !== undefined) return;
     this.timer = window.setTimeout(
       () => {
@@ -44,11 +82,21 @@ export class TrajectoryPanel {
     window.clearTimeout(this.timer);
   }
 
-  private async draw(l: number): Promise<void> {
-    if (l < this.shown) return;
+  private async draw(l: number, opened = false): Promise<void> {
+    if (l < this.shown && !opened) return;
     this.shown = l;
-    const t = await api.trajectory(this.sessionId, l);
-    if (l < this.shown) return; // a newer one was asked for while this one loaded
+    let t: Awaited<ReturnType<typeof api.trajectory>>;
+    try {
+      t = await api.trajectory(this.sessionId, l);
+    } catch (error) {
+      this.chart.dataset.error = String(error);
+      this.timing.replaceChildren(el("span", { class: "error" }, `trajectory ${String(l)}: ${String(error)}`));
+      return;
+    }
+    if (l !== this.shown) return; // another one was asked for while this one loaded
+    delete this.chart.dataset.error;
+    this.pick.value = String(l);
+    this.heading.textContent = this.follow.checked ? "Latest trajectory" : `Trajectory ${String(l)}`;
     if (t.timing) {
       void this.refreshHistory();
       const ms = (v: number | null | undefined) => (v === null || v === undefined ? "–" : `${v.toFixed(2)} ms`);
