@@ -533,7 +533,7 @@ export const api = {
     request<BulkResult>("POST", "/api/session-actions", tag === undefined ? { ids, action } : { ids, action, tag }),
   experiments: () => request<ExperimentSummary[]>("GET", "/api/experiments?limit=500"),
   viewer: (key?: string) =>
-    request<ViewerInfo>("GET", `/api/viewer${key === undefined ? "" : `?viewer=${encodeURIComponent(key)}`}`),
+    request<ViewerInfo>("GET", `/api/viewer?${new URLSearchParams(key === undefined ? {} : { viewer: key })}`),
   rigs: () => request<Rig[]>("GET", "/api/rigs?limit=1000"),
   rigSafe: (id: string) => request<RigSafe>("POST", `/api/rigs/${encodeURIComponent(id)}/safe`),
   view: (
