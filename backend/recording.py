@@ -92,6 +92,8 @@ def add_event_rows(rows: StepRows, event: Event) -> None:
                 extra["timing"] = event.timing
             if event.compute is not None:
                 extra["compute"] = event.compute
+            if event.updates is not None:
+                extra["updates"] = event.updates
             rows.evaluations.append(
                 evaluation_row(
                     l=event.l,

@@ -69,6 +69,8 @@ class Evaluated:
     timing: list[dict[str, Any]] | None = None
     """A real-time plant's timing of each rollout."""
     compute: dict[str, float] | None = None
+    updates: int | None = None
+    """Updates the learner had made when it was evaluated (an x the curve can be drawn against)."""
     """What learning took up to this point: ``wall`` and ``cpu`` seconds of the session's trials and learning
     stages (its process's CPU time; evaluations and pauses not counted)."""
 

@@ -349,6 +349,7 @@ class LearningSession:
             outcomes=ev.outcomes,
             timing=ev.timing,
             compute=dict(self.compute),
+            updates=self.updates,
         )
         self.curve.append(event.point)
         return event

@@ -121,13 +121,27 @@ class LearningStore(RepositoryBase):
         )
         self.add_steps(session_id, [StepRows(l, evaluations=[row])], epoch=epoch)
 
-    def curve(self, session_id: int, since: int = -1) -> list[dict[str, Any]]:
-        """Evaluation points with trajectory index l > since, in order."""
+    def curve(self, session_id: int, since: int = -1, *, compute: bool = False) -> list[dict[str, Any]]:
+        """Evaluation points with trajectory index l > since, in order. With ``compute``, each also says the
+        updates made by then and the session's compute (wall) seconds (None where they were not kept: the
+        updates fall back to the snapshot after the same trajectory)."""
+        if not compute:
+            rows = self._read(
+                "SELECT l, interaction_time, average_return FROM evaluations WHERE session_id = ? AND l > ? "
+                "ORDER BY l",
+                (session_id, since),
+            )
+            return [{"l": l, "interaction_time": t, "return": r} for l, t, r in rows]
         rows = self._read(
-            "SELECT l, interaction_time, average_return FROM evaluations WHERE session_id = ? AND l > ? ORDER BY l",
+            "SELECT e.l, e.interaction_time, e.average_return, "
+            "COALESCE(json_extract(e.extra, '$.updates'), p.updates), json_extract(e.extra, '$.compute.wall') "
+            "FROM evaluations e LEFT JOIN snapshots p ON p.session_id = e.session_id AND p.l = e.l "
+            "WHERE e.session_id = ? AND e.l > ? ORDER BY e.l",
             (session_id, since),
         )
-        return [{"l": l, "interaction_time": t, "return": r} for l, t, r in rows]
+        return [
+            {"l": l, "interaction_time": t, "return": r, "updates": u, "wall": w} for l, t, r, u, w in rows
+        ]
 
     def evaluations(self, session_id: int) -> list[dict[str, Any]]:
         """Every evaluation point in full: l, interaction time, average and per-state returns, and what else

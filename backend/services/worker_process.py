@@ -36,7 +36,8 @@ def summarize(event: Event) -> dict[str, Any]:
                 "exploration": event.exploration,
             }
         case Evaluated():
-            return event.point
+            # with what else a curve may be drawn against: updates so far, the session's compute seconds
+            return {**event.point, "updates": event.updates, "wall": (event.compute or {}).get("wall")}
         case TrialFaulted(reason=reason):
             return {"fault": reason}
         case StageDone():

@@ -235,6 +235,9 @@ export interface CurvePoint {
   l: number;
   interaction_time: number;
   return: number;
+  /** Updates made by then, and the session's compute (wall) seconds (``?compute=true``; null where not kept). */
+  updates?: number | null;
+  wall?: number | null;
 }
 export interface PolicyMap {
   l: number;
@@ -490,7 +493,8 @@ export const api = {
   deleteSession: (id: number) => request<void>("DELETE", `/api/sessions/${id}`),
   annotate: (id: number, body: { name?: string; tags?: string[]; notes?: string }) =>
     request<Session>("PATCH", `/api/sessions/${id}`, body),
-  curve: (id: number, since = -1) => request<CurvePoint[]>("GET", `/api/sessions/${id}/curve?since=${since}`),
+  curve: (id: number, since = -1) =>
+    request<CurvePoint[]>("GET", `/api/sessions/${id}/curve?since=${since}&compute=true`),
   events: (id: number, since = 0) => request<SessionEvent[]>("GET", `/api/sessions/${id}/events?since=${since}`),
   /** The greedy policy and max-Q of the snapshot after trajectory ``l`` (null: the latest). */
   policy: (
@@ -523,6 +527,9 @@ export const api = {
     runs: number;
     trajectories?: number;
     params: Record<string, unknown>;
+    seed?: number;
+    start?: boolean;
+    source?: { rig: string | string[] };
   }) => request<Experiment>("POST", "/api/experiments", body),
   experiment: (id: number) => request<Experiment>("GET", `/api/experiments/${id}`),
   experimentAction: (id: number, action: BulkAction) => request<BulkResult>("POST", `/api/experiments/${id}/${action}`),
@@ -567,7 +574,15 @@ export const api = {
 
 export type StreamMessage =
   | { type: "hello"; status?: string }
-  | { type: "evaluation"; session: number; l: number; interaction_time: number; return: number }
+  | {
+      type: "evaluation";
+      session: number;
+      l: number;
+      interaction_time: number;
+      return: number;
+      updates?: number | null;
+      wall?: number | null;
+    }
   | {
       type: "trajectory";
       session: number;

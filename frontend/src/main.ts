@@ -3,7 +3,8 @@ import { destroyDetachedPlots } from "./components/charts";
 import { connection } from "./components/connection";
 import { el } from "./components/dom";
 import { comparePage } from "./pages/compare";
-import { experimentPage, experimentsPage, newExperimentPage } from "./pages/experiment";
+import { experimentPage, experimentsPage } from "./pages/experiment";
+import { newExperimentPage } from "./pages/newExperiment";
 import { newSessionPage } from "./pages/newSession";
 import { rigsPage } from "./pages/rigs";
 import { sessionPage } from "./pages/session/index";
@@ -24,7 +25,7 @@ async function render(
   if (page === "session" && arg) return sessionPage(view, Number(arg));
   if (page === "experiment" && arg) return experimentPage(view, Number(arg));
   if (page === "experiments") return experimentsPage(view);
-  if (page === "new") return newSessionPage(view);
+  if (page === "new") return newSessionPage(view, query);
   if (page === "new-experiment") return newExperimentPage(view);
   if (page === "rigs") return rigsPage(view);
   if (page === "sweeps") return sweepsPage(view);

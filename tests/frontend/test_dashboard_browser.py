@@ -817,6 +817,19 @@ def test_the_run_table_sorts_searches_keeps_its_state_in_the_url_and_compares(
         page.check(f"input.select-run[data-session='{sid}']")
     page.click("#compare-selected")
     expect(page.locator("#compare-chart")).to_have_attribute("data-series", "2")
+    # the compare view has what a session's chart has (issue 29, point 3), and fits its window
+    chart = page.locator("#compare-chart .chart-box")
+    page.select_option("#compare-smoothing", "0.6")
+    page.check("#compare-log")
+    expect(chart).to_have_attribute("data-y-scale", "symlog")
+    page.select_option("#compare-x", "l")
+    expect(chart).to_have_attribute("data-x", "l")
+    expect(page.locator("#compare-chart .u-legend")).to_contain_text("near-optimal")
+    page.set_viewport_size({"width": 900, "height": 900})
+    page.wait_for_function("() => document.querySelector('#compare-chart canvas').clientWidth <= 900")
+    with page.expect_download() as csv:
+        page.click("#compare-csv")
+    assert len({row.split(",")[0] for row in Path(csv.value.path()).read_text().splitlines()[1:]}) == 2
     diff = page.locator("#compare-diff")
     expect(diff.locator("tr[data-field=alpha] td")).to_have_text(["0.05", "0.3"])
     expect(diff.locator("tr[data-field=T]")).to_have_count(0)  # the same in both: not listed
@@ -958,7 +971,9 @@ def test_a_live_curve_keeps_its_zoom_and_toggles_switches_axes_and_downloads(
         with page.expect_download() as csv:
             page.click("#curve-csv")
         rows = Path(csv.value.path()).read_text().splitlines()
-        assert rows[0] == "l,interaction_time,return" and len(rows) >= points + 1
+        assert rows[0] == "run,l,interaction_time,samples,updates,wall,return" and len(rows) >= points + 1
+        last = rows[-1].split(",")  # every x of a point: samples = interaction time / Ts, updates, compute
+        assert int(last[3]) == round(float(last[2]) / 0.005) and int(last[4]) > 0 and float(last[5]) > 0
         with page.expect_download() as png:
             page.click("#curve-png")
         assert Path(png.value.path()).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
@@ -966,6 +981,15 @@ def test_a_live_curve_keeps_its_zoom_and_toggles_switches_axes_and_downloads(
         expect(plot).to_have_attribute("data-x", "l")
         page.check("#curve-log-x")
         expect(plot).to_have_attribute("data-x-log", "true")
+        for axis in ("samples", "updates", "wall"):  # issue 29, point 3: interaction time only
+            page.select_option("#curve-x", axis)
+            expect(plot).to_have_attribute("data-x", axis)
+            expect(plot).to_have_attribute("data-x-max", re.compile(r"^[1-9][0-9.e+]*$"))
+        # every panel downloads: the latest trajectory's states, as numbers
+        with page.expect_download() as states:
+            page.click("#trajectory-states-export-csv")
+        header = Path(states.value.path()).read_text().splitlines()[0]
+        assert header.startswith("t [s],") and "[rad]" in header, header
         client.post(f"/api/sessions/{sid}/stop")
         exp = client.post(
             "/api/experiments",

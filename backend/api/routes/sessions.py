@@ -279,10 +279,18 @@ def get_events(
 
 
 @router.get("/{session_id}/curve")
-async def get_curve(session_id: SessionId, repo: RepoDep, since: Since = -1) -> list[dict[str, Any]]:
+async def get_curve(
+    session_id: SessionId,
+    repo: RepoDep,
+    since: Since = -1,
+    compute: Annotated[
+        bool,
+        Query(description="each point also with the updates made by then and the compute (wall) seconds"),
+    ] = False,
+) -> list[dict[str, Any]]:
     # the hottest route (every open page polls or resyncs it): two indexed reads, done on the event loop
     # instead of a thread hop
-    points = repo.curve(session_id, since=since)
+    points = repo.curve(session_id, since=since, compute=compute)
     if not points and not repo.session_exists(session_id):
         not_found(f"session {session_id} does not exist")
     return points

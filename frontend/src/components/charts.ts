@@ -1,30 +1,13 @@
 import uPlot from "uplot";
 import "uplot/dist/uPlot.min.css";
-import { ChartToolbar, ema, returnScale, type ViewOptions } from "./chartView";
+import { ema, returnScale, type ViewOptions } from "./chartView";
 import { el } from "./dom";
+import { chartExports } from "./exports";
 
 const PALETTE = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#17becf", "#8c564b"];
 
 export function color(i: number): string {
   return PALETTE[i % PALETTE.length];
-}
-
-function slug(text: string): string {
-  return (
-    text
-      .replace(/[^a-z0-9]+/gi, "-")
-      .replace(/^-|-$/g, "")
-      .toLowerCase() || "chart"
-  );
-}
-
-/** Save ``href`` (a data: or blob: URL) as a file called ``name``. */
-function download(name: string, href: string): void {
-  const a = el("a", { href, download: name });
-  document.body.append(a);
-  a.click();
-  a.remove();
-  if (href.startsWith("blob:")) setTimeout(() => URL.revokeObjectURL(href), 10_000);
 }
 
 /** The plot drawn into each box. A plot holds listeners on the window (resize, scroll, the display's pixel
@@ -79,183 +62,6 @@ export function destroyDetachedPlots(): void {
       plot.destroy();
       plots.delete(target);
     }
-  }
-}
-
-/** A live learning curve: average return over X0 against interaction seconds, with the reference line,
- * smoothing and a log-scale toggle above it (issue 19, point 7). */
-type CurveX = "interaction_time" | "l";
-const X_LABELS: Record<CurveX, string> = { interaction_time: "interaction time [s]", l: "trajectories" };
-
-export class CurveChart {
-  private plot: uPlot;
-  private xs: number[] = [];
-  private ls: number[] = [];
-  private ys: number[] = [];
-  private x: CurveX = "interaction_time";
-  private logX = false;
-  private zoom: [number, number] | null = null;
-  private drawing = false;
-  private reference: number | null = null;
-  private readonly box = el("div", { class: "chart-box" });
-  private readonly toolbar: ChartToolbar;
-  private readonly resize: ResizeObserver;
-
-  /** ``referenceLabel`` names what the near-optimal line is measured from (issue 19, point 8). The chart
-   * takes its box's width and follows it (point 7). */
-  constructor(
-    private readonly target: HTMLElement,
-    private readonly title: string,
-    private readonly referenceLabel: string | null = "near-optimal",
-  ) {
-    this.toolbar = new ChartToolbar("curve", () => {
-      this.plot.destroy();
-      this.plot = this.build();
-      this.redraw();
-    });
-    const rebuild = () => {
-      this.zoom = null; // another axis: the old range means nothing on it
-      this.plot.destroy();
-      this.plot = this.build();
-      this.redraw();
-    };
-    const xPick = el("select", { id: "curve-x", "aria-label": "horizontal axis" });
-    for (const [value, label] of Object.entries(X_LABELS)) xPick.append(el("option", { value }, label));
-    xPick.onchange = () => ((this.x = xPick.value as CurveX), rebuild());
-    const logX = el("input", { type: "checkbox", id: "curve-log-x" });
-    logX.onchange = () => ((this.logX = logX.checked), rebuild());
-    const png = el("button", { id: "curve-png", type: "button" }, "PNG");
-    png.onclick = () => download(`${slug(title)}.png`, this.plot.ctx.canvas.toDataURL("image/png"));
-    const csv = el("button", { id: "curve-csv", type: "button" }, "CSV");
-    csv.onclick = () => {
-      const rows = this.xs.map((t, i) => `${String(this.ls[i])},${String(t)},${String(this.ys[i])}`);
-      const text = ["l,interaction_time,return", ...rows].join("\n") + "\n";
-      download(`${slug(title)}.csv`, URL.createObjectURL(new Blob([text], { type: "text/csv" })));
-    };
-    this.toolbar.element.append(
-      el("label", {}, "x ", xPick),
-      el("label", { class: "check" }, logX, " log x"),
-      png,
-      csv,
-    );
-    target.append(this.toolbar.element, this.box);
-    this.plot = this.build();
-    this.resize = new ResizeObserver(() => {
-      const width = Math.max(320, target.clientWidth);
-      if (Math.abs(width - this.plot.width) > 2) this.plot.setSize({ width, height: 300 });
-    });
-    this.resize.observe(target);
-  }
-
-  private build(): uPlot {
-    const { smoothing, log } = this.toolbar.options;
-    const smooth = smoothing > 0;
-    this.box.dataset.yScale = log ? "symlog" : "linear"; // uPlot draws axis labels on its canvas
-    const series: uPlot.Series[] = [
-      { label: "interaction time [s]" },
-      {
-        label: smooth ? "average return (raw)" : "average return",
-        stroke: smooth ? `${color(0)}55` : color(0),
-        width: smooth ? 1 : 2,
-        points: { show: true, size: smooth ? 3 : 4 },
-      },
-    ];
-    if (smooth) series.push({ label: `smoothed (EMA ${String(smoothing)})`, stroke: color(0), width: 2.5 });
-    if (this.referenceLabel !== null)
-      series.push({ label: this.referenceLabel, stroke: "#888", dash: [6, 4], width: 1, points: { show: false } });
-    series[0].label = X_LABELS[this.x];
-    this.box.dataset.x = this.x;
-    this.box.dataset.xLog = String(this.logX);
-    return new uPlot(
-      {
-        title: this.title,
-        width: Math.max(320, this.target.clientWidth || 640),
-        height: 300,
-        // a log x has no place for the evaluation before any learning (x = 0): asinh, linear near 0
-        scales: {
-          x: { time: false, ...(this.logX ? { distr: 4, asinh: 1 } : {}) },
-          y: returnScale(this.toolbar.options),
-        },
-        axes: [
-          { label: X_LABELS[this.x] + (this.logX ? " (log)" : "") },
-          { label: log ? "average return (symlog)" : "average return", size: 70 },
-        ],
-        series,
-        hooks: {
-          // the user's zoom is what they drag across (and a double click undoes); any other change of the x
-          // scale (new points, a resize) is put back to it while it holds
-          setSelect: [
-            (u) => {
-              if (u.select.width <= 0) return;
-              this.zoom = [u.posToVal(u.select.left, "x"), u.posToVal(u.select.left + u.select.width, "x")];
-            },
-          ],
-          ready: [
-            (u) => {
-              u.over.addEventListener("dblclick", () => {
-                this.zoom = null;
-              });
-            },
-          ],
-          setScale: [
-            (u, key) => {
-              if (key !== "x") return;
-              const { min, max } = u.scales.x;
-              if (min === undefined || max === undefined || min === null || max === null) return;
-              const zoom = this.zoom;
-              if (zoom && !this.drawing && (Math.abs(min - zoom[0]) > 1e-9 || Math.abs(max - zoom[1]) > 1e-9)) {
-                this.drawing = true;
-                u.setScale("x", { min: zoom[0], max: zoom[1] });
-                this.drawing = false;
-                return;
-              }
-              this.box.dataset.xMin = String(min);
-              this.box.dataset.xMax = String(max);
-              this.box.dataset.zoomed = String(zoom !== null);
-            },
-          ],
-        },
-      },
-      series.map(() => []) as unknown as uPlot.AlignedData, // no points yet: redraw() gives them
-      this.box,
-    );
-  }
-
-  close(): void {
-    this.resize.disconnect();
-    this.plot.destroy();
-  }
-
-  setReference(value: number | null): void {
-    this.reference = value;
-    this.redraw();
-  }
-
-  add(points: { l: number; interaction_time: number; return: number }[]): void {
-    for (const p of points) {
-      this.xs.push(p.interaction_time);
-      this.ls.push(p.l);
-      this.ys.push(p.return);
-    }
-    this.redraw();
-  }
-
-  private axis(): number[] {
-    return this.x === "l" ? this.ls : this.xs;
-  }
-
-  get length(): number {
-    return this.xs.length;
-  }
-
-  private redraw(): void {
-    const { smoothing } = this.toolbar.options;
-    const data: (number | null)[][] = [this.axis(), this.ys];
-    if (smoothing > 0) data.push(ema(this.ys, smoothing));
-    if (this.referenceLabel !== null) data.push(this.xs.map(() => this.reference ?? null));
-    // a zoom survives new points: the scales are kept while the user looks at a part of the curve
-    this.plot.setData(data as uPlot.AlignedData, this.zoom === null);
-    this.box.dataset.points = String(this.xs.length);
   }
 }
 
@@ -316,6 +122,7 @@ export function lineChart(
     [t, ...lines.map((l) => l.values)] as uPlot.AlignedData,
     target,
   );
+  target.append(chartExports(`${target.id || "panel"}-export`, title, () => plots.get(target)));
   return keep(target, plot);
 }
 
@@ -436,6 +243,9 @@ export function bandChart(
     box,
   );
   restoreZoom(plot, zoom);
+  readout.after(
+    chartExports(`${target.id || "bands"}-export`, target.dataset.title ?? "learning curves", () => plots.get(target)),
+  );
   legend.replaceChildren(...groups.map((g) => legendEntry(plot, g)));
   if (referenceIndex !== null)
     legend.append(el("li", {}, el("span", { class: "swatch dashed" }), "near-optimal (simulator, the paper's X0)"));

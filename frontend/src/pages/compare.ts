@@ -1,7 +1,5 @@
-import uPlot from "uplot";
-
 import { api, type CurvePoint, type Session } from "../api";
-import { color } from "../components/charts";
+import { CurveChart } from "../components/curveChart";
 import { el, fmt } from "../components/dom";
 
 function text(value: unknown): string {
@@ -27,31 +25,25 @@ export async function comparePage(root: HTMLElement, query: URLSearchParams): Pr
   const curves: CurvePoint[][] = await Promise.all(ids.map((id) => api.curve(id)));
   const name = (s: Session): string => `#${s.id} ${s.algorithm} (seed ${s.seed})`;
 
-  // the curves on one time axis: every run's evaluation times, each run null where it was not evaluated
-  const times = [...new Set(curves.flatMap((c) => c.map((p) => p.interaction_time)))].sort((a, b) => a - b);
-  const data: (number | null)[][] = [times];
-  for (const curve of curves) {
-    const at = new Map(curve.map((p) => [p.interaction_time, p.return]));
-    data.push(times.map((t) => at.get(t) ?? null));
-  }
+  // everything a session's chart has: the x picker, log x, smoothing, symmetric log, the near-optimal line,
+  // zoom, PNG and CSV, and its box's width (issue 29, point 3: a 1 352 px chart in a 900 px window)
   const box = el("div", { id: "compare-chart" });
   root.append(box);
-  const plot = new uPlot(
-    {
-      title: "average return over X0",
-      width: Math.max(480, root.clientWidth - 40),
-      height: 320,
-      scales: { x: { time: false } },
-      axes: [{ label: "interaction time [s]" }, { label: "average return", size: 70 }],
-      series: [
-        { label: "interaction time [s]" },
-        ...sessions.map((s, i) => ({ label: name(s), stroke: color(i), width: 2, spanGaps: true })),
-      ],
-    },
-    data as uPlot.AlignedData,
+  const plants = new Set(sessions.map((s) => s.plant));
+  const plantInfo = plants.size === 1 ? (await api.plants()).find((p) => p.name === sessions[0].plant) : undefined;
+  const simulated = sessions.every((s) => !s.source.startsWith("rig:"));
+  const chart = new CurveChart(
     box,
+    "average return over X0",
+    plants.size === 1 && simulated ? "near-optimal (simulator, the paper's X0)" : null,
+    { name: "compare", ts: plantInfo?.ts ?? null, labels: sessions.map(name) },
   );
-  box.dataset.series = String(sessions.length);
+  curves.forEach((curve, i) => chart.add(curve, i));
+  if (plants.size === 1 && simulated)
+    api
+      .reference(sessions[0].plant)
+      .then((ref) => chart.setReference(ref.mean_return))
+      .catch(() => undefined);
 
   const all = new Set(sessions.flatMap((s) => Object.keys(s.config)));
   const fixed: [string, (s: Session) => unknown][] = [
@@ -91,5 +83,5 @@ export async function comparePage(root: HTMLElement, query: URLSearchParams): Pr
       ),
     ),
   );
-  return () => plot.destroy();
+  return () => chart.close();
 }

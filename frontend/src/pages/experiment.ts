@@ -4,7 +4,6 @@ import { BulkControls } from "../components/bulkControls";
 import { ChartToolbar } from "../components/chartView";
 import { el, fmt } from "../components/dom";
 import { LiveStream } from "../components/stream";
-import { showErrors } from "./newSession";
 
 function timeToThreshold(time: number[], mean: number[], threshold: number): number | null {
   for (let i = 0; i < mean.length; i++) if (mean[i] >= threshold) return time[i];
@@ -225,56 +224,4 @@ export async function experimentPage(root: HTMLElement, id: number): Promise<() 
     if (msg.type === "evaluation" || msg.type === "status") void redraw();
   });
   return () => stream.close();
-}
-
-export async function newExperimentPage(root: HTMLElement): Promise<() => void> {
-  const [plants, algorithms] = await Promise.all([api.plants(), api.algorithms()]);
-  const name = el("input", { name: "name", value: "comparison" });
-  const plant = el("select", { name: "plant" });
-  for (const p of plants) plant.append(el("option", { value: p.name }, p.title));
-  const boxes = algorithms.map((a) =>
-    el("label", { class: "check" }, el("input", { type: "checkbox", name: "algorithms", value: a.name }), a.name),
-  );
-  const runs = el("input", { name: "runs", value: "3", size: "4" });
-  const trajectories = el("input", { name: "trajectories", value: "", size: "6", placeholder: "paper's" });
-  const form = el(
-    "form",
-    { id: "new-experiment" },
-    el("h1", {}, "New experiment"),
-    el("label", {}, "Name ", name, el("span", { class: "field-error", "data-for": "name" })),
-    el("label", {}, "Plant ", plant, el("span", { class: "field-error", "data-for": "plant" })),
-    el(
-      "fieldset",
-      {},
-      el("legend", {}, "Algorithms"),
-      ...boxes,
-      el("span", { class: "field-error", "data-for": "algorithms" }),
-    ),
-    el("label", {}, "Runs per algorithm ", runs, el("span", { class: "field-error", "data-for": "runs" })),
-    el("label", {}, "Trajectories ", trajectories, el("span", { class: "field-error", "data-for": "trajectories" })),
-    el("p", { class: "form-error" }),
-    el("button", { type: "submit", id: "create-experiment" }, "Create and run"),
-  );
-  form.onsubmit = async (event) => {
-    event.preventDefault();
-    try {
-      const chosen = boxes
-        .map((b) => b.querySelector("input") as HTMLInputElement)
-        .filter((i) => i.checked)
-        .map((i) => i.value);
-      const exp = await api.createExperiment({
-        name: name.value,
-        plant: plant.value,
-        algorithms: chosen,
-        runs: Number(runs.value),
-        trajectories: trajectories.value ? Number(trajectories.value) : undefined,
-        params: {},
-      });
-      location.hash = `#/experiment/${exp.id}`;
-    } catch (error) {
-      showErrors(form, error);
-    }
-  };
-  root.append(form);
-  return () => undefined;
 }

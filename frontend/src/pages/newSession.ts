@@ -1,69 +1,13 @@
-import { api, ApiError, type AlgorithmInfo, type Hyperparameter } from "../api";
+import { api, type AlgorithmInfo, type Hyperparameter, type Session } from "../api";
 import { el } from "../components/dom";
+import { input, overrides, setValue, showErrors } from "./forms";
 
-function input(h: Hyperparameter): HTMLInputElement | HTMLSelectElement {
-  if (h.choices) {
-    const select = el("select", { name: h.name, id: `param-${h.name}` });
-    for (const o of h.choices) select.append(el("option", { value: o }, o));
-    select.value = String(h.default);
-    return select;
-  }
-  if (typeof h.default === "boolean") {
-    const box = el("input", { name: h.name, id: `param-${h.name}`, type: "checkbox" });
-    box.checked = h.default;
-    return box;
-  }
-  const value = h.default === null ? "" : Array.isArray(h.default) ? h.default.join(",") : String(h.default);
-  return el("input", { name: h.name, id: `param-${h.name}`, value, type: "text", size: "10" });
-}
-
-/** A list of integers as the API takes it ("11,11" or "64x64" typed), or the text when it is not one. */
-function integers(text: string): number[] | string {
-  const parts = text.split(/[,x\s]+/).filter(Boolean);
-  return parts.length > 0 && parts.every((p) => /^\d+$/.test(p)) ? parts.map(Number) : text;
-}
-
-/** The form's values that differ from the defaults, typed as the API expects them. */
-function overrides(form: HTMLElement, hypers: Hyperparameter[]): Record<string, unknown> {
-  const out: Record<string, unknown> = {};
-  for (const h of hypers) {
-    const field = form.querySelector<HTMLInputElement | HTMLSelectElement>(`[name="${h.name}"]`);
-    if (!field) continue;
-    if (field instanceof HTMLInputElement && field.type === "checkbox") {
-      if (field.checked !== h.default) out[h.name] = field.checked;
-      continue;
-    }
-    const original = h.default === null ? "" : Array.isArray(h.default) ? h.default.join(",") : String(h.default);
-    if (field.value === original) continue;
-    if (h.type.startsWith("tuple")) {
-      out[h.name] = field.value.trim() === "" ? null : integers(field.value);
-      continue;
-    }
-    const numeric = typeof h.default === "number";
-    out[h.name] =
-      numeric && field.value.trim() !== "" && !Number.isNaN(Number(field.value)) ? Number(field.value) : field.value;
-  }
-  return out;
-}
-
-export function showErrors(form: HTMLElement, error: unknown): void {
-  form.querySelectorAll(".field-error").forEach((n) => (n.textContent = ""));
-  const general = form.querySelector<HTMLElement>(".form-error");
-  if (!(error instanceof ApiError)) {
-    if (general) general.textContent = String(error);
-    return;
-  }
-  const fields = error.fieldErrors();
-  if (fields.length === 0 && general) general.textContent = String(error.detail);
-  for (const f of fields) {
-    const name = String(f.loc[f.loc.length - 1]);
-    const slot = form.querySelector<HTMLElement>(`.field-error[data-for="${name}"]`) ?? general;
-    if (slot) slot.textContent = f.msg;
-  }
-}
-
-export async function newSessionPage(root: HTMLElement): Promise<() => void> {
+/** The new-session form; ``?clone=<id>`` fills it with that run's plant, source, algorithm, seed and every
+ * setting (issue 29, point 7: no "clone this run"). */
+export async function newSessionPage(root: HTMLElement, query = new URLSearchParams()): Promise<() => void> {
   const [plants, algorithms] = await Promise.all([api.plants(), api.algorithms()]);
+  const cloneOf = Number(query.get("clone") ?? "");
+  const original: Session | null = Number.isInteger(cloneOf) && cloneOf > 0 ? await api.session(cloneOf) : null;
   const plant = el("select", { name: "plant" });
   for (const p of plants) {
     const value = p.kind === "rig" ? `rig:${p.rig ?? ""}:${p.name}` : p.name;
@@ -84,7 +28,7 @@ export async function newSessionPage(root: HTMLElement): Promise<() => void> {
   const form = el(
     "form",
     { id: "new-session" },
-    el("h1", {}, "New session"),
+    el("h1", {}, original ? `New session: a clone of #${String(original.id)}` : "New session"),
     el("label", {}, "Plant ", plant, el("span", { class: "field-error", "data-for": "plant" })),
     el("label", {}, "Algorithm ", algorithm, el("span", { class: "field-error", "data-for": "algorithm" })),
     el("label", {}, "Seed ", seed, el("span", { class: "field-error", "data-for": "seed" })),
@@ -130,7 +74,15 @@ export async function newSessionPage(root: HTMLElement): Promise<() => void> {
   };
   plant.onchange = fill;
   algorithm.onchange = fill;
+  if (original) {
+    const rig = original.source.startsWith("rig:") ? original.source.slice(4) : null;
+    plant.value = rig ? `rig:${rig}:${original.plant}` : original.plant;
+    if (plant.value === "") plant.value = original.plant; // that rig is not online: the simulated plant
+    algorithm.value = original.algorithm;
+    seed.value = String(original.seed);
+  }
   fill();
+  if (original) for (const h of current) setValue(form, h.name, original.config[h.name]);
   form.onsubmit = async (event) => {
     event.preventDefault();
     try {

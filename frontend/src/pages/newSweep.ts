@@ -1,6 +1,6 @@
 import { api, type AlgorithmInfo, type Hyperparameter, type SweepMetric } from "../api";
 import { el } from "../components/dom";
-import { showErrors } from "./newSession";
+import { showErrors } from "./forms";
 
 /** One swept setting: which, and its values (a grid) or its range (random search). */
 class Dimension {

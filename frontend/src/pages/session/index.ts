@@ -1,5 +1,5 @@
 import { api, type Session, type StreamMessage } from "../../api";
-import { CurveChart } from "../../components/charts";
+import { CurveChart } from "../../components/curveChart";
 import { el } from "../../components/dom";
 import { LiveStream } from "../../components/stream";
 import { CameraPanel } from "./camera";
@@ -40,8 +40,11 @@ export async function sessionPage(root: HTMLElement, id: number): Promise<() => 
     if (session.status !== "running") void camera.openLatest().catch(() => undefined);
   }
   viewer.element.classList.add("wide");
+  // a new run with this one's plant, source, algorithm, seed and settings, to change one thing
+  const clone = el("a", { href: `#/new?clone=${String(id)}`, class: "button", id: "clone-run" }, "clone this run");
   root.append(
     header.element,
+    el("div", { class: "toolbar" }, clone),
     new RunNotes(id, session).element,
     config.element,
     events.element,
@@ -54,6 +57,7 @@ export async function sessionPage(root: HTMLElement, id: number): Promise<() => 
     curveBox,
     "average return over X0",
     onRig ? null : "near-optimal (simulator, the paper's X0)",
+    { ts: plantInfo?.ts ?? null },
   );
   if (onRig) {
     // a rig evaluates from its own start states (the paper's real-system X0, reached by driving the rig):

@@ -1,0 +1,68 @@
+import type uPlot from "uplot";
+import { el } from "./dom";
+
+export function slug(text: string): string {
+  return (
+    text
+      .replace(/[^a-z0-9]+/gi, "-")
+      .replace(/^-|-$/g, "")
+      .toLowerCase() || "chart"
+  );
+}
+
+/** Save ``href`` (a data: or blob: URL) as a file called ``name``. */
+export function download(name: string, href: string): void {
+  const a = el("a", { href, download: name });
+  document.body.append(a);
+  a.click();
+  a.remove();
+  if (href.startsWith("blob:")) setTimeout(() => URL.revokeObjectURL(href), 10_000);
+}
+
+export function downloadText(name: string, text: string, type = "text/csv"): void {
+  download(name, URL.createObjectURL(new Blob([text], { type })));
+}
+
+function csvCell(value: unknown): string {
+  if (value === null || value === undefined) return "";
+  const text =
+    typeof value === "string" || typeof value === "number" || typeof value === "boolean"
+      ? String(value)
+      : JSON.stringify(value);
+  return /[",\n]/.test(text) ? `"${text.replace(/"/g, '""')}"` : text;
+}
+
+export function csvText(header: string[], rows: unknown[][]): string {
+  return [header, ...rows].map((r) => r.map(csvCell).join(",")).join("\n") + "\n";
+}
+
+/** A uPlot's data as CSV: a column per series (its label), a row per x. */
+export function plotCsv(plot: uPlot): string {
+  const labels = plot.series.map((s, i) => (typeof s.label === "string" ? s.label : `series ${String(i)}`));
+  const xs = plot.data[0] as ArrayLike<number>;
+  const rows = Array.from({ length: xs.length }, (_, r) => plot.data.map((column) => column[r]));
+  return csvText(labels, rows);
+}
+
+/** "PNG" and "CSV" buttons for a chart: the picture as drawn, and the numbers behind it (``csv``; by default
+ * the plot's own series). ``current`` gives the plot on screen when clicked (a chart is redrawn often). */
+export function chartExports(
+  id: string,
+  name: string,
+  current: () => uPlot | undefined,
+  csv: (plot: uPlot) => string = plotCsv,
+): HTMLElement {
+  const png = el("button", { id: `${id}-png`, type: "button", class: "small" }, "PNG");
+  png.onclick = () => {
+    const plot = current();
+    if (plot) download(`${slug(name)}.png`, plot.ctx.canvas.toDataURL("image/png"));
+  };
+  const table = el("button", { id: `${id}-csv`, type: "button", class: "small" }, "CSV");
+  table.onclick = () => {
+    const plot = current();
+    if (plot) downloadText(`${slug(name)}.csv`, csv(plot));
+  };
+  png.setAttribute("aria-label", `download ${name} as PNG`);
+  table.setAttribute("aria-label", `download ${name} as CSV`);
+  return el("span", { class: "chart-exports" }, png, table);
+}
