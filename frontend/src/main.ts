@@ -1,4 +1,4 @@
-import { api, ingestText } from "./api";
+import { api, ApiError, ingestText } from "./api";
 import { destroyDetachedPlots } from "./components/charts";
 import { connection } from "./components/connection";
 import { el } from "./components/dom";
@@ -63,15 +63,59 @@ async function route(): Promise<void> {
     const heading = view.querySelector("h1")?.textContent?.trim();
     document.title = heading ? `${heading} · ER Lab` : "ER Lab";
   } catch (error) {
-    if (mine === generation) view.append(el("p", { class: "error" }, `could not load this page: ${String(error)}`));
+    if (mine === generation) view.append(...notLoaded(error));
   }
+}
+
+/** A page that could not load (an unknown id, the lab gone): what happened in words, and the way back
+ * (issue 29, point 9: a raw "Error: …" and no way back). */
+function notLoaded(error: unknown): HTMLElement[] {
+  const missing = error instanceof ApiError && error.status === 404;
+  document.title = `${missing ? "Not found" : "Could not load"} · ER Lab`;
+  return [
+    el("h1", {}, missing ? "Not found" : "This page could not be loaded"),
+    el("p", { class: "error", id: "page-error" }, error instanceof Error ? error.message : String(error)),
+    el("p", {}, el("a", { href: "#/sessions", id: "back-to-runs" }, "← back to the runs")),
+  ];
+}
+
+/** Keys for the main tasks: "/" searches the runs, "n" starts a new session, "g" then "r", "e" or "s" goes
+ * to the runs, experiments or sweeps; none while typing in a field. */
+function shortcuts(): void {
+  let go = false;
+  document.addEventListener("keydown", (event) => {
+    const target = event.target as HTMLElement | null;
+    if (event.ctrlKey || event.metaKey || event.altKey) return;
+    if (target && (target.isContentEditable || ["INPUT", "TEXTAREA", "SELECT"].includes(target.tagName))) return;
+    if (go) {
+      go = false;
+      const to = { r: "#/sessions", e: "#/experiments", s: "#/sweeps" }[event.key];
+      if (to) location.hash = to;
+      return;
+    }
+    if (event.key === "g") go = true;
+    else if (event.key === "n") location.hash = "#/new";
+    else if (event.key === "/") {
+      const search = document.querySelector<HTMLInputElement>("#search");
+      if (search) {
+        event.preventDefault();
+        search.focus();
+      } else location.hash = "#/sessions";
+    }
+  });
 }
 
 async function start(): Promise<void> {
   const app = document.querySelector<HTMLDivElement>("#app");
   if (!app) return;
   const status = el("span", { id: "status" }, "connecting…");
+  const skip = el("a", { href: "#main", class: "skip-link", id: "skip-link" }, "Skip to the page");
+  skip.onclick = (event) => {
+    event.preventDefault(); // the hash is the router's: move the focus, not the page
+    document.querySelector<HTMLElement>("main .view")?.focus();
+  };
   app.append(
+    skip,
     el(
       "header",
       {},
@@ -98,6 +142,7 @@ async function start(): Promise<void> {
   // the header follows the service: its load and problems change while a page stays open
   window.setInterval(() => void showHealth(status), HEALTH_EVERY_MS);
   window.addEventListener("hashchange", () => void route());
+  shortcuts();
   await route();
 }
 

@@ -308,14 +308,18 @@ def test_the_page_reconnects_after_a_server_restart(browser: Browser, tmp_path: 
             ).json()["id"]
         pg.goto(f"{srv.url}/?token={srv.token}")
         pg.goto(f"{srv.url}/#/session/{sid}")
-        expect(pg.locator("#link-state")).to_have_text("live", timeout=15_000)
+        # the stream is up; nothing runs, so nothing is "live" (issue 29, point 9: a finished run said so)
+        expect(pg.locator("#link-state")).to_have_attribute("data-state", "open", timeout=15_000)
+        expect(pg.locator("#link-state")).to_have_text("")
+        expect(pg.locator("#stage-row")).to_be_hidden()
         stop_server(srv)
         expect(pg.locator("#link-state")).to_have_text("reconnecting…", timeout=15_000)
         srv = start_server(tmp_path, port=port)
-        expect(pg.locator("#link-state")).to_have_text("live", timeout=30_000)
+        expect(pg.locator("#link-state")).to_have_attribute("data-state", "open", timeout=30_000)
         with srv.client() as client:
             client.post(f"/api/sessions/{sid}/start")
         expect(pg.locator("#session-status")).to_have_text("finished", timeout=120_000)
+        expect(pg.locator("#link-state")).to_have_text("")
         expect(pg.locator("#curve")).to_have_attribute(
             "data-points", "21", timeout=20_000
         )  # no reload, no duplicates
@@ -647,7 +651,9 @@ def test_no_page_has_a_critical_or_serious_accessibility_violation(page: Page, s
     found = {}
     routes = (
         ("#/sessions", f"#sessions tr[data-session='{sid}']"),
+        ("#/sessions?cols=alpha&group=setting.alpha", "#run-groups tr[data-group]"),
         ("#/new", "input[name=alpha]"),
+        (f"#/new?clone={sid}", "input[name=alpha]"),
         ("#/new-experiment", "select"),
         ("#/experiments", f"#experiments-table tr[data-experiment='{eid}']"),
         (f"#/session/{sid}", "#policy-map[data-l]"),

@@ -32,18 +32,18 @@ export async function comparePage(root: HTMLElement, query: URLSearchParams): Pr
   const plants = new Set(sessions.map((s) => s.plant));
   const plantInfo = plants.size === 1 ? (await api.plants()).find((p) => p.name === sessions[0].plant) : undefined;
   const simulated = sessions.every((s) => !s.source.startsWith("rig:"));
+  const reference =
+    plants.size === 1 && simulated
+      ? ((await api.reference(sessions[0].plant).catch(() => null))?.mean_return ?? null)
+      : null;
   const chart = new CurveChart(
     box,
     "average return over X0",
-    plants.size === 1 && simulated ? "near-optimal (simulator, the paper's X0)" : null,
+    reference === null ? null : "near-optimal (simulator, the paper's X0)",
     { name: "compare", ts: plantInfo?.ts ?? null, labels: sessions.map(name) },
   );
   curves.forEach((curve, i) => chart.add(curve, i));
-  if (plants.size === 1 && simulated)
-    api
-      .reference(sessions[0].plant)
-      .then((ref) => chart.setReference(ref.mean_return))
-      .catch(() => undefined);
+  if (reference !== null) chart.setReference(reference);
 
   const all = new Set(sessions.flatMap((s) => Object.keys(s.config)));
   const fixed: [string, (s: Session) => unknown][] = [

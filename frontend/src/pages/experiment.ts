@@ -13,12 +13,14 @@ function timeToThreshold(time: number[], mean: number[], threshold: number): num
 /** How far below near-optimal a final mean return lies, in % of |near-optimal|, with its 95% CI. */
 function gapText(
   ref: number | null,
-  mean: number | undefined,
-  low: number | undefined,
-  high: number | undefined,
+  mean: number | null | undefined,
+  low: number | null | undefined,
+  high: number | null | undefined,
 ): string {
-  if (ref === null || mean === undefined) return "–";
-  const gap = (v: number | undefined) => (v === undefined ? "–" : `${((100 * (ref - v)) / Math.abs(ref)).toFixed(1)}%`);
+  if (ref === null || mean === undefined || mean === null) return "–";
+  const gap = (v: number) => `${((100 * (ref - v)) / Math.abs(ref)).toFixed(1)}%`;
+  // one run has no CI (its bounds come as null: read as 0 they showed "[−100.0%, −100.0%]", issue 29)
+  if (low === null || low === undefined || high === null || high === undefined) return `${gap(mean)} (one run: no CI)`;
   // the CI of the gap runs the other way: the return's upper bound is the gap's lower one
   return `${gap(mean)} [${gap(high)}, ${gap(low)}]`;
 }

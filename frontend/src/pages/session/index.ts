@@ -53,28 +53,24 @@ export async function sessionPage(root: HTMLElement, id: number): Promise<() => 
   update(session);
 
   const onRig = session.source.startsWith("rig:");
+  // the legend lists a near-optimal line only where there is one (issue 29, point 9: the goalkeeper's
+  // listed a line that does not exist)
+  const reference = onRig ? null : ((await api.reference(session.plant).catch(() => null))?.mean_return ?? null);
   const chart = new CurveChart(
     curveBox,
     "average return over X0",
-    onRig ? null : "near-optimal (simulator, the paper's X0)",
+    reference === null ? null : "near-optimal (simulator, the paper's X0)",
     { ts: plantInfo?.ts ?? null },
   );
-  if (onRig) {
-    // a rig evaluates from its own start states (the paper's real-system X0, reached by driving the rig):
-    // the simulator's near-optimal line is not its scale
-    curveBox.append(
-      el(
-        "p",
-        { class: "note", id: "reference-note" },
-        "No near-optimal line: this rig is evaluated from its own start states, not the simulator's X0.",
-      ),
-    );
-  } else {
-    api
-      .reference(session.plant)
-      .then((ref) => chart.setReference(ref.mean_return))
-      .catch(() => undefined);
-  }
+  if (reference !== null) chart.setReference(reference);
+  const why = onRig
+    ? // a rig evaluates from its own start states (the paper's real-system X0, reached by driving the rig):
+      // the simulator's near-optimal line is not its scale
+      "No near-optimal line: this rig is evaluated from its own start states, not the simulator's X0."
+    : reference === null
+      ? `No near-optimal line: the ${session.plant} has no near-optimal reference.`
+      : null;
+  if (why) curveBox.append(el("p", { class: "note", id: "reference-note" }, why));
   // the curve so far in one request; the stream then sends only what comes after it
   const history = await api.curve(id);
   chart.add(history);

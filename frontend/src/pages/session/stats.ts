@@ -25,6 +25,9 @@ export class SessionHeader {
   private readonly alarm = el("p", { id: "stop-alarm", class: "alarm", role: "alert", hidden: "" });
   private readonly stats = el("div", { id: "stats", class: "stats" });
   private readonly stage = el("progress", { id: "stage-progress", max: "1", value: "0" });
+  /** Shown while the session may run: a finished one showed an empty bar (issue 29, point 9). */
+  private readonly stageRow = el("div", { id: "stage-row" }, el("span", {}, "update stage "), this.stage);
+  private linked: "open" | "reconnecting" = "open";
   private readonly controls: SessionControls;
   private pending: SessionAction | null = null;
   private poll = 0;
@@ -59,7 +62,7 @@ export class SessionHeader {
       this.alarm,
       this.controls.element,
       this.stats,
-      el("div", {}, el("span", {}, "update stage "), this.stage),
+      this.stageRow,
     );
   }
 
@@ -95,6 +98,8 @@ export class SessionHeader {
       window.clearInterval(this.poll);
     }
     this.show();
+    this.stageRow.hidden = !["running", "queued"].includes(session.status);
+    this.linkState(this.linked);
     this.stats.replaceChildren(
       el("span", {}, `trajectories ${p.trajectories}/${p.total_trajectories}`),
       el("span", {}, `samples ${p.samples}`),
@@ -142,8 +147,12 @@ export class SessionHeader {
     this.alarm.textContent = text ?? "";
   }
 
+  /** "live" only while something runs: a finished session's stream is up, but nothing on it is live. */
   linkState(state: "open" | "reconnecting"): void {
-    this.link.textContent = state === "open" ? "live" : "reconnecting…";
+    this.linked = state;
+    const active = ["running", "queued"].includes(this.session.status);
+    this.link.textContent = state === "reconnecting" ? "reconnecting…" : active ? "live" : "";
+    this.link.dataset.state = state;
   }
 
   stageProgress(fraction: number): void {
