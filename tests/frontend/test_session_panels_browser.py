@@ -5,6 +5,7 @@ ball and on a rig; the 3D view on the session's own plant from the start."""
 from __future__ import annotations
 
 import re
+from pathlib import Path
 
 import pytest
 from playwright.sync_api import Page, expect
@@ -313,11 +314,19 @@ def test_a_finished_session_opens_any_stored_trajectory_snapshot_and_camera_repl
     expect(page.locator("#trajectory-follow")).not_to_be_checked()
     page.check("#trajectory-follow")
     expect(page.locator("#trajectory")).to_have_attribute("data-l", "3")
+    # every value axis labels more than its 0 (the states and actions panels labelled only 0: issue 29)
+    for panel in ("#trajectory-states", "#trajectory-actions", "#trajectory-rewards"):
+        ticks = page.locator(panel).get_attribute("data-y-ticks") or ""
+        assert ticks and all(int(n) >= 3 for n in ticks.split(",")), (panel, ticks)
 
     page.fill("#map-snapshot", "1")
     page.locator("#map-snapshot").dispatch_event("change")
     expect(page.locator("#policy-map")).to_have_attribute("data-l", "1")
     expect(page.locator("#map-caption")).to_contain_text("after trajectory 1")
+    with page.expect_download() as grid:  # a map downloads as numbers too: a row per cell
+        page.click("#q-map-export-csv")
+    rows = Path(grid.value.path()).read_text().splitlines()
+    assert len(rows) == 60 * 60 + 1 and rows[0].endswith(",max_q") and len(rows[1].split(",")) == 3
     page.fill("#map-snapshot", "99")
     page.locator("#map-snapshot").dispatch_event("change")
     expect(page.locator("#map-error")).to_have_text("No snapshot after trajectory 99.")

@@ -95,6 +95,10 @@ export function lineChart(
       scale: scaleOf(unit),
       label: unit,
       size: 60,
+      // four or five nice ticks whatever the panel's height: uPlot's 30 px spacing on a 170 px panel
+      // labelled only 0 (±3 V and ±0.3 Nm unreadable without hovering, issue 29, point 3)
+      splits: (_u: uPlot, _axis: number, min: number, max: number) => niceTicks(min, max),
+      values: (_u: uPlot, splits: number[]) => tickLabels(splits),
       side: i === 0 ? 3 : 1,
       grid: { show: i === 0 },
     }),
@@ -118,12 +122,45 @@ export function lineChart(
           scale: scaleOf(l.unit),
         })),
       ],
+      hooks: {
+        // how many ticks each value axis labels (drawn on the canvas: said here for the tests)
+        draw: [
+          (u) => {
+            const ticks = u.axes.slice(1).map((a) => (a as { _splits?: number[] })._splits?.length ?? 0);
+            target.dataset.yTicks = ticks.join(",");
+          },
+        ],
+      },
     },
     [t, ...lines.map((l) => l.values)] as uPlot.AlignedData,
     target,
   );
   target.append(chartExports(`${target.id || "panel"}-export`, title, () => plots.get(target)));
   return keep(target, plot);
+}
+
+/** Ticks at the finest step of 1, 2, 2.5 or 5 × 10^k that puts at most six between ``min`` and ``max``
+ * (so at least three: the next finer step would have put more than six). */
+export function niceTicks(min: number, max: number): number[] {
+  if (!Number.isFinite(min) || !Number.isFinite(max) || max <= min) return [min];
+  const count = (step: number) => Math.floor(max / step + 1e-9) - Math.ceil(min / step - 1e-9) + 1;
+  const steps = (k: number) => [1, 2, 2.5, 5].map((m) => m * 10 ** k);
+  let k = Math.floor(Math.log10(max - min)) - 2;
+  let step = steps(k).find((s) => count(s) <= 6);
+  while (step === undefined) step = steps(++k).find((s) => count(s) <= 6);
+  const ticks: number[] = [];
+  for (let n = Math.ceil(min / step - 1e-9); n * step <= max + step * 1e-9; n++) ticks.push(n === 0 ? 0 : n * step);
+  return ticks;
+}
+
+/** Tick labels with the decimals their step needs (0.25 steps read 0.25, not 0). */
+function tickLabels(ticks: number[]): string[] {
+  const step = ticks.length > 1 ? Math.abs(ticks[1] - ticks[0]) : 1;
+  const decimals = Math.max(
+    0,
+    Math.min(6, Math.ceil(-Math.log10(step) + 1e-9) + (String(step).includes("25") ? 1 : 0)),
+  );
+  return ticks.map((v) => v.toFixed(decimals));
 }
 
 export interface BandSeries {

@@ -44,25 +44,43 @@ export function plotCsv(plot: uPlot): string {
   return csvText(labels, rows);
 }
 
-/** "PNG" and "CSV" buttons for a chart: the picture as drawn, and the numbers behind it (``csv``; by default
- * the plot's own series). ``current`` gives the plot on screen when clicked (a chart is redrawn often). */
+/** "PNG" and "CSV" buttons: the picture as drawn (``png``: a data URL) and the numbers behind it. */
+export function fileExports(
+  id: string,
+  name: string,
+  png: () => string | undefined,
+  csv: () => string | undefined,
+): HTMLElement {
+  const picture = el("button", { id: `${id}-png`, type: "button", class: "small" }, "PNG");
+  picture.onclick = () => {
+    const url = png();
+    if (url) download(`${slug(name)}.png`, url);
+  };
+  const table = el("button", { id: `${id}-csv`, type: "button", class: "small" }, "CSV");
+  table.onclick = () => {
+    const text = csv();
+    if (text !== undefined) downloadText(`${slug(name)}.csv`, text);
+  };
+  picture.setAttribute("aria-label", `download ${name} as PNG`);
+  table.setAttribute("aria-label", `download ${name} as CSV`);
+  return el("span", { class: "chart-exports" }, picture, table);
+}
+
+/** PNG and CSV of a chart; ``current`` gives the plot on screen when clicked (a chart is redrawn often),
+ * ``csv`` the numbers (by default the plot's own series). */
 export function chartExports(
   id: string,
   name: string,
   current: () => uPlot | undefined,
   csv: (plot: uPlot) => string = plotCsv,
 ): HTMLElement {
-  const png = el("button", { id: `${id}-png`, type: "button", class: "small" }, "PNG");
-  png.onclick = () => {
-    const plot = current();
-    if (plot) download(`${slug(name)}.png`, plot.ctx.canvas.toDataURL("image/png"));
-  };
-  const table = el("button", { id: `${id}-csv`, type: "button", class: "small" }, "CSV");
-  table.onclick = () => {
-    const plot = current();
-    if (plot) downloadText(`${slug(name)}.csv`, csv(plot));
-  };
-  png.setAttribute("aria-label", `download ${name} as PNG`);
-  table.setAttribute("aria-label", `download ${name} as CSV`);
-  return el("span", { class: "chart-exports" }, png, table);
+  return fileExports(
+    id,
+    name,
+    () => current()?.ctx.canvas.toDataURL("image/png"),
+    () => {
+      const plot = current();
+      return plot ? csv(plot) : undefined;
+    },
+  );
 }

@@ -1,5 +1,6 @@
 import { api, ApiError, type PlantSummary, type PolicyMap } from "../../api";
 import { el } from "../../components/dom";
+import { csvText, fileExports } from "../../components/exports";
 import { drawMap } from "../../components/mapPlot";
 
 /** At most this many visited states are marked on the policy map: the paper shows 10% of ~6 000, and more
@@ -7,6 +8,27 @@ import { drawMap } from "../../components/mapPlot";
 const MAX_MARKS = 600;
 
 const label = (name: string, unit: string) => (unit ? `${name} [${unit}]` : name);
+
+/** PNG of a map as drawn, and its grid as CSV: a row per cell, both state values and the cell's value. */
+function mapExports(
+  id: string,
+  name: string,
+  canvas: HTMLCanvasElement,
+  map: PolicyMap,
+  grid: number[][],
+  value: string,
+): HTMLElement {
+  return fileExports(
+    id,
+    name,
+    () => canvas.toDataURL("image/png"),
+    () =>
+      csvText(
+        [map.names[0], map.names[1], value],
+        grid.flatMap((row, i) => row.map((v, j) => [map.x[i], map.y[j], v])), // values[i][j] at (x[i], y[j])
+      ),
+  );
+}
 
 /** The greedy policy (one map per action component) and max-Q of the latest snapshot, or any stored one
  * (paper Fig. 13) over
@@ -174,6 +196,8 @@ export class PolicyMaps {
       );
       canvas.dataset.l = String(map.l);
       canvas.dataset.signature = String(grid.flat().reduce((a, b, k) => a + b * ((k % 7) + 1), 0));
+      const what = `greedy ${map.action_names[c]} after trajectory ${String(map.l)}`;
+      box.append(mapExports(`policy-map-${String(c)}-export`, what, canvas, map, grid, map.action_names[c]));
       boxes.push(box);
     });
     const qBox = el("div", { class: "map-box" }, el("h4", {}, "max Q"));
@@ -189,6 +213,9 @@ export class PolicyMaps {
       },
     );
     qCanvas.dataset.l = String(map.l);
+    qBox.append(
+      mapExports("q-map-export", `max Q after trajectory ${String(map.l)}`, qCanvas, map, map.q_max, "max_q"),
+    );
     this.maps.replaceChildren(...boxes, qBox);
     const held =
       plant && plant.state.length > 2
