@@ -4,6 +4,7 @@ order. A client that reconnects passes ``?since=<last l it has>`` and gets only 
 from __future__ import annotations
 
 import asyncio
+import contextlib
 from collections.abc import Awaitable, Callable
 from typing import Any
 from urllib.parse import urlsplit
@@ -163,7 +164,8 @@ async def experiment_stream(ws: WebSocket, experiment_id: int) -> None:
 
 
 TABLE_TICK = 0.5
-"""Seconds between two messages of the run table's stream at most: changes within one are sent as one."""
+"""The run table's stream sends at most one message of changes a tick (those within one go as one), and
+looks for created or deleted sessions at least once a tick."""
 
 
 @router.websocket("/sessions/stream")
@@ -183,13 +185,20 @@ async def sessions_stream(ws: WebSocket) -> None:
 
         async def send() -> None:
             nonlocal membership
+            loop = asyncio.get_running_loop()
+            sent_at = -TABLE_TICK
             while True:
-                await asyncio.sleep(TABLE_TICK)
+                # a change goes out at once after a quiet spell, then at most one message a tick
                 changed: set[int] = set()
+                with contextlib.suppress(TimeoutError):
+                    changed.update((await asyncio.wait_for(queue.get(), TABLE_TICK)).get("ids", ()))
+                if changed and (wait := sent_at + TABLE_TICK - loop.time()) > 0:
+                    await asyncio.sleep(wait)
                 while not queue.empty():
                     changed.update(queue.get_nowait().get("ids", ()))
                 if changed:
                     await ws.send_json({"type": "changed", "ids": sorted(changed)})
+                    sent_at = loop.time()
                 now = lab.repo.session_membership()  # two indexed aggregates: cheap on the loop
                 if now != membership:
                     membership = now
