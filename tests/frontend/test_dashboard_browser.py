@@ -11,7 +11,7 @@ import pytest
 from playwright.sync_api import Browser, Page, expect
 
 from tests.conftest import REPO, LabServer, start_server, stop_server
-from tests.frontend.browser_support import shot
+from tests.frontend.browser_support import VIEWPORT, shot
 from tests.polling import poll_until, wait_status, wait_trajectories
 
 pytestmark = pytest.mark.browser
@@ -836,6 +836,7 @@ def test_the_run_table_sorts_searches_keeps_its_state_in_the_url_and_compares(
     with page.expect_download() as csv:
         page.click("#compare-csv")
     assert len({row.split(",")[0] for row in Path(csv.value.path()).read_text().splitlines()[1:]}) == 2
+    page.set_viewport_size(VIEWPORT)  # the README's screenshot at the width of the others
     diff = page.locator("#compare-diff")
     expect(diff.locator("tr[data-field=alpha] td")).to_have_text(["0.05", "0.3"])
     expect(diff.locator("tr[data-field=T]")).to_have_count(0)  # the same in both: not listed

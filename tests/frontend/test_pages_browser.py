@@ -7,10 +7,13 @@ from __future__ import annotations
 
 import re
 
+import pytest
 from playwright.sync_api import Page, expect
 
 from tests.conftest import LabServer
 from tests.polling import wait_status
+
+pytestmark = pytest.mark.browser
 
 
 def test_an_experiment_takes_shared_settings_a_seed_and_waits_to_be_started(

@@ -12,7 +12,10 @@ import pytest
 from playwright.sync_api import Page, expect
 
 from tests.conftest import LabServer, start_server, stop_server
+from tests.frontend.browser_support import shot
 from tests.run_table_data import ALPHAS, latest_return, write_finished_runs
+
+pytestmark = pytest.mark.browser
 
 RUNS = 130  # more than a page of 100: a sort that were the page's own would miss the other 30
 
@@ -65,6 +68,7 @@ def test_sorts_span_pages_and_groups_carry_their_means(page: Page, server: LabSe
         cell = page.locator(f"#run-groups tr[data-group='{alpha}'] td.latest-mean")
         assert float(cell.get_attribute("data-value") or "nan") == pytest.approx(statistics.mean(mine))
         expect(page.locator(f"#run-groups tr[data-group='{alpha}'] td.runs")).to_have_text(str(len(mine)))
+    shot(page, "run-groups")
     page.locator("#run-groups tr[data-group='0.5'] button.open-group").click()
     expect(page.locator("#search")).to_have_value("alpha=0.5")
     expect(page.locator("#run-groups")).to_be_hidden()
