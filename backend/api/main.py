@@ -58,6 +58,7 @@ for module in (
     viewer_proxy,
 ):
     api_router.include_router(module.router, responses=ERRORS)
+api_router.include_router(run_table.groups_router, responses=ERRORS)
 
 _METHODS = ["GET", "POST", "PUT", "PATCH", "DELETE", "HEAD", "OPTIONS"]
 

@@ -259,7 +259,7 @@ class SessionPage(BaseModel):
 
 
 class SessionGroupOut(BaseModel):
-    """The runs sharing one value of the grouping key (``GET /api/sessions/groups``) and what they reached."""
+    """The runs sharing one value of the grouping key (``GET /api/session-groups``) and what they reached."""
 
     model_config = ConfigDict(from_attributes=True)
 

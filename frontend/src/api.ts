@@ -212,7 +212,7 @@ export interface SessionPage {
   descending: boolean;
 }
 
-/** The runs sharing one value of a grouping key (``GET /api/sessions/groups``). */
+/** The runs sharing one value of a grouping key (``GET /api/session-groups``). */
 export interface SessionGroup {
   value: unknown;
   runs: number;
@@ -535,7 +535,7 @@ export const api = {
   experimentAction: (id: number, action: BulkAction) => request<BulkResult>("POST", `/api/experiments/${id}/${action}`),
   sweepAction: (id: number, action: BulkAction) => request<BulkResult>("POST", `/api/sweeps/${id}/${action}`),
   sessionGroups: (query: Record<string, string>) =>
-    request<SessionGroups>("GET", `/api/sessions/groups?${new URLSearchParams(query)}`),
+    request<SessionGroups>("GET", `/api/session-groups?${new URLSearchParams(query)}`),
   sessionsAction: (ids: number[], action: SelectionAction, tag?: string) =>
     request<BulkResult>("POST", "/api/session-actions", tag === undefined ? { ids, action } : { ids, action, tag }),
   experiments: () => request<ExperimentSummary[]>("GET", "/api/experiments?limit=500"),

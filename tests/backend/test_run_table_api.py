@@ -73,7 +73,7 @@ def test_bad_sort_keys_and_ids_are_refused_by_name(
 def test_groups_by_a_setting_or_a_tag_carry_their_means(server: LabServer) -> None:
     latest = {i + 1: latest_return(i) for i in range(RUNS)}
     with server.client() as client:
-        answer = client.get("/api/sessions/groups", params={"by": "setting.alpha"})
+        answer = client.get("/api/session-groups", params={"by": "setting.alpha"})
         assert answer.status_code == 200, answer.text
         groups = {g["value"]: g for g in answer.json()["groups"]}
         assert sorted(groups) == list(ALPHAS) and answer.json()["total"] == RUNS
@@ -85,14 +85,14 @@ def test_groups_by_a_setting_or_a_tag_carry_their_means(server: LabServer) -> No
             assert group["latest_sd"] == pytest.approx(statistics.stdev(mine))
         tags = {
             g["value"]: g["runs"]
-            for g in client.get("/api/sessions/groups", params={"by": "tag"}).json()["groups"]
+            for g in client.get("/api/session-groups", params={"by": "tag"}).json()["groups"]
         }
         assert tags == {"paper": 10, None: 20}
         # the filters apply: only the tagged runs, by α
-        tagged = client.get("/api/sessions/groups", params={"by": "setting.alpha", "tag": "paper"}).json()
+        tagged = client.get("/api/session-groups", params={"by": "setting.alpha", "tag": "paper"}).json()
         assert sum(g["runs"] for g in tagged["groups"]) == 10 == tagged["total"]
         for by in ("setting.x'y", "config", ""):
-            refused = client.get("/api/sessions/groups", params={"by": by})
+            refused = client.get("/api/session-groups", params={"by": by})
             assert refused.status_code == 422, refused.text
 
 

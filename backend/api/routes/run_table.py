@@ -1,5 +1,5 @@
 """The run table's reads: ``GET /api/sessions`` (filtered, sorted by any column or setting, paged on the
-server) and ``GET /api/sessions/groups`` (the same runs grouped by a column, tag or setting, with each
+server) and ``GET /api/session-groups`` (the same runs grouped by a column, tag or setting, with each
 group's means). Its live updates come over ``/api/sessions/stream`` (backend/api/routes/stream.py)."""
 
 from __future__ import annotations
@@ -91,7 +91,12 @@ def list_sessions(
     )
 
 
-@router.get("/groups", response_model=SessionGroups)
+groups_router = APIRouter(tags=["sessions"])
+"""``/api/session-groups``: beside ``/api/sessions``, not under it (``/sessions/groups`` would read as the
+session named "groups" to every other method)."""
+
+
+@groups_router.get("/session-groups", response_model=SessionGroups)
 def group_sessions(
     repo: RepoDep,
     by: Annotated[
