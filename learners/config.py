@@ -14,7 +14,7 @@ from typing import Any, Literal, get_args
 
 import plants
 from learners.deep_config import MAX_LAYERS, MAX_UNITS, DeepConfig, DQNConfig, SACConfig
-from learners.hp import Range, Session, doc_of, hp, range_of
+from learners.hp import Range, Session, doc_of, hp, range_of, when_of
 
 Exploration = Literal["epsilon", "softmax"]
 Budget = Literal["paper", "fixed"]
@@ -38,21 +38,25 @@ class Common(Session):
         1.0,
         "Initial exploration probability ε (kept constant along a trajectory).",
         Range(0.0, 1.0),
+        when={"exploration": ("epsilon",)},
     )
     epsilon_decay: float = hp(
         0.9886,
         "Factor applied to ε after every trajectory.",
         Range(0.0, 1.0, low_inclusive=False),
+        when={"exploration": ("epsilon",)},
     )
     temperature: float = hp(
         1.0,
         "Softmax temperature (Q units) at the first trajectory.",
         Range(0.0, math.inf, low_inclusive=False, high_inclusive=False),
+        when={"exploration": ("softmax",)},
     )
     temperature_decay: float = hp(
         1.0,
         "Factor applied to the temperature after every trajectory.",
         Range(0.0, 1.0, low_inclusive=False),
+        when={"exploration": ("softmax",)},
     )
     beta: float = hp(
         0.0,
@@ -83,13 +87,20 @@ class ERConfig(Common):
         "'paper' = N·l·T updates per stage; 'fixed' = updates_per_stage updates (real-time setting).",
         choices=get_args(Budget),
     )
-    updates_per_stage: int = hp(30000, "Updates per stage when budget = 'fixed'.", Range(1, 10**9))
+    updates_per_stage: int = hp(
+        30000, "Updates per stage when budget = 'fixed'.", Range(1, 10**9), when={"budget": ("fixed",)}
+    )
     prune: Prune = hp(
         "none",
         "Keep the replay set bounded: 'none', drop the 'oldest' samples, or cluster them into 'prototypes'.",
         choices=get_args(Prune),
     )
-    prune_cap: int = hp(100_000, "Largest replay set (samples) before pruning applies.", Range(1, 10**9))
+    prune_cap: int = hp(
+        100_000,
+        "Largest replay set (samples) before pruning applies.",
+        Range(1, 10**9),
+        when={"prune": ("oldest", "prototypes")},
+    )
     order: Order = hp(
         "uniform",
         "Replay order: 'uniform' (the paper's random samples or trajectories), 'backward' (every trajectory "
@@ -100,20 +111,26 @@ class ERConfig(Common):
         0.6,
         "Prioritized replay: ω in P(s) ∝ (|δ_s| + 1e-4)^ω (0 = uniform).",
         Range(0.0, 10.0),
+        when={"order": ("prioritized",)},
     )
     priority_correction: float = hp(
         0.4,
         "Prioritized replay: β of the importance weight (p_min / p_s)^β at the first stage (0 = none, 1 = full).",
         Range(0.0, 1.0),
+        when={"order": ("prioritized",)},
     )
     priority_correction_end: float = hp(
         1.0,
         "Prioritized replay: β annealed linearly to this over priority_anneal trajectories (Schaul et al.: 1); "
         "equal to priority_correction for a fixed β.",
         Range(0.0, 1.0),
+        when={"order": ("prioritized",)},
     )
     priority_anneal: int = hp(
-        200, "Prioritized replay: trajectories over which β goes from its start to its end.", Range(1, 10**9)
+        200,
+        "Prioritized replay: trajectories over which β goes from its start to its end.",
+        Range(1, 10**9),
+        when={"order": ("prioritized",)},
     )
     priority_weights: PriorityWeights = hp(
         "mean",
@@ -121,10 +138,12 @@ class ERConfig(Common):
         "at each stage's start (the expected step stays α, as uniform replay's) or by their 'max' (Schaul et "
         "al.'s: every step shrinks, to ~0.08 α on the pendulum).",
         choices=get_args(PriorityWeights),
+        when={"order": ("prioritized",)},
     )
     priority_sweep: bool = hp(
         False,
         "Prioritized replay: after each update, refresh the priority of the sample leading into its state.",
+        when={"order": ("prioritized",)},
     )
 
 
@@ -457,6 +476,7 @@ def describe(algorithm: str, plant: str) -> list[dict[str, Any]]:
                 "range": None if valid is None else [valid.low, valid.high],
                 "choices": list(f.metadata.get("choices", ())) or None,
                 "doc": doc_of(f),
+                "applies_when": when_of(f),
             }
         )
     return out

@@ -27,9 +27,23 @@ class Range:
         return f"{left}{self.low}, {self.high}{right}"
 
 
-def hp(default: Any, doc: str, valid: Range | None = None, *, choices: tuple[str, ...] = ()) -> Any:
-    """A hyperparameter field: its default, its one-line doc, and the range or choices it must lie in."""
-    return field(default=default, metadata={"doc": doc, "range": valid, "choices": choices})
+def hp(
+    default: Any,
+    doc: str,
+    valid: Range | None = None,
+    *,
+    choices: tuple[str, ...] = (),
+    when: dict[str, tuple[str, ...]] | None = None,
+) -> Any:
+    """A hyperparameter field: its default, its one-line doc, the range or choices it must lie in, and
+    ``when`` it matters at all (another setting's values: a softmax temperature means nothing to ε-greedy)."""
+    return field(default=default, metadata={"doc": doc, "range": valid, "choices": choices, "when": when})
+
+
+def when_of(f: dataclasses.Field[Any]) -> dict[str, list[str]] | None:
+    """The other settings' values for which this one applies (None: always)."""
+    when = f.metadata.get("when")
+    return None if not when else {k: list(v) for k, v in when.items()}
 
 
 def doc_of(f: dataclasses.Field[Any]) -> str:

@@ -72,6 +72,8 @@ export interface Hyperparameter {
   range: [number, number | null] | null; // null: no upper bound (JSON has no infinity)
   choices: string[] | null;
   doc: string;
+  /** The other settings' values for which this one matters (null: always). */
+  applies_when: Record<string, string[]> | null;
 }
 export interface AlgorithmInfo {
   name: string;

@@ -37,7 +37,9 @@ def test_a_finished_trajectorys_frames_are_kept_and_replayed(server: LabServer) 
         assert [f["tau"] for f in frames] == sorted(f["tau"] for f in frames)
         assert all(base64.b64decode(f["jpeg"])[:2] == b"\xff\xd8" for f in frames)  # each a JPEG
         print("frames per trajectory", [t["frames"] for t in kept])
-        pendulum = client.post("/api/sessions", json={"plant": "pendulum", "algorithm": "er-q-samples"}).json()
+        pendulum = client.post(
+            "/api/sessions", json={"plant": "pendulum", "algorithm": "er-q-samples"}
+        ).json()
         assert client.get(f"/api/sessions/{pendulum['id']}/camera").json() == []
         missing = client.get(f"/api/sessions/{pendulum['id']}/camera/1")
         assert missing.status_code == 404 and "no camera frames" in missing.text

@@ -120,3 +120,26 @@ def test_a_goalkeeper_curve_lists_no_line_it_lacks_and_one_run_has_no_ci(
     gap = page.locator("td.gap").first
     expect(gap).to_contain_text("one run: no CI", timeout=20_000)
     assert "-100.0%" not in gap.inner_text() and "−100.0%" not in gap.inner_text()
+
+
+def test_the_new_session_form_shows_only_the_settings_that_apply(page: Page, server: LabServer) -> None:
+    """Issue 29, point 7: all 23 settings were shown, applicable or not (a softmax temperature beside
+    ε-greedy, prioritized replay's five beside uniform replay)."""
+    page.goto(f"{server.url}/#/new")
+    row = lambda name: page.locator(f"#param-{name}").locator("xpath=ancestor::tr")  # noqa: E731
+    expect(row("epsilon0")).to_be_visible()
+    expect(row("temperature")).to_be_hidden()
+    expect(row("priority_exponent")).to_be_hidden()
+    expect(row("updates_per_stage")).to_be_hidden()
+    page.select_option("#param-exploration", "softmax")
+    expect(row("temperature")).to_be_visible()
+    expect(row("epsilon0")).to_be_hidden()
+    page.select_option("#param-order", "prioritized")
+    expect(row("priority_exponent")).to_be_visible()
+    page.fill("#param-temperature", "2.5")
+    page.click("#create-only")
+    expect(page).to_have_url(re.compile(r"#/session/\d+$"), timeout=10_000)
+    with server.client() as client:
+        made = client.get(f"/api/sessions/{int(page.url.rsplit('/', 1)[1])}").json()
+    assert made["config"]["exploration"] == "softmax" and made["config"]["temperature"] == 2.5
+    assert made["config"]["order"] == "prioritized"

@@ -17,6 +17,23 @@ export function input(h: Hyperparameter): HTMLInputElement | HTMLSelectElement {
   return el("input", { name: h.name, id: `param-${h.name}`, value, type: "text", size: "10" });
 }
 
+/** Show only the settings that apply with the others' values as the form has them now (issue 29, point 7:
+ * all 23 were shown, a softmax temperature beside ε-greedy). */
+export function showApplicable(form: HTMLElement, hypers: Hyperparameter[]): void {
+  const value = (name: string): string => {
+    const field = form.querySelector<HTMLInputElement | HTMLSelectElement>(`[name="${name}"]`);
+    if (!field) return "";
+    return field instanceof HTMLInputElement && field.type === "checkbox" ? String(field.checked) : field.value;
+  };
+  for (const h of hypers) {
+    const row = form.querySelector<HTMLInputElement>(`[name="${h.name}"]`)?.closest("tr");
+    if (!row || !h.applies_when) continue;
+    const applies = Object.entries(h.applies_when).every(([other, values]) => values.includes(value(other)));
+    row.hidden = !applies;
+    row.dataset.applies = String(applies);
+  }
+}
+
 /** Put a stored value into a hyperparameter's field (a clone of a run). */
 export function setValue(form: HTMLElement, name: string, value: unknown): void {
   const field = form.querySelector<HTMLInputElement | HTMLSelectElement>(`[name="${name}"]`);
@@ -39,7 +56,7 @@ export function overrides(form: HTMLElement, hypers: Hyperparameter[]): Record<s
   const out: Record<string, unknown> = {};
   for (const h of hypers) {
     const field = form.querySelector<HTMLInputElement | HTMLSelectElement>(`[name="${h.name}"]`);
-    if (!field) continue;
+    if (!field || field.closest("tr")?.hidden) continue; // a setting that does not apply is not sent
     if (field instanceof HTMLInputElement && field.type === "checkbox") {
       if (field.checked !== h.default) out[h.name] = field.checked;
       continue;

@@ -1,6 +1,6 @@
 import { api, type AlgorithmInfo, type Hyperparameter, type Session } from "../api";
 import { el } from "../components/dom";
-import { input, overrides, setValue, showErrors } from "./forms";
+import { input, overrides, setValue, showApplicable, showErrors } from "./forms";
 
 /** The new-session form; ``?clone=<id>`` fills it with that run's plant, source, algorithm, seed and every
  * setting (issue 29, point 7: no "clone this run"). */
@@ -71,6 +71,7 @@ export async function newSessionPage(root: HTMLElement, query = new URLSearchPar
         ),
       ),
     );
+    showApplicable(form, current);
   };
   plant.onchange = fill;
   algorithm.onchange = fill;
@@ -83,6 +84,8 @@ export async function newSessionPage(root: HTMLElement, query = new URLSearchPar
   }
   fill();
   if (original) for (const h of current) setValue(form, h.name, original.config[h.name]);
+  showApplicable(form, current);
+  params.addEventListener("change", () => showApplicable(form, current));
   form.onsubmit = async (event) => {
     event.preventDefault();
     try {
