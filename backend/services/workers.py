@@ -37,6 +37,7 @@ from backend.lifecycle import lifecycle
 from backend.services import provenance
 from backend.services.camera_log import CameraLog
 from backend.services.hub import EventHub
+from backend.services.session_status import FINAL
 from backend.services.worker_link import EXIT_ORPHANED, default_death_signal, read_channel
 from backend.services.worker_process import (
     EXIT_DISK_FULL,
@@ -233,6 +234,9 @@ class WorkerPool:
             else:
                 dequeued = False
             running = self._running.get(session_id)
+            # a resume asked for while the last worker wound down is cancelled by a pause or a stop: a
+            # stopped session was queued again, and ran to its end, once that worker had ended
+            self._resubmit.discard(session_id)
         if dequeued:
             if which == "pause":
                 self.repo.set_status(session_id, "paused", error=reason, paused_by=paused_by)
@@ -580,6 +584,11 @@ class WorkerPool:
             self._running.pop(session_id, None)
             requeue = session_id in self._resubmit or running.requeue()
             self._resubmit.discard(session_id)
+        if requeue:
+            # never again what has ended for good (a stop is final, whatever was asked before it)
+            with contextlib.suppress(StorageError, NotFoundError):
+                requeue = self.repo.get_session(session_id).status not in FINAL
+        with self._lock:
             auto = (
                 not requeue
                 and died

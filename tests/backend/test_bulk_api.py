@@ -106,3 +106,39 @@ def test_an_experiments_csv_of_one_algorithm_holds_all_its_runs(server: LabServe
         assert len({r[header.index("session")] for r in data}) == 2  # every run, not the first
         answer = client.get(f"/api/experiments/{exp}/export", params={"algorithm": "dqn"})
         assert answer.status_code == 422 and "one of the experiment's" in answer.text
+
+
+def test_a_stop_after_a_resume_that_waits_for_its_worker_is_final(server: LabServer) -> None:
+    """Found by the suite's own timing: an experiment paused, resumed at once (its workers still finishing
+    their learning stage: the resume waits for them) and stopped came back — two of its stopped sessions
+    were queued again when their old workers ended, and ran their 400 trajectories to the end. A stop is
+    final, whatever was asked before it."""
+    with server.client() as client:
+        body = {"name": "final", "plant": "pendulum", "algorithms": ["er-q-samples"], "runs": 2}
+        exp = client.post("/api/experiments", json={**body, "trajectories": 400}).json()["id"]
+        poll_until(lambda: set(statuses(client, exp)) == {"running"} or None, 60, "both running")
+        client.post(f"/api/experiments/{exp}/pause")
+        # the resume as soon as they say paused: their workers are still ending (they report, then exit)
+        poll_until(lambda: set(statuses(client, exp)) == {"paused"} or None, 60, "both paused", 0.002)
+        resumed = client.post(f"/api/experiments/{exp}/resume").json()
+        pool = client.get("/api/health").json()["workers"]
+        stopped = client.post(f"/api/experiments/{exp}/stop").json()
+        assert len(resumed["changed"]) == 2 and len(stopped["changed"]) == 2, (resumed, stopped)
+        assert pool["running"] or pool["queued"], "nothing ran when resumed: nothing was tested"
+        ids = [s["id"] for s in client.get(f"/api/experiments/{exp}").json()["sessions"]]
+        poll_until(
+            lambda: not set(ids) & {*client.get("/api/health").json()["workers"]["running"]} or None,
+            60,
+            "their workers ended",
+            0.1,
+        )
+        pool = client.get("/api/health").json()["workers"]
+        assert not set(ids) & {*pool["queued"], *pool["running"]}, pool  # none queued again
+        assert set(statuses(client, exp)) == {"stopped"}
+        for sid in ids:
+            kinds = [
+                e["message"]
+                for e in client.get(f"/api/sessions/{sid}/events").json()
+                if e["kind"] == "status"
+            ]
+            assert kinds[-1] == "stopped", kinds

@@ -3,6 +3,7 @@ rigs (and deliberately misbehaving ones) in their own processes over the lab's r
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -14,6 +15,7 @@ from typing import Any
 import httpx
 import numpy as np
 import pytest
+from websockets.sync.client import connect
 
 from backend.rigs.emulated import serve_command
 from tests.backend.rig_support import (
@@ -174,6 +176,18 @@ def test_the_rig_stop_route_stops_its_session_and_pauses_those_waiting(
         end(rig)
 
 
+def in_trial(server: LabServer, sid: int, *, trajectory: int, timeout: float = 60) -> None:
+    """Return once the session's live feed shows learning trial ``trajectory`` past its first samples."""
+    url = f"{server.ws_url}/api/sessions/{sid}/stream"
+    deadline = time.monotonic() + timeout
+    with connect(url, additional_headers={"Authorization": f"Bearer {TOKEN}"}) as ws:
+        while time.monotonic() < deadline:
+            message = json.loads(ws.recv(timeout=max(0.1, deadline - time.monotonic())))
+            if message.get("type") == "state" and message["l"] >= trajectory and message["tau"] >= 5:
+                return
+    raise AssertionError(f"session {sid}: no state of learning trial {trajectory} within {timeout} s")
+
+
 def test_a_frozen_worker_fires_the_watchdog_the_trial_is_kept_but_not_learned_from(
     server: LabServer, probe: Probe
 ) -> None:
@@ -182,8 +196,10 @@ def test_a_frozen_worker_fires_the_watchdog_the_trial_is_kept_but_not_learned_fr
         with server.client() as client:
             wait_online(client, "wd2")
             sid = start_session(client, teleport_session("wd2", 3, T=1000, eval_every=100))
-            wait_trajectories(client, sid, 1, 60)
-            poll_until(lambda: probe.status("wd2")["phase"] == "trial", 10, "a learning trial")
+            # the second learning trial under way, as the session's own state feed says (the rig's phase,
+            # from its latest action's flags, still read "trial" through the learning stage and the start
+            # of the evaluation after trajectory 1: a freeze there was an evaluation's hold, not a trial's)
+            in_trial(server, sid, trajectory=2)
             pid = worker_pid(client, sid)
             os.kill(pid, signal.SIGSTOP)  # the worker freezes for 0.5 s: 100 samples without an action
             time.sleep(0.5)
