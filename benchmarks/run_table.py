@@ -4,7 +4,9 @@ page each time), newest first and sorted by latest return (the server's sort ove
 update: a run's name changed through the REST API until its row shows it (the lab's stream names the row,
 the page reads it alone: ``data-update-ms`` is the page's own cost of that read and the row's change, the
 end-to-end time includes the stream's half-second batching). Baseline in the same run: a page's fetch of
-``/api/health`` (a route that reads nothing) timed inside the same browser. A real server on loopback.
+``/api/health`` (a route that reads nothing) timed inside the same browser. Also the page's main-thread
+busy share while nothing changes for 5 s (the table polled its list every 1.5 s: 12% of a core at 500
+rows). A real server on loopback.
 
     .venv/bin/python benchmarks/run_table.py [--sessions 10000] [--repeats 7] [--json]
 """
@@ -78,6 +80,17 @@ def main() -> None:
                         label.filter(has_text=f"bench {i}").wait_for(timeout=10_000)
                         end_to_end.append(1000 * (time.perf_counter() - start))
                         updates.append(float(table.get_attribute("data-update-ms") or "nan"))
+                # the page idle for 5 s (nothing changes): the main thread's busy time, through CDP
+                cdp = page.context.new_cdp_session(page)
+                cdp.send("Performance.enable")
+
+                def busy() -> float:
+                    metrics = cdp.send("Performance.getMetrics")["metrics"]
+                    return float(next(m["value"] for m in metrics if m["name"] == "TaskDuration"))
+
+                idle_start, wall_start = busy(), time.perf_counter()
+                page.wait_for_timeout(5000)
+                idle_cpu = (busy() - idle_start) / (time.perf_counter() - wall_start)
                 health = page.evaluate(
                     """async (n) => { const ms = [];
                        for (let i = 0; i < n; i++) { const t = performance.now();
@@ -98,6 +111,7 @@ def main() -> None:
         "update_ms_median": round(statistics.median(updates), 1),
         "update_end_to_end_ms_median": round(statistics.median(end_to_end), 1),
         "updates_measured": len(updates),
+        "idle_main_thread_share": round(idle_cpu, 4),
         "baseline_health_fetch_ms_median": round(statistics.median(health), 1),
         "update_over_baseline": round(statistics.median(updates) / statistics.median(health), 1),
         "page_says": total,

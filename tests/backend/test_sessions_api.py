@@ -214,17 +214,18 @@ def test_a_killed_worker_interrupts_its_session_which_resumes_bit_exact_once_by_
         first_pid = worker_pid(client, sid)
         first_epoch = client.get(f"/api/sessions/{sid}").json()["epoch"]
         os.kill(first_pid, signal.SIGKILL)
-        # resumed by the lab: a new worker (a new pid) under a later epoch
+        # resumed by the lab: a new worker (a new pid) under a later epoch (awaited together: CI once read
+        # the new epoch and status beside the old pid, not reproduced since; a stale pid for good still fails)
         resumed = poll_until(
             lambda: (
                 (b := client.get(f"/api/sessions/{sid}").json())["epoch"] > first_epoch
                 and b["status"] == "running"
+                and b["placement"]["pid"] != first_pid
                 and b
             ),
             60,
             "the lab's own resume",
         )
-        assert resumed["placement"]["pid"] != first_pid
         wait_trajectories(client, sid, resumed["progress"]["trajectories"] + 2, timeout=120)
         os.kill(worker_pid(client, sid), signal.SIGKILL)
         interrupted = wait_status(client, sid, ("interrupted",), timeout=30)
