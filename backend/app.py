@@ -25,6 +25,7 @@ from backend.rigs.realtime import RealtimeScheduling
 from backend.services.compute import ComputePool
 from backend.services.estop import PendingStop, StopKeeper
 from backend.services.hub import EventHub
+from backend.services.plant_files import use_plant_dir
 from backend.services.rig_control import RigSupervisor
 from backend.services.viewer import PlantViewer
 from backend.services.worker_process import RigLink
@@ -101,6 +102,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         settings.data_dir.mkdir(parents=True, exist_ok=True)
+        use_plant_dir(settings.data_dir)  # the lab's plant files, for it and every worker it spawns
         lock = ServerLock(settings.db_path).__enter__()  # one lab per database: a second one stops here
         repo = Repository(settings.db_path)  # a bad file stops the start here, with its name
         if not reserve.hold(settings.db_path):

@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+import plants
 from learners import LearningSession, Plant, resolve, simulated
 from learners.events import Evaluated, Event, StageDone, TrajectoryCollected, TrialFaulted
 from learners.loop import Observer
@@ -147,8 +148,14 @@ def new_session(
     experiment_id: int | None = None,
 ) -> int:
     cfg = resolve(algorithm, plant, overrides)
+    entry = plants.entry(plant)
     return repo.create_session(
-        plant=plant, algorithm=algorithm, config=asdict(cfg), seed=seed, experiment_id=experiment_id
+        plant=plant,
+        algorithm=algorithm,
+        config=asdict(cfg),
+        seed=seed,
+        experiment_id=experiment_id,
+        plant_identity={**entry.identity(), "spec": entry.spec.to_dict()},
     )
 
 
@@ -164,6 +171,10 @@ class SessionJob:
     seed: int
     snapshot: Snapshot | None = None
     trajectories: list[Trajectory] = field(default_factory=list)
+    plant_fingerprint: str | None = None
+    """The fingerprint of the plant the session was created on: a node with another one refuses it."""
+    plant_definition: dict[str, Any] | None = None
+    """The plant file's table, where the plant is one (a Ray node registers it from this)."""
 
     @property
     def resumes_at(self) -> int:
@@ -175,10 +186,35 @@ def stored_job(repo: Repository, session_id: int) -> SessionJob:
     rec = repo.get_session(session_id)
     config = {k: v for k, v in rec.config.items() if k != "rig"}
     job = SessionJob(session_id, rec.plant, rec.algorithm, config, rec.seed)
+    job.plant_fingerprint = rec.plant_fingerprint
+    if rec.plant in plants.names():
+        definition = plants.entry(rec.plant).definition
+        job.plant_definition = None if definition is None else dict(definition)
     job.snapshot = repo.latest_snapshot(session_id)
     if job.snapshot is not None:
         job.trajectories = [to_trajectory(b) for b in repo.blocks(session_id, to_l=job.snapshot.l)]
     return job
+
+
+def node_refusal(job: SessionJob, node: str) -> str | None:
+    """Why this process cannot run the job's plant (it lacks the plug-in, or has another fingerprint), or
+    None. A plant file's plant that is missing is registered from the job's table first."""
+    if job.plant not in plants.names() and job.plant_definition is not None:
+        try:
+            plants.register_definition(
+                job.plant_definition, origin=plants.Origin("plant file", "(from the lab)", "")
+            )
+        except ValueError as exc:
+            return f"node {node}: plant {job.plant!r} does not register here: {exc}"
+    if job.plant not in plants.names():
+        return f"node {node}: plant {job.plant!r} is not registered (install its plug-in there, or ERLAB_PLUGINS)"
+    here = plants.entry(job.plant).fingerprint
+    if job.plant_fingerprint is not None and here != job.plant_fingerprint:
+        return (
+            f"node {node}: plant {job.plant!r} has fingerprint {here[:12]} there, the session's is "
+            f"{job.plant_fingerprint[:12]}"
+        )
+    return None
 
 
 def build_session(

@@ -325,27 +325,6 @@ def validate(cfg: Session) -> None:
     _raise(problems(cfg))
 
 
-# The paper's settings per plant (Section IV); fields not named keep the dataclass defaults.
-PLANT_DEFAULTS: dict[str, dict[str, Any]] = {
-    "pendulum": {"T": 300, "alpha": 0.1, "N": 10, "trajectories": 200},
-    "manipulator": {"T": 100, "alpha": 0.3, "N": 10, "trajectories": 200},
-    "goalkeeper": {
-        "T": 40,
-        "alpha": 0.2,
-        "N": 10,
-        "trajectories": 50,
-        "exploration": "softmax",
-        "temperature": 0.5,
-        "temperature_decay": 0.95,
-        "beta": 0.5,
-        # 0.08 s of guidance less per shot at 25 frames/s = 2 samples; all 25 samples guided at first
-        "easy_mission_steps": 25,
-        "easy_mission_shrink": 2,
-        "eval_every": 5,
-    },
-}
-
-
 @dataclass(frozen=True)
 class AlgorithmInfo:
     name: str
@@ -437,7 +416,7 @@ def resolve(
         raise ConfigError("algorithm", f"unknown algorithm {algorithm!r}; allowed: {list(ALGORITHMS)}")
     cls = ALGORITHMS[algorithm].config
     names = {f.name for f in dataclasses.fields(cls)}
-    values = {k: v for k, v in PLANT_DEFAULTS.get(plant, {}).items() if k in names}
+    values = {k: v for k, v in plants.spec(plant).defaults.items() if k in names}
     found: list[ConfigError] = []
     for key, value in (overrides or {}).items():
         try:

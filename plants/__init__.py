@@ -1,12 +1,18 @@
-"""The paper's three plants as Gymnasium environments, with the specs learners read.
+"""The lab's plants: Gymnasium environments with the specs learners read, found through one registry.
 
 Public face::
 
-    plants.make("pendulum", realism=Realism(sensor_noise=0.01))   # a PlantEnv
-    plants.spec("manipulator")                                      # a PlantSpec
-    plants.names()                                                  # ("pendulum", "manipulator", "goalkeeper")
+    plants.make("pendulum", realism=Realism(sensor_noise=0.01))   # a new environment
+    plants.spec("manipulator")                                      # its PlantSpec
+    plants.names()                                                  # every registered plant
+    plants.entry("pendulum")                                        # spec, origin, fingerprint
+    plants.register(MyEnv)                                          # a plug-in's own plant
+    plants.register_definition({...})                               # a plant file's table, from Python
+    plants.failures()                                               # plug-ins and plant files that did not load
 
-Registered Gymnasium ids: ``erlab/Pendulum-v0``, ``erlab/Manipulator-v0``, ``erlab/Goalkeeper-v0``.
+The paper's three plants register through ``plants.register`` like any plug-in (``plants/registry.py`` says
+the other ways in: entry points, ``ERLAB_PLUGINS``, plant files). Registered Gymnasium ids of the built-ins:
+``erlab/Pendulum-v0``, ``erlab/Manipulator-v0``, ``erlab/Goalkeeper-v0``.
 """
 
 from __future__ import annotations
@@ -16,50 +22,82 @@ from typing import Any
 import gymnasium as gym
 
 from plants._env import PlantEnv, Realism
-from plants.goalkeeper import GoalkeeperEnv
-from plants.manipulator import ManipulatorEnv
-from plants.pendulum import PendulumEnv
+from plants._plant_file import load_plant_file, register_definition
+from plants.registry import REGISTRY, LoadFailure, Origin, PlantEntry, PlantError
 from plants.spec import PlantSpec
 
-_ENVS: dict[str, type[PlantEnv]] = {
-    "pendulum": PendulumEnv,
-    "manipulator": ManipulatorEnv,
-    "goalkeeper": GoalkeeperEnv,
-}
-GYM_IDS = {
-    "pendulum": "erlab/Pendulum-v0",
-    "manipulator": "erlab/Manipulator-v0",
-    "goalkeeper": "erlab/Goalkeeper-v0",
-}
+
+def _register_builtins() -> None:
+    from plants.goalkeeper import GoalkeeperEnv
+    from plants.manipulator import ManipulatorEnv
+    from plants.pendulum import PendulumEnv
+
+    for env, gym_id in (
+        (PendulumEnv, "erlab/Pendulum-v0"),
+        (ManipulatorEnv, "erlab/Manipulator-v0"),
+        (GoalkeeperEnv, "erlab/Goalkeeper-v0"),
+    ):
+        REGISTRY.register(env)
+        if gym_id not in gym.registry:
+            gym.register(
+                id=gym_id,
+                entry_point=f"{env.__module__}:{env.__name__}",
+                max_episode_steps=env.spec_.trial_steps,
+            )
+
+
+REGISTRY.set_builtins(_register_builtins)
 
 
 def names() -> tuple[str, ...]:
-    return tuple(_ENVS)
+    return REGISTRY.names()
 
 
-def _env_class(name: str) -> type[PlantEnv]:
-    try:
-        return _ENVS[name]
-    except (KeyError, TypeError):
-        raise ValueError(f"unknown plant {name!r}; allowed: {list(_ENVS)}") from None
+def entry(name: str) -> PlantEntry:
+    """A registered plant: spec, factory, origin, fingerprint (``PlantError``, a ValueError, if unknown)."""
+    return REGISTRY.entry(name)
 
 
 def spec(name: str) -> PlantSpec:
     """The spec of a plant by name."""
-    return _env_class(name).spec_
+    return REGISTRY.entry(name).spec
 
 
-def make(name: str, **params: Any) -> PlantEnv:
-    """A new environment of the named plant; ``params`` go to its constructor (``realism=...``, physics)."""
-    return _env_class(name)(**params)
+def make(name: str, **params: Any) -> Any:
+    """A new environment of the named plant; ``params`` go to its factory (``realism=...``, physics)."""
+    return REGISTRY.entry(name).factory(**params)
 
 
-for _name, _id in GYM_IDS.items():
-    if _id not in gym.registry:
-        gym.register(
-            id=_id,
-            entry_point=f"{_ENVS[_name].__module__}:{_ENVS[_name].__name__}",
-            max_episode_steps=_ENVS[_name].spec_.trial_steps,
-        )
+def register(env: Any, **options: Any) -> PlantEntry:
+    """Register a plant class (a ``gymnasium.Env`` with ``spec_``); see ``PlantRegistry.register``."""
+    return REGISTRY.register(env, **options)
 
-__all__ = ["GYM_IDS", "PlantEnv", "PlantSpec", "Realism", "make", "names", "spec"]
+
+def failures() -> list[LoadFailure]:
+    return REGISTRY.failures()
+
+
+def refresh() -> None:
+    """Look at the plant files again (added while the lab runs)."""
+    REGISTRY.refresh()
+
+
+__all__ = [
+    "REGISTRY",
+    "LoadFailure",
+    "Origin",
+    "PlantEntry",
+    "PlantEnv",
+    "PlantError",
+    "PlantSpec",
+    "Realism",
+    "entry",
+    "failures",
+    "load_plant_file",
+    "make",
+    "names",
+    "refresh",
+    "register",
+    "register_definition",
+    "spec",
+]

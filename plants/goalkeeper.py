@@ -114,6 +114,21 @@ SPEC = PlantSpec(
     easy_mission_guide=GoalkeeperGuide(),
     has_camera=True,
     source="Adam, Buşoniu, Babuška, Section IV-C; geometry and motor chosen here (see plants/goalkeeper.py)",
+    # the paper's settings (Section IV-C)
+    defaults={
+        "T": 40,
+        "alpha": 0.2,
+        "N": 10,
+        "trajectories": 50,
+        "exploration": "softmax",
+        "temperature": 0.5,
+        "temperature_decay": 0.95,
+        "beta": 0.5,
+        # 0.08 s of guidance less per shot at 25 frames/s = 2 samples; all 25 samples guided at first
+        "easy_mission_steps": 25,
+        "easy_mission_shrink": 2,
+        "eval_every": 5,
+    },
     extra={"arm_length": 0.2, "camera_arm": 0.05, "goal_half_width": 0.2, "frame": [160, 120]},
 )
 

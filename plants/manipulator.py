@@ -106,6 +106,8 @@ SPEC = PlantSpec(
     x0_eval=np.array([[a1, 0.0, a2, 0.0] for a1 in _ANGLES for a2 in _ANGLES]),
     rbf_points=(5, 5, 5, 5),
     source="Adam, Buşoniu, Babuška, Section IV-B and Table I; inertias from the ApproxRL toolbox (rarm)",
+    # the paper's settings (Section IV-B)
+    defaults={"T": 100, "alpha": 0.3, "N": 10, "trajectories": 200},
     extra={"link_lengths": list(LINK_LENGTHS)},
 )
 

@@ -174,6 +174,9 @@ SPEC = PlantSpec(
     rbf_points=(11, 11),
     source="Adam, Buşoniu, Babuška, Section IV-A; J from the ApproxRL toolbox (ipsetup)",
     rig_start=PendulumRigStart(),
+    # the paper's settings (Section IV-A)
+    defaults={"T": 300, "alpha": 0.1, "N": 10, "trajectories": 200},
+    has_reference=True,
     extra={"mass": MASS, "length": LENGTH, "inertia": INERTIA},
 )
 

@@ -99,6 +99,14 @@ class PlantSpec:
     """Where the numbers come from."""
     extra: dict[str, Any] = field(default_factory=dict)
     """Plant-specific facts for display (geometry, camera), never read by learners."""
+    reward_source: str = "quadratic"
+    """'quadratic': the lab's r = −xᵀQx − uᵀRu from the weights above (what a rig's samples get too);
+    'env': the environment's own reward (a wrapped Gymnasium environment)."""
+    defaults: dict[str, Any] = field(default_factory=dict)
+    """The hyperparameters a session of this plant starts from (the paper's settings for the built-ins:
+    T, α, N, …); fields an algorithm does not have are ignored."""
+    has_reference: bool = False
+    """Whether a near-optimal reference return can be computed (value iteration over the spec's model)."""
 
     @property
     def state_dim(self) -> int:
@@ -120,6 +128,10 @@ class PlantSpec:
 
     def reward(self, x: FloatArray, u: FloatArray) -> Any:
         """r = −xᵀ Q_rew x − uᵀ R_rew u for one state and action (a float) or for rows of X and U (an array)."""
+        if self.reward_source != "quadratic":
+            raise ValueError(
+                f"{self.name}: its reward comes from its environment, not from the lab's weights"
+            )
         return -((x * x) @ self.reward_state_weights + (u * u) @ self.reward_action_weights)
 
     def validate_actions(self, actions: FloatArray) -> FloatArray:
@@ -180,7 +192,46 @@ class PlantSpec:
             },
             "source": self.source,
             "extra": self.extra,
+            "reward_source": self.reward_source,
+            "defaults": self.defaults,
+            "has_reference": self.has_reference,
         }
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> PlantSpec:
+        """The spec a session stored (``to_dict``'s JSON): enough to read its data when the plant's code is
+        gone; its controllers (guide, rig start) are not stored and stay None."""
+        state, action = d["state"], d["action"]
+        real = d.get("x0_eval_real")
+        return cls(
+            name=d["name"],
+            title=d.get("title", d["name"]),
+            state_names=tuple(s["name"] for s in state),
+            state_units=tuple(s["unit"] for s in state),
+            state_low=np.array([s["low"] for s in state], dtype=np.float64),
+            state_high=np.array([s["high"] for s in state], dtype=np.float64),
+            wraps=tuple(bool(s["wraps"]) for s in state),
+            action_names=tuple(a["name"] for a in action),
+            action_units=tuple(a["unit"] for a in action),
+            action_low=np.array([a["low"] for a in action], dtype=np.float64),
+            action_high=np.array([a["high"] for a in action], dtype=np.float64),
+            actions=np.array(d["actions"], dtype=np.float64).reshape(-1, len(action)),
+            ts=float(d["ts"]),
+            gamma=float(d["gamma"]),
+            trial_steps=int(d["trial_steps"]),
+            reward_state_weights=np.array(d["reward_state_weights"], dtype=np.float64),
+            reward_action_weights=np.array(d["reward_action_weights"], dtype=np.float64),
+            x0_eval=np.array(d["x0_eval"], dtype=np.float64).reshape(-1, len(state)),
+            x0_eval_real=None if real is None else np.array(real, dtype=np.float64),
+            rbf_points=tuple(int(p) for p in d["rbf_points"]),
+            episodic=bool(d.get("episodic", False)),
+            has_camera=bool(d.get("capabilities", {}).get("camera", False)),
+            source=str(d.get("source", "")),
+            extra=dict(d.get("extra") or {}),
+            reward_source=str(d.get("reward_source", "quadratic")),
+            defaults=dict(d.get("defaults") or {}),
+            has_reference=bool(d.get("has_reference", False)),
+        )
 
 
 def arr(*values: float) -> FloatArray:

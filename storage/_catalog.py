@@ -8,6 +8,7 @@ import time
 from typing import Any
 
 from storage._base import RepositoryBase, next_id
+from storage._sessions import record_plant
 from storage.errors import NotFoundError
 from storage.records import ExperimentRecord, SweepRecord
 
@@ -27,13 +28,31 @@ def _sweep(row: tuple[Any, ...]) -> SweepRecord:
 
 class CatalogStore(RepositoryBase):
     def create_experiment(
-        self, *, name: str, plant: str, algorithms: list[str], runs: int, params: dict[str, Any]
+        self,
+        *,
+        name: str,
+        plant: str,
+        algorithms: list[str],
+        runs: int,
+        params: dict[str, Any],
+        plant_identity: dict[str, Any] | None = None,
     ) -> int:
+        """A new experiment; ``plant_identity`` as ``create_session``'s (its sessions record it too)."""
+
         def job(c: sqlite3.Connection) -> int:
             eid = next_id(c, "experiments")
             c.execute(
-                f"INSERT INTO experiments ({_EXPERIMENT_COLUMNS}) VALUES (?, ?, ?, ?, ?, ?, ?)",
-                (eid, name, plant, json.dumps(algorithms), runs, json.dumps(params), time.time()),
+                f"INSERT INTO experiments ({_EXPERIMENT_COLUMNS}, plant_fingerprint) VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
+                (
+                    eid,
+                    name,
+                    plant,
+                    json.dumps(algorithms),
+                    runs,
+                    json.dumps(params),
+                    time.time(),
+                    record_plant(c, plant_identity),
+                ),
             )
             return eid
 
@@ -64,13 +83,29 @@ class CatalogStore(RepositoryBase):
         return out
 
     def create_sweep(
-        self, *, name: str, plant: str, algorithm: str, spec: dict[str, Any], points: list[dict[str, Any]]
+        self,
+        *,
+        name: str,
+        plant: str,
+        algorithm: str,
+        spec: dict[str, Any],
+        points: list[dict[str, Any]],
+        plant_identity: dict[str, Any] | None = None,
     ) -> int:
         def job(c: sqlite3.Connection) -> int:
             sweep_id = next_id(c, "sweeps")
             c.execute(
-                f"INSERT INTO sweeps ({_SWEEP_COLUMNS}) VALUES (?, ?, ?, ?, ?, ?, ?)",
-                (sweep_id, name, plant, algorithm, json.dumps(spec), json.dumps(points), time.time()),
+                f"INSERT INTO sweeps ({_SWEEP_COLUMNS}, plant_fingerprint) VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
+                (
+                    sweep_id,
+                    name,
+                    plant,
+                    algorithm,
+                    json.dumps(spec),
+                    json.dumps(points),
+                    time.time(),
+                    record_plant(c, plant_identity),
+                ),
             )
             return sweep_id
 

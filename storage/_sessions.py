@@ -13,7 +13,7 @@ from storage.records import PAUSE_CAUSES, SESSION_STATUSES, SessionRecord
 
 SESSION_COLUMNS = (
     "id, experiment_id, plant, source, algorithm, config, seed, status, created_at, started_at, finished_at, "
-    "error, paused_by, epoch, placement, name, tags, notes"
+    "error, paused_by, epoch, placement, name, tags, notes, plant_fingerprint"
 )
 # what a session's summary needs beyond its row, each an indexed lookup (no curve or snapshot is loaded):
 # trajectories, samples, the latest evaluation's return, the latest snapshot's updates and exploration
@@ -26,9 +26,12 @@ SESSION_SUMMARY = (
     # what the run belongs to, by name: an experiment's, and the sweep whose point that experiment is
     "(SELECT name FROM experiments x WHERE x.id = s.experiment_id), "
     "CASE WHEN s.experiment_id IS NULL THEN NULL ELSE (SELECT w.id FROM sweeps w, json_each(w.points) p "
-    "WHERE json_extract(p.value, '$.experiment') = s.experiment_id LIMIT 1) END"
+    "WHERE json_extract(p.value, '$.experiment') = s.experiment_id LIMIT 1) END, "
+    # the plant it ran, as recorded: its sampling time and origin (readable when the plug-in is gone)
+    "(SELECT json_extract(v.spec, '$.ts') || ' ' || v.origin FROM plant_versions v "
+    "WHERE v.fingerprint = s.plant_fingerprint)"
 )
-_NO_SUMMARY = "0, 0, NULL, NULL, NULL, NULL, NULL"
+_NO_SUMMARY = "0, 0, NULL, NULL, NULL, NULL, NULL, NULL"
 _EVENT_COLUMNS = ("id", "at", "level", "kind", "message", "data")
 
 
@@ -45,19 +48,57 @@ def session_from_row(row: tuple[Any, ...]) -> SessionRecord:
     rec.epoch = int(row[13])
     rec.placement = None if row[14] is None else json.loads(row[14])
     rec.name, rec.tags, rec.notes = row[15], json.loads(row[16] or "[]"), row[17] or ""
-    rec.trajectories, rec.samples = int(row[18] or 0), int(row[19] or 0)
-    rec.latest_return = None if row[20] is None else float(row[20])
-    if row[21] is not None:
-        updates, _, exploration = str(row[21]).partition(" ")
+    rec.plant_fingerprint = row[18]
+    rec.trajectories, rec.samples = int(row[19] or 0), int(row[20] or 0)
+    rec.latest_return = None if row[21] is None else float(row[21])
+    if row[22] is not None:
+        updates, _, exploration = str(row[22]).partition(" ")
         rec.updates = int(float(updates or 0))
         rec.exploration = json.loads(exploration or "{}")
-    rec.best_return = None if row[22] is None else float(row[22])
-    rec.experiment_name = row[23]
-    rec.sweep_id = None if row[24] is None else int(row[24])
+    rec.best_return = None if row[23] is None else float(row[23])
+    rec.experiment_name = row[24]
+    rec.sweep_id = None if row[25] is None else int(row[25])
+    if row[26] is not None:
+        ts, _, origin = str(row[26]).partition(" ")
+        rec.plant_ts, rec.plant_origin = float(ts), json.loads(origin)
     return rec
 
 
+def record_plant(c: sqlite3.Connection, identity: dict[str, Any] | None) -> str | None:
+    """Keep a plant's spec and origin under its fingerprint (once); the fingerprint, or None."""
+    if identity is None:
+        return None
+    fingerprint = str(identity["fingerprint"])
+    c.execute(
+        "INSERT OR IGNORE INTO plant_versions (fingerprint, name, origin, spec, recorded_at) VALUES (?, ?, ?, ?, ?)",
+        (
+            fingerprint,
+            str(identity["name"]),
+            json.dumps(identity["origin"]),
+            json.dumps(identity["spec"], allow_nan=False),
+            time.time(),
+        ),
+    )
+    return fingerprint
+
+
 class SessionStore(RepositoryBase):
+    def plant_version(self, fingerprint: str) -> dict[str, Any] | None:
+        """The plant a fingerprint stands for, as recorded: name, origin, spec (None: never recorded)."""
+        rows = self._read(
+            "SELECT name, origin, spec, recorded_at FROM plant_versions WHERE fingerprint = ?", (fingerprint,)
+        )
+        if not rows:
+            return None
+        name, origin, spec, at = rows[0]
+        return {
+            "fingerprint": fingerprint,
+            "name": name,
+            "origin": json.loads(origin),
+            "spec": json.loads(spec),
+            "recorded_at": at,
+        }
+
     def create_session(
         self,
         *,
@@ -67,13 +108,27 @@ class SessionStore(RepositoryBase):
         seed: int,
         source: str = "simulated",
         experiment_id: int | None = None,
+        plant_identity: dict[str, Any] | None = None,
     ) -> int:
+        """A new session; ``plant_identity`` (name, origin, spec, fingerprint) ties it to the exact plant."""
+
         def job(c: sqlite3.Connection) -> int:
             sid = next_id(c, "sessions")
+            fingerprint = record_plant(c, plant_identity)
             c.execute(
-                "INSERT INTO sessions (id, experiment_id, plant, source, algorithm, config, seed, status, created_at) "
-                "VALUES (?, ?, ?, ?, ?, ?, ?, 'created', ?)",
-                (sid, experiment_id, plant, source, algorithm, json.dumps(config), seed, time.time()),
+                "INSERT INTO sessions (id, experiment_id, plant, source, algorithm, config, seed, status, "
+                "created_at, plant_fingerprint) VALUES (?, ?, ?, ?, ?, ?, ?, 'created', ?, ?)",
+                (
+                    sid,
+                    experiment_id,
+                    plant,
+                    source,
+                    algorithm,
+                    json.dumps(config),
+                    seed,
+                    time.time(),
+                    fingerprint,
+                ),
             )
             event(c, sid, "info", "status", "created", {"status": "created"})
             return sid

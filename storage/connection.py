@@ -128,6 +128,9 @@ def open_writer(path: Path, busy_timeout_ms: int = BUSY_TIMEOUT_MS) -> sqlite3.C
     except sqlite3.Error as exc:
         conn.close()
         raise translate(exc, path, busy_timeout_ms) from exc
+    except UnicodeDecodeError as exc:  # a damaged page read back as text (a schema or pragma answer)
+        conn.close()
+        raise NotADatabaseError(f"{path} is damaged: a page could not be read ({exc})") from exc
     return conn
 
 

@@ -81,6 +81,13 @@ class SessionRecord:
     """The user's name for it (None: none given)."""
     tags: list[str] = field(default_factory=list)
     notes: str = ""
+    plant_fingerprint: str | None = None
+    """The fingerprint of the plant it was created on (``plant_versions``); None for sessions older than
+    schema 9."""
+    plant_ts: float | None = None
+    """The recorded plant's sampling time in seconds (None: not recorded)."""
+    plant_origin: dict[str, Any] | None = None
+    """The recorded plant's origin: kind, name, version."""
     trajectories: int = 0
     samples: int = 0
     latest_return: float | None = None

@@ -22,7 +22,7 @@ tuple (Algorithm 1, line 8).
 
 from __future__ import annotations
 
-SCHEMA_VERSION = 8
+SCHEMA_VERSION = 9
 
 # MIGRATIONS[i] upgrades a database at user_version i to i + 1.
 MIGRATIONS: list[str] = [
@@ -172,6 +172,21 @@ MIGRATIONS: list[str] = [
         count       INTEGER NOT NULL,
         PRIMARY KEY (session_id, l)
     ) WITHOUT ROWID;
+    """,
+    # 9: each run tied to the exact plant it ran — its spec, origin and fingerprint, kept once per
+    # fingerprint so that a session stays readable when its plug-in is gone and a resume on changed code
+    # is refused
+    """
+    CREATE TABLE plant_versions (
+        fingerprint TEXT PRIMARY KEY,
+        name        TEXT NOT NULL,
+        origin      TEXT NOT NULL,           -- JSON: kind, name, version
+        spec        TEXT NOT NULL,           -- JSON: PlantSpec.to_dict()
+        recorded_at REAL NOT NULL
+    ) WITHOUT ROWID;
+    ALTER TABLE sessions ADD COLUMN plant_fingerprint TEXT;
+    ALTER TABLE experiments ADD COLUMN plant_fingerprint TEXT;
+    ALTER TABLE sweeps ADD COLUMN plant_fingerprint TEXT;
     """,
 ]
 assert len(MIGRATIONS) == SCHEMA_VERSION

@@ -12,7 +12,17 @@ import plants
 from backend.services.session_status import Action, allowed_actions
 from storage import ExperimentRecord, SessionRecord
 
-PLANTS: list[JsonValue] = ["pendulum", "manipulator", "goalkeeper"]
+
+def _sampling_time(rec: SessionRecord) -> float:
+    """The session's Ts: as recorded with its plant, else the registered plant's (0 where neither is)."""
+    if rec.plant_ts is not None:
+        return rec.plant_ts
+    try:
+        return plants.spec(rec.plant).ts
+    except plants.PlantError:
+        return 0.0
+
+
 ALGORITHMS: list[JsonValue] = [
     "er-q-samples",
     "er-q-trajectories",
@@ -56,7 +66,7 @@ _SESSION_SOURCE = {
 class SessionCreate(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
-    plant: str = Field(description="pendulum, manipulator or goalkeeper", json_schema_extra={"enum": PLANTS})
+    plant: str = Field(min_length=1, max_length=64, description="a registered plant: one of GET /api/plants")
     algorithm: str = Field(description="one of GET /api/algorithms", json_schema_extra={"enum": ALGORITHMS})
     params: dict[str, Any] = Field(default_factory=dict, description="hyperparameter overrides")
     seed: int = Field(default=0, ge=0, le=2**31 - 1)
@@ -70,7 +80,7 @@ class ExperimentCreate(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     name: str = Field(min_length=1, max_length=200)
-    plant: str = Field(json_schema_extra={"enum": PLANTS})
+    plant: str = Field(min_length=1, max_length=64, description="a registered plant: one of GET /api/plants")
     algorithms: list[str] = Field(
         min_length=1,
         max_length=20,
@@ -157,6 +167,15 @@ class SessionOut(BaseModel):
         description="why a paused session is paused: user, rig, rig_offline, rig_conflict (these two resume "
         "by themselves when the rig is back), estop",
     )
+    plant_fingerprint: str | None = Field(
+        default=None,
+        description="the fingerprint of the exact plant it was created on (spec and code); null for sessions "
+        "older than the lab's plant records",
+    )
+    plant_origin: dict[str, Any] | None = Field(
+        default=None,
+        description="where that plant came from: kind (built-in, plugin, plant file), name, version",
+    )
     progress: Progress
     actions: list[Action] = Field(description="what the session's status allows now (POST …/start, …)")
     placement: dict[str, Any] | None = Field(
@@ -203,7 +222,7 @@ class SessionOut(BaseModel):
         progress = SimpleNamespace(
             **vars(rec),
             total_trajectories=int(rec.config.get("trajectories", 0)),
-            interaction_seconds=rec.samples * plants.spec(rec.plant).ts,
+            interaction_seconds=rec.samples * _sampling_time(rec),
         )
         fields = {
             **vars(rec),
@@ -402,7 +421,7 @@ class SweepCreate(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     name: str = Field(min_length=1, max_length=200)
-    plant: str = Field(json_schema_extra={"enum": PLANTS})
+    plant: str = Field(min_length=1, max_length=64, description="a registered plant: one of GET /api/plants")
     algorithm: str = Field(description="one of GET /api/algorithms", json_schema_extra={"enum": ALGORITHMS})
     method: Literal["grid", "random"] = Field(
         default="grid", description="'grid': every combination; 'random': `samples` draws"

@@ -15,8 +15,8 @@ class SubParsers(Protocol):
 
 
 # Names the parsers offer, written here so that building the parser imports no numerical code (numba alone
-# takes 0.4 s); tests/backend/test_cli.py checks them against plants.names() and the reproduction suites.
-PLANT_NAMES = ("pendulum", "manipulator", "goalkeeper")
+# takes 0.4 s); tests/backend/test_cli.py checks them against the reproduction suites. Plants are not
+# offered as choices: the registry is open (plug-ins, plant files), so a handler checks the name.
 SUITE_NAMES = ("beyond", "goalkeeper", "manipulator", "pendulum", "realtime-pendulum")
 
 
@@ -41,3 +41,20 @@ def executor_overrides(args: argparse.Namespace) -> dict[str, object]:
     if args.executor is not None:
         out["executor"] = args.executor
     return out
+
+
+def known_plant(name: str) -> None:
+    """UsageError unless ``name`` is a registered plant (the lab's plant files included)."""
+    use_lab_plants()
+    import plants
+
+    if name not in plants.names():
+        raise UsageError(f"unknown plant {name!r}; allowed: {list(plants.names())}")
+
+
+def use_lab_plants() -> None:
+    """Make the local lab's plant files (``<data dir>/plants``, ``erlab plants add``) registered here too."""
+    from backend.config import Settings
+    from backend.services.plant_files import use_plant_dir
+
+    use_plant_dir(Settings().data_dir)

@@ -10,7 +10,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from backend.cli._common import PLANT_NAMES, SubParsers, UsageError
+from backend.cli._common import SubParsers, UsageError, known_plant
 
 if TYPE_CHECKING:
     from backend.zenoh_auth import Credential
@@ -29,7 +29,7 @@ def register(sub: SubParsers) -> None:
         help="serve an emulated rig",
         description="Run a simulated plant as a real-time rig over Zenoh.",
     )
-    serve.add_argument("--plant", required=True, choices=PLANT_NAMES)
+    serve.add_argument("--plant", required=True, help="a registered plant (see `erlab plants`)")
     serve.add_argument("--id", required=True, help="rig id (letters, digits, '-', '_')")
     serve.add_argument("--noise", type=float, default=0.0, help="sensor noise std (observation units)")
     serve.add_argument("--friction", type=float, default=0.0, help="Coulomb friction torque, Nm")
@@ -178,6 +178,7 @@ def run_add(args: argparse.Namespace) -> int:
 
 
 def run_serve(args: argparse.Namespace) -> int:
+    known_plant(args.plant)  # any registered plant, a plug-in's or a plant file's too
     import plants
     from backend.rigs.emulated import EmulatedRig
     from backend.zenoh_peer import ZenohPeer

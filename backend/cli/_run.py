@@ -7,12 +7,12 @@ import json
 import sys
 import time
 
-from backend.cli._common import SubParsers, UsageError
+from backend.cli._common import SubParsers, UsageError, known_plant
 
 
 def register(sub: SubParsers) -> None:
     p = sub.add_parser("run", help="run one learning session on a simulated plant", description=__doc__)
-    p.add_argument("--plant", required=True, help="pendulum, manipulator or goalkeeper")
+    p.add_argument("--plant", required=True, help="a registered plant (see `erlab plants`)")
     p.add_argument("--algorithm", required=True, help="e.g. er-q-samples (see `erlab run --list`)")
     p.add_argument("--trajectories", type=int, help="number of trajectories (default: the paper's)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
@@ -34,14 +34,13 @@ def _overrides(pairs: list[str]) -> dict[str, str]:
 
 
 def run(args: argparse.Namespace) -> int:
-    import plants
     from learners import Evaluated, Event, LearningSession, StageDone, resolve, simulated
 
     overrides: dict[str, object] = dict(_overrides(args.set))
     if args.trajectories is not None:
         overrides["trajectories"] = args.trajectories
+    known_plant(args.plant)
     try:
-        plants.spec(args.plant)
         cfg = resolve(args.algorithm, args.plant, overrides)
     except ValueError as exc:
         raise UsageError(str(exc)) from None

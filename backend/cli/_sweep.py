@@ -12,7 +12,6 @@ from pathlib import Path
 from typing import Any
 
 from backend.cli._common import (
-    PLANT_NAMES,
     SubParsers,
     UsageError,
     add_executor_arguments,
@@ -28,7 +27,7 @@ def register(sub: SubParsers) -> None:
         epilog="example: erlab sweep --plant pendulum --algorithm er-sarsa-samples "
         "--grid alpha=0.05,0.1,0.2 --grid N=10,20 --runs 3",
     )
-    p.add_argument("--plant", required=True, choices=PLANT_NAMES)
+    p.add_argument("--plant", required=True, help="a registered plant (see `erlab plants`)")
     p.add_argument("--algorithm", required=True, help="e.g. er-q-samples (see `erlab run --list`)")
     p.add_argument(
         "--grid", action="append", default=[], metavar="NAME=V1,V2,…", help="values of one swept setting"

@@ -32,6 +32,7 @@ from backend.services.hub import EventHub
 from backend.services.ingest import OUTBOX_BYTES, Ingest, drain_session
 from backend.services.worker_process import RigLink
 from backend.services.workers import BATCH, WorkerPool, _Running
+from plants.registry import plugin_environment
 from storage import FencedError, NotFoundError, Repository
 
 log = logging.getLogger(__name__)
@@ -396,7 +397,11 @@ class RayPool(WorkerPool):
             except Exception:  # lost with its node meanwhile: try the next, or start one
                 _kill(actor)
         remote = ray.remote(SessionActor).options(
-            num_cpus=1, max_concurrency=4, max_restarts=0, runtime_env={"env_vars": BLAS_ONE_THREAD}
+            num_cpus=1,
+            max_concurrency=4,
+            max_restarts=0,
+            # the lab's plug-ins and plant files reach the actor as they reach a local worker
+            runtime_env={"env_vars": {**BLAS_ONE_THREAD, **plugin_environment()}},
         )
         return remote.remote(self.outbox_bytes)
 

@@ -17,7 +17,7 @@ import threading
 import time
 from typing import Any
 
-from backend.recording import SessionJob, add_event_rows, build_session, snapshot_record
+from backend.recording import SessionJob, add_event_rows, build_session, node_refusal, snapshot_record
 from backend.services.ingest import (
     DRAIN_GATHER,
     SNAPSHOT_EVERY_SECONDS,
@@ -77,6 +77,9 @@ class SessionActor:
         """Run or resume the session until it finishes, or pause/stop is asked (checked between steps).
         Returns (final status, error)."""
         try:
+            refused = node_refusal(job, socket.gethostname())
+            if refused is not None:
+                return "failed", refused
             session = build_session(
                 job,
                 observer=StateFeed(job.session_id, self),

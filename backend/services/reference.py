@@ -78,7 +78,7 @@ def shipped(plant: str) -> dict[str, Any] | None:
 
 def reference(plant: str, data_dir: Path) -> dict[str, Any]:
     spec = plants.spec(plant)
-    if spec.state_dim != 2 or spec.episodic:
+    if not spec.has_reference:
         return {
             "plant": plant,
             "mean_return": None,

@@ -15,6 +15,7 @@ from typing import Any
 
 from backend.frames import jpeg_base64
 from backend.rigs.remote import Halted, RigConflict, RigError, RigHold, RigOffline
+from backend.services import plant_identity
 from backend.services.worker_link import Outbox, bind_to_server
 from learners.config import ConfigError
 from learners.events import Evaluated, Event, StageDone, TrajectoryCollected, TrialFaulted
@@ -70,7 +71,15 @@ EXIT_DISK_FULL = 74
 """The exit code of a worker whose run met a full disk: the session fails (a resume would meet it again
 until space is freed), and the pool, which frees the disk's reserve, records it when the worker could not."""
 """The exit code of a worker whose run was fenced out (another run owns the session): it wrote nothing more."""
-FAILS = (ConfigError, RigError)
+MAX_SIMULATED_FAULTS = 3
+"""Trajectories in a row a simulated plant may fault before its session fails."""
+
+
+class PlantRunError(Exception):
+    """A simulated plant that keeps producing what cannot be learned from (non-finite data, exceptions)."""
+
+
+FAILS = (ConfigError, RigError, PlantRunError)
 """Errors a resume would repeat: the session fails. Anything else interrupts it, resumable."""
 INFRASTRUCTURE = (StorageError, OSError, MemoryError)
 
@@ -129,6 +138,9 @@ def worker_main(job: WorkerJob, pause: MpEvent, stop: MpEvent, channel: Any, lif
 
     try:
         rec = repo.get_session(session_id)
+        refused = plant_identity.run_refusal(repo, rec)
+        if refused is not None:
+            raise PlantRunError(refused)
         plant = None
         eval_states = None
         if rec.source.startswith("rig:"):
@@ -160,6 +172,7 @@ def worker_main(job: WorkerJob, pause: MpEvent, stop: MpEvent, channel: Any, lif
         events.put(("status", session_id, {"status": "running", "trajectories": session.l}))
         recorder = Recorder(repo, session_id, session, epoch=epoch)
         final, reason, cause = "finished", None, None
+        faults = 0
         while not session.done:
             if stop.is_set():
                 final = "stopped"
@@ -180,7 +193,17 @@ def worker_main(job: WorkerJob, pause: MpEvent, stop: MpEvent, channel: Any, lif
             events.put(
                 ("snapshot", session_id, {"l": session.l, "interaction_time": session.interaction_time})
             )
-            hold = session.last_fault or (remote.pending_hold if remote is not None else None)
+            if remote is None:
+                # a simulated plant's fault (a NaN, an exception in a plug-in's env): that trial is not
+                # learned from; repeated, the session fails naming the plant, the trajectory and the step
+                faults = faults + 1 if session.last_fault is not None else 0
+                if faults >= MAX_SIMULATED_FAULTS:
+                    raise PlantRunError(
+                        f"plant {rec.plant}: trajectory {session.l}: {session.last_fault} "
+                        f"({faults} trajectories in a row faulted)"
+                    )
+                continue
+            hold = session.last_fault or remote.pending_hold
             if hold is not None:
                 final, reason, cause = "paused", hold, "rig"
                 break

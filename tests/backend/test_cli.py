@@ -125,13 +125,12 @@ def test_db_check_and_export(tmp_path: Path) -> None:
     )
 
 
-def test_the_parsers_offer_the_real_plant_and_suite_names() -> None:
-    """The names are written in backend/cli/_common.py so that `erlab --help` imports no numerical code."""
-    import plants
-    from backend.cli._common import PLANT_NAMES, SUITE_NAMES
+def test_the_parsers_offer_the_real_suite_names() -> None:
+    """The names are written in backend/cli/_common.py so that `erlab --help` imports no numerical code
+    (plants are an open registry: a handler checks a plant's name, the parser offers none)."""
+    from backend.cli._common import SUITE_NAMES
     from backend.reproduction import SUITES
 
-    assert plants.names() == PLANT_NAMES
     assert list(SUITE_NAMES) == sorted(SUITES)
 
 

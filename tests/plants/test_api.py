@@ -26,7 +26,7 @@ def test_check_env(name: str) -> None:
 
 @pytest.mark.parametrize("name", NAMES)
 def test_registered_ids(name: str) -> None:
-    env = gym.make(plants.GYM_IDS[name])
+    env = gym.make(f"erlab/{name.capitalize()}-v0")
     obs, _ = env.reset(seed=0)
     assert obs.shape == (plants.spec(name).state_dim,)
     env.close()

@@ -235,11 +235,12 @@ def test_a_version_1_database_is_migrated_keeping_its_data(tmp_path: Path) -> No
     conn.commit()
     conn.close()
     with Repository(path) as repo:
-        assert repo.check()["schema_version"] == SCHEMA_VERSION == 8
+        assert repo.check()["schema_version"] == SCHEMA_VERSION == 9
         assert repo.list_sweeps() == []  # schema 4's sweeps table, empty
         rec = repo.get_session(1)
         assert (rec.epoch, rec.placement) == (0, None)  # schema 5: no run has owned it yet
         assert (rec.name, rec.tags, rec.notes) == (None, [], "")  # schema 7: no words of the user's yet
+        assert (rec.plant_fingerprint, rec.plant_origin) == (None, None)  # schema 9: its plant not recorded
         assert (rec.seed, rec.status, rec.error, rec.paused_by) == (3, "paused", "rig rig1 offline", None)
         repo.add_trajectory(1, block(1, 5))
         assert repo.trajectories(1)[0]["learned_from"] and repo.blocks(1)[0].applied_differs is None
@@ -270,7 +271,7 @@ def test_a_version_2_database_keeps_its_snapshot_counters(tmp_path: Path) -> Non
     conn.commit()
     conn.close()
     with Repository(path) as repo:
-        assert repo.check()["schema_version"] == SCHEMA_VERSION == 8
+        assert repo.check()["schema_version"] == SCHEMA_VERSION == 9
         rec = repo.get_session(1)
         assert (rec.updates, rec.exploration) == (12_000, {"epsilon": 0.95})
         snap = repo.latest_snapshot(1)

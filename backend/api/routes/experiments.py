@@ -13,6 +13,7 @@ from backend.api.deps import ExperimentDep, LabDep, RepoDep
 from backend.api.errors import invalid, invalid_query
 from backend.api.routes.sessions import resolve_config, source_of
 from backend.api.schemas import CSV, ExperimentCreate, ExperimentOut, ExperimentSummaryOut
+from backend.services import plant_identity
 from backend.services.aggregate import aggregate
 from backend.services.budget import queue_refusal
 from backend.state import LabState
@@ -48,12 +49,14 @@ def start_experiment(lab: LabState, body: ExperimentCreate) -> int:
         if refused is not None:
             invalid(("runs",), refused)
     repo = lab.repo
+    identity = plant_identity.identity(body.plant)
     eid = repo.create_experiment(
         name=body.name,
         plant=body.plant,
         algorithms=body.algorithms,
         runs=body.runs,
         params={**body.params, "trajectories": body.trajectories, "seed": body.seed},
+        plant_identity=identity,
     )
     ids: list[int] = []
     for alg in body.algorithms:
@@ -69,6 +72,7 @@ def start_experiment(lab: LabState, body: ExperimentCreate) -> int:
                     seed=body.seed + run,
                     experiment_id=eid,
                     source=source,
+                    plant_identity=identity,
                 )
             )
     if body.start:

@@ -8,6 +8,7 @@ from typing import Literal
 from fastapi import APIRouter, Request
 from pydantic import BaseModel, Field
 
+import plants
 from backend import __version__
 from backend.api.deps import LabDep
 from backend.api.security import _cookies, presented_token, token_ok
@@ -29,7 +30,8 @@ class Health(BaseModel):
 @router.get("/health", response_model=Health, response_model_exclude_none=True)
 def health(lab: LabDep, request: Request) -> Health:
     headers = {k.lower(): v for k, v in request.headers.items()}
-    problems = lab.pool.problems()
+    # a plug-in or plant file that did not load: the lab runs without it, and says so
+    problems = lab.pool.problems() + [f"plant {f.source} did not load: {f.error}" for f in plants.failures()]
     status: Literal["ok", "degraded"] = "degraded" if problems else "ok"
     if not token_ok(presented_token(headers, _cookies(headers), {}), lab.token):
         return Health(status=status, version=__version__)

@@ -18,7 +18,8 @@ from backend.api.deps import (
     SessionDep,
     snapshot_or_404,
 )
-from backend.api.errors import invalid_query
+from backend.api.errors import conflict, invalid_query
+from backend.services import plant_identity
 from backend.services.rollout import rollout_answer
 
 router = APIRouter(prefix="/sessions", tags=["sessions"])
@@ -54,6 +55,9 @@ def rollout(
     """The greedy policy of the snapshot at l (default: the latest) from ``start`` (comma-separated state)
     on the simulated plant: t, states, actions, rewards and the discounted return."""
     snap = snapshot_or_404(repo, rec, l)
+    refused = plant_identity.run_refusal(repo, rec)
+    if refused is not None:
+        conflict(refused)
     spec = plants.spec(rec.plant)
     try:
         state = [float(v) for v in start.split(",")]

@@ -42,7 +42,7 @@ from backend.api.schemas import (
 from backend.config import Settings
 from backend.lifecycle import lifecycle
 from backend.rigs.protocol import valid_id
-from backend.services import rig_control
+from backend.services import plant_identity, rig_control
 from backend.services.budget import estimate, over_budget, queue_refusal
 from backend.services.policy_map import policy_answer
 from backend.services.session_status import FINAL, Action, refusal
@@ -75,6 +75,13 @@ def session_out(lab: LabState, rec: SessionRecord) -> SessionOut:
 def allow_on_rig(lab: LabState, session: SessionRecord) -> None:
     """409 while the session's rig has not confirmed its last emergency stop (it may not be safe)."""
     reason = rig_control.rig_refusal(lab, session.source)
+    if reason is not None:
+        conflict(reason)
+
+
+def allow_plant(lab: LabState, session: SessionRecord) -> None:
+    """409 where the session's plant is gone from this lab or is not the one it ran (its fingerprint)."""
+    reason = plant_identity.run_refusal(lab.repo, session)
     if reason is not None:
         conflict(reason)
 
@@ -176,7 +183,12 @@ def create_session(body: SessionCreate, lab: LabDep) -> SessionOut:
         config["rig"] = rig_options
     repo = lab.repo
     sid = repo.create_session(
-        plant=body.plant, algorithm=body.algorithm, config=config, seed=body.seed, source=source
+        plant=body.plant,
+        algorithm=body.algorithm,
+        config=config,
+        seed=body.seed,
+        source=source,
+        plant_identity=plant_identity.identity(body.plant),
     )
     lifecycle("session.created", session=sid, plant=body.plant, algorithm=body.algorithm, source=source)
     return session_out(lab, repo.get_session(sid))
@@ -210,6 +222,7 @@ def annotate_session(session: SessionDep, body: SessionPatch, lab: LabDep) -> Se
 @router.post("/{session_id}/start", response_model=SessionOut)
 def start_session(session: SessionDep, lab: LabDep) -> SessionOut:
     allow("start", session)
+    allow_plant(lab, session)
     allow_on_rig(lab, session)
     room_in_queue(lab)
     lab.pool.submit(session.id)
@@ -220,6 +233,7 @@ def start_session(session: SessionDep, lab: LabDep) -> SessionOut:
 @router.post("/{session_id}/resume", response_model=SessionOut)
 def resume_session(session: SessionDep, lab: LabDep) -> SessionOut:
     allow("resume", session)
+    allow_plant(lab, session)
     allow_on_rig(lab, session)
     room_in_queue(lab)
     lab.pool.submit(session.id)
@@ -299,6 +313,7 @@ async def get_curve(
 @router.get("/{session_id}/policy", response_model=dict[str, Any])
 def get_policy(
     rec: SessionDep,
+    lab: LabDep,
     repo: RepoDep,
     _slot: HeavySlot,
     compute: ComputeDep,
@@ -312,6 +327,7 @@ def get_policy(
     ] = None,
 ) -> Response:
     snap = snapshot_or_404(repo, rec, l)
+    allow_plant(lab, rec)
     try:
         parts = [int(d) for d in dims.split(",")]
         if len(parts) != 2:
@@ -339,7 +355,7 @@ def get_trajectory(rec: SessionDep, l: TrajectoryIndex, repo: RepoDep) -> dict[s
         not_found(f"session {rec.id} has no trajectory {l}")
     b = blocks[0]
     meta = next((t for t in repo.trajectories(rec.id) if t["l"] == l), {})
-    ts = plants.spec(rec.plant).ts
+    ts = plant_identity.spec_of(repo, rec).ts
     return {
         "l": l,
         "first_k": b.first_k,

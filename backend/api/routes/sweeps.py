@@ -13,7 +13,7 @@ from backend.api.errors import invalid, invalid_query
 from backend.api.routes.experiments import start_experiment
 from backend.api.routes.sessions import resolve_config
 from backend.api.schemas import ExperimentCreate, SweepCreate, SweepOut, SweepPointOut, SweepScoreOut
-from backend.services import sweeps
+from backend.services import plant_identity, sweeps
 from backend.services.budget import queue_refusal
 from backend.services.reference import reference
 from backend.services.sweep_importance import importance
@@ -65,7 +65,12 @@ def create_sweep(body: SweepCreate, lab: LabDep, settings: SettingsDep) -> Sweep
         points.append({"params": point, "experiment": start_experiment(lab, experiment)})
     spec = body.model_dump(exclude={"name", "plant", "algorithm"})
     sweep_id = lab.repo.create_sweep(
-        name=body.name, plant=body.plant, algorithm=body.algorithm, spec=spec, points=points
+        name=body.name,
+        plant=body.plant,
+        algorithm=body.algorithm,
+        spec=spec,
+        points=points,
+        plant_identity=plant_identity.identity(body.plant),
     )
     return _out(lab, lab.repo.get_sweep(sweep_id), body.metric, settings.data_dir)
 

@@ -12,7 +12,8 @@ from starlette.concurrency import run_in_threadpool
 
 import plants
 from backend.api.deps import LabDep, SessionDep, snapshot_or_404
-from backend.api.errors import invalid, not_found
+from backend.api.errors import conflict, invalid, not_found
+from backend.services import plant_identity
 from backend.services.rollout import greedy_rollout
 from backend.services.viewer import VIEWER_KEY
 from learners.qfunction import q_function
@@ -61,6 +62,9 @@ async def viewer_info(lab: LabDep, viewer: ViewerKey = None) -> dict[str, Any]:
 @router.post("/sessions/{session_id}/view")
 def view_session(rec: SessionDep, body: ViewRequest, lab: LabDep) -> dict[str, Any]:
     session_id, viewer = rec.id, body.viewer or ""
+    refused = plant_identity.run_refusal(lab.repo, rec)
+    if refused is not None and body.what != "trajectory":
+        conflict(refused)
     if body.what == "live":
         return lab.viewer.follow(rec.plant, session_id, viewer=viewer)
     if body.what == "scene":

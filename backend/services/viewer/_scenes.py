@@ -129,3 +129,34 @@ CAMERAS: dict[str, tuple[tuple[float, float, float], tuple[float, float, float]]
     "manipulator": ((0.0, -1.15, 1.05), (0.0, 0.0, 0.0)),
     "goalkeeper": ((0.0, -0.6, 0.5), (0.0, 0.4, 0.0)),
 }
+
+
+GENERIC_CAMERA = ((0.0, -1.4, 0.45), (0.0, 0.0, 0.45))
+
+
+def generic(low: np.ndarray, high: np.ndarray) -> Callable[[viser.SceneApi], Pose]:
+    """The scene of a plant that brought none: a rail per state dimension (stacked upwards) and a bead on it
+    at the state's place between the dimension's bounds."""
+
+    def build(scene: viser.SceneApi) -> Pose:
+        beads = []
+        for i in range(len(low)):
+            z = 0.1 + 0.15 * i
+            scene.add_box(
+                f"/plant/rail{i}", color=(180, 180, 190), dimensions=(1.0, 0.01, 0.01), position=(0.0, 0.0, z)
+            )
+            beads.append(
+                scene.add_icosphere(
+                    f"/plant/bead{i}", radius=0.03, color=(60, 120, 220), position=(0.0, 0.0, z)
+                )
+            )
+
+        def pose(x: np.ndarray) -> None:
+            span = np.where(high > low, high - low, 1.0)
+            where = np.clip((np.asarray(x, dtype=np.float64) - low) / span, 0.0, 1.0) - 0.5
+            for i, bead in enumerate(beads):
+                bead.position = (float(where[i]), 0.0, 0.1 + 0.15 * i)
+
+        return pose
+
+    return build

@@ -12,16 +12,22 @@ from typing import Any
 
 import numpy as np
 
+import plants
 from backend.services.viewer._player import Player
-from backend.services.viewer._scenes import CAMERAS, SCENES, Pose
+from backend.services.viewer._scenes import CAMERAS, GENERIC_CAMERA, SCENES, Pose, generic
 
 
 def build_scene(client: Any, plant: str) -> Pose:
     """Set up ``plant``'s scene in one client's own scene, framed by its own camera."""
     client.scene.reset()
     client.scene.add_grid("/grid", width=2.0, height=2.0, cell_size=0.1, section_size=0.5)
-    pose = SCENES[plant](client.scene)
-    position, look_at = CAMERAS[plant]
+    if plant in SCENES:
+        pose = SCENES[plant](client.scene)
+        position, look_at = CAMERAS[plant]
+    else:  # a plant the lab did not ship: its state on rails, never a KeyError
+        spec = plants.spec(plant)
+        pose = generic(spec.state_low, spec.state_high)(client.scene)
+        position, look_at = GENERIC_CAMERA
     client.camera.position = position
     client.camera.look_at = look_at
     return pose
