@@ -75,8 +75,8 @@ class CompiledPlant(Plant):
 
     def __init__(self, name: str, **params: float) -> None:
         env = plants.make(name, **params)
-        if not env.steps_exactly:
-            exact = [n for n in plants.names() if plants.make(n).steps_exactly]
+        if not getattr(env, "steps_exactly", False):
+            exact = [n for n in plants.names() if getattr(plants.make(n), "steps_exactly", False)]
             raise ValueError(f"no compiled stepper for {name!r}; allowed: {exact}")
         self.env = env
         self.spec = env.spec_
@@ -105,6 +105,6 @@ class CompiledPlant(Plant):
 def simulated(name: str, realism: plants.Realism | None = None) -> Plant:
     """The fastest exact simulator for a plant: compiled where there are no realism knobs."""
     env = plants.make(name, realism=realism)
-    if realism is None and env.steps_exactly:
+    if realism is None and getattr(env, "steps_exactly", False):
         return CompiledPlant(name)
     return GymPlant(env)

@@ -306,7 +306,7 @@ def register_definition(
     """Register the plant a plant file's table describes (a plug-in may call this with its own table)."""
     spec, factory, code, version = build(d)
     target = registry if registry is not None else REGISTRY
-    origin = origin or Origin("plugin", str(d.get("env")), version)
+    origin = origin or target.loading_origin or Origin("plugin", str(d.get("env")), version)
     origin = Origin(origin.kind, origin.name, origin.version or version)
     # the table, not its text: a Ray actor handed the table computes the same fingerprint
     table = json.dumps(d, sort_keys=True, default=str).encode()

@@ -214,6 +214,7 @@ class PlantRegistry:
         """Register a plant: ``env`` a class whose instances are Gymnasium environments with the lab's reset
         (``options={"state": x}``), or a factory with ``spec`` given. Refused (``PlantError``) when the spec
         is malformed or the name is taken by another plant."""
+        self._ensure_loaded()  # the built-ins first: a plug-in cannot take their names
         spec = spec if spec is not None else getattr(env, "spec_", None)
         if not isinstance(spec, PlantSpec):
             raise PlantError(
@@ -240,6 +241,11 @@ class PlantRegistry:
             )
         self._entries[spec.name] = entry
         return entry
+
+    @property
+    def loading_origin(self) -> Origin | None:
+        """The origin of the plug-in being loaded now (what its registrations are attributed to)."""
+        return self._loading
 
     def set_builtins(self, load: Callable[[], None]) -> None:
         """The function that registers the built-ins (first, before any plug-in can take their names)."""
