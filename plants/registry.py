@@ -192,10 +192,11 @@ class PlantRegistry:
     """Name → ``PlantEntry``. Filled on first use with the built-ins, the entry points, ``ERLAB_PLUGINS``
     and the plant files on ``ERLAB_PLANT_PATH``; plant files are looked at again by ``refresh``."""
 
-    def __init__(self) -> None:
+    def __init__(self, *, load: bool = True) -> None:
+        """``load=False``: a registry of only what is registered into it (to check a plant on its own)."""
         self._entries: dict[str, PlantEntry] = {}
         self._failures: dict[str, LoadFailure] = {}
-        self._loaded = False
+        self._loaded = not load
         self._loading: Origin | None = None
         self._files: dict[Path, tuple[float, int, str | None]] = {}
         """Each plant file seen: its mtime, its size, and the plant it registered (None: it failed)."""
@@ -334,7 +335,13 @@ class PlantRegistry:
     def _load_plant_files(self) -> None:
         from plants._plant_file import load_plant_file
 
-        for path in self._plant_files():
+        present = self._plant_files()
+        for gone in set(self._files) - set(present):  # removed: its plant is no longer registered
+            name = self._files.pop(gone)[2]
+            if name is not None:
+                self._entries.pop(name, None)
+            self._failures.pop(f"plant file {gone}", None)
+        for path in present:
             try:
                 stat = path.stat()
             except OSError:

@@ -12,6 +12,7 @@ from storage import Repository, SessionRecord
 
 def identity(name: str) -> dict[str, Any]:
     """What a session records of the registered plant ``name``: name, origin, spec and fingerprint."""
+    plants.refresh()  # a plant file changed or added since: the one on disk now is what runs
     entry = plants.entry(name)
     return {**entry.identity(), "spec": entry.spec.to_dict()}
 
@@ -44,6 +45,7 @@ def spec_of(repo: Repository, rec: SessionRecord) -> PlantSpec:
 
 def run_refusal(repo: Repository, rec: SessionRecord) -> str | None:
     """Why the session cannot run (start, resume, maps, rollouts) on this lab's plants now, or None."""
+    plants.refresh()  # a few stat calls: the plant files as they are now
     try:
         entry = plants.entry(rec.plant)
     except PlantError:

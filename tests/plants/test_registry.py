@@ -29,7 +29,7 @@ def documented_plant_file() -> dict[str, Any]:
 
 
 def fresh(d: dict[str, Any]) -> plants.PlantEntry:
-    return register_definition(d, registry=PlantRegistry())
+    return register_definition(d, registry=PlantRegistry(load=False))
 
 
 def in_fresh_interpreter(code: str, **env: str) -> Any:
@@ -107,7 +107,7 @@ def test_a_plant_file_that_is_not_toml_is_refused(tmp_path: Path) -> None:
     bad = tmp_path / "bad.toml"
     bad.write_text("name = \n", encoding="utf-8")
     with pytest.raises(PlantError, match="not TOML"):
-        plants.load_plant_file(bad, registry=PlantRegistry())
+        plants.load_plant_file(bad, registry=PlantRegistry(load=False))
 
 
 def test_entry_points_and_erlab_plugins_reach_a_new_process(tmp_path: Path) -> None:

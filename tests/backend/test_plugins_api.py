@@ -1,0 +1,201 @@
+"""Bring your own plant, through a real lab (uvicorn on loopback, spawned workers, its SQLite file):
+Gymnasium's Pendulum-v1 by the documented plant file alone, a plug-in package's plant by its entry point,
+a plug-in that fails to import, a plant that keeps producing NaN, and a plant that changed or is gone."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import sys
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from tests.conftest import LabServer, start_server, stop_server
+from tests.plugin_support import doc_blocks, install_bad_envs, install_documented_plugin
+from tests.polling import wait_status
+
+REPO = Path(__file__).resolve().parents[2]
+PENDULUM = {"plant": "gym-pendulum", "algorithm": "er-q-samples", "trajectories": 40, "params": {"eval_every": 10}}
+
+
+@pytest.fixture(scope="module")
+def site(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return install_bad_envs(install_documented_plugin(tmp_path_factory.mktemp("site")))
+
+
+@pytest.fixture(scope="module")
+def server(tmp_path_factory: pytest.TempPathFactory, site: Path) -> Iterator[LabServer]:
+    srv = start_server(
+        tmp_path_factory.mktemp("plugins"),
+        extra_env={"PYTHONPATH": str(site), "ERLAB_PLUGINS": "bad_envs,erlab_no_such_plugin"},
+    )
+    yield srv
+    stop_server(srv)
+
+
+def erlab(server: LabServer, *args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "backend.cli", *args],
+        cwd=REPO,
+        env={**os.environ, "ERLAB_DATA_DIR": str(server.data_dir)},
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+
+
+def plant_file(tmp_path: Path, text: str | None = None) -> Path:
+    path = tmp_path / "gym-pendulum.toml"
+    path.write_text(text if text is not None else doc_blocks("toml")[0], encoding="utf-8")
+    return path
+
+
+def random_policy_return(spec: Any, factory: Any) -> float:
+    """A uniformly random policy's mean discounted return from the plant's evaluation starts, over the
+    horizon the lab's evaluations use."""
+    from learners.evaluation import horizon
+
+    env, rng = factory(), np.random.default_rng(0)
+    steps = max(horizon(spec.gamma), spec.trial_steps)
+    returns = []
+    for x0 in spec.x0_eval:
+        env.reset(seed=0, options={"state": x0})
+        total, discount = 0.0, 1.0
+        for _ in range(steps):
+            _, r, _, _, _ = env.step(spec.actions[rng.integers(spec.n_actions)])
+            total += discount * r
+            discount *= spec.gamma
+        returns.append(total)
+    return float(np.mean(returns))
+
+
+def test_gymnasiums_pendulum_by_the_documented_plant_file_learns_through_the_api(
+    server: LabServer, tmp_path: Path
+) -> None:
+    """Added while the lab runs (no restart), listed with its origin and fingerprint, learned by er-q-samples
+    through the REST API far above a random policy, and bit-identical to the same session in-process."""
+    added = erlab(server, "plants", "add", str(plant_file(tmp_path)))
+    assert added.returncode == 0, added.stderr
+    with server.client() as client:
+        listed = {p["name"]: p for p in client.get("/api/plants").json()}
+        plant = listed["gym-pendulum"]
+        assert plant["origin"]["kind"] == "plant file" and plant["origin"]["version"]
+        assert len(plant["fingerprint"]) == 64 and plant["reward_source"] == "env"
+        created = client.post("/api/sessions", json=PENDULUM)
+        assert created.status_code == 201, created.text
+        sid = created.json()["id"]
+        assert created.json()["plant_fingerprint"] == plant["fingerprint"]
+        assert created.json()["plant_origin"]["kind"] == "plant file"
+        assert client.post(f"/api/sessions/{sid}/start").status_code == 200
+        done = wait_status(client, sid, ("finished", "failed"), timeout=300)
+        assert done["status"] == "finished", done["error"]
+        curve = client.get(f"/api/sessions/{sid}/curve").json()
+        trajectory = client.get(f"/api/sessions/{sid}/trajectories/40")
+        assert trajectory.status_code == 200
+        assert client.get(f"/api/sessions/{sid}/policy?dims=0,2").status_code == 200
+    import plants
+    from learners import LearningSession, resolve, simulated
+    from plants._plant_file import register_definition
+    from plants.registry import PlantRegistry
+    from storage import Repository
+
+    entry = register_definition(json.loads(json.dumps(_table())), registry=PlantRegistry(load=False))
+    assert entry.fingerprint == plant["fingerprint"]  # the same plant here as in the lab
+    learned, random = curve[-1]["return"], random_policy_return(entry.spec, entry.factory)
+    # measured: −333 at the start, −100 after 40 trajectories; a random policy −301 on the same seeds
+    assert learned > 0.5 * random, (learned, random)
+    if "gym-pendulum" not in plants.names():
+        register_definition(_table())
+    cfg = resolve("er-q-samples", "gym-pendulum", {"trajectories": 40, "eval_every": 10})
+    local = LearningSession(simulated("gym-pendulum"), "er-q-samples", cfg, seed=0)
+    while not local.done:
+        local.step()
+    with Repository(server.data_dir / "erlab.db") as repo:
+        snapshot = repo.latest_snapshot(sid)
+    assert snapshot is not None and snapshot.l == 40
+    assert np.array_equal(snapshot.theta, local.theta)  # bit-identical
+    assert [p["return"] for p in curve] == [p["return"] for p in local.curve]
+
+
+def _table() -> dict[str, Any]:
+    import tomllib
+
+    return tomllib.loads(doc_blocks("toml")[0])
+
+
+def test_a_changed_plant_is_refused_and_a_gone_plant_stays_readable(server: LabServer, tmp_path: Path) -> None:
+    with server.client() as client:
+        if "gym-pendulum" not in {p["name"] for p in client.get("/api/plants").json()}:
+            assert erlab(server, "plants", "add", str(plant_file(tmp_path))).returncode == 0
+        short = {**PENDULUM, "trajectories": 2, "params": {"eval_every": 1, "T": 20}}
+        ran = client.post("/api/sessions", json=short).json()
+        assert client.post(f"/api/sessions/{ran['id']}/start").status_code == 200
+        assert wait_status(client, ran["id"], ("finished", "failed"))["status"] == "finished"
+        waiting = client.post("/api/sessions", json=short).json()
+        before = waiting["plant_fingerprint"]
+        changed = doc_blocks("toml")[0].replace("gamma = 0.98", "gamma = 0.97")
+        assert erlab(server, "plants", "add", str(plant_file(tmp_path, changed))).returncode == 0
+        refused = client.post(f"/api/sessions/{waiting['id']}/start")
+        assert refused.status_code == 409
+        after = {p["name"]: p for p in client.get("/api/plants").json()}["gym-pendulum"]["fingerprint"]
+        assert before[:12] in refused.json()["detail"] and after[:12] in refused.json()["detail"]
+        (server.data_dir / "plants" / "gym-pendulum.toml").unlink()  # the plug-in is gone
+        assert "gym-pendulum" not in {p["name"] for p in client.get("/api/plants").json()}
+        gone = client.get(f"/api/sessions/{ran['id']}")
+        assert gone.status_code == 200 and gone.json()["progress"]["interaction_seconds"] > 0
+        assert client.get(f"/api/sessions/{ran['id']}/curve").status_code == 200
+        assert client.get(f"/api/sessions/{ran['id']}/trajectories/1").status_code == 200
+        assert client.get(f"/api/sessions/{ran['id']}/export?format=csv").status_code == 200
+        for path in (f"/api/sessions/{ran['id']}/policy", f"/api/sessions/{ran['id']}/rollout?start=1,0,0"):
+            answer = client.get(path)
+            assert answer.status_code == 409 and "not registered" in answer.json()["detail"], answer.text
+        started = client.post(f"/api/sessions/{waiting['id']}/start")
+        assert started.status_code == 409 and "not registered" in started.json()["detail"]
+
+
+def test_a_plug_in_that_fails_to_import_is_listed_and_the_lab_works(server: LabServer) -> None:
+    with server.client() as client:
+        health = client.get("/api/health").json()
+        assert health["status"] == "degraded"
+        assert any("erlab_no_such_plugin" in p for p in health["problems"])
+        (failure,) = client.get("/api/plant-failures").json()
+        assert "erlab_no_such_plugin" in failure["source"] and "ModuleNotFoundError" in failure["error"]
+        assert client.post("/api/sessions", json={"plant": "pendulum", "algorithm": "er-q-samples"}).status_code == 201
+        unknown = client.post("/api/sessions", json={"plant": "Pendulum-v9", "algorithm": "er-q-samples"})
+        assert unknown.status_code == 422 and "unknown plant" in unknown.text
+
+
+def test_a_plant_that_keeps_producing_nan_fails_its_session_alone(server: LabServer) -> None:
+    """Each trial of nan-point turns NaN at step 5: those trials are faults (stored, not learned from);
+    the third in a row fails the session naming the plant, the trajectory and the step; nothing
+    non-finite reaches a JSON answer; a session beside it finishes."""
+    with server.client() as client:
+        bad = client.post("/api/sessions", json={"plant": "nan-point", "algorithm": "er-q-samples", "trajectories": 10})
+        assert bad.status_code == 201, bad.text
+        good = client.post(
+            "/api/sessions",
+            json={"plant": "cart", "algorithm": "er-q-samples", "trajectories": 3, "params": {"T": 40, "eval_every": 1}},
+        )
+        assert good.status_code == 201, good.text
+        assert good.json()["plant_origin"] == {"kind": "plugin", "name": "my-plant", "version": "0.1.0"}
+        for sid in (bad.json()["id"], good.json()["id"]):
+            assert client.post(f"/api/sessions/{sid}/start").status_code == 200
+        failed = wait_status(client, bad.json()["id"], ("finished", "failed"))
+        assert failed["status"] == "failed"
+        assert "plant nan-point: trajectory 3" in failed["error"] and "step 5" in failed["error"], failed["error"]
+        trajectories = client.get(f"/api/sessions/{bad.json()['id']}/trajectories").json()
+        assert [t["l"] for t in trajectories] == [1, 2, 3] and all(t["fault"] for t in trajectories)
+        for path in ("curve", "trajectories/1", "samples"):
+            answer = client.get(f"/api/sessions/{bad.json()['id']}/{path}")
+            assert answer.status_code == 200
+            json.loads(answer.text, parse_constant=lambda c: pytest.fail(f"{path}: {c} in the answer"))
+        finished = wait_status(client, good.json()["id"], ("finished", "failed"))
+        assert finished["status"] == "finished", finished["error"]
+        assert client.get(f"/api/sessions/{good.json()['id']}/policy").status_code == 200
+        assert math.isfinite(client.get(f"/api/sessions/{good.json()['id']}/curve").json()[-1]["return"])
