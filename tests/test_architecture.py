@@ -79,3 +79,25 @@ def test_every_path_architecture_names_exists() -> None:
     assert len(named) > 40
     missing = sorted(p for p in named if not (REPO / p.rstrip("/")).exists())
     assert missing == [], f"ARCHITECTURE.md names what does not exist: {missing}"
+
+
+def test_no_file_outside_the_registry_lists_the_plants() -> None:
+    """Plants are found through plants/registry.py: no list of them is written anywhere else (the paper's
+    reproduction suites are named after the plants they reproduce, and say so)."""
+    import re
+
+    names = r"[\"'](pendulum|manipulator|goalkeeper)[\"']"
+    listing = re.compile(rf"{names}[^\n]{{0,80}}\n?[^\n]{{0,80}}{names}")
+    found = []
+    for folder in ("backend", "learners", "storage", "frontend/src"):
+        for path in sorted((REPO / folder).rglob("*")):
+            if path.suffix not in (".py", ".ts") or "reproduction" in path.parts:
+                continue
+            text = path.read_text(encoding="utf-8")
+            for match in listing.finditer(text):
+                if match.group(1) == match.group(2):
+                    continue  # one plant named twice (an example), not a list
+                line = text.count("\n", 0, match.start()) + 1
+                if "SUITE" not in text.splitlines()[line - 1]:
+                    found.append(f"{path.relative_to(REPO)}:{line}")
+    assert found == [], f"plant names listed outside the registry: {found}"

@@ -61,8 +61,13 @@ export interface PlantSummary {
   action: { name: string; unit: string; low: number; high: number }[];
   actions: number[][];
   episodic: boolean;
+  /** What the plant can do; the dashboard follows these, never the plant's name. */
+  capabilities?: { camera: boolean; easy_mission_guide: boolean; rig_reaches_eval_states: boolean };
   kind?: "simulated" | "rig";
   rig?: string;
+  /** Where a registered plant comes from (built-in, plugin, plant file) and its fingerprint. */
+  origin?: { kind: string; name: string; version: string };
+  fingerprint?: string;
 }
 
 export interface Hyperparameter {
@@ -136,6 +141,9 @@ export interface Session {
   finished_at: number | null;
   error: string | null;
   paused_by: string | null;
+  /** The exact plant it was created on (null: older than the lab's plant records). */
+  plant_fingerprint: string | null;
+  plant_origin: { kind: string; name: string; version: string } | null;
   progress: Progress;
   actions: SessionAction[];
   /** Where it runs now, or where its last run went (kept after it ended). */

@@ -9,6 +9,22 @@ import numpy as np
 import viser
 
 Pose = Callable[[np.ndarray], None]
+Camera = tuple[tuple[float, float, float], tuple[float, float, float]]
+SCENES: dict[str, Callable[[viser.SceneApi], Pose]] = {}
+"""The scenes the lab draws, by plant name; a plant without one gets ``generic``."""
+CAMERAS: dict[str, Camera] = {}
+
+
+def scene_of(
+    plant: str, *, camera: Camera
+) -> Callable[[Callable[[viser.SceneApi], Pose]], Callable[[viser.SceneApi], Pose]]:
+    """Register a plant's scene and the camera that frames it (position, look-at)."""
+
+    def register(build: Callable[[viser.SceneApi], Pose]) -> Callable[[viser.SceneApi], Pose]:
+        SCENES[plant], CAMERAS[plant] = build, camera
+        return build
+
+    return register
 
 
 def _about_y(angle: float) -> tuple[float, float, float, float]:
@@ -19,6 +35,8 @@ def _about_z(angle: float) -> tuple[float, float, float, float]:
     return (math.cos(angle / 2), 0.0, 0.0, math.sin(angle / 2))
 
 
+# each framed so the plant fills most of the embedded view's height (issue 19, point 9: it looked small)
+@scene_of("pendulum", camera=((0.0, -0.24, 0.03), (0.0, 0.0, -0.01)))
 def pendulum(scene: viser.SceneApi) -> Pose:
     """The DC-motor disk and its weight in a vertical plane; θ = 0 up, the axis along y."""
     scene.add_box(
@@ -48,6 +66,7 @@ def pendulum(scene: viser.SceneApi) -> Pose:
     return pose
 
 
+@scene_of("manipulator", camera=((0.0, -1.15, 1.05), (0.0, 0.0, 0.0)))
 def manipulator(scene: viser.SceneApi) -> Pose:
     """Two links of 0.4 m in the horizontal plane; θ2 relative to link 1."""
     scene.add_cylinder("/plant/shoulder", radius=0.04, height=0.06, color=(90, 90, 100))
@@ -71,6 +90,7 @@ def manipulator(scene: viser.SceneApi) -> Pose:
     return pose
 
 
+@scene_of("goalkeeper", camera=((0.0, -0.6, 0.5), (0.0, 0.4, 0.0)))
 def goalkeeper(scene: viser.SceneApi) -> Pose:
     """Goal, the 0.2 m main arm, the 0.05 m camera arm held facing the field, and the camera's line of
     sight to the ball (θ_b); y points into the field, as in plants/goalkeeper.py."""
@@ -116,19 +136,6 @@ def goalkeeper(scene: viser.SceneApi) -> Pose:
         sight.wxyz = _about_z(-theta_b)
 
     return pose
-
-
-SCENES: dict[str, Callable[[viser.SceneApi], Pose]] = {
-    "pendulum": pendulum,
-    "manipulator": manipulator,
-    "goalkeeper": goalkeeper,
-}
-CAMERAS: dict[str, tuple[tuple[float, float, float], tuple[float, float, float]]] = {
-    # framed so the plant fills most of the embedded view's height (issue 19, point 9: it looked small)
-    "pendulum": ((0.0, -0.24, 0.03), (0.0, 0.0, -0.01)),
-    "manipulator": ((0.0, -1.15, 1.05), (0.0, 0.0, 0.0)),
-    "goalkeeper": ((0.0, -0.6, 0.5), (0.0, 0.4, 0.0)),
-}
 
 
 GENERIC_CAMERA = ((0.0, -1.4, 0.45), (0.0, 0.0, 0.45))

@@ -35,16 +35,24 @@ export async function sessionPage(root: HTMLElement, id: number): Promise<() => 
   void events.refresh();
   // the camera sits beside the curve (point 5); the panels share the screen's width (point 7)
   const curveRow = el("div", { class: "curve-row wide" }, curveBox);
-  if (session.plant === "goalkeeper") {
+  if (plantInfo?.capabilities?.camera === true) {
     curveRow.append(camera.element);
     if (session.status !== "running") void camera.openLatest().catch(() => undefined);
   }
   viewer.element.classList.add("wide");
   // a new run with this one's plant, source, algorithm, seed and settings, to change one thing
   const clone = el("a", { href: `#/new?clone=${String(id)}`, class: "button", id: "clone-run" }, "clone this run");
+  // which plant exactly: its origin, version and fingerprint (a plug-in's or a plant file's too)
+  const origin = session.plant_origin;
+  const badge = el(
+    "span",
+    { class: "plant-badge", id: "plant-badge", title: session.plant_fingerprint ?? "not recorded" },
+    `${plantInfo?.title ?? session.plant} · ${origin === null ? "origin not recorded" : `${origin.kind} ${origin.kind === "built-in" ? "" : origin.name} ${origin.version}`.replace(/\s+/g, " ").trim()}` +
+      (session.plant_fingerprint === null ? "" : ` · ${session.plant_fingerprint.slice(0, 12)}`),
+  );
   root.append(
     header.element,
-    el("div", { class: "toolbar" }, clone),
+    el("div", { class: "toolbar" }, clone, badge),
     new RunNotes(id, session).element,
     config.element,
     events.element,
