@@ -43,7 +43,9 @@ def add_plant_file(data_dir: Path, source: Path) -> PlantEntry:
                 f"plant name {spec.name!r} is taken by the {held.origin.kind} plant from {held.origin.name}"
             )
     entry = register_definition(
-        parse(text, str(source)), registry=PlantRegistry(load=False), origin=Origin("plant file", str(target), "")
+        parse(text, str(source)),
+        registry=PlantRegistry(load=False),
+        origin=Origin("plant file", str(target), ""),
     )
     target.parent.mkdir(parents=True, exist_ok=True)
     tmp = target.with_suffix(".toml.tmp")

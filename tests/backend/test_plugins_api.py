@@ -21,7 +21,12 @@ from tests.plugin_support import doc_blocks, install_bad_envs, install_documente
 from tests.polling import wait_status
 
 REPO = Path(__file__).resolve().parents[2]
-PENDULUM = {"plant": "gym-pendulum", "algorithm": "er-q-samples", "trajectories": 40, "params": {"eval_every": 10}}
+PENDULUM = {
+    "plant": "gym-pendulum",
+    "algorithm": "er-q-samples",
+    "trajectories": 40,
+    "params": {"eval_every": 10},
+}
 
 
 @pytest.fixture(scope="module")
@@ -123,13 +128,19 @@ def test_gymnasiums_pendulum_by_the_documented_plant_file_learns_through_the_api
     assert [p["return"] for p in curve] == [p["return"] for p in local.curve]
 
 
+def no_constant(constant: str) -> None:
+    raise AssertionError(f"{constant} in a JSON answer")
+
+
 def _table() -> dict[str, Any]:
     import tomllib
 
     return tomllib.loads(doc_blocks("toml")[0])
 
 
-def test_a_changed_plant_is_refused_and_a_gone_plant_stays_readable(server: LabServer, tmp_path: Path) -> None:
+def test_a_changed_plant_is_refused_and_a_gone_plant_stays_readable(
+    server: LabServer, tmp_path: Path
+) -> None:
     with server.client() as client:
         if "gym-pendulum" not in {p["name"] for p in client.get("/api/plants").json()}:
             assert erlab(server, "plants", "add", str(plant_file(tmp_path))).returncode == 0
@@ -166,7 +177,10 @@ def test_a_plug_in_that_fails_to_import_is_listed_and_the_lab_works(server: LabS
         assert any("erlab_no_such_plugin" in p for p in health["problems"])
         (failure,) = client.get("/api/plant-failures").json()
         assert "erlab_no_such_plugin" in failure["source"] and "ModuleNotFoundError" in failure["error"]
-        assert client.post("/api/sessions", json={"plant": "pendulum", "algorithm": "er-q-samples"}).status_code == 201
+        assert (
+            client.post("/api/sessions", json={"plant": "pendulum", "algorithm": "er-q-samples"}).status_code
+            == 201
+        )
         unknown = client.post("/api/sessions", json={"plant": "Pendulum-v9", "algorithm": "er-q-samples"})
         assert unknown.status_code == 422 and "unknown plant" in unknown.text
 
@@ -176,11 +190,18 @@ def test_a_plant_that_keeps_producing_nan_fails_its_session_alone(server: LabSer
     the third in a row fails the session naming the plant, the trajectory and the step; nothing
     non-finite reaches a JSON answer; a session beside it finishes."""
     with server.client() as client:
-        bad = client.post("/api/sessions", json={"plant": "nan-point", "algorithm": "er-q-samples", "trajectories": 10})
+        bad = client.post(
+            "/api/sessions", json={"plant": "nan-point", "algorithm": "er-q-samples", "trajectories": 10}
+        )
         assert bad.status_code == 201, bad.text
         good = client.post(
             "/api/sessions",
-            json={"plant": "cart", "algorithm": "er-q-samples", "trajectories": 3, "params": {"T": 40, "eval_every": 1}},
+            json={
+                "plant": "cart",
+                "algorithm": "er-q-samples",
+                "trajectories": 3,
+                "params": {"T": 40, "eval_every": 1},
+            },
         )
         assert good.status_code == 201, good.text
         assert good.json()["plant_origin"] == {"kind": "plugin", "name": "my-plant", "version": "0.1.0"}
@@ -188,13 +209,15 @@ def test_a_plant_that_keeps_producing_nan_fails_its_session_alone(server: LabSer
             assert client.post(f"/api/sessions/{sid}/start").status_code == 200
         failed = wait_status(client, bad.json()["id"], ("finished", "failed"))
         assert failed["status"] == "failed"
-        assert "plant nan-point: trajectory 3" in failed["error"] and "step 5" in failed["error"], failed["error"]
+        assert "plant nan-point: trajectory 3" in failed["error"] and "step 5" in failed["error"], failed[
+            "error"
+        ]
         trajectories = client.get(f"/api/sessions/{bad.json()['id']}/trajectories").json()
         assert [t["l"] for t in trajectories] == [1, 2, 3] and all(t["fault"] for t in trajectories)
         for path in ("curve", "trajectories/1", "samples"):
             answer = client.get(f"/api/sessions/{bad.json()['id']}/{path}")
             assert answer.status_code == 200
-            json.loads(answer.text, parse_constant=lambda c: pytest.fail(f"{path}: {c} in the answer"))
+            json.loads(answer.text, parse_constant=no_constant)  # no NaN or Infinity in any answer
         finished = wait_status(client, good.json()["id"], ("finished", "failed"))
         assert finished["status"] == "finished", finished["error"]
         assert client.get(f"/api/sessions/{good.json()['id']}/policy").status_code == 200
