@@ -28,6 +28,7 @@ import inspect
 import json
 import os
 import re
+import threading
 from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass
 from importlib import metadata
@@ -201,6 +202,8 @@ class PlantRegistry:
         self._files: dict[Path, tuple[float, int, str | None]] = {}
         """Each plant file seen: its mtime, its size, and the plant it registered (None: it failed)."""
         self._builtins: Callable[[], None] | None = None
+        # the API reads from its thread pool while a refresh may add or drop a plant file's entry
+        self._lock = threading.RLock()
 
     # --- registration ------------------------------------------------------------------------------
     def register(
@@ -234,13 +237,14 @@ class PlantRegistry:
             fingerprint=fingerprint(spec, code if code is not None else _code_digest(env), version),
             definition=definition,
         )
-        held = self._entries.get(spec.name)
-        if held is not None and held.fingerprint != entry.fingerprint:
-            raise PlantError(
-                f"plant name {spec.name!r} is taken by the {held.origin.kind} plant from {held.origin.name}"
-                + (f" {held.origin.version}" if held.origin.version else "")
-            )
-        self._entries[spec.name] = entry
+        with self._lock:
+            held = self._entries.get(spec.name)
+            if held is not None and held.fingerprint != entry.fingerprint:
+                raise PlantError(
+                    f"plant name {spec.name!r} is taken by the {held.origin.kind} plant from {held.origin.name}"
+                    + (f" {held.origin.version}" if held.origin.version else "")
+                )
+            self._entries[spec.name] = entry
         return entry
 
     @property
@@ -256,6 +260,11 @@ class PlantRegistry:
     def _ensure_loaded(self) -> None:
         if self._loaded:
             return
+        with self._lock:
+            if not self._loaded:
+                self._load_all()
+
+    def _load_all(self) -> None:
         self._loaded = True
         if self._builtins is not None:
             with self._origin(BUILT_IN):
@@ -362,30 +371,35 @@ class PlantRegistry:
     def refresh(self) -> None:
         """Look at the plant files again (one added by ``erlab plants add`` while the lab runs)."""
         self._ensure_loaded()
-        self._load_plant_files()
+        with self._lock:
+            self._load_plant_files()
 
     # --- reading -----------------------------------------------------------------------------------
     def names(self) -> tuple[str, ...]:
         self._ensure_loaded()
-        return tuple(self._entries)
+        with self._lock:
+            return tuple(self._entries)
 
     def entry(self, name: str) -> PlantEntry:
         self._ensure_loaded()
-        found = self._entries.get(name) if isinstance(name, str) else None
-        if found is None and isinstance(name, str):
-            self._load_plant_files()  # added since: a running lab needs no restart
-            found = self._entries.get(name)
-        if found is None:
-            raise PlantError(f"unknown plant {name!r}; allowed: {list(self._entries)}")
-        return found
+        with self._lock:
+            found = self._entries.get(name) if isinstance(name, str) else None
+            if found is None and isinstance(name, str):
+                self._load_plant_files()  # added since: a running lab needs no restart
+                found = self._entries.get(name)
+            if found is None:
+                raise PlantError(f"unknown plant {name!r}; allowed: {list(self._entries)}")
+            return found
 
     def entries(self) -> list[PlantEntry]:
         self._ensure_loaded()
-        return list(self._entries.values())
+        with self._lock:
+            return list(self._entries.values())
 
     def failures(self) -> list[LoadFailure]:
         self._ensure_loaded()
-        return list(self._failures.values())
+        with self._lock:
+            return list(self._failures.values())
 
     def plant_file_tables(self) -> dict[str, Mapping[str, Any]]:
         """Each plant file's parsed table by plant name (what a Ray actor registers)."""
