@@ -29,6 +29,10 @@ def info_problem(rig_id: str, info: dict[str, Any], *, check_version: bool = Tru
     if info["plant"] not in plants.names():
         return f"unknown plant {info['plant']!r}"
     spec = plants.spec(str(info["plant"]))
+    if spec.reward_source != "quadratic":
+        # the rig's word on its state is the truth, and the lab computes the reward from it: a reward that
+        # only a simulator's code knows cannot be trusted from a rig
+        return f"the {spec.name} takes its reward from its environment; a rig's plant needs the lab's quadratic reward"
     if (info["state_dim"], info["action_dim"]) != (spec.state_dim, spec.action_dim):
         return f"sizes {info['state_dim']}/{info['action_dim']}, the {spec.name} has {spec.state_dim}/{spec.action_dim}"
     ts = info["ts"]

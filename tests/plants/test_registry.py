@@ -177,3 +177,26 @@ def test_check_finds_what_the_lab_relies_on(tmp_path: Path) -> None:
     path.write_text(text, encoding="utf-8")
     problems, _ = check_plant(str(path))
     assert len(problems) == 1 and "theta_dot left its bounds [-4, 4]" in problems[0], problems
+
+
+def test_a_rig_of_a_plant_whose_reward_only_its_env_knows_is_refused() -> None:
+    """The lab computes a rig's rewards from its spec; an env-reward plant cannot be a rig."""
+    from backend.rigs.info import info_problem
+    from backend.rigs.protocol import PROTOCOL_VERSION
+
+    if "gym-pendulum" not in plants.names():
+        register_definition(documented_plant_file())
+    spec = plants.spec("gym-pendulum")
+    info = {
+        "protocol": PROTOCOL_VERSION,
+        "rig": "r1",
+        "plant": "gym-pendulum",
+        "state_dim": spec.state_dim,
+        "action_dim": spec.action_dim,
+        "ts": spec.ts,
+        "watchdog": 5,
+        "can_teleport": True,
+        "spec": spec.to_dict(),
+    }
+    problem = info_problem("r1", info)
+    assert problem is not None and "takes its reward from its environment" in problem
