@@ -86,6 +86,17 @@ def check_vector(name: str, value: Any, size: int) -> FloatArray:
     return vec
 
 
+def requested_state(options: dict[str, Any] | None, state_dim: int) -> FloatArray | None:
+    """The state ``reset``'s options ask for (``{"state": x}``), checked; None where they ask for none."""
+    options = options or {}
+    unknown = set(options) - {"state"}
+    if unknown:
+        raise ValueError(f"options: unknown keys {sorted(unknown)}; allowed: ['state']")
+    if options.get("state") is None:
+        return None
+    return check_vector('options["state"]', options["state"], state_dim)
+
+
 class PlantEnv(gym.Env[FloatArray, FloatArray]):
     """Shared mechanics; subclasses supply the physics (``_advance``), the first state and the observation.
 
@@ -186,13 +197,7 @@ class PlantEnv(gym.Env[FloatArray, FloatArray]):
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[FloatArray, dict[str, Any]]:
         super().reset(seed=seed)
-        options = options or {}
-        unknown = set(options) - {"state"}
-        if unknown:
-            raise ValueError(f"options: unknown keys {sorted(unknown)}; allowed: ['state']")
-        requested = None
-        if options.get("state") is not None:
-            requested = check_vector('options["state"]', options["state"], self.spec_.state_dim)
+        requested = requested_state(options, self.spec_.state_dim)
         self._x = self._initial_state(requested)
         self._pending = deque(np.zeros(self.spec_.action_dim) for _ in range(self.realism.delay))
         self._k = 0

@@ -22,6 +22,7 @@ from typing import TYPE_CHECKING, Any
 import gymnasium as gym
 import numpy as np
 
+from plants._env import check_vector
 from plants._wrapped import Starts, WrappedEnv, observe, set_state
 from plants.registry import REGISTRY, Origin, PlantEntry, PlantError, _code_digest
 from plants.spec import FloatArray, PlantSpec
@@ -61,14 +62,9 @@ def _number(d: Mapping[str, Any], key: str) -> float:
 
 def _vector(value: Any, key: str, size: int) -> FloatArray:
     try:
-        arr = np.asarray(value, dtype=np.float64).reshape(-1)
-    except (TypeError, ValueError):
-        raise PlantError(f"{key}: expected {size} numbers, got {value!r}") from None
-    if arr.size != size:
-        raise PlantError(f"{key}: expected {size} values, got {arr.size}")
-    if not np.all(np.isfinite(arr)):
-        raise PlantError(f"{key}: every value must be finite, got {arr.tolist()}")
-    return arr
+        return check_vector(key, value, size)
+    except ValueError as exc:
+        raise PlantError(str(exc)) from None
 
 
 def _strings(value: Any, key: str, size: int, default: str) -> tuple[str, ...]:

@@ -17,7 +17,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from plants._env import Realism, check_vector
+from plants._env import Realism, check_vector, requested_state
 from plants._kernels import wrap_and_bound
 from plants.spec import FloatArray, PlantSpec
 
@@ -122,14 +122,10 @@ class WrappedEnv(gym.Env[FloatArray, FloatArray]):
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[FloatArray, dict[str, Any]]:
         super().reset(seed=seed)
-        options = options or {}
-        unknown = set(options) - {"state"}
-        if unknown:
-            raise ValueError(f"options: unknown keys {sorted(unknown)}; allowed: ['state']")
+        state = requested_state(options, self.spec_.state_dim)
         self._fault, self._k = None, 0
         try:
-            if options.get("state") is not None:
-                state = check_vector('options["state"]', options["state"], self.spec_.state_dim)
+            if state is not None:
                 raw = self._place(state, seed)
             else:
                 raw, _ = self.inner.reset(seed=seed)
