@@ -104,8 +104,13 @@ def add_event_rows(rows: StepRows, event: Event) -> None:
                     extra=extra,
                 )
             )
-        case StageDone() | TrialFaulted():
-            pass  # the snapshot after the step holds the stage's result; the fault is on the trajectory
+        case StageDone(metrics=metrics):
+            # every scalar the stage reported, a series of the session (what a node sends too)
+            rows.metrics.extend(
+                (str(name)[:64], event.l, float(value)) for name, value in list(metrics.items())[:64]
+            )
+        case TrialFaulted():
+            pass  # the fault is on the trajectory
 
 
 class Recorder:
@@ -130,7 +135,7 @@ class Recorder:
     def __call__(self, event: Event) -> None:
         rows = StepRows(event.l)
         add_event_rows(rows, event)
-        if rows.trajectory is not None or rows.evaluations:
+        if rows.trajectory is not None or rows.evaluations or rows.metrics:
             self.repo.add_steps(self.session_id, [rows], epoch=self.epoch)
 
     def snapshot(self) -> None:

@@ -9,12 +9,13 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Literal, get_args
 
 import plants
-from learners.deep_config import MAX_LAYERS, MAX_UNITS, DeepConfig, DQNConfig, SACConfig
+from learners.deep_config import MAX_LAYERS, MAX_UNITS, DeepConfig
 from learners.hp import Range, Session, doc_of, hp, range_of, when_of
+from learners.registry import AlgorithmsView
 
 Exploration = Literal["epsilon", "softmax"]
 Budget = Literal["paper", "fixed"]
@@ -325,51 +326,9 @@ def validate(cfg: Session) -> None:
     _raise(problems(cfg))
 
 
-@dataclass(frozen=True)
-class AlgorithmInfo:
-    name: str
-    config: type[Session]
-    summary: str
-    defaults: dict[str, Any] = field(default_factory=dict)
-
-
-ALGORITHMS: dict[str, AlgorithmInfo] = {
-    "er-q-samples": AlgorithmInfo(
-        "er-q-samples", ERConfig, "ER-Q-learning replaying separate samples (Alg. 2)"
-    ),
-    "er-q-trajectories": AlgorithmInfo(
-        "er-q-trajectories", ERConfig, "ER-Q-learning replaying trajectories (Alg. 3)"
-    ),
-    "er-sarsa-samples": AlgorithmInfo("er-sarsa-samples", ERConfig, "ER-SARSA replaying separate samples"),
-    "er-sarsa-trajectories": AlgorithmInfo(
-        "er-sarsa-trajectories", ERConfig, "ER-SARSA replaying trajectories"
-    ),
-    "q-lambda": AlgorithmInfo(
-        "q-lambda", TraceConfig, "gradient Q(λ), replacing traces reset on exploration"
-    ),
-    "sarsa-lambda": AlgorithmInfo("sarsa-lambda", TraceConfig, "gradient SARSA(λ) with replacing traces"),
-    "lspi-online": AlgorithmInfo(
-        "lspi-online", LSPIConfig, "LSPI, one LSTD-Q step after each collected trajectory"
-    ),
-    "fqi-trees": AlgorithmInfo(
-        "fqi-trees", FQIConfig, "fitted Q-iteration with extra-trees after each trajectory (paper ref. [11])"
-    ),
-    "q-batch-end": AlgorithmInfo(
-        "q-batch-end",
-        TraceConfig,
-        "Q(λ) whose policy changes only at each trajectory's end (paper footnote 5)",
-    ),
-    "dqn": AlgorithmInfo(
-        "dqn",
-        DQNConfig,
-        "stable-baselines3's DQN on the discrete action set (deep-RL baseline; make baselines)",
-    ),
-    "sac": AlgorithmInfo(
-        "sac",
-        SACConfig,
-        "stable-baselines3's SAC on the continuous action range (deep-RL baseline; make baselines)",
-    ),
-}
+ALGORITHMS = AlgorithmsView()
+"""Every registered algorithm by name (``learners/registry.py``; the built-ins in
+``learners/_builtin_algorithms.py``)."""
 
 
 TUPLES = ("rbf_points", "net_arch")
@@ -425,13 +384,9 @@ def resolve(
             found.append(exc)
     cfg = cls(**values)
     _raise(found + problems(cfg))
-    if isinstance(cfg, ERConfig) and cfg.order != "uniform":
-        replays = "trajectories" if cfg.order == "backward" else "samples"
-        if not algorithm.endswith(replays):
-            raise ConfigError(
-                "order",
-                f"order = {cfg.order!r} replays {replays}: use er-q-{replays} or er-sarsa-{replays}",
-            )
+    check = ALGORITHMS[algorithm].check
+    if check is not None:
+        check(cfg)
     dims = plants.spec(plant).state_dim
     points = getattr(cfg, "rbf_points", None)
     if points is not None and len(points) != dims:

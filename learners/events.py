@@ -9,7 +9,7 @@ Each has a ``kind``, the name it carries on the wire (the worker's queue, the We
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
 from learners.memory import Trajectory
@@ -50,6 +50,9 @@ class StageDone:
     """Mean |δ| of the stage's updates (the ER kernels)."""
     samples: int | None = None
     """Samples the stage solved over (LSPI)."""
+    metrics: dict[str, float] = field(default_factory=dict)
+    """Every scalar of the stage by name: what the learner reported (its loss or TD error, updates, …),
+    the exploration's strength, the replay set's size, the stage's seconds. Stored as the session's series."""
 
 
 @dataclass(frozen=True)

@@ -10,70 +10,30 @@ numpy Generator, so a session is deterministic for a seed and resumable from
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import asdict
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from learners.baselines import BASELINES, BaselineLearner
-from learners.config import ALGORITHMS, Common, ERConfig, FQIConfig, LSPIConfig, TraceConfig, resolve
-from learners.deep_config import DeepConfig
-from learners.er import ERLearner
+from learners.config import ALGORITHMS, Common, ERConfig, resolve
 from learners.evaluation import Evaluation, evaluate
 from learners.events import Evaluated, Event, StageDone, TrajectoryCollected, TrialFaulted
 from learners.exploration import Explorer
-from learners.fqi import ForestQ, FQILearner
 from learners.hp import Session
-from learners.lspi import LSPILearner
 from learners.memory import SampleMemory, Trajectory
 from learners.plant import Plant
 from learners.pruning import prune
-from learners.qfunction import QFunction, q_function
-from learners.rbf import Approximator
-from learners.traces import TraceLearner
+from learners.qfunction import q_function
+from learners.registry import BuildContext, Learner
 
 FloatArray = NDArray[np.float64]
-Learner = ERLearner | TraceLearner | LSPILearner | FQILearner | BaselineLearner
 
 
 Observer = Callable[[int, int, FloatArray, FloatArray, float, dict[str, Any]], None]
 """Called after every plant step with (l, τ, x_{k+1}, u_k, r_{k+1}, info), l the trajectory running: for
 live views."""
-
-
-def build_learner(
-    algorithm: str,
-    cfg: Common,
-    approx: QFunction,
-    gamma: float,
-    *,
-    progress: Callable[[float], None] | None = None,
-) -> Learner:
-    if algorithm == "fqi-trees":
-        assert isinstance(cfg, FQIConfig) and isinstance(approx, ForestQ)
-        return FQILearner(cfg, approx, gamma)
-    assert isinstance(approx, Approximator), f"{algorithm} learns over RBFs"
-    if algorithm.startswith("er-"):
-        assert isinstance(cfg, ERConfig)
-        return ERLearner(
-            cfg,
-            approx,
-            gamma,
-            sarsa="sarsa" in algorithm,
-            trajectories=algorithm.endswith("trajectories"),
-            progress=progress,
-        )
-    if algorithm in ("q-lambda", "sarsa-lambda", "q-batch-end"):
-        assert isinstance(cfg, TraceConfig)
-        return TraceLearner(
-            cfg, approx, gamma, sarsa=algorithm == "sarsa-lambda", deferred=algorithm == "q-batch-end"
-        )
-    if algorithm == "lspi-online":
-        assert isinstance(cfg, LSPIConfig)
-        return LSPILearner(cfg, approx, gamma)
-    raise ValueError(f"unknown algorithm {algorithm!r}; allowed: {list(ALGORITHMS)}")
 
 
 class _Emitter(list[Event]):
@@ -113,15 +73,17 @@ class LearningSession:
         self.actions = self.spec.validate_actions(self.spec.actions)
         self.approx = q_function(self.spec, algorithm, asdict(self.cfg))
         self.memory = SampleMemory(self.spec.state_dim, self.spec.action_dim)
-        self.learner: Learner
+        self.algo = ALGORITHMS[algorithm]
+        self.learner: Learner = self.algo.build(
+            BuildContext(algorithm, self.cfg, self.spec, self.approx, self.memory, seed, progress)
+        )
         self.explorer: Explorer | None = None
-        if algorithm in BASELINES:
-            # stable-baselines3 explores by its own rules (DQN's ε schedule, SAC's stochastic actor)
-            assert isinstance(self.cfg, DeepConfig)
-            self.learner = BaselineLearner(algorithm, self.cfg, self.spec, self.memory, seed=seed)
-        else:
-            assert isinstance(self.cfg, Common)
-            self.learner = build_learner(algorithm, self.cfg, self.approx, self.spec.gamma, progress=progress)
+        if not self.algo.acts:
+            # the lab explores (ε-greedy, softmax); a learner that acts explores by its own rules (DQN's
+            # ε schedule, SAC's stochastic actor)
+            assert isinstance(self.cfg, Common), (
+                f"{algorithm}: a learner the lab explores for needs Common's fields"
+            )
             self.explorer = Explorer(self.cfg)
         self.eval_plant = eval_plant if eval_plant is not None else plant
         self.eval_states = self.spec.x0_eval if eval_states is None else eval_states
@@ -164,8 +126,8 @@ class LearningSession:
         if guided and self.guide is not None:
             a = self._nearest_action(self.guide.action(x))
             return a, self.actions[a], True
-        if isinstance(self.learner, BaselineLearner):
-            u, a = self.learner.act(x)
+        if self.algo.acts:
+            u, a = self.learner.act(x)  # type: ignore[attr-defined]
             return a, u, False
         assert self.explorer is not None
         a, explored = self.explorer.choose(self.approx.q_values(self.theta, x), previous, self.rng)
@@ -173,8 +135,8 @@ class LearningSession:
 
     def exploration_state(self) -> dict[str, float]:
         """The exploration's strength now (ε, temperature; DQN's ε, SAC's entropy coefficient)."""
-        if isinstance(self.learner, BaselineLearner):
-            return self.learner.exploration()
+        if self.algo.acts:
+            return dict(self.learner.exploration())  # type: ignore[attr-defined]
         assert self.explorer is not None
         return self.explorer.state()
 
@@ -320,19 +282,47 @@ class LearningSession:
         if self.explorer is not None:
             self.explorer.end_trajectory()
         self._spent(started)
+        seconds = time.perf_counter() - t0
         events.append(
             StageDone(
                 self.l,
                 updates=int(stats.get("updates", 0)),
                 total_updates=self.updates,
-                seconds=time.perf_counter() - t0,
+                seconds=seconds,
                 mean_abs_td=stats.get("mean_abs_td"),
                 samples=None if "samples" not in stats else int(stats["samples"]),
+                metrics=self._metrics(stats, seconds),
             )
         )
         if self.l % self.cfg.eval_every == 0 or self.done:
             events.append(self._evaluation_event())
         return list(events)
+
+    def _metrics(self, stats: Mapping[str, Any], seconds: float) -> dict[str, float]:
+        """What the learner reported of this stage (every finite scalar, under its own name), with the
+        exploration's strength after it, the replay set's size and the stage's wall time: the session's
+        series beside its return."""
+        out = {
+            str(name): float(value)
+            for name, value in stats.items()
+            if isinstance(value, int | float | np.number)
+            and not isinstance(value, bool)
+            and np.isfinite(value)
+        }
+        exploration = self.exploration_state()
+        if self.explorer is not None and isinstance(self.cfg, Common):
+            # only the strategy in use: ε-greedy's ε or softmax's temperature
+            exploration = {
+                k: v
+                for k, v in exploration.items()
+                if k == ("epsilon" if self.cfg.exploration == "epsilon" else "temperature")
+            }
+        for name, value in exploration.items():
+            if isinstance(value, int | float) and np.isfinite(value):
+                out.setdefault(name, float(value))
+        out.setdefault("replay_size", float(self.memory.size))
+        out.setdefault("stage_seconds", seconds)
+        return out
 
     def _spent(self, started: tuple[float, float]) -> None:
         self.compute["wall"] += time.perf_counter() - started[0]

@@ -11,9 +11,6 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from learners.baselines import BASELINES, BaselineQ
-from learners.fqi import ForestQ
-from learners.rbf import Approximator, RBFGrid
 from plants.spec import PlantSpec
 
 FloatArray = NDArray[np.float64]
@@ -45,18 +42,9 @@ def greedy_actions(q: QFunction, theta: FloatArray, X: FloatArray, action_set: F
     return np.asarray(action_set[q.greedy(theta, X)], dtype=np.float64)
 
 
-def q_function(
-    spec: PlantSpec, algorithm: str, config: Mapping[str, Any]
-) -> Approximator | ForestQ | BaselineQ:
-    """The representation a session of ``algorithm`` with this (resolved or stored) configuration learns."""
-    if algorithm == "fqi-trees":
-        return ForestQ(spec)
-    if algorithm in BASELINES:
-        return BaselineQ(spec, algorithm)
-    points = config.get("rbf_points")
-    grid = RBFGrid.for_spec(
-        spec,
-        None if points is None else tuple(points),
-        circular=bool(config.get("circular_features", False)),
-    )
-    return Approximator(grid, spec.n_actions)
+def q_function(spec: PlantSpec, algorithm: str, config: Mapping[str, Any]) -> QFunction:
+    """The representation a session of ``algorithm`` with this (resolved or stored) configuration learns:
+    what its registered ``Algorithm.q_function`` makes (RBFs by default)."""
+    from learners.config import ALGORITHMS
+
+    return ALGORITHMS[algorithm].q_function(spec, config)

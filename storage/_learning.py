@@ -48,6 +48,10 @@ def _insert_steps(c: sqlite3.Connection, session_id: int, steps: list[StepRows])
     c.executemany(_INSERT_SAMPLES, [(session_id, *s.samples) for s in steps if s.samples is not None])
     c.executemany(_INSERT_EVALUATION, [(session_id, *e) for s in steps for e in s.evaluations])
     c.executemany(_INSERT_SNAPSHOT, [(session_id, *s.snapshot) for s in steps if s.snapshot is not None])
+    c.executemany(
+        "INSERT OR REPLACE INTO metrics (session_id, name, l, value) VALUES (?, ?, ?, ?)",
+        [(session_id, *m) for s in steps for m in s.metrics],
+    )
 
 
 class LearningStore(RepositoryBase):
@@ -82,6 +86,22 @@ class LearningStore(RepositoryBase):
             _insert_steps(c, session_id, steps)
 
         self._writer.run(job, group=True)
+
+    def metrics(self, session_id: int) -> dict[str, dict[str, list[Any]]]:
+        """Each series a session's learning stages reported, by name: its trajectories ``l``, the samples
+        collected by the end of each (``k``, for an interaction-time axis) and the values."""
+        rows = self._read(
+            "SELECT m.name, m.l, m.value, t.first_k + t.length FROM metrics m LEFT JOIN trajectories t "
+            "ON t.session_id = m.session_id AND t.l = m.l WHERE m.session_id = ? ORDER BY m.name, m.l",
+            (session_id,),
+        )
+        out: dict[str, dict[str, list[Any]]] = {}
+        for name, l, value, k in rows:
+            series = out.setdefault(name, {"l": [], "k": [], "value": []})
+            series["l"].append(int(l))
+            series["k"].append(None if k is None else int(k))
+            series["value"].append(float(value))
+        return out
 
     def latest_snapshot(self, session_id: int) -> Snapshot | None:
         rows = self._read(
@@ -221,6 +241,7 @@ class LearningStore(RepositoryBase):
             n = c.execute("DELETE FROM trajectories WHERE session_id = ? AND l > ?", (session_id, l)).rowcount
             c.execute("DELETE FROM evaluations WHERE session_id = ? AND l > ?", (session_id, l))
             c.execute("DELETE FROM snapshots WHERE session_id = ? AND l > ?", (session_id, l))
+            c.execute("DELETE FROM metrics WHERE session_id = ? AND l > ?", (session_id, l))
             if n:
                 event(
                     c,

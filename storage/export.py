@@ -11,7 +11,7 @@ import numpy as np
 
 from storage.repository import Repository
 
-WHAT = ("samples", "curve", "trajectories")
+WHAT = ("samples", "curve", "trajectories", "metrics")
 
 
 def csv_rows(repo: Repository, session_id: int, what: str) -> Iterator[Sequence[object]]:
@@ -20,6 +20,12 @@ def csv_rows(repo: Repository, session_id: int, what: str) -> Iterator[Sequence[
         yield ["l", "interaction_time", "return"]
         for p in repo.curve(session_id):
             yield [p["l"], p["interaction_time"], p["return"]]
+        return
+    if what == "metrics":
+        yield ["name", "l", "k", "value"]
+        for name, series in repo.metrics(session_id).items():
+            for l, k, value in zip(series["l"], series["k"], series["value"], strict=True):
+                yield [name, l, "" if k is None else k, value]
         return
     if what == "trajectories":
         yield ["l", "first_k", "length", "outcome"]
@@ -85,6 +91,11 @@ def write_npz(repo: Repository, session_id: int, what: str, out: IO[bytes]) -> N
     elif what == "curve":
         curve = repo.curve(session_id)
         arrays = {k: np.array([p[k] for p in curve]) for k in ("l", "interaction_time", "return")}
+    elif what == "metrics":
+        arrays = {}
+        for name, series in repo.metrics(session_id).items():
+            arrays[f"{name}.l"] = np.array(series["l"])
+            arrays[f"{name}.value"] = np.array(series["value"])
     elif what == "trajectories":
         t = repo.trajectories(session_id)
         arrays = {

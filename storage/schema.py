@@ -22,7 +22,7 @@ tuple (Algorithm 1, line 8).
 
 from __future__ import annotations
 
-SCHEMA_VERSION = 9
+SCHEMA_VERSION = 10
 
 # MIGRATIONS[i] upgrades a database at user_version i to i + 1.
 MIGRATIONS: list[str] = [
@@ -187,6 +187,17 @@ MIGRATIONS: list[str] = [
     ALTER TABLE sessions ADD COLUMN plant_fingerprint TEXT;
     ALTER TABLE experiments ADD COLUMN plant_fingerprint TEXT;
     ALTER TABLE sweeps ADD COLUMN plant_fingerprint TEXT;
+    """,
+    # 10: what a learner reports is data — every scalar of each learning stage (its loss or TD error, the
+    # exploration's strength, the replay set's size, …) as a named series beside the return
+    """
+    CREATE TABLE metrics (
+        session_id  INTEGER NOT NULL REFERENCES sessions(id) ON DELETE CASCADE,
+        name        TEXT NOT NULL,
+        l           INTEGER NOT NULL,
+        value       REAL NOT NULL,
+        PRIMARY KEY (session_id, name, l)
+    ) WITHOUT ROWID;
     """,
 ]
 assert len(MIGRATIONS) == SCHEMA_VERSION

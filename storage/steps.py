@@ -22,6 +22,10 @@ SamplesRow = tuple[Any, ...]
 """The samples table's row (``blobs.sample_row``) without the session id."""
 EvaluationRow = tuple[Any, ...]
 """(l, interaction_time, average_return, returns, extra)."""
+MetricRow = tuple[str, int, float]
+"""(name, l, value): one scalar a learning stage reported."""
+MAX_METRICS = 64
+"""The most series one stage may add (a learner that reports a thousand scalars is refused, not stored)."""
 SnapshotRow = tuple[Any, ...]
 """(l, interaction_time, theta, theta_shape, state, created_at, updates, exploration)."""
 
@@ -35,6 +39,7 @@ class StepRows:
     samples: SamplesRow | None = None
     evaluations: list[EvaluationRow] = field(default_factory=list)
     snapshot: SnapshotRow | None = None
+    metrics: list[MetricRow] = field(default_factory=list)
 
     @property
     def nbytes(self) -> int:
@@ -70,6 +75,17 @@ class StepRows:
         for evaluation in self.evaluations:
             if len(evaluation) != 5 or not np.isfinite(evaluation[2]):
                 raise ValueError(f"step {self.l}: an evaluation is damaged or not finite")
+        if len(self.metrics) > MAX_METRICS:
+            raise ValueError(f"step {self.l}: {len(self.metrics)} metrics, at most {MAX_METRICS}")
+        for metric in self.metrics:
+            if (
+                len(metric) != 3
+                or not isinstance(metric[0], str)
+                or not 0 < len(metric[0]) <= 64
+                or not isinstance(metric[2], float)
+                or not np.isfinite(metric[2])
+            ):
+                raise ValueError(f"step {self.l}: a metric is damaged or not finite: {metric!r}"[:200])
         if self.snapshot is not None and (len(self.snapshot) != 8 or self.snapshot[0] != self.l):
             raise ValueError(f"step {self.l}: its snapshot does not have the storage layout")
 

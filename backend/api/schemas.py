@@ -6,7 +6,7 @@ from collections.abc import Callable
 from types import SimpleNamespace
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, JsonValue, StringConstraints
+from pydantic import BaseModel, ConfigDict, Field, StringConstraints
 
 import plants
 from backend.services.session_status import Action, allowed_actions
@@ -21,23 +21,6 @@ def _sampling_time(rec: SessionRecord) -> float:
         return plants.spec(rec.plant).ts
     except plants.PlantError:
         return 0.0
-
-
-ALGORITHMS: list[JsonValue] = [
-    "er-q-samples",
-    "er-q-trajectories",
-    "er-sarsa-samples",
-    "er-sarsa-trajectories",
-    "q-lambda",
-    "sarsa-lambda",
-    "lspi-online",
-    "fqi-trees",
-    "q-batch-end",
-    "dqn",
-    "sac",
-]
-"""What the schema advertises (tests/backend/test_hardening.py checks them against the registries); the
-routes validate with their own messages."""
 
 
 def _replace_schema(schema: dict[str, Any]) -> Any:
@@ -67,7 +50,9 @@ class SessionCreate(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     plant: str = Field(min_length=1, max_length=64, description="a registered plant: one of GET /api/plants")
-    algorithm: str = Field(description="one of GET /api/algorithms", json_schema_extra={"enum": ALGORITHMS})
+    algorithm: str = Field(
+        min_length=1, max_length=64, description="a registered algorithm: one of GET /api/algorithms"
+    )
     params: dict[str, Any] = Field(default_factory=dict, description="hyperparameter overrides")
     seed: int = Field(default=0, ge=0, le=2**31 - 1)
     trajectories: int | None = Field(default=None, ge=1, le=100_000)
@@ -84,7 +69,8 @@ class ExperimentCreate(BaseModel):
     algorithms: list[str] = Field(
         min_length=1,
         max_length=20,
-        json_schema_extra={"items": {"type": "string", "enum": ALGORITHMS}, "uniqueItems": True},
+        description="registered algorithms: each one of GET /api/algorithms",
+        json_schema_extra={"items": {"type": "string", "minLength": 1, "maxLength": 64}, "uniqueItems": True},
     )
     runs: int = Field(ge=1, le=100)
     params: dict[str, Any] = Field(default_factory=dict)
@@ -422,7 +408,9 @@ class SweepCreate(BaseModel):
 
     name: str = Field(min_length=1, max_length=200)
     plant: str = Field(min_length=1, max_length=64, description="a registered plant: one of GET /api/plants")
-    algorithm: str = Field(description="one of GET /api/algorithms", json_schema_extra={"enum": ALGORITHMS})
+    algorithm: str = Field(
+        min_length=1, max_length=64, description="a registered algorithm: one of GET /api/algorithms"
+    )
     method: Literal["grid", "random"] = Field(
         default="grid", description="'grid': every combination; 'random': `samples` draws"
     )

@@ -75,14 +75,13 @@ def register(sub: SubParsers) -> None:
 def missing_baselines(chosen: Any, only: list[str] | None) -> list[str]:
     """The suite's experiments (those asked for) that need the deep-RL baselines where they are not installed:
     refused before a lab starts, not hours into a run."""
-    from learners.baselines import BASELINES, available
+    from learners import ALGORITHMS
 
-    if available():
-        return []
+    def missing(name: str) -> bool:
+        return name in ALGORITHMS and not ALGORITHMS[name].available()
+
     return [
-        p.label
-        for p in chosen.plans
-        if (only is None or p.label in only) and any(a in BASELINES for a in p.algorithms)
+        p.label for p in chosen.plans if (only is None or p.label in only) and any(map(missing, p.algorithms))
     ]
 
 

@@ -268,15 +268,13 @@ def test_a_wrong_method_is_405_with_every_method_the_path_takes(server: LabServe
 
 
 def test_the_openapi_document_tells_the_truth(server: LabServer) -> None:
-    import learners
-    from backend.api.schemas import ALGORITHMS
-
-    assert list(learners.ALGORITHMS) == ALGORITHMS
     with server.client() as client:
         doc = client.get("/openapi.json").json()
     # plants are an open registry (plug-ins, plant files added while the lab runs): no enum to go stale
     plant = doc["components"]["schemas"]["SessionCreate"]["properties"]["plant"]
     assert "enum" not in plant and "GET /api/plants" in plant["description"]
+    algorithm = doc["components"]["schemas"]["SessionCreate"]["properties"]["algorithm"]
+    assert "enum" not in algorithm and "GET /api/algorithms" in algorithm["description"]
     export = doc["paths"]["/api/sessions/{session_id}/export"]["get"]["responses"]["200"]["content"]
     assert list(export) == ["text/csv", "application/zip"]  # format=npz is served too (issue 26)
     responses = doc["paths"]["/api/sessions/{session_id}"]["delete"]["responses"]

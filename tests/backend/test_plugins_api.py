@@ -222,3 +222,34 @@ def test_a_plant_that_keeps_producing_nan_fails_its_session_alone(server: LabSer
         assert finished["status"] == "finished", finished["error"]
         assert client.get(f"/api/sessions/{good.json()['id']}/policy").status_code == 200
         assert math.isfinite(client.get(f"/api/sessions/{good.json()['id']}/curve").json()[-1]["return"])
+
+
+def test_a_plug_in_learner_on_a_plug_in_plant_runs_and_its_own_scalars_are_series(server: LabServer) -> None:
+    """The documented package's td-zero on its cart, both found by entry points in the lab and its worker:
+    listed with its origin, run to its end through the API, its TD error stored per trajectory (GET
+    …/metrics, and exported) beside the return."""
+    with server.client() as client:
+        algorithms = {a["name"]: a for a in client.get("/api/algorithms").json()}
+        assert algorithms["td-zero"]["origin"] == {"kind": "plugin", "name": "my-plant", "version": "0.1.0"}
+        assert "cart" in algorithms["td-zero"]["hyperparameters"]
+        body = {
+            "plant": "cart",
+            "algorithm": "td-zero",
+            "trajectories": 6,
+            "params": {"T": 60, "eval_every": 2},
+        }
+        sid = client.post("/api/sessions", json=body).json()["id"]
+        assert client.post(f"/api/sessions/{sid}/start").status_code == 200
+        done = wait_status(client, sid, ("finished", "failed"))
+        assert done["status"] == "finished", done["error"]
+        metrics = client.get(f"/api/sessions/{sid}/metrics").json()
+        assert {"td_error", "td_error_max", "updates", "epsilon", "replay_size"} <= set(metrics["names"])
+        td = metrics["series"]["td_error"]
+        assert td["l"] == [1, 2, 3, 4, 5, 6] and all(v > 0 for v in td["value"])
+        assert td["interaction_time"] == [pytest.approx(l * 60 * 0.05) for l in td["l"]]
+        assert metrics["series"]["updates"]["value"] == [60.0] * 6
+        exported = client.get(f"/api/sessions/{sid}/export?format=csv&what=metrics")
+        assert exported.status_code == 200 and exported.text.splitlines()[0] == "name,l,k,value"
+        assert sum(line.startswith("td_error,") for line in exported.text.splitlines()) == 6
+        assert client.get(f"/api/sessions/{sid}/policy").status_code == 200
+        assert client.get(f"/api/sessions/{sid}/trajectories/6").status_code == 200

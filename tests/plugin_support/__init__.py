@@ -28,7 +28,10 @@ def install_documented_plugin(site: Path) -> Path:
     (info / "METADATA").write_text(
         "Metadata-Version: 2.1\nName: my-plant\nVersion: 0.1.0\n", encoding="utf-8"
     )
-    (info / "entry_points.txt").write_text("[erlab.plants]\ncart = my_plant:CartEnv\n", encoding="utf-8")
+    (info / "entry_points.txt").write_text(
+        "[erlab.plants]\ncart = my_plant:CartEnv\n\n[erlab.learners]\ntd-zero = my_plant:TD_ZERO\n",
+        encoding="utf-8",
+    )
     (info / "RECORD").write_text("", encoding="utf-8")
     return site
 

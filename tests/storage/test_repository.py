@@ -235,7 +235,7 @@ def test_a_version_1_database_is_migrated_keeping_its_data(tmp_path: Path) -> No
     conn.commit()
     conn.close()
     with Repository(path) as repo:
-        assert repo.check()["schema_version"] == SCHEMA_VERSION == 9
+        assert repo.check()["schema_version"] == SCHEMA_VERSION == 10
         assert repo.list_sweeps() == []  # schema 4's sweeps table, empty
         rec = repo.get_session(1)
         assert (rec.epoch, rec.placement) == (0, None)  # schema 5: no run has owned it yet
@@ -271,7 +271,7 @@ def test_a_version_2_database_keeps_its_snapshot_counters(tmp_path: Path) -> Non
     conn.commit()
     conn.close()
     with Repository(path) as repo:
-        assert repo.check()["schema_version"] == SCHEMA_VERSION == 9
+        assert repo.check()["schema_version"] == SCHEMA_VERSION == 10
         rec = repo.get_session(1)
         assert (rec.updates, rec.exploration) == (12_000, {"epsilon": 0.95})
         snap = repo.latest_snapshot(1)

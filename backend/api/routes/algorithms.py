@@ -9,20 +9,24 @@ from fastapi import APIRouter
 
 import plants
 from learners import ALGORITHMS, describe
-from learners.baselines import BASELINES, INSTALL, available
 
 router = APIRouter(tags=["algorithms"])
 
 
 @router.get("/algorithms")
 def list_algorithms() -> list[dict[str, Any]]:
-    return [
-        {
-            "name": name,
-            "summary": info.summary,
-            "installed": name not in BASELINES or available(),
-            "install": INSTALL if name in BASELINES and not available() else None,
-            "hyperparameters": {plant: describe(name, plant) for plant in plants.names()},
-        }
-        for name, info in ALGORITHMS.items()
-    ]
+    """Every registered algorithm (the built-ins and the plug-ins'), with its origin."""
+    out = []
+    for name, algo in ALGORITHMS.items():
+        installed = algo.available()
+        out.append(
+            {
+                "name": name,
+                "summary": algo.summary,
+                "installed": installed,
+                "install": None if installed else algo.install,
+                "origin": algo.origin.to_dict(),
+                "hyperparameters": {plant: describe(name, plant) for plant in plants.names()},
+            }
+        )
+    return out

@@ -48,9 +48,7 @@ from backend.services.policy_map import policy_answer
 from backend.services.session_status import FINAL, Action, refusal
 from backend.services.workers import KILL_AFTER, STOP_GRACE
 from backend.state import LabState
-from learners import resolve
-from learners.baselines import BASELINES, INSTALL
-from learners.baselines import available as baselines_available
+from learners import ALGORITHMS, resolve
 from learners.config import ConfigError
 from storage import SessionRecord
 from storage.export import csv_chunks, write_npz
@@ -114,8 +112,9 @@ def resolve_config(
                 for e in exc.errors
             ]
         )
-    if algorithm in BASELINES and not baselines_available():
-        invalid(("algorithm",), f"{algorithm}: {INSTALL}")
+    algo = ALGORITHMS[algorithm]
+    if not algo.available():
+        invalid(("algorithm",), f"{algorithm}: {algo.install or 'not installed here'}")
     config = dataclasses.asdict(cfg)
     if settings is not None:
         problem = over_budget(
@@ -310,6 +309,26 @@ async def get_curve(
     return points
 
 
+@router.get("/{session_id}/metrics")
+def get_metrics(rec: SessionDep, repo: RepoDep) -> dict[str, Any]:
+    """Every series the session's learning stages reported (a learner's own scalars — loss, TD error,
+    updates —, the exploration's strength, the replay set's size, the stage's seconds), each by
+    trajectory l and interaction time, as the curve is."""
+    ts = plant_identity.spec_of(repo, rec).ts
+    series = repo.metrics(rec.id)
+    return {
+        "names": sorted(series),
+        "series": {
+            name: {
+                "l": s["l"],
+                "interaction_time": [None if k is None else k * ts for k in s["k"]],
+                "value": s["value"],
+            }
+            for name, s in series.items()
+        },
+    }
+
+
 @router.get("/{session_id}/policy", response_model=dict[str, Any])
 def get_policy(
     rec: SessionDep,
@@ -423,7 +442,7 @@ def export(
     repo: RepoDep,
     _slot: HeavySlot,
     format: Literal["csv", "npz"] = "csv",
-    what: Literal["samples", "curve", "trajectories"] = "samples",
+    what: Literal["samples", "curve", "trajectories", "metrics"] = "samples",
 ) -> Response:
     if format == "npz":
         # numpy's .npz is a zip written in one piece: built in memory (a sample page's bound applies to the
