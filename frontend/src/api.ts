@@ -249,6 +249,11 @@ export interface CurvePoint {
   updates?: number | null;
   wall?: number | null;
 }
+/** Every series a session's learning stages reported, by name (a learner's own scalars, ε, replay size). */
+export interface Metrics {
+  names: string[];
+  series: Record<string, { l: number[]; interaction_time: (number | null)[]; value: number[] }>;
+}
 export interface PolicyMap {
   l: number;
   dims: number[];
@@ -503,6 +508,7 @@ export const api = {
   deleteSession: (id: number) => request<void>("DELETE", `/api/sessions/${id}`),
   annotate: (id: number, body: { name?: string; tags?: string[]; notes?: string }) =>
     request<Session>("PATCH", `/api/sessions/${id}`, body),
+  metrics: (id: number) => request<Metrics>("GET", `/api/sessions/${id}/metrics`),
   curve: (id: number, since = -1) =>
     request<CurvePoint[]>("GET", `/api/sessions/${id}/curve?since=${since}&compute=true`),
   events: (id: number, since = 0) => request<SessionEvent[]>("GET", `/api/sessions/${id}/events?since=${since}`),

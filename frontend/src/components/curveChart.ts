@@ -33,13 +33,14 @@ export class CurveChart {
   private drawing = false;
   private reference: number | null = null;
   private readonly ts: number | null;
+  private readonly yLabel: string;
   private readonly box = el("div", { class: "chart-box" });
   private readonly toolbar: ChartToolbar;
   private readonly resize: ResizeObserver;
 
   /** ``referenceLabel`` names what the near-optimal line is measured from (none: no line); ``name``
    * prefixes the controls' ids; ``ts`` (the plant's sampling period) turns interaction time into samples;
-   * ``labels`` names each run (one: a session's own curve). */
+   * ``labels`` names each run (one: a session's own curve); ``yLabel`` the values (a learner's series). */
   constructor(
     private readonly target: HTMLElement,
     private readonly title: string,
@@ -48,10 +49,12 @@ export class CurveChart {
       name = "curve",
       ts = null,
       labels = ["average return"],
-    }: { name?: string; ts?: number | null; labels?: string[] } = {},
+      yLabel = "average return",
+    }: { name?: string; ts?: number | null; labels?: string[]; yLabel?: string } = {},
   ) {
     this.runs = labels.map((label) => ({ label, points: [] }));
     this.ts = ts;
+    this.yLabel = yLabel;
     this.toolbar = new ChartToolbar(name, () => this.rebuild(false));
     const xPick = el("select", { id: `${name}-x`, "aria-label": "horizontal axis" });
     for (const [value, label] of Object.entries(X_LABELS)) {
@@ -127,7 +130,7 @@ export class CurveChart {
         },
         axes: [
           { label: X_LABELS[this.x] + (this.logX ? " (log)" : "") },
-          { label: log ? "average return (symlog)" : "average return", size: 70 },
+          { label: log ? `${this.yLabel} (symlog)` : this.yLabel, size: 70 },
         ],
         series,
         hooks: {

@@ -1,5 +1,6 @@
 import { api, type CurvePoint, type Session } from "../api";
 import { CurveChart } from "../components/curveChart";
+import { MetricsChart } from "../components/metricsChart";
 import { el, fmt } from "../components/dom";
 
 function text(value: unknown): string {
@@ -44,6 +45,10 @@ export async function comparePage(root: HTMLElement, query: URLSearchParams): Pr
   );
   curves.forEach((curve, i) => chart.add(curve, i));
   if (reference !== null) chart.setReference(reference);
+  // each run's own learner series overlaid, one series at a time (a loss, a TD error, ε, …)
+  const metrics = new MetricsChart(ids, sessions.map(name), plantInfo?.ts ?? null);
+  root.append(metrics.element);
+  await metrics.refresh();
 
   const all = new Set(sessions.flatMap((s) => Object.keys(s.config)));
   const fixed: [string, (s: Session) => unknown][] = [
@@ -83,5 +88,8 @@ export async function comparePage(root: HTMLElement, query: URLSearchParams): Pr
       ),
     ),
   );
-  return () => chart.close();
+  return () => {
+    chart.close();
+    metrics.close();
+  };
 }

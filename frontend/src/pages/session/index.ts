@@ -1,5 +1,6 @@
 import { api, type Session, type StreamMessage } from "../../api";
 import { CurveChart } from "../../components/curveChart";
+import { MetricsChart } from "../../components/metricsChart";
 import { el } from "../../components/dom";
 import { LiveStream } from "../../components/stream";
 import { CameraPanel } from "./camera";
@@ -29,6 +30,8 @@ export async function sessionPage(root: HTMLElement, id: number): Promise<() => 
   const viewer = new ViewerPanel(id);
   const plantInfo = (await api.plants()).find((p) => p.name === session.plant);
   const camera = new CameraPanel(id, plantInfo?.ts ?? 0.04);
+  const metrics = new MetricsChart([id], [`#${String(id)}`], plantInfo?.ts ?? null);
+  void metrics.refresh();
   const config = new ConfigPanel(session);
   void config.load();
   const events = new EventLog(id);
@@ -56,7 +59,7 @@ export async function sessionPage(root: HTMLElement, id: number): Promise<() => 
     new RunNotes(id, session).element,
     config.element,
     events.element,
-    el("div", { class: "session-grid" }, curveRow, maps.element, trajectory.element, viewer.element),
+    el("div", { class: "session-grid" }, curveRow, metrics.element, maps.element, trajectory.element, viewer.element),
   );
   update(session);
 
@@ -89,6 +92,15 @@ export async function sessionPage(root: HTMLElement, id: number): Promise<() => 
     trajectory.show(session.progress.trajectories);
   }
 
+  // a learner's series re-read at most once a second while stages come in (not on every stage of a fast run)
+  let metricsTimer: number | undefined;
+  const scheduleMetrics = (): void => {
+    if (metricsTimer !== undefined || document.hidden) return;
+    metricsTimer = window.setTimeout(() => {
+      metricsTimer = undefined;
+      void metrics.refresh();
+    }, 1000);
+  };
   let ingestReadAt = 0;
   const onMessage = (msg: StreamMessage) => {
     switch (msg.type) {
@@ -123,6 +135,7 @@ export async function sessionPage(root: HTMLElement, id: number): Promise<() => 
       case "stage":
         header.stageProgress(1);
         session.progress.updates = msg.total_updates;
+        scheduleMetrics();
         break;
       case "status":
         void api.session(id).then(update);
@@ -146,5 +159,7 @@ export async function sessionPage(root: HTMLElement, id: number): Promise<() => 
     camera.close();
     header.close();
     chart.close();
+    metrics.close();
+    if (metricsTimer !== undefined) window.clearTimeout(metricsTimer);
   };
 }
