@@ -82,8 +82,8 @@ export class MetricsChart {
       });
     }
     this.drawn = this.data.map((m) => points(m, name).length);
-    this.box.dataset.series = name;
-    this.box.dataset.points = String(this.drawn.reduce((a, b) => a + b, 0));
+    this.box.dataset.metric = name;
+    this.box.dataset.metricPoints = String(this.drawn.reduce((a, b) => a + b, 0));
   }
 
   close(): void {
