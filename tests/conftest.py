@@ -31,7 +31,7 @@ TEST_RIGS = (
     *("uikeeper", "uinolatch", "uirig", "uirig2", "twin1", "twin2", "twin3", "attacked1"),
     *("lat1", "part1", "reset1", "drop1", "jump1", "lag20", "docrig1"),
     *("stop-trial", "stop-drive", "stop-evaluation", "stop-stage", "stop-fqi"),
-    *("liar-ts", "liar-watchdog", "liar-spec", "liar-name", "somebody-else"),
+    *("liar-ts", "liar-watchdog", "liar-spec", "liar-name", "somebody-else", "liar-early-watchdog"),
 )
 """The rig ids the suite's servers admit: their router reads its users at start (backend/zenoh_auth.py), so a
 test's rig id is listed here."""

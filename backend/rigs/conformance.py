@@ -285,10 +285,15 @@ def _run_obligations(
     zero = fired is not None and (
         version < 2 or all(m.applied is not None and not np.any(m.applied) for m in quiet[fired:])
     )
+    # it fires neither late nor early: a watchdog that fires before the samples its info declares cuts
+    # trials the lab plans by that number (two samples of slack: the first quiet state may be under way)
+    on_time = fired is not None and watchdog - 2 <= fired <= watchdog + 3
     record(
         "watchdog",
-        fired is not None and fired <= watchdog + 3 and safe_after and zero,
-        f"flags 4|64 after {fired} quiet samples (watchdog {watchdog}); safe and zero after: {safe_after and zero}"
+        on_time and safe_after and zero,
+        f"flags 4|64 after {fired} quiet samples (watchdog {watchdog}"
+        + ("" if fired is None or fired >= watchdog - 2 else ": it fires earlier than it declares")
+        + f"); safe and zero after: {safe_after and zero}"
         + (
             ""
             if zero

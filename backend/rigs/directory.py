@@ -40,6 +40,9 @@ class RigEntry:
     since: float = field(default_factory=time.time)
     publishing: dict[int, float] = field(default_factory=dict)
     """Protocol 3: the instances whose states arrived, with when the latest did (time.monotonic())."""
+    first_published: dict[int, float] = field(default_factory=dict)
+    """When each instance's first state arrived: a rig restarted (its old instance silent before the new
+    one's first state) is one rig, not two."""
 
     @property
     def valid(self) -> bool:
@@ -64,9 +67,21 @@ class RigEntry:
     """A second instance's state keeps the id in conflict this long after it: a twin that went is forgotten."""
 
     def publishing_now(self) -> int:
-        """How many protocol 3 instances published a state within TWIN_SECONDS."""
+        """How many protocol 3 instances publish side by side now: of those with a state within
+        TWIN_SECONDS, the ones whose states overlap in time with another's (each published after the other
+        began); an instance that went silent before the next one began (a restart) does not count twice."""
         now = time.monotonic()
-        return sum(1 for at in self.publishing.values() if now - at <= self.TWIN_SECONDS)
+        recent = [i for i, at in self.publishing.items() if now - at <= self.TWIN_SECONDS]
+        if len(recent) <= 1:
+            return len(recent)
+        first = {i: self.first_published.get(i, self.publishing[i]) for i in recent}
+        overlapping = {
+            a
+            for a in recent
+            for b in recent
+            if a != b and first[b] <= self.publishing[a] and first[a] <= self.publishing[b]
+        }
+        return max(1, len(overlapping))
 
     @property
     def instance_count(self) -> int:
@@ -175,7 +190,10 @@ class RigDirectory:
             if instance is not None:
                 before = entry.publishing_now()
                 if instance not in entry.publishing and len(entry.publishing) >= 4:
-                    del entry.publishing[min(entry.publishing, key=entry.publishing.__getitem__)]
+                    oldest = min(entry.publishing, key=entry.publishing.__getitem__)
+                    del entry.publishing[oldest]
+                    entry.first_published.pop(oldest, None)
+                entry.first_published.setdefault(instance, now)
                 entry.publishing[instance] = now
                 twin = entry.publishing_now() > 1 and before <= 1
             else:

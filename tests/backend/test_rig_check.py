@@ -97,6 +97,21 @@ def test_a_rig_without_its_safety_obligations_fails_the_right_lines(server: LabS
         end(rig)
 
 
+def test_a_rig_whose_watchdog_fires_earlier_than_it_declares_fails_the_watchdog_line(
+    server: LabServer,
+) -> None:
+    """Issue 39, point 3: it declared 40 samples and fired after 10; this passed before."""
+    rig = start_fake(server, "lying-early-watchdog", "liar-early-watchdog")
+    try:
+        with server.client() as client:
+            wait_online(client, "liar-early-watchdog")
+        code, rows = check(server, "liar-early-watchdog")
+        assert code == 1 and rows["watchdog"] == "FAIL", rows
+        assert {name for name, verdict in rows.items() if verdict == "FAIL"} == {"watchdog"}, rows
+    finally:
+        end(rig)
+
+
 def test_the_check_fails_a_router_that_lets_anyone_in(server: LabServer) -> None:
     """The credentials line: the lab's router refuses a link without a login; a router without logins (a
     bare Zenoh router here, in this process) fails it."""
@@ -134,3 +149,23 @@ def test_a_rig_written_from_the_document_alone_passes_the_check(server: LabServe
         assert code == 0
     finally:
         end(rig)
+
+
+def test_a_restarted_rig_is_one_rig_and_twins_are_two() -> None:
+    """Issue 39, point 3: a rig restarted with a new instance (the old one silent before the new one's first
+    state) was a conflict for up to 2 s and a session created then was refused; twins publishing side by
+    side are a conflict at once."""
+    import time
+
+    from backend.rigs.directory import RigEntry
+
+    now = time.monotonic()
+    restarted = RigEntry("rig1", True)
+    restarted.first_published, restarted.publishing = {1: now - 1.0, 2: now - 0.2}, {1: now - 0.3, 2: now}
+    assert restarted.publishing_now() == 1 and not restarted.conflict
+    twins = RigEntry("rig1", True)
+    twins.first_published, twins.publishing = {1: now - 1.0, 2: now - 0.5}, {1: now, 2: now - 0.01}
+    assert twins.publishing_now() == 2 and twins.conflict
+    gone = RigEntry("rig1", True)
+    gone.first_published, gone.publishing = {1: now - 9.0, 2: now - 1.0}, {1: now - 5.0, 2: now}
+    assert gone.publishing_now() == 1  # an instance silent longer than TWIN_SECONDS is forgotten

@@ -19,8 +19,9 @@
 - ``token``: only a liveliness token under the id (for ids the lab must list as invalid).
 - ``flood``: an attacker's client that publishes a state on 10 000 made-up rig ids, a 20 MB "state", and
   the liveliness tokens of 20 rigs that never answer their info query.
-- ``lying-ts``, ``lying-watchdog``, ``lying-spec``, ``lying-name``: an emulated pendulum whose info lies
-  about one thing (Ts 0.01 s on a 0.005 s plant, no watchdog, no spec, another rig's name).
+- ``lying-ts``, ``lying-watchdog``, ``lying-spec``, ``lying-name``, ``lying-early-watchdog``: an emulated
+  pendulum whose info lies about one thing (Ts 0.01 s on a 0.005 s plant, no watchdog, no spec, another
+  rig's name, a watchdog of 40 samples that fires after 10).
 - ``protocol99``: a token and an info answer for a protocol version the lab does not speak.
 - ``ahead``, ``silent``: twins of a rig (protocol 3), one whose counter runs a million ahead, one that
   publishes no state; at exit each prints how many trials it was made to start and how many actions and
@@ -164,6 +165,8 @@ LIES: dict[str, dict[str, Any]] = {
     "lying-watchdog": {"watchdog": 0},
     "lying-spec": {"spec": None},
     "lying-name": {"rig": "somebody-else"},
+    # declares 40 samples, fires after its real 10: a watchdog earlier than it says
+    "lying-early-watchdog": {"watchdog": 40},
 }
 
 
