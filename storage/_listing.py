@@ -53,6 +53,19 @@ GROUPS: dict[str, str] = {
 """What the run table groups by (besides ``setting.<name>``)."""
 
 
+RESULTS: dict[str, str] = {
+    "final_return": _LATEST,
+    "latest_return": _LATEST,
+    "best_return": _BEST,
+    "trajectories": _TRAJECTORIES,
+    "seed": "s.seed",
+    "id": "s.id",
+}
+"""What a condition word may compare besides a setting (``final_return>-1500``)."""
+CONDITION = re.compile(r"([A-Za-z_][A-Za-z0-9_]{0,63})(>=|<=|!=|>|<|=)(.+)")
+"""A condition word: a setting or result, an operator, a value (``alpha>=0.1``, ``status`` words aside)."""
+
+
 class ListingError(ValueError):
     """A sort or group key that names no column or setting."""
 
@@ -68,7 +81,9 @@ def setting_path(key: str) -> str | None:
 @dataclass(frozen=True)
 class SessionFilter:
     """What a sessions listing keeps: equal columns, a tag the session carries, words in its name, tags,
-    notes, algorithm or plant (each word somewhere, case-insensitive), ``setting=value`` words, given ids."""
+    notes, algorithm or plant (each word somewhere, case-insensitive), conditions on a setting or a result
+    (``alpha=0.1``, ``alpha>=0.1``, ``final_return>-1500``, ``best_return<=-800``, ``trajectories>10``;
+    ``=`` on a setting compares its stored text, the other operators numbers), given ids."""
 
     status: str | None = None
     plant: str | None = None
@@ -98,11 +113,24 @@ class SessionFilter:
             where.append("EXISTS (SELECT 1 FROM json_each(s.tags) WHERE value = ?)")
             args.append(self.tag)
         for word in (self.search or "").split():
-            key, equals, value = word.partition("=")
-            if equals and SETTING.fullmatch(key):
-                # alpha=0.1: the setting's stored value, as SQLite writes it (true is 1)
-                where.append(f"CAST(json_extract(s.config, '$.\"{key}\"') AS TEXT) = ?")
-                args.append({"true": "1", "false": "0"}.get(value.lower(), value))
+            condition = CONDITION.fullmatch(word)
+            if condition is not None:
+                key, op, value = condition.groups()
+                column = RESULTS.get(key, f"json_extract(s.config, '$.\"{key}\"')")
+                if op == "=" and key not in RESULTS:
+                    # alpha=0.1: the setting's stored value, as SQLite writes it (true is 1)
+                    where.append(f"CAST({column} AS TEXT) = ?")
+                    args.append({"true": "1", "false": "0"}.get(value.lower(), value))
+                    continue
+                try:
+                    number = float(value)
+                except ValueError:
+                    raise ListingError(f"{word!r}: {op} compares with a number, not {value!r}") from None
+                if not math.isfinite(number):
+                    raise ListingError(f"{word!r}: compares with a finite number")
+                # a run without the setting or result (none yet) is not kept: NULL compares to nothing
+                where.append(f"CAST({column} AS REAL) {'<>' if op == '!=' else op} ?")
+                args.append(number)
                 continue
             like = "%" + word.replace("\\", "\\\\").replace("%", "\\%").replace("_", "\\_") + "%"
             where.append("(" + " OR ".join(f"{c} LIKE ? ESCAPE '\\'" for c in SEARCHED) + ")")

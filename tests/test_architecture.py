@@ -6,19 +6,22 @@ import ast
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parent.parent
-PACKAGES = ("plants", "learners", "storage", "backend")
+PACKAGES = ("plants", "learners", "storage", "backend", "erlab")
 # package -> the first-party packages it may import
 ALLOWED = {
     "plants": {"plants"},
     "learners": {"learners", "plants"},
     "storage": {"storage"},
     "backend": {"backend", "plants", "learners", "storage"},
+    # the Python client reaches the lab over HTTP and WebSocket only: nothing of the lab's code runs in a script
+    "erlab": {"erlab"},
 }
 # Pure numerical packages do no I/O and know nothing of HTTP or SQL.
 FORBIDDEN_THIRD_PARTY = {
     "plants": {"sqlite3", "fastapi", "httpx", "uvicorn", "zenoh", "starlette", "viser", "socket"},
     "learners": {"sqlite3", "fastapi", "httpx", "uvicorn", "zenoh", "starlette", "viser", "socket"},
     "storage": {"fastapi", "httpx", "uvicorn", "zenoh", "starlette", "numba", "gymnasium"},
+    "erlab": {"sqlite3", "fastapi", "uvicorn", "zenoh", "starlette", "numba", "gymnasium", "viser"},
 }
 
 
@@ -74,7 +77,9 @@ def test_every_path_architecture_names_exists() -> None:
 
     text = (REPO / "ARCHITECTURE.md").read_text()
     named = set(
-        re.findall(r"`((?:plants|learners|storage|backend|frontend|tests|benchmarks|deploy)/[\w/.-]*)`", text)
+        re.findall(
+            r"`((?:plants|learners|storage|backend|erlab|frontend|tests|benchmarks|deploy)/[\w/.-]*)`", text
+        )
     )
     assert len(named) > 40
     missing = sorted(p for p in named if not (REPO / p.rstrip("/")).exists())

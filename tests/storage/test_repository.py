@@ -371,3 +371,35 @@ def test_another_process_closing_the_file_leaves_this_ones_commits_visible(tmp_p
         )
         assert other.stdout.strip() == "2", "the second commit is seen by another process"
         assert repo.get_session(sid).trajectories == 2
+
+
+def test_conditions_on_settings_and_results_are_evaluated_in_the_query(tmp_path: Path) -> None:
+    """Issue 40: `alpha>=0.1` and `final_return>-1500` (what the run table's search and the client's
+    filters send) keep the runs that pass; a comparison with a word that is not a number is refused."""
+    from storage import ListingError
+
+    with Repository(tmp_path / "lab.db") as repo:
+        ids = {}
+        for alpha, final in ((0.05, -2000.0), (0.1, -1200.0), (0.2, -900.0)):
+            sid = repo.create_session(
+                plant="pendulum", algorithm="er-q-samples", config={"alpha": alpha}, seed=0
+            )
+            repo.add_evaluation(sid, l=1, interaction_time=1.5, average_return=final, returns=[final])
+            ids[alpha] = sid
+        repo.create_session(
+            plant="pendulum", algorithm="er-q-samples", config={}, seed=1
+        )  # no alpha, no result
+
+        def found(search: str) -> set[int]:
+            return {r.id for r in repo.list_sessions(search=search)}
+
+        assert found("alpha>=0.1") == {ids[0.1], ids[0.2]}
+        assert found("alpha<0.1") == {ids[0.05]}
+        assert found("alpha!=0.1") == {ids[0.05], ids[0.2]}
+        assert found("final_return>-1500") == {ids[0.1], ids[0.2]}
+        assert found("alpha>0.05 best_return<=-1000") == {ids[0.1]}
+        assert found("alpha=0.2") == {ids[0.2]}
+        assert repo.count_sessions(search="final_return>-1500") == 2
+        for bad in ("alpha>abc", "final_return<nan"):
+            with pytest.raises(ListingError, match="compares with"):
+                repo.list_sessions(search=bad)

@@ -34,7 +34,8 @@ Search = Annotated[
     Query(
         max_length=200,
         description="words each found in the run's name, tags, notes, algorithm, plant, source or status; "
-        "setting=value words match a setting",
+        "conditions on a setting or a result: alpha=0.1, alpha>=0.1, final_return>-1500, best_return<=-800, "
+        "trajectories>10 (=, !=, <, <=, >, >=; a comparison other than = takes a number)",
     ),
 ]
 Ids = Annotated[
