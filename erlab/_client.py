@@ -67,6 +67,7 @@ class Lab:
     def __init__(self, url: str = DEFAULT_URL, token: str | None = None, *, timeout: float = 60.0) -> None:
         self._http = Transport(url, token, timeout=timeout)
         self.url = self._http.url
+        self.token = self._http.token
 
     def __enter__(self) -> Lab:
         return self
@@ -90,6 +91,10 @@ class Lab:
 
     def plant(self, name: str) -> dict[str, Any]:
         return dict(self._http.get(f"/api/plants/{name}"))
+
+    def reference(self, plant: str) -> dict[str, Any]:
+        """The plant's near-optimal average return over its X0, where tractable (``mean_return`` None else)."""
+        return dict(self._http.get(f"/api/plants/{plant}/reference"))
 
     def algorithms(self) -> list[dict[str, Any]]:
         """Every registered algorithm with its origin and hyperparameters (type, range, default, doc)."""

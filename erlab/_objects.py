@@ -210,6 +210,50 @@ class Session:
         with np.load(io.BytesIO(blob)) as npz:
             return {name: npz[name] for name in npz.files}
 
+    def trajectory(self, l: int) -> dict[str, Any]:
+        """Trajectory l in full: states, actions as applied, rewards, outcome, a rig's timing."""
+        return dict(self._lab._http.get(f"/api/sessions/{self.id}/trajectories/{int(l)}"))
+
+    def sample_page(
+        self, *, offset: int = 0, limit: int = 10_000, every: int = 1, fields: str | None = None
+    ) -> dict[str, Any]:
+        """A page of its stored samples (``every``-th from ``offset``; ``fields`` e.g. ``"x,r"``)."""
+        return dict(
+            self._lab._http.get(
+                f"/api/sessions/{self.id}/samples", offset=offset, limit=limit, every=every, fields=fields
+            )
+        )
+
+    def policy(
+        self,
+        *,
+        resolution: int = 50,
+        dims: tuple[int, int] | None = None,
+        fixed: list[float] | None = None,
+        l: int | None = None,
+    ) -> dict[str, Any]:
+        """Its greedy action and max-Q on a grid over two state dimensions (the snapshot at l, or the latest)."""
+        return dict(
+            self._lab._http.get(
+                f"/api/sessions/{self.id}/policy",
+                resolution=resolution,
+                dims=None if dims is None else f"{dims[0]},{dims[1]}",
+                fixed=None if fixed is None else ",".join(repr(float(v)) for v in fixed),
+                l=l,
+            )
+        )
+
+    def rollout(self, start: list[float], *, seconds: float = 3.0, l: int | None = None) -> dict[str, Any]:
+        """Its greedy policy from ``start`` on the simulator: t, states, actions, rewards, the return."""
+        return dict(
+            self._lab._http.get(
+                f"/api/sessions/{self.id}/rollout",
+                start=",".join(repr(float(v)) for v in start),
+                seconds=seconds,
+                l=l,
+            )
+        )
+
     def lifecycle(self) -> list[dict[str, Any]]:
         """Its lifecycle log: status changes, run epochs, placements, resumes."""
         return list(self._lab._http.get(f"/api/sessions/{self.id}/events", limit=1000))
@@ -266,6 +310,12 @@ class Experiment:
             left = None if deadline is None else max(0.0, deadline - time.monotonic())
             session.wait(timeout=left)
         return self.refresh()
+
+    def aggregates(self, *, per_run: bool = False) -> dict[str, Any]:
+        """The lab's answer as it is: per algorithm its grid, mean, CI, min/max (and each run's curve)."""
+        return dict(
+            self._lab._http.get(f"/api/experiments/{self.id}/curves", per_run="true" if per_run else None)
+        )
 
     def curves(self) -> Table:
         """Each algorithm's mean curve with its 95% CI and min/max over the runs, long form: ``algorithm``,

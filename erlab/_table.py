@@ -12,8 +12,12 @@ class Table(Mapping[str, np.ndarray]):
     """Named columns of one length. ``to_frame()`` gives a pandas DataFrame (pandas is an optional extra:
     ``pip install erlab[frames]``); without pandas the columns are numpy arrays (``table["return"]``)."""
 
-    def __init__(self, columns: Mapping[str, Sequence[Any] | np.ndarray]) -> None:
+    def __init__(
+        self, columns: Mapping[str, Sequence[Any] | np.ndarray], *, records: Sequence[Mapping[str, Any]] = ()
+    ) -> None:
         self._columns = {name: _column(values) for name, values in columns.items()}
+        self.records = [dict(r) for r in records]
+        """The rows as the lab answered them, every field kept (a table made from rows)."""
         lengths = {len(v) for v in self._columns.values()}
         if len(lengths) > 1:
             raise ValueError(
@@ -22,7 +26,7 @@ class Table(Mapping[str, np.ndarray]):
 
     @classmethod
     def of_rows(cls, rows: Sequence[Mapping[str, Any]], columns: Sequence[str]) -> Table:
-        return cls({c: [r.get(c) for r in rows] for c in columns})
+        return cls({c: [r.get(c) for r in rows] for c in columns}, records=rows)
 
     def __getitem__(self, name: str) -> np.ndarray:
         return self._columns[name]

@@ -12,7 +12,7 @@ ALLOWED = {
     "plants": {"plants"},
     "learners": {"learners", "plants"},
     "storage": {"storage"},
-    "backend": {"backend", "plants", "learners", "storage"},
+    "backend": {"backend", "plants", "learners", "storage", "erlab"},
     # the Python client reaches the lab over HTTP and WebSocket only: nothing of the lab's code runs in a script
     "erlab": {"erlab"},
 }

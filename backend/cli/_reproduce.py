@@ -118,7 +118,6 @@ def run(args: argparse.Namespace) -> int:
     from backend.config import Settings
     from backend.reproduction import (
         RIG_REALISM,
-        LabClient,
         LabError,
         embedded_lab,
         emulated_rigs,
@@ -129,6 +128,7 @@ def run(args: argparse.Namespace) -> int:
         write,
     )
     from backend.zenoh_auth import add_rig, rig_credentials_path
+    from erlab import Lab
 
     if args.from_file is not None and args.only is None:
         return rewrite(args)
@@ -185,13 +185,13 @@ def run(args: argparse.Namespace) -> int:
             logins[rig_id] = rig_credentials_path(settings.data_dir, rig_id)
     with contextlib.ExitStack() as stack:
         if args.url is not None:
-            client = stack.enter_context(contextlib.closing(LabClient(args.url.rstrip("/"), args.token)))
+            client = stack.enter_context(Lab(args.url, args.token))
         else:
             try:
                 client = stack.enter_context(embedded_lab(settings))
             except LabError as exc:
                 raise UsageError(f"{exc}; pass --port, or --url of a running lab") from None
-            print(f"ER Lab at {client.base_url}/?token={client.token}", file=sys.stderr, flush=True)
+            print(f"ER Lab at {client.url}/?token={client.token}", file=sys.stderr, flush=True)
         rigs = None
         if chosen.realtime and args.experiments is None:
             if not settings.zenoh_enabled or not settings.zenoh_listen:

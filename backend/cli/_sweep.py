@@ -116,8 +116,9 @@ def run(args: argparse.Namespace) -> int:
     from pydantic import ValidationError
 
     from backend.config import Settings
-    from backend.reproduction import LabClient, LabError, embedded_lab
+    from backend.reproduction import LabError, embedded_lab
     from backend.reproduction.runner import wait_for
+    from erlab import Lab
 
     method, space = _space(args)
     fixed = dict(_pair(text, "--set") for text in args.set)
@@ -144,18 +145,18 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(str(exc).replace("\n", " ")) from None
     with contextlib.ExitStack() as stack:
         if args.url is not None:
-            client = stack.enter_context(contextlib.closing(LabClient(args.url.rstrip("/"), args.token)))
+            client = stack.enter_context(Lab(args.url, args.token))
         else:
             try:
                 client = stack.enter_context(embedded_lab(settings))
             except LabError as exc:
                 raise UsageError(f"{exc}; pass --port, or --url of a running lab") from None
-            print(f"ER Lab at {client.base_url}/?token={client.token}", file=sys.stderr, flush=True)
+            print(f"ER Lab at {client.url}/?token={client.token}", file=sys.stderr, flush=True)
         try:
-            sweep = client.post("/api/sweeps", body)
+            sweep = client.create_sweep(**body).data
             print(
                 f"sweep {sweep['id']}: {len(sweep['points'])} points × {args.runs} runs "
-                f"({client.base_url}/#/sweep/{sweep['id']})",
+                f"({client.url}/#/sweep/{sweep['id']})",
                 file=sys.stderr,
                 flush=True,
             )
@@ -166,7 +167,7 @@ def run(args: argparse.Namespace) -> int:
             for point in sweep["points"]:
                 label = f"point {point['index'] + 1}/{len(sweep['points'])}"
                 wait_for(client, point["experiment"], label, show=show)
-            sweep = client.get(f"/api/sweeps/{sweep['id']}")
+            sweep = client.sweep(sweep["id"]).data
         except LabError as exc:
             raise UsageError(str(exc)) from None
     print(json.dumps(sweep) if args.json else _table(sweep))

@@ -8,58 +8,16 @@ import subprocess
 import threading
 import time
 from collections.abc import Iterator
-from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
-
-import httpx
 
 from backend.api.guarded_http import server_options
 from backend.config import Settings
 from backend.rigs.emulated import serve_command
-
-
-class LabError(RuntimeError):
-    """The lab refused a request or a run went wrong; the message says which."""
-
-
-@dataclass
-class LabClient:
-    """The lab's REST API, as scripts use it (Bearer token)."""
-
-    base_url: str
-    token: str | None
-
-    def __post_init__(self) -> None:
-        headers = {"Authorization": f"Bearer {self.token}"} if self.token else {}
-        self._http = httpx.Client(base_url=self.base_url, headers=headers, timeout=60)
-
-    def get(self, path: str, **params: Any) -> Any:
-        return self._send("GET", path, params=params or None)
-
-    def post(self, path: str, body: dict[str, Any] | None = None) -> Any:
-        return self._send("POST", path, json=body or {})
-
-    def _send(self, method: str, path: str, **kwargs: Any) -> Any:
-        try:
-            return self._check(self._http.request(method, path, **kwargs))
-        except httpx.TransportError as exc:
-            raise LabError(f"cannot reach the lab at {self.base_url}: {exc}") from None
-
-    @staticmethod
-    def _check(response: httpx.Response) -> Any:
-        if response.status_code >= 400:
-            raise LabError(
-                f"{response.request.method} {response.request.url.path}: {response.status_code} {response.text[:500]}"
-            )
-        return response.json()
-
-    def close(self) -> None:
-        self._http.close()
+from erlab import Lab, LabError
 
 
 @contextlib.contextmanager
-def embedded_lab(settings: Settings) -> Iterator[LabClient]:
+def embedded_lab(settings: Settings) -> Iterator[Lab]:
     """A lab server in a thread of this process (uvicorn on settings.host:port), stopped on exit."""
     import uvicorn
 
@@ -75,7 +33,7 @@ def embedded_lab(settings: Settings) -> Iterator[LabClient]:
             raise LabError(f"the lab server did not start on {settings.host}:{settings.port} (port in use?)")
         time.sleep(0.05)
     port = server.servers[0].sockets[0].getsockname()[1] if settings.port == 0 else settings.port
-    client = LabClient(f"http://{settings.host}:{port}", app.state.token)
+    client = Lab(f"http://{settings.host}:{port}", app.state.token)
     try:
         yield client
     finally:
@@ -94,7 +52,7 @@ def emulated_rigs(
     plant: str,
     connect: str,
     realism: tuple[str, ...],
-    client: LabClient,
+    client: Lab,
     logins: dict[str, Path] | None = None,
 ) -> Iterator[list[str]]:
     """Emulated rigs (``erlab rig serve``) connected to the lab's Zenoh endpoint, each logged in with its
@@ -119,7 +77,7 @@ def emulated_rigs(
     try:
         deadline = time.monotonic() + 60
         while True:
-            online = {p["rig"] for p in client.get("/api/plants") if p.get("kind") == "rig"}
+            online = {p["rig"] for p in client.plants() if p.get("kind") == "rig"}
             if set(ids) <= online:
                 break
             for proc in procs:

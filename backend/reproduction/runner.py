@@ -9,11 +9,11 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-from backend.reproduction.lab import LabClient, LabError
 from backend.reproduction.merge import append_runs
 from backend.reproduction.suites import Plan, Suite
 from backend.reproduction.summary import rollout_facts
 from backend.services.session_status import FINAL
+from erlab import Lab, LabError
 
 
 def _bar(done: int, total: int, width: int = 30) -> str:
@@ -22,7 +22,7 @@ def _bar(done: int, total: int, width: int = 30) -> str:
 
 
 def wait_for(
-    client: LabClient,
+    client: Lab,
     experiment_id: int,
     label: str,
     *,
@@ -32,7 +32,7 @@ def wait_for(
     """Poll the experiment until every session has ended; a paused session (rig offline) is an error."""
     started = time.monotonic()
     while True:
-        exp = client.get(f"/api/experiments/{experiment_id}")
+        exp = client.experiment(experiment_id).data
         sessions = exp["sessions"]
         total = sum(s["progress"]["total_trajectories"] for s in sessions)
         done = sum(s["progress"]["trajectories"] for s in sessions)
@@ -72,7 +72,7 @@ def _real_system_reference(plant: str) -> dict[str, Any]:
 
 
 def run_suite(
-    client: LabClient,
+    client: Lab,
     suite: Suite,
     *,
     runs: int,
@@ -105,9 +105,7 @@ def run_suite(
         "runs": runs,
         "quick": quick,
         "experiments": {},
-        "reference": _real_system_reference(suite.plant)
-        if suite.realtime
-        else client.get(f"/api/plants/{suite.plant}/reference"),
+        "reference": _real_system_reference(suite.plant) if suite.realtime else client.reference(suite.plant),
     }
     if only is not None:
         unknown = sorted(set(only) - {p.label for p in suite.plans})
@@ -174,7 +172,7 @@ def _params(plan: Plan, results: dict[str, Any]) -> dict[str, Any]:
 
 
 def _run_plan(
-    client: LabClient,
+    client: Lab,
     suite: Suite,
     plan: Plan,
     *,
@@ -203,9 +201,9 @@ def _run_plan(
     if rigs:
         body["source"] = {"rig": rigs}
     if stored is None:
-        exp = client.post("/api/experiments", body)
+        exp = client.create_experiment(**body).data
     else:
-        exp = client.get(f"/api/experiments/{stored}")
+        exp = client.experiment(stored).data
         if exp["plant"] != plant or exp["algorithms"] != list(plan.algorithms):
             raise LabError(
                 f"experiment {exp['id']} is {exp['plant']} {exp['algorithms']}, not {plan.label}: "
@@ -213,9 +211,9 @@ def _run_plan(
             )
         trajectories = int(exp["params"].get("trajectories") or trajectories)
         params = {k: v for k, v in exp["params"].items() if k not in ("trajectories", "seed")}
-    show(f"experiment {exp['id']} ({plan.label}): {len(exp['sessions'])} sessions on {client.base_url}\n")
+    show(f"experiment {exp['id']} ({plan.label}): {len(exp['sessions'])} sessions on {client.url}\n")
     exp = wait_for(client, exp["id"], plan.label, show=show)
-    curves = client.get(f"/api/experiments/{exp['id']}/curves", per_run="true")
+    curves = client.experiment(exp["id"]).aggregates(per_run=True)
     failed = [
         {"session": s["id"], "algorithm": s["algorithm"], "error": s["error"]}
         for s in exp["sessions"]
@@ -244,7 +242,7 @@ def _run_plan(
     }
     if plant == "goalkeeper" or suite.realtime:
         entry["trials"] = {
-            str(s["id"]): client.get(f"/api/sessions/{s['id']}/trajectories") for s in exp["sessions"]
+            str(s["id"]): client.session(s["id"]).trajectories().records for s in exp["sessions"]
         }
     learned = [
         s for s in exp["sessions"] if s["algorithm"] == suite.rollout_algorithm and s["status"] == "finished"
@@ -253,10 +251,8 @@ def _run_plan(
         # the figure shows the first run's policy; the claim looks at every run's
         entry["rollouts"] = []
         for s in learned:
-            rollout = client.get(
-                f"/api/sessions/{s['id']}/rollout",
-                start=",".join(repr(v) for v in suite.rollout_start),
-                seconds=suite.rollout_seconds,
+            rollout = client.session(s["id"]).rollout(
+                list(suite.rollout_start), seconds=suite.rollout_seconds
             )
             entry["rollouts"].append({"session": s["id"], **rollout})
         entry["rollout"] = entry["rollouts"][0]
@@ -267,11 +263,7 @@ def _run_plan(
                     **rollout_facts(
                         {
                             "session": s["id"],
-                            **client.get(
-                                f"/api/sessions/{s['id']}/rollout",
-                                start=",".join(repr(v) for v in start),
-                                seconds=suite.rollout_seconds,
-                            ),
+                            **client.session(s["id"]).rollout(list(start), seconds=suite.rollout_seconds),
                         }
                     ),
                 }
@@ -279,16 +271,14 @@ def _run_plan(
                 for start in suite.neighbourhood
             ]
     if plant == "goalkeeper":
-        entry["evaluations"] = {
-            str(s["id"]): client.get(f"/api/sessions/{s['id']}/evaluations") for s in exp["sessions"]
-        }
+        entry["evaluations"] = {str(s["id"]): client.session(s["id"]).evaluations() for s in exp["sessions"]}
         sid = exp["sessions"][0]["id"]
-        entry["policy"] = client.get(f"/api/sessions/{sid}/policy", resolution=80)
+        entry["policy"] = client.session(sid).policy(resolution=80)
         entry["policy"]["session"] = sid
-        entry["samples"] = client.get(f"/api/sessions/{sid}/samples", limit=100_000)["samples"]["x"]
+        entry["samples"] = client.session(sid).sample_page(limit=100_000)["samples"]["x"]
     if suite.keep_evaluations:
         entry["evaluations"] = {
-            str(s["id"]): client.get(f"/api/sessions/{s['id']}/evaluations")
+            str(s["id"]): client.session(s["id"]).evaluations()
             for s in exp["sessions"]
             if s["status"] == "finished"
         }
@@ -301,7 +291,7 @@ def _quick_space(space: dict[str, list[Any]]) -> dict[str, list[Any]]:
 
 
 def _run_sweep(
-    client: LabClient,
+    client: Lab,
     suite: Suite,
     plan: Plan,
     quick: bool,
@@ -312,21 +302,19 @@ def _run_sweep(
     """A sweep plan: created (or the stored sweep collected), each point's experiment waited for."""
     assert plan.sweep is not None
     if stored is None:
-        sweep = client.post(
-            "/api/sweeps",
-            {
-                "name": f"reproduce {suite.name}: {plan.label}" + (" (quick)" if quick else ""),
-                "plant": plan.plant or suite.plant,
-                "algorithm": plan.algorithms[0],
-                "trajectories": plan.quick_trajectories if quick else plan.trajectories,
-                "params": plan.params,
-                "seed": seed,
-                **plan.sweep,
-                **({"runs": 1, "space": _quick_space(plan.sweep["space"])} if quick else {}),
-            },
-        )
+        body: dict[str, Any] = {
+            "name": f"reproduce {suite.name}: {plan.label}" + (" (quick)" if quick else ""),
+            "plant": plan.plant or suite.plant,
+            "algorithm": plan.algorithms[0],
+            "trajectories": plan.quick_trajectories if quick else plan.trajectories,
+            "params": plan.params,
+            "seed": seed,
+            **plan.sweep,
+            **({"runs": 1, "space": _quick_space(plan.sweep["space"])} if quick else {}),
+        }
+        sweep = client.create_sweep(**body).data
     else:
-        sweep = client.get(f"/api/sweeps/{stored}")
+        sweep = client.sweep(stored).data
     show(f"sweep {sweep['id']} ({plan.label}): {len(sweep['points'])} points, {sweep['sessions']} sessions\n")
     started = time.monotonic()
     for point in sweep["points"]:
@@ -336,7 +324,7 @@ def _run_sweep(
             f"{plan.label} {point['index'] + 1}/{len(sweep['points'])}",
             show=show,
         )
-    final = client.get(f"/api/sweeps/{sweep['id']}")
+    final = client.sweep(sweep["id"]).data
     return {
         "sweep": final,
         "experiment": sweep["id"],

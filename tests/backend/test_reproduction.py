@@ -200,7 +200,7 @@ def test_reproduce_refuses_bad_arguments(tmp_path: Path) -> None:
         (["nonsense"], "invalid choice"),
         (["pendulum", "--runs", "0"], "--runs"),
         (["realtime-pendulum", "--url", "http://127.0.0.1:9"], "leave out --url"),
-        (["goalkeeper", "--url", f"http://127.0.0.1:{free_port()}"], "cannot reach the lab"),
+        (["goalkeeper", "--url", f"http://127.0.0.1:{free_port()}"], "no lab answers"),
         (["beyond", "--only", "uniform", "nonsense"], "has no experiment nonsense"),
     ):
         done = subprocess.run(
