@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -170,3 +171,24 @@ def test_sweep_runs_a_grid_through_a_lab_and_prints_the_ranking(tmp_path: Path) 
     assert neither.returncode == 2 and "--grid" in neither.stderr
     bad_range = erlab(*args, "--range", "alpha=0.1")
     assert bad_range.returncode == 2 and "LOW:HIGH" in bad_range.stderr
+
+
+def test_a_recorded_run_is_a_stored_session_with_the_same_curve(tmp_path: Path) -> None:
+    """Issue 40: `erlab run --record` stores the command-line run in the lab's database (the dashboard of a
+    lab on that data dir shows it), and learns exactly what the same run unrecorded learns."""
+    from storage import Repository
+
+    base = [sys.executable, "-m", "backend.cli", "run", "--plant", "pendulum", "--algorithm", "er-q-samples"]
+    base += ["--trajectories", "3", "--set", "T=60", "--set", "eval_every=1", "--json"]
+    env = {**os.environ, "ERLAB_DATA_DIR": str(tmp_path)}
+    plain = subprocess.run(base, cwd=REPO, env=env, capture_output=True, text=True, timeout=120)
+    recorded = subprocess.run(
+        [*base, "--record"], cwd=REPO, env=env, capture_output=True, text=True, timeout=120
+    )
+    assert plain.returncode == 0 and recorded.returncode == 0, recorded.stderr
+    a, b = json.loads(plain.stdout), json.loads(recorded.stdout)
+    assert a["curve"] == b["curve"] and b["session"] == 1
+    with Repository(tmp_path / "erlab.db") as repo:
+        rec = repo.get_session(1)
+        assert (rec.status, rec.trajectories, rec.plant_origin["kind"]) == ("finished", 3, "built-in")
+        assert [p["return"] for p in repo.curve(1)] == [p["return"] for p in b["curve"]]
