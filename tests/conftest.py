@@ -145,3 +145,27 @@ def lab_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LabServer]:
     server = start_server(tmp_path_factory.mktemp("lab"))
     yield server
     stop_server(server)
+
+
+SUITE_BUDGET_SECONDS = 15 * 60
+"""What `make test`'s pytest may take on 2 cores (issue 42): said at the end of a whole run, never failed on
+(a noisy machine must not block a landing)."""
+
+
+def pytest_sessionstart(session: pytest.Session) -> None:
+    session.config.stash[_STARTED] = time.monotonic()
+
+
+def pytest_terminal_summary(terminalreporter: pytest.TerminalReporter, config: pytest.Config) -> None:
+    started = config.stash.get(_STARTED, None)
+    if started is None or len(terminalreporter.stats.get("passed", [])) < 200:
+        return  # a part of the suite: its time says nothing of the budget
+    spent = time.monotonic() - started
+    over = spent - SUITE_BUDGET_SECONDS
+    terminalreporter.write_line(
+        f"suite time {spent / 60:.1f} min: {abs(over) / 60:.1f} min {'over' if over > 0 else 'under'} "
+        f"its {SUITE_BUDGET_SECONDS // 60}-minute budget"
+    )
+
+
+_STARTED = pytest.StashKey[float]()

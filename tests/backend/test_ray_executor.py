@@ -274,3 +274,36 @@ def tracebacks_of_the_lab(log: str) -> list[str]:
     ours = re.compile(r'File "[^"]*/(backend|learners|storage|plants)/')
     blocks = log.split("Traceback (most recent call last):")[1:]
     return [b[:1500] for b in blocks if ours.search(b.split("\n\n", 1)[0])]
+
+
+def test_a_plant_file_plant_reaches_the_ray_actor_and_learns_bit_exact(server: LabServer) -> None:
+    """Issue 39: a plant the lab did not ship (Gymnasium's Pendulum-v1 by the documented plant file, added
+    while the lab runs) runs on a Ray actor — the lab's plant path reaches the actor in its runtime_env and
+    the plant file's table travels with the job — and learns what the same session learns in-process."""
+    import tomllib
+
+    import plants
+    from plants._plant_file import register_definition
+    from tests.plugin_support import doc_blocks
+
+    text = doc_blocks("toml")[0]
+    (server.data_dir / "plants").mkdir(exist_ok=True)
+    (server.data_dir / "plants" / "gym-pendulum.toml").write_text(text, encoding="utf-8")
+    overrides = {"trajectories": 3, "eval_every": 1, "T": 50}
+    with server.client() as client:
+        created = client.post(
+            "/api/sessions", json={"plant": "gym-pendulum", "algorithm": "er-q-samples", "params": overrides}
+        )
+        assert created.status_code == 201, created.text
+        sid = created.json()["id"]
+        assert client.post(f"/api/sessions/{sid}/start").status_code == 200
+        done = wait_status(client, sid, ("finished", "failed", "interrupted"), timeout=180)
+        assert done["status"] == "finished", done["error"]
+    assert placements(server, sid)[-1]["executor"] == "ray"
+    if "gym-pendulum" not in plants.names():
+        register_definition(tomllib.loads(text))
+    local = LearningSession(
+        simulated("gym-pendulum"), "er-q-samples", resolve("er-q-samples", "gym-pendulum", overrides), seed=0
+    )
+    local.run()
+    assert np.array_equal(theta_of(server, sid), local.theta)

@@ -62,6 +62,10 @@ def test_a_plug_in_learner_on_a_plug_in_plant_has_its_page_and_its_own_series(
     page.select_option("#metric-name", "updates")
     expect(chart).to_have_attribute("data-metric", "updates")
     expect(chart.locator("canvas").first).to_be_visible()
+    # the 3D view poses the cart in its generic scene (a rail per state dimension), not a KeyError
+    expect(page.locator("#viewer")).to_have_attribute("data-plant", "cart", timeout=15_000)
+    page.click("#view-trajectory")
+    expect(page.locator("#viewer-note")).to_have_attribute("data-playing", "trajectory", timeout=15_000)
     shot(page, "plugin-session")
     page.goto(f"{server.url}/#/compare?ids={first},{second}")
     compared = page.locator("#metrics-chart")
