@@ -12,18 +12,20 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import asdict
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from numpy.typing import NDArray
 
+import plants
+from learners._guard import Guarded, guarded_call
 from learners.config import ALGORITHMS, Common, ERConfig, resolve
 from learners.evaluation import Evaluation, evaluate
 from learners.events import Evaluated, Event, StageDone, TrajectoryCollected, TrialFaulted
 from learners.exploration import Explorer
 from learners.hp import Session
 from learners.memory import SampleMemory, Trajectory
-from learners.plant import Plant
+from learners.plant import GymPlant, Plant
 from learners.pruning import prune
 from learners.qfunction import q_function
 from learners.registry import BuildContext, Learner
@@ -74,9 +76,14 @@ class LearningSession:
         self.approx = q_function(self.spec, algorithm, asdict(self.cfg))
         self.memory = SampleMemory(self.spec.state_dim, self.spec.action_dim)
         self.algo = ALGORITHMS[algorithm]
-        self.learner: Learner = self.algo.build(
-            BuildContext(algorithm, self.cfg, self.spec, self.approx, self.memory, seed, progress)
-        )
+        context = BuildContext(algorithm, self.cfg, self.spec, self.approx, self.memory, seed, progress)
+        if self.algo.origin.kind == "built-in":
+            self.learner: Learner = self.algo.build(context)
+        else:  # a plug-in's learner: what it raises fails this session, named, never the pool
+            who = f"learner {algorithm} ({self.algo.origin.name})"
+            self.learner = Guarded(guarded_call(self.algo.build, f"{who}: build", context), who)
+        if isinstance(plant, GymPlant) and plants.entry(self.spec.name).origin.kind != "built-in":
+            self.plant = cast(Plant, Guarded(plant, f"plant {self.spec.name}"))
         self.explorer: Explorer | None = None
         if not self.algo.acts:
             # the lab explores (ε-greedy, softmax); a learner that acts explores by its own rules (DQN's
@@ -85,7 +92,7 @@ class LearningSession:
                 f"{algorithm}: a learner the lab explores for needs Common's fields"
             )
             self.explorer = Explorer(self.cfg)
-        self.eval_plant = eval_plant if eval_plant is not None else plant
+        self.eval_plant = eval_plant if eval_plant is not None else self.plant
         self.eval_states = self.spec.x0_eval if eval_states is None else eval_states
         self.guide = self.spec.easy_mission_guide
         self.l = 0

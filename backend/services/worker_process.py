@@ -17,6 +17,7 @@ from backend.frames import jpeg_base64
 from backend.rigs.remote import Halted, RigConflict, RigError, RigHold, RigOffline
 from backend.services import plant_identity
 from backend.services.worker_link import Outbox, bind_to_server
+from learners._guard import PluginError
 from learners.config import ConfigError
 from learners.events import Evaluated, Event, StageDone, TrajectoryCollected, TrialFaulted
 from storage import DiskFullError, FencedError, Repository, StorageError
@@ -79,7 +80,7 @@ class PlantRunError(Exception):
     """A simulated plant that keeps producing what cannot be learned from (non-finite data, exceptions)."""
 
 
-FAILS = (ConfigError, RigError, PlantRunError)
+FAILS = (ConfigError, RigError, PlantRunError, PluginError)
 """Errors a resume would repeat: the session fails. Anything else interrupts it, resumable."""
 INFRASTRUCTURE = (StorageError, OSError, MemoryError)
 

@@ -253,3 +253,28 @@ def test_a_plug_in_learner_on_a_plug_in_plant_runs_and_its_own_scalars_are_serie
         assert sum(line.startswith("td_error,") for line in exported.text.splitlines()) == 6
         assert client.get(f"/api/sessions/{sid}/policy").status_code == 200
         assert client.get(f"/api/sessions/{sid}/trajectories/6").status_code == 200
+
+
+def test_a_plug_in_learner_that_raises_fails_its_session_with_its_exception_and_the_pool_runs_on(
+    server: LabServer,
+) -> None:
+    with server.client() as client:
+        algorithms = {a["name"]: a for a in client.get("/api/algorithms").json()}
+        assert algorithms["fails-at-two"]["origin"]["name"] == "bad_envs"  # ERLAB_PLUGINS' register_learners
+        body = {"plant": "pendulum", "algorithm": "fails-at-two", "trajectories": 5, "params": {"T": 30}}
+        sid = client.post("/api/sessions", json=body).json()["id"]
+        assert client.post(f"/api/sessions/{sid}/start").status_code == 200
+        failed = wait_status(client, sid, ("finished", "failed", "interrupted"))
+        assert failed["status"] == "failed", failed  # not 'interrupted': a resume would raise again
+        assert "learner fails-at-two (bad_envs): end_trajectory raised ZeroDivisionError" in failed["error"]
+        assert "the plug-in divided by zero" in failed["error"]
+        after = client.post(
+            "/api/sessions",
+            json={"plant": "pendulum", "algorithm": "er-q-samples", "trajectories": 2, "params": {"T": 30}},
+        )
+        assert client.post(f"/api/sessions/{after.json()['id']}/start").status_code == 200
+        assert wait_status(client, after.json()["id"], ("finished", "failed"))["status"] == "finished"
+        problems = client.get("/api/health").json()["problems"]
+        assert all("erlab_no_such_plugin" in p for p in problems), (
+            problems
+        )  # the pool: nothing wrong of its own

@@ -83,6 +83,36 @@ class GoesNaN(gym.Env):
         return obs, -float(self.x[0] ** 2), False, False, {}
 
 
+class FailsAtTwo:
+    """A learner whose second learning stage raises (a plug-in's bug)."""
+
+    online = False
+
+    def __init__(self, ctx):
+        self.theta = ctx.q.zeros()
+        self.stages = 0
+
+    def begin_trajectory(self):
+        pass
+
+    def observe(self, *args, **kwargs):
+        pass
+
+    def end_trajectory(self, memory, rng):
+        self.stages += 1
+        if self.stages == 2:
+            raise ZeroDivisionError("the plug-in divided by zero")
+        return {"updates": 0}
+
+
+def register_learners():
+    import learners
+
+    learners.register_algorithm(
+        learners.Algorithm(name="fails-at-two", summary="raises in its second stage", config=learners.Common, build=FailsAtTwo)
+    )
+
+
 def register_plants():
     import plants
 
