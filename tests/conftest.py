@@ -32,6 +32,7 @@ TEST_RIGS = (
     *("lat1", "part1", "reset1", "drop1", "jump1", "lag20", "docrig1"),
     *("stop-trial", "stop-drive", "stop-evaluation", "stop-stage", "stop-fqi"),
     *("liar-ts", "liar-watchdog", "liar-spec", "liar-name", "somebody-else", "liar-early-watchdog"),
+    *("cartrig1",),
 )
 """The rig ids the suite's servers admit: their router reads its users at start (backend/zenoh_auth.py), so a
 test's rig id is listed here."""

@@ -278,3 +278,46 @@ def test_a_plug_in_learner_that_raises_fails_its_session_with_its_exception_and_
         assert all("erlab_no_such_plugin" in p for p in problems), (
             problems
         )  # the pool: nothing wrong of its own
+
+
+@pytest.mark.long  # ~35 s of real time: two evaluations of 2 starts × 135 samples at 50 ms
+def test_a_rig_of_a_plug_in_plant_runs_a_real_time_session(server: LabServer, site: Path) -> None:
+    """The emulated rig serves the documented plug-in's cart (found by its entry point in the rig's own
+    process); the lab checks its info against its own registered spec and runs a real-time session on it,
+    storing the rig's word on what it applied."""
+    from backend.rigs.emulated import serve_command
+    from tests.backend.rig_support import end, wait_online
+
+    rig = subprocess.Popen(
+        serve_command(
+            "cart",
+            "cartrig1",
+            f"tcp/127.0.0.1:{server.zenoh_port}",
+            "--credentials",
+            str(server.login("cartrig1")),
+        ),
+        cwd=REPO,
+        env={**os.environ, "PYTHONPATH": str(site)},
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    try:
+        with server.client() as client:
+            wait_online(client, "cartrig1")
+            body = {
+                "plant": "cart",
+                "algorithm": "er-q-samples",
+                "trajectories": 2,
+                "params": {"T": 40, "eval_every": 2},
+                "source": {"rig": "cartrig1", "teleport": True},
+            }
+            created = client.post("/api/sessions", json=body)
+            assert created.status_code == 201, created.text
+            sid = created.json()["id"]
+            assert client.post(f"/api/sessions/{sid}/start").status_code == 200
+            done = wait_status(client, sid, ("finished", "failed", "paused"), timeout=180)
+            assert done["status"] == "finished", done
+            trials = client.get(f"/api/sessions/{sid}/trajectories").json()
+            assert [t["action_source"] for t in trials] == ["applied", "applied"]
+    finally:
+        end(rig)
