@@ -369,8 +369,10 @@ def resolve(
 ) -> Session:
     """The full configuration for (algorithm, plant) with overrides applied and validated (``strict``: no
     string is read as a number — for JSON input)."""
-    if plant not in plants.names():
-        raise ConfigError("plant", f"unknown plant {plant!r}; allowed: {list(plants.names())}")
+    try:
+        plants.entry(plant)  # a plant file added since is looked for too
+    except ValueError:
+        raise ConfigError("plant", f"unknown plant {plant!r}; allowed: {list(plants.names())}") from None
     if algorithm not in ALGORITHMS:
         raise ConfigError("algorithm", f"unknown algorithm {algorithm!r}; allowed: {list(ALGORITHMS)}")
     cls = ALGORITHMS[algorithm].config
