@@ -87,13 +87,13 @@ class LearningStore(RepositoryBase):
 
         self._writer.run(job, group=True)
 
-    def metrics(self, session_id: int) -> dict[str, dict[str, list[Any]]]:
+    def metrics(self, session_id: int, *, since: int = -1) -> dict[str, dict[str, list[Any]]]:
         """Each series a session's learning stages reported, by name: its trajectories ``l``, the samples
         collected by the end of each (``k``, for an interaction-time axis) and the values."""
         rows = self._read(
             "SELECT m.name, m.l, m.value, t.first_k + t.length FROM metrics m LEFT JOIN trajectories t "
-            "ON t.session_id = m.session_id AND t.l = m.l WHERE m.session_id = ? ORDER BY m.name, m.l",
-            (session_id,),
+            "ON t.session_id = m.session_id AND t.l = m.l WHERE m.session_id = ? AND m.l > ? ORDER BY m.name, m.l",
+            (session_id, since),
         )
         out: dict[str, dict[str, list[Any]]] = {}
         for name, l, value, k in rows:

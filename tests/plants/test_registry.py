@@ -87,6 +87,10 @@ def test_the_documented_plant_file_registers_gymnasiums_pendulum() -> None:
         ({"evaluation": {}}, "either seeds"),
         ({"gamma": 1.5}, "gamma must lie in (0, 1)"),
         ({"name": "a/b"}, "plant name"),
+        ({"ts": float("nan")}, "ts: expected a finite number"),  # TOML has nan and inf literals
+        ({"state": {"grid": [5, 5, 9], "low": [-1, -1, float("-inf")]}}, "must be finite|infinite"),
+        ({"defaults": {"alpha": float("inf")}}, "not JSON"),
+        ({"kwargs": {"no_such_argument": 1}}, "making Pendulum-v1 raised TypeError"),
     ],
 )
 def test_a_bad_plant_is_refused_with_the_reason(
