@@ -310,7 +310,7 @@ async def get_curve(
 
 
 @router.get("/{session_id}/metrics")
-def get_metrics(rec: SessionDep, repo: RepoDep, _slot: HeavySlot, since: Since = -1) -> dict[str, Any]:
+def get_metrics(rec: SessionDep, repo: RepoDep, since: Since = -1) -> dict[str, Any]:
     """Every series the session's learning stages reported (a learner's own scalars — loss, TD error,
     updates —, the exploration's strength, the replay set's size, the stage's seconds), each by
     trajectory l and interaction time, as the curve is; ``since``: only after trajectory l."""

@@ -41,6 +41,9 @@ export class MetricsChart {
     this.pending = true;
     try {
       this.data = await Promise.all(this.ids.map((id) => api.metrics(id)));
+    } catch (error) {
+      this.note.textContent = `Learner metrics could not be read: ${String(error)}`;
+      return;
     } finally {
       this.pending = false;
     }
