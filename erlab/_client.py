@@ -85,9 +85,24 @@ class Lab:
     def health(self) -> dict[str, Any]:
         return dict(self._http.get("/api/health"))
 
-    def plants(self) -> list[dict[str, Any]]:
-        """Every registered plant with its spec, origin and fingerprint, then the rigs online."""
-        return list(self._http.get("/api/plants"))
+    def plants(self) -> Table:
+        """Every registered plant (its name, title, kind, origin, version, fingerprint, Ts, γ, T), then the
+        rigs online (kind ``rig``); ``.records`` holds each whole spec."""
+        answer = list(self._http.get("/api/plants"))
+        columns = (
+            "name",
+            "title",
+            "kind",
+            "rig",
+            "origin",
+            "version",
+            "fingerprint",
+            "ts",
+            "gamma",
+            "trial_steps",
+        )
+        rows = [{**p, "origin": (p.get("origin") or {}).get("kind")} for p in answer]
+        return Table({c: [r.get(c) for r in rows] for c in columns}, records=answer)
 
     def plant(self, name: str) -> dict[str, Any]:
         return dict(self._http.get(f"/api/plants/{name}"))
@@ -96,12 +111,21 @@ class Lab:
         """The plant's near-optimal average return over its X0, where tractable (``mean_return`` None else)."""
         return dict(self._http.get(f"/api/plants/{plant}/reference"))
 
-    def algorithms(self) -> list[dict[str, Any]]:
-        """Every registered algorithm with its origin and hyperparameters (type, range, default, doc)."""
-        return list(self._http.get("/api/algorithms"))
+    def algorithms(self) -> Table:
+        """Every registered algorithm: name, summary, origin, installed; ``.records`` holds each whole, its
+        hyperparameters per plant (type, range, default, doc) among them."""
+        answer = list(self._http.get("/api/algorithms"))
+        rows = [{**a, "origin": (a.get("origin") or {}).get("kind")} for a in answer]
+        return Table(
+            {c: [r.get(c) for r in rows] for c in ("name", "summary", "origin", "installed")}, records=answer
+        )
 
-    def rigs(self) -> list[dict[str, Any]]:
-        return list(self._http.get("/api/rigs"))
+    def rigs(self) -> Table:
+        """Every rig the lab has seen: its id (``rig``), plant, online, valid, conflict and problem; ``.records``
+        holds each whole (its last state, its stop's acknowledgement)."""
+        answer = list(self._http.get("/api/rigs"))
+        columns = ("rig", "plant", "online", "valid", "conflict", "problem")
+        return Table({c: [r.get(c) for r in answer] for c in columns}, records=answer)
 
     # --- sessions ----------------------------------------------------------------------------------
     def session(self, session_id: int) -> Session:

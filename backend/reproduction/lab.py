@@ -77,7 +77,7 @@ def emulated_rigs(
     try:
         deadline = time.monotonic() + 60
         while True:
-            online = {p["rig"] for p in client.plants() if p.get("kind") == "rig"}
+            online = {p["rig"] for p in client.plants().records if p.get("kind") == "rig"}
             if set(ids) <= online:
                 break
             for proc in procs:

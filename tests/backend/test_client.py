@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 import erlab
-from tests.conftest import LabServer, free_port, start_server, stop_server
+from tests.conftest import REPO, LabServer, free_port, start_server, stop_server
 from tests.run_table_data import ALPHAS, latest_return, write_finished_runs
 
 STORED = 1200
@@ -136,3 +136,38 @@ def test_the_token_is_found_in_a_local_labs_login_file(
     monkeypatch.setenv("ERLAB_TOKEN", "from-the-environment")
     assert find_token(None, "http://127.0.0.1:8000") == "from-the-environment"
     assert find_token("given", "http://127.0.0.1:8000") == "given"
+
+
+def test_the_clients_routes_and_fields_are_the_apis() -> None:
+    """The client's models checked against the lab's OpenAPI document: every route it calls exists with the
+    method it uses, and every field its objects read is in the answer's schema."""
+    import re
+
+    from backend.app import create_app
+    from backend.config import Settings
+
+    doc = create_app(Settings(zenoh_enabled=False)).openapi()
+    source = "\n".join((REPO / "erlab" / name).read_text() for name in ("_client.py", "_objects.py"))
+    called = set(re.findall(r'"(GET|POST|PATCH|DELETE)", f?"(/api/[^"?]*)', source))
+    called |= {("GET", p) for p in re.findall(r'\._http\.get\(\s*f?"(/api/[^"?]*)', source)}
+    called |= {("POST", p) for p in re.findall(r'\._http\.post\(\s*f?"(/api/[^"?]*)', source)}
+    assert len(called) > 25
+
+    def matches(template: str, path: str) -> bool:
+        a, b = template.strip("/").split("/"), path.strip("/").split("/")
+        # a segment the client fills in (an id, an action) stands for a parameter or any literal of the API's
+        return len(a) == len(b) and all(x == y or x.startswith("{") for x, y in zip(a, b, strict=True))
+
+    for method, template in sorted(called):
+        template = re.sub(r"\{[^}]*\}", "{x}", template)
+        found = [p for p in doc["paths"] if matches(template, re.sub(r"\{[^}]*\}", "{x}", p))]
+        assert any(method.lower() in doc["paths"][p] for p in found), f"{method} {template}: not in the API"
+    schemas = doc["components"]["schemas"]
+    objects = (REPO / "erlab" / "_objects.py").read_text()
+    for cls, schema in (("Session", "SessionOut"), ("Experiment", "ExperimentOut"), ("Sweep", "SweepOut")):
+        body = objects[objects.index(f"class {cls}:") :]
+        body = body[: body.find("\nclass ", 1)] if "\nclass " in body[1:] else body
+        read = set(re.findall(r'self\.data(?:\.get\(|\[)"(\w+)"', body))
+        assert read, cls
+        assert read <= set(schemas[schema]["properties"]), (cls, read - set(schemas[schema]["properties"]))
+    assert {"items", "total"} <= set(schemas["SessionPage"]["properties"])
