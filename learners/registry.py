@@ -18,13 +18,9 @@ What fails to load is listed (``failures``), what is malformed refused with the 
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
-import inspect
-import threading
 from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
-from importlib import metadata
 from importlib.metadata import PackageNotFoundError, version
 from typing import TYPE_CHECKING, Any, Protocol
 
@@ -32,7 +28,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from learners.hp import Session
-from plants.registry import BUILT_IN, LoadFailure, Origin, plugin_modules
+from plants._plugin_loading import BUILT_IN, LoadFailure, Origin, PluginLoading
 
 if TYPE_CHECKING:
     from learners.memory import SampleMemory
@@ -128,14 +124,18 @@ class AlgorithmError(ValueError):
     """An algorithm that cannot be registered, with the reason."""
 
 
-class AlgorithmRegistry:
+class AlgorithmRegistry(PluginLoading):
+    """Name → ``Algorithm``: the built-ins first, then the entry points and ``ERLAB_PLUGINS`` modules."""
+
+    group = ENTRY_POINT_GROUP
+    hook = "register_learners"
+    refusal = AlgorithmError
+
     def __init__(self) -> None:
+        super().__init__()
         self._entries: dict[str, Algorithm] = {}
-        self._failures: dict[str, LoadFailure] = {}
         self._loaded = False
-        self._loading: Origin | None = None
         self._builtins: Callable[[], None] | None = None
-        self._lock = threading.RLock()
 
     def set_builtins(self, load: Callable[[], None]) -> None:
         self._builtins = load
@@ -185,59 +185,16 @@ class AlgorithmRegistry:
                 self._builtins()
             self._load_plugins()
 
-    @contextlib.contextmanager
-    def _origin(self, origin: Origin) -> Iterator[None]:
-        previous, self._loading = self._loading, origin
-        try:
-            yield
-        finally:
-            self._loading = previous
-
-    def _fail(self, source: str, exc: BaseException) -> None:
-        text = str(exc) if isinstance(exc, AlgorithmError) else f"{type(exc).__name__}: {exc}"
-        self._failures[source] = LoadFailure(source, text)
-
     def _load_plugins(self) -> None:
-        try:
-            points = list(metadata.entry_points(group=ENTRY_POINT_GROUP))
-        except Exception as exc:
-            self._fail(f"entry points {ENTRY_POINT_GROUP}", exc)
-            points = []
-        for point in points:
-            dist = point.dist
-            origin = Origin("plugin", dist.name if dist else point.module, dist.version if dist else "")
-            try:
-                with self._origin(origin):
-                    loaded = point.load()
-                    if isinstance(loaded, Algorithm):
-                        self.register(dataclasses.replace(loaded, origin=origin))
-                    elif inspect.ismodule(loaded):
-                        hook = getattr(loaded, "register_learners", None)
-                        if callable(hook):
-                            hook()
-                    elif callable(loaded):
-                        loaded()
-                    else:
-                        raise AlgorithmError(
-                            f"names {type(loaded).__name__}, not an Algorithm, a function or a module"
-                        )
-            except Exception as exc:  # a plug-in's mistake is listed, never raised into the lab
-                self._fail(f"entry point {point.name} = {point.value}", exc)
-        import importlib
+        self._load_entry_points()
+        self._load_env_modules(list_import_failures=False)  # the plant registry lists those
 
-        for module_name in plugin_modules():
-            try:
-                module = importlib.import_module(module_name)
-            except Exception:
-                continue  # the plant registry lists a module that does not import
-            hook = getattr(module, "register_learners", None)
-            if not callable(hook):
-                continue
-            try:
-                with self._origin(Origin("plugin", module_name, str(getattr(module, "__version__", "")))):
-                    hook()
-            except Exception as exc:
-                self._fail(f"ERLAB_PLUGINS module {module_name}", exc)
+    def _adopt_object(self, loaded: Any, origin: Origin) -> bool:
+        """An entry point that names an ``Algorithm`` registers it, as from its distribution."""
+        if isinstance(loaded, Algorithm):
+            self.register(dataclasses.replace(loaded, origin=origin))
+            return True
+        return False
 
     # --- reading -----------------------------------------------------------------------------------
     def get(self, name: str) -> Algorithm:

@@ -23,48 +23,20 @@ from __future__ import annotations
 
 import contextlib
 import hashlib
-import importlib
 import inspect
 import os
-import threading
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from importlib import metadata
 from pathlib import Path
 from typing import Any
 
 from plants._checks import MAX_GRID_FEATURES, PlantError, check_spec, spec_json
+from plants._plugin_loading import BUILT_IN, PLUGINS_ENV, LoadFailure, Origin, PluginLoading
 from plants.spec import PlantSpec
 
 ENTRY_POINT_GROUP = "erlab.plants"
-PLUGINS_ENV = "ERLAB_PLUGINS"
 PLANT_PATH_ENV = "ERLAB_PLANT_PATH"
-
-
-@dataclass(frozen=True)
-class Origin:
-    """Where a plant comes from."""
-
-    kind: str
-    """'built-in', 'plugin' (an entry point or an ``ERLAB_PLUGINS`` module) or 'plant file'."""
-    name: str
-    """The distribution, module or file that registered it."""
-    version: str
-    """Its version ('' where it has none)."""
-
-    def to_dict(self) -> dict[str, str]:
-        return {"kind": self.kind, "name": self.name, "version": self.version}
-
-
-@dataclass(frozen=True)
-class LoadFailure:
-    """A plug-in or plant file that did not load, and why."""
-
-    source: str
-    error: str
-
-    def to_dict(self) -> dict[str, str]:
-        return {"source": self.source, "error": self.error}
 
 
 @dataclass(frozen=True)
@@ -83,9 +55,6 @@ class PlantEntry:
     def identity(self) -> dict[str, Any]:
         """What a session records of its plant."""
         return {"name": self.name, "origin": self.origin.to_dict(), "fingerprint": self.fingerprint}
-
-
-BUILT_IN = Origin("built-in", "erlab", "")
 
 
 def _erlab_version() -> str:
@@ -116,21 +85,22 @@ def fingerprint(spec: PlantSpec, code: bytes, version: str) -> str:
     return h.hexdigest()
 
 
-class PlantRegistry:
+class PlantRegistry(PluginLoading):
     """Name → ``PlantEntry``. Filled on first use with the built-ins, the entry points, ``ERLAB_PLUGINS``
     and the plant files on ``ERLAB_PLANT_PATH``; plant files are looked at again by ``refresh``."""
 
+    group = ENTRY_POINT_GROUP
+    hook = "register_plants"
+    refusal = PlantError
+
     def __init__(self, *, load: bool = True) -> None:
         """``load=False``: a registry of only what is registered into it (to check a plant on its own)."""
+        super().__init__()
         self._entries: dict[str, PlantEntry] = {}
-        self._failures: dict[str, LoadFailure] = {}
         self._loaded = not load
-        self._loading: Origin | None = None
         self._files: dict[Path, tuple[float, int, str | None]] = {}
         """Each plant file seen: its mtime, its size, and the plant it registered (None: it failed)."""
         self._builtins: Callable[[], None] | None = None
-        # the API reads from its thread pool while a refresh may add or drop a plant file's entry
-        self._lock = threading.RLock()
 
     # --- registration ------------------------------------------------------------------------------
     def register(
@@ -174,11 +144,6 @@ class PlantRegistry:
             self._entries[spec.name] = entry
         return entry
 
-    @property
-    def loading_origin(self) -> Origin | None:
-        """The origin of the plug-in being loaded now (what its registrations are attributed to)."""
-        return self._loading
-
     def set_builtins(self, load: Callable[[], None]) -> None:
         """The function that registers the built-ins (first, before any plug-in can take their names)."""
         self._builtins = load
@@ -197,64 +162,15 @@ class PlantRegistry:
             with self._origin(BUILT_IN):
                 self._builtins()
         self._load_entry_points()
-        self._load_env_modules()
+        self._load_env_modules(list_import_failures=True)  # listed here once, for both registries
         self._load_plant_files()
 
-    @contextlib.contextmanager
-    def _origin(self, origin: Origin) -> Iterator[None]:
-        previous, self._loading = self._loading, origin
-        try:
-            yield
-        finally:
-            self._loading = previous
-
-    def _fail(self, source: str, exc: BaseException) -> None:
-        text = str(exc) if isinstance(exc, PlantError) else f"{type(exc).__name__}: {exc}"
-        self._failures[source] = LoadFailure(source, text)
-
-    def _load_entry_points(self) -> None:
-        try:
-            points = metadata.entry_points(group=ENTRY_POINT_GROUP)
-        except Exception as exc:  # a broken distribution's metadata must not stop the lab
-            self._fail(f"entry points {ENTRY_POINT_GROUP}", exc)
-            return
-        for point in points:
-            dist = point.dist
-            origin = Origin(
-                "plugin", dist.name if dist is not None else point.module, dist.version if dist else ""
-            )
-            source = f"entry point {point.name} = {point.value}"
-            try:
-                with self._origin(origin):
-                    self._adopt(point.load())
-            except Exception as exc:  # a plug-in's mistake is listed, never raised into the lab
-                self._fail(source, exc)
-
-    def _load_env_modules(self) -> None:
-        for module_name in plugin_modules():
-            try:
-                module = importlib.import_module(module_name)
-                version = str(getattr(module, "__version__", ""))
-                with self._origin(Origin("plugin", module_name, version)):
-                    hook = getattr(module, "register_plants", None)
-                    if callable(hook):
-                        hook()
-            except Exception as exc:
-                self._fail(f"{PLUGINS_ENV} module {module_name}", exc)
-
-    def _adopt(self, loaded: Any) -> None:
-        """What an entry point names: a plant class (registered), a function (called: it registers), or a
-        module (its import registered)."""
+    def _adopt_object(self, loaded: Any, origin: Origin) -> bool:
+        """An entry point that names a plant class registers it."""
         if inspect.isclass(loaded):
             self.register(loaded)
-        elif inspect.ismodule(loaded):
-            hook = getattr(loaded, "register_plants", None)
-            if callable(hook):
-                hook()
-        elif callable(loaded):
-            loaded()
-        else:
-            raise PlantError(f"names {type(loaded).__name__}, not a plant class, a function or a module")
+            return True
+        return False
 
     def _plant_files(self) -> list[Path]:
         found: list[Path] = []
@@ -332,10 +248,6 @@ class PlantRegistry:
         """Each plant file's parsed table by plant name (what a Ray actor registers)."""
         self._ensure_loaded()
         return {e.name: e.definition for e in self._entries.values() if e.definition is not None}
-
-
-def plugin_modules() -> list[str]:
-    return [m.strip() for m in os.environ.get(PLUGINS_ENV, "").split(",") if m.strip()]
 
 
 REGISTRY = PlantRegistry()
