@@ -321,3 +321,29 @@ def test_a_rig_of_a_plug_in_plant_runs_a_real_time_session(server: LabServer, si
             assert [t["action_source"] for t in trials] == ["applied", "applied"]
     finally:
         end(rig)
+
+
+def test_an_outside_prober_learns_nothing_of_the_plug_ins_and_bad_queries_are_refused(
+    server: LabServer,
+) -> None:
+    """The new surfaces without the token (401, no source path or error text), with malformed numbers and
+    conditions (422, never a 500), and the health route answering beside them."""
+    import httpx
+
+    for path in ("/api/plant-failures", "/api/plants", "/api/algorithms", "/api/sessions/1/metrics"):
+        answer = httpx.get(f"{server.url}{path}", timeout=10)
+        assert answer.status_code == 401, (path, answer.status_code)
+        assert "erlab_no_such_plugin" not in answer.text and "bad_envs" not in answer.text
+    with server.client() as client:
+        sid = client.post("/api/sessions", json={"plant": "pendulum", "algorithm": "er-q-samples"}).json()[
+            "id"
+        ]
+        for query in ("since=nan", "since=1e400", "since=-5", f"since={2**70}"):
+            answer = client.get(f"/api/sessions/{sid}/metrics?{query}")
+            assert answer.status_code == 422, (query, answer.status_code, answer.text)
+        for q in ("alpha>nan", "alpha>1e999", "final_return<=abc", "x" * 300):
+            answer = client.get("/api/sessions", params={"q": q})
+            assert answer.status_code == 422, (q, answer.status_code)
+        assert client.get(f"/api/sessions/{sid}/metrics").json() == {"names": [], "series": {}}
+        assert client.get("/api/health").status_code == 200
+    assert httpx.get(f"{server.url}/api/health", timeout=10).json()["status"] == "degraded"  # status only
